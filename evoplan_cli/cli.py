@@ -1,0 +1,99 @@
+"""The `evoplan` command line: parses arguments and delegates; no physics here.
+
+Exit codes (DESIGN.md): 0 success, 2 bad usage or bad input (one line naming the field or file),
+1 runtime failure.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+
+import click
+
+from evoplan_cli import __version__
+from evoplan_cli.errors import InputError
+
+
+def _floats(text: str, name: str, n: int | None = None) -> list[float]:
+    """Parse ``"0.1,0.2,..."`` into floats; ``n`` checks the count."""
+    try:
+        values = [float(x) for x in text.replace(" ", "").split(",") if x != ""]
+    except ValueError:
+        raise InputError(f"--{name}: expected comma-separated numbers, got '{text}'") from None
+    if n is not None and len(values) != n:
+        raise InputError(f"--{name}: expected {n} values, got {len(values)}")
+    return values
+
+
+def _emit(payload: dict, as_json: bool, text: str) -> None:
+    click.echo(json.dumps(payload, indent=2) if as_json else text)
+
+
+@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(__version__, prog_name="evoplan")
+def cli() -> None:
+    """evoplan: learn per-waypoint acceleration reductions that keep an unknown payload's strut force
+    under a limit while the transfer stays fast (batch experiments, Parquet datasets)."""
+
+
+@cli.group()
+def plant() -> None:
+    """Inspect robot plants (Pinocchio models with the payload at the flange)."""
+
+
+@plant.command("info")
+@click.argument("robot")
+@click.option("--json", "as_json", is_flag=True, help="Machine-readable output.")
+def plant_info_cmd(robot: str, as_json: bool) -> None:
+    """Joints, limits, frames, payload and reach of ROBOT (ur5, rv7fl or a plant YAML)."""
+    from evoplan_cli.plant.info import plant_info, plant_info_text
+
+    info = plant_info(robot)
+    _emit(info, as_json, plant_info_text(info))
+
+
+@plant.command("wrench")
+@click.argument("robot")
+@click.option("--mass", type=float, required=True, help="Object mass, kg.")
+@click.option("--com", default="0,0,0", show_default=True, help="Centre-of-mass offset x,y,z in m (sensor frame).")
+@click.option("--q", "q_text", required=True, help="Joint angles, rad, comma-separated.")
+@click.option("--v", "v_text", default=None, help="Joint velocities, rad/s (default 0).")
+@click.option("--a", "a_text", default=None, help="Joint accelerations, rad/s^2 (default 0).")
+@click.option("--json", "as_json", is_flag=True, help="Machine-readable output.")
+def plant_wrench_cmd(robot: str, mass: float, com: str, q_text: str, v_text: str | None, a_text: str | None, as_json: bool) -> None:
+    """Strut wrench (sensor frame), sensor features and joint torques at one joint state."""
+    from evoplan_cli.plant.info import wrench_report, wrench_text
+    from evoplan_cli.plant.model import load_plant
+
+    p = load_plant(robot)
+    n = p.nq
+    q = _floats(q_text, "q", n)
+    v = _floats(v_text, "v", n) if v_text else [0.0] * n
+    a = _floats(a_text, "a", n) if a_text else [0.0] * n
+    if mass < 0:
+        raise InputError(f"--mass: must be >= 0 kg, got {mass}")
+    report = wrench_report(p, mass, _floats(com, "com", 3), q, v, a)
+    _emit(report, as_json, wrench_text(report))
+
+
+def main() -> None:
+    """Console entry point: turns :class:`InputError` into exit code 2 with one line."""
+    try:
+        cli.main(standalone_mode=False)
+    except InputError as e:
+        click.echo(f"error: {e}", err=True)
+        sys.exit(2)
+    except click.exceptions.Abort:
+        click.echo("aborted", err=True)
+        sys.exit(1)
+    except click.ClickException as e:
+        e.show()
+        sys.exit(e.exit_code)
+    except click.exceptions.Exit as e:
+        sys.exit(e.exit_code)
+    sys.exit(0)
+
+
+if __name__ == "__main__":
+    main()
