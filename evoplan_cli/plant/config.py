@@ -11,7 +11,7 @@ from typing import Literal
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
-from evoplan_cli.errors import InputError
+from evoplan_cli.errors import InputError, validation_error
 from evoplan_cli.paths import PLANTS_DIR, cmeel_share
 
 
@@ -138,12 +138,6 @@ class PayloadConfig(_Strict):
         return self.strut.length_m + 0.5 * self.object.height_m
 
 
-def _format_validation(error: ValidationError, source: Path) -> str:
-    first = error.errors()[0]
-    where = ".".join(str(p) for p in first["loc"]) or "(top level)"
-    return f"{source}: {where}: {first['msg']}"
-
-
 def read_yaml(path: Path) -> dict:
     """Read a YAML mapping; any problem becomes an :class:`InputError` naming the file."""
     if not path.is_file():
@@ -176,7 +170,7 @@ def load_plant_config(robot: str) -> PlantConfig:
     try:
         config = PlantConfig(**data, source=path)
     except ValidationError as e:
-        raise InputError(_format_validation(e, path)) from None
+        raise validation_error(e, path) from None
     if not config.urdf_path().is_file():
         raise InputError(f"{path}: urdf: no such file {config.urdf_path()}")
     return config
@@ -187,4 +181,4 @@ def load_payload_config(path: Path) -> PayloadConfig:
     try:
         return PayloadConfig(**data, source=path)
     except ValidationError as e:
-        raise InputError(_format_validation(e, path)) from None
+        raise validation_error(e, path) from None

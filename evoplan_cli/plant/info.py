@@ -41,7 +41,7 @@ def plant_info(robot: str) -> dict:
             "object_centre_m": pc.object_centre_m,
             "mass_range_kg": list(pc.mass_range_kg),
         },
-        "arm_mass_kg": float(sum(inertia.mass for inertia in list(p.model.inertias)[1:])),
+        "arm_mass_kg": float(sum(inertia.mass for inertia in list(p.model.inertias)[1:]) - p.payload_spatial_inertia().mass),
         "reach_m": p.reach_m(),
         "sensor": p.config.sensor.model_dump(),
     }

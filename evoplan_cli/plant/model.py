@@ -37,6 +37,7 @@ class Plant:
     effort_limit: np.ndarray  # N*m
     payload: Payload = field(default_factory=lambda: Payload(0.0))
     _arm_inertia: pin.Inertia | None = None  # inertia of the flange's parent body without payload
+    _payload_inertia: pin.Inertia | None = None  # strut + object about the sensor origin, sensor frame
 
     @property
     def name(self) -> str:
@@ -65,10 +66,11 @@ class Plant:
         sensor_in_joint = self.model.frames[self.sensor_frame_id].placement
         self.model.inertias[self.flange_joint_id] = self._arm_inertia + sensor_in_joint.act(body)
         self.payload = payload
+        self._payload_inertia = body
 
     def payload_spatial_inertia(self) -> pin.Inertia:
         """Strut + object about the sensor origin, sensor frame."""
-        return payload_inertia(self.payload_config, self.payload)
+        return self._payload_inertia
 
     def build_collision_model(self) -> pin.GeometryModel:
         """The arm's collision geometry from its URDF (meshes or primitives), for coal via Pinocchio."""

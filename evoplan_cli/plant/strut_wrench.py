@@ -49,7 +49,7 @@ class MountMotion:
 
     @property
     def accel(self) -> np.ndarray:
-        return self.spatial_accel + np.cross(self.omega, self.velocity)
+        return self.spatial_accel + cross(self.omega, self.velocity)
 
 
 @dataclass(frozen=True)
@@ -61,6 +61,13 @@ class Wrench:
     def shear(self) -> np.ndarray:
         """(N,2): F_x, F_y, the force across the strut."""
         return self.force[:, :2]
+
+
+def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise cross product of (N,3) arrays (or a (3,) with an (N,3)); several times faster than np.cross."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
 
 
 def _batch(x: np.ndarray, n: int) -> np.ndarray:
@@ -103,13 +110,13 @@ def wrench_from_motion(body: pin.Inertia, motion: MountMotion) -> Wrench:
     w, vel, alpha = motion.omega, motion.velocity, motion.alpha
     a_lin = motion.spatial_accel - g_local
     # Y * a  (pinocchio's Inertia * Motion, linear part first)
-    ya_lin = m * (a_lin - np.cross(c, alpha))
-    ya_ang = alpha @ inertia_c.T + np.cross(c, ya_lin)
+    ya_lin = m * (a_lin - cross(c, alpha))
+    ya_ang = alpha @ inertia_c.T + cross(c, ya_lin)
     # h = Y * v, then v x* h
-    h_lin = m * (vel - np.cross(c, w))
-    h_ang = w @ inertia_c.T + np.cross(c, h_lin)
-    f_lin = ya_lin + np.cross(w, h_lin)
-    f_ang = ya_ang + np.cross(w, h_ang) + np.cross(vel, h_lin)
+    h_lin = m * (vel - cross(c, w))
+    h_ang = w @ inertia_c.T + cross(c, h_lin)
+    f_lin = ya_lin + cross(w, h_lin)
+    f_ang = ya_ang + cross(w, h_ang) + cross(vel, h_lin)
     return Wrench(force=-f_lin, torque=-f_ang)
 
 

@@ -1,0 +1,89 @@
+"""The sensor model at the strut mounting: F/T low-pass and noise, accelerometer lag and noise.
+
+Parameters come from the plant YAML's ``sensor`` section. The model is stateful across calls, so a
+trajectory can be streamed segment by segment (paper Fig. 4) and read exactly as if in one piece.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from evoplan_cli.plant.config import SensorModel
+
+_BLOCK = 64  # ticks filtered per matrix product
+
+
+class LowPass:
+    """First-order low-pass y_k = y_{k-1} + alpha (x_k - y_{k-1}), alpha = 1 - exp(-2 pi f_c dt).
+
+    Vectorised over time: within a block of n ticks, y = L x + d y_0 with L the lower-triangular impulse
+    response (alpha (1-alpha)^(i-j)) and d = (1-alpha)^(i+1), so a block is one matrix product.
+    """
+
+    def __init__(self, cutoff_hz: float, dt: float, channels: int) -> None:
+        self.alpha = 1.0 - np.exp(-2.0 * np.pi * cutoff_hz * dt)
+        lag = np.subtract.outer(np.arange(_BLOCK), np.arange(_BLOCK))
+        keep = 1.0 - self.alpha
+        self._impulse = np.where(lag >= 0, self.alpha * keep ** np.maximum(lag, 0), 0.0)
+        self._decay = keep ** (np.arange(_BLOCK) + 1.0)
+        self.state: np.ndarray | None = None
+        self.channels = channels
+
+    def reset(self, initial: np.ndarray) -> None:
+        self.state = np.asarray(initial, dtype=float).copy()
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        """Filter (n, channels) samples, continuing from the last call."""
+        if self.state is None:
+            self.reset(x[0])
+        y = np.empty_like(x)
+        for start in range(0, len(x), _BLOCK):
+            block = x[start : start + _BLOCK]
+            n = len(block)
+            y[start : start + n] = self._impulse[:n, :n] @ block + np.outer(self._decay[:n], self.state)
+            self.state = y[start + n - 1].copy()
+        return y
+
+
+class Delay:
+    """Pure delay by a whole number of ticks; the first reading is held until history exists."""
+
+    def __init__(self, ticks: int) -> None:
+        self.ticks = ticks
+        self._history: np.ndarray | None = None
+
+    def reset(self, initial: np.ndarray) -> None:
+        self._history = np.repeat(np.asarray(initial, dtype=float)[None], self.ticks, axis=0)
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        if self.ticks == 0:
+            return x
+        if self._history is None:
+            self.reset(x[0])
+        joined = np.vstack([self._history, x])
+        self._history = joined[-self.ticks :]
+        return joined[: len(x)]
+
+
+class SensorChain:
+    """F/T sensor (low-pass + white noise) and accelerometer (delay + white noise), seeded."""
+
+    def __init__(self, model: SensorModel, dt: float, seed: int) -> None:
+        self.model = model
+        self.ft_filter = LowPass(model.ft_cutoff_hz, dt, channels=6)
+        self.accel_delay = Delay(int(round(model.accel_lag_s / dt)))
+        self.rng = np.random.default_rng(seed)
+
+    def reset(self, wrench0: np.ndarray, accel0: np.ndarray, seed: int) -> None:
+        """Start at rest readings (the sensor has settled before the motion starts)."""
+        self.ft_filter.reset(wrench0)
+        self.accel_delay.reset(accel0)
+        self.rng = np.random.default_rng(seed)
+
+    def read(self, wrench: np.ndarray, accel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Measured (n,6) wrench and (n,3) acceleration for true values at consecutive ticks."""
+        n = len(wrench)
+        noise_std = np.array([self.model.force_noise_std_n] * 3 + [self.model.torque_noise_std_nm] * 3)
+        measured_wrench = self.ft_filter(wrench) + self.rng.standard_normal((n, 6)) * noise_std
+        measured_accel = self.accel_delay(accel) + self.rng.standard_normal((n, 3)) * self.model.accel_noise_std_mps2
+        return measured_wrench, measured_accel
