@@ -60,7 +60,8 @@ def test_reach_matches_a_dense_scan_of_the_elbow(rv7fl: Plant) -> None:
     distances = []
     for q3 in np.linspace(rv7fl.lower[2], rv7fl.upper[2], 20001):
         pin.framesForwardKinematics(rv7fl.model, data, np.array([0.0, 0.0, q3, 0.0, 0.0, 0.0]))
-        distances.append(np.linalg.norm(_frame(rv7fl, data, "wrist_center").translation - _frame(rv7fl, data, "shoulder").translation))
+        shoulder, wrist = _frame(rv7fl, data, "shoulder"), _frame(rv7fl, data, "wrist_center")
+        distances.append(np.linalg.norm(wrist.translation - shoulder.translation))
     best = int(np.argmax(distances))
     assert 0 < best < len(distances) - 1  # the stretched arm lies inside the J3 range, not at a limit
     assert rv7fl.reach_m() == pytest.approx(distances[best], abs=1e-5)
@@ -146,7 +147,7 @@ def test_link_inertias_are_physical(arm_model: pin.Model) -> None:
 
 
 def test_gravity_torques_with_rated_payload_are_moments_of_the_weights(rv7fl: Plant, arm_model: pin.Model) -> None:
-    """RNEA at rest = the moment of every weight beyond a joint about its axis (statics, no RNEA)."""
+    """RNEA at rest = the moment, about each joint axis, of every weight beyond that joint (statics)."""
     rv7fl.set_payload(RATED_PAYLOAD_KG)
     payload = rv7fl.payload_spatial_inertia()
     arm_data, data = arm_model.createData(), rv7fl.model.createData()
