@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from xml.etree import ElementTree
+
 import numpy as np
 
 from evoplan_cli.plant.model import Plant, load_plant
@@ -13,6 +15,12 @@ from evoplan_cli.plant.strut_wrench import (
     torque_limit_exceeded,
     wrench_from_motion,
 )
+
+
+def urdf_mass_kg(p: Plant) -> float:
+    """Sum of the URDF's link masses, fixed base included (Pinocchio folds the base into the world)."""
+    root = ElementTree.parse(p.config.urdf_path()).getroot()
+    return float(sum(float(mass.get("value", 0.0)) for mass in root.iter("mass")))
 
 
 def plant_info(robot: str) -> dict:
@@ -41,7 +49,7 @@ def plant_info(robot: str) -> dict:
             "object_centre_m": pc.object_centre_m,
             "mass_range_kg": list(pc.mass_range_kg),
         },
-        "arm_mass_kg": float(sum(inertia.mass for inertia in list(p.model.inertias)[1:]) - p.payload_spatial_inertia().mass),
+        "arm_mass_kg": urdf_mass_kg(p),
         "reach_m": p.reach_m(),
         "sensor": p.config.sensor.model_dump(),
     }

@@ -1,0 +1,53 @@
+"""Payload identification from the F/T reading while the arm is at rest (for `identify-oracle`).
+
+At rest the sensor reads the weight of strut + object: F = m R^T g and T = c x F (sensor frame, c the
+body's centre of mass). Over n readings, least squares gives
+
+    m = sum_k F_k . g_k / sum_k |g_k|^2,            g_k = R_k^T g,
+    c = argmin sum_k |T_k + F_k x c|^2 + lam |c - c_prior|^2.
+
+From one pose the component of c along gravity is unobservable (a force does no moment along its own
+line), so the small ridge term takes it from the payload's nominal geometry; lateral offsets are
+identified. The strut's known mass and centre are then removed to give the object's mass and offset.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from evoplan_cli.plant import GRAVITY, Payload, Plant
+from evoplan_cli.plant.payload import payload_inertia
+
+_RIDGE = 1e-6  # relative weight of the prior on c (N^2 per m^2 against the moment residual)
+
+
+def _skew(v: np.ndarray) -> np.ndarray:
+    """(n,3) -> (n,3,3) cross-product matrices: skew(a) b = a x b."""
+    zero = np.zeros(len(v))
+    return np.stack(
+        [np.stack([zero, -v[:, 2], v[:, 1]], -1), np.stack([v[:, 2], zero, -v[:, 0]], -1),
+         np.stack([-v[:, 1], v[:, 0], zero], -1)], axis=1
+    )  # fmt: skip
+
+
+def identify_payload(plant: Plant, rotation: np.ndarray, force: np.ndarray, torque: np.ndarray) -> Payload:
+    """Object mass (kg, clipped at 0) and centre-of-mass offset (m) from static readings.
+
+    ``rotation`` (n,3,3) sensor-to-world at each reading, ``force``/``torque`` (n,3) measured wrench.
+    """
+    g_local = np.einsum("nji,j->ni", rotation, GRAVITY)
+    m_total = float(np.sum(force * g_local) / np.sum(g_local * g_local))
+    config = plant.payload_config
+    strut = payload_inertia(config, Payload(0.0))  # strut alone
+    prior = payload_inertia(config, Payload(max(m_total - strut.mass, 1e-6)))
+    a = _skew(force)  # F x c = skew(F) c, so T + F x c = 0 -> skew(F) c = -T
+    scale = float(np.mean(np.sum(force**2, axis=1))) + 1e-12
+    lhs = np.einsum("nji,njk->ik", a, a) + _RIDGE * scale * np.eye(3)
+    rhs = np.einsum("nji,nj->i", a, -torque) + _RIDGE * scale * prior.lever
+    c_total = np.linalg.solve(lhs, rhs)
+    m_object = max(m_total - strut.mass, 0.0)
+    if m_object < 1e-6:
+        return Payload(0.0)
+    c_object = (m_total * c_total - strut.mass * strut.lever) / m_object
+    offset = c_object - np.array([0.0, 0.0, config.object_centre_m])
+    return Payload(m_object, tuple(float(o) for o in offset))  # type: ignore[arg-type]

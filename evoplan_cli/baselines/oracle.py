@@ -1,0 +1,143 @@
+"""The `oracle`: time-optimal timing along a fixed path under joint limits AND the strut force limit.
+
+Knowing the true mass and centre of mass, the fastest motion along the same geometric path that keeps
+|F_x|, |F_y| under the limit is the physical limit for any acceleration-reduction policy ("critically
+fast"). With x = sdot^2 and u = sddot on a grid s_0 < ... < s_N (Verscheure et al., 2009):
+
+    minimise   T = sum_i 2 (s_{i+1} - s_i) / (sqrt(x_i) + sqrt(x_{i+1})),   u_i = (x_{i+1} - x_i) / (2 (s_{i+1} - s_i))
+    subject to
+               0 <= x_i <= min_j (v_j / |q'_j(s_i)|)^2           (joint velocity)
+               |q'(s) u_i + q''(s) x| <= a_max at s_i and s_{i+1}  (joint acceleration)
+               |F0 + F_u u_i + F_x x| <= F_limit at s_i and s_{i+1}  (strut shear, linear: force_model)
+               x_0 = x_start, x_N = 0.
+
+The objective is convex and every constraint linear, so IPOPT (through CasADi) finds the global optimum.
+The CasADi problem is built once per grid size with the path data as parameters, so a solve costs only
+IPOPT's iterations.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from functools import lru_cache
+
+import casadi as ca
+import numpy as np
+
+from evoplan_cli.baselines.force_model import ShearCoefficients, shear_coefficients
+from evoplan_cli.plant import Plant
+from evoplan_cli.timing.parameterize import Trajectory, path_grid, time_parameterize
+from evoplan_cli.timing.path import JointPath
+
+_EPS = 1e-9  # (rad/s)^2 added under the square roots: keeps the gradient finite at rest
+
+
+@dataclass(frozen=True)
+class OracleSolution:
+    s: np.ndarray  # (N+1,) rad
+    x: np.ndarray  # (N+1,) sdot^2
+    u: np.ndarray  # (N,) sddot
+    duration_s: float
+    solve_time_s: float
+    status: str
+
+
+@lru_cache(maxsize=8)
+def _solver(n: int, nq: int) -> ca.Function:
+    """IPOPT over x (N+1,) alone: u_i = (x_{i+1} - x_i) / (2 ds_i) is eliminated, every row stays linear."""
+    x = ca.SX.sym("x", n + 1)
+    ds = ca.SX.sym("ds", n)
+    dq, ddq = ca.SX.sym("dq", n + 1, nq), ca.SX.sym("ddq", n + 1, nq)
+    fu, fx = ca.SX.sym("fu", n + 1, 2), ca.SX.sym("fx", n + 1, 2)
+    u = (x[1:] - x[:-1]) / (2.0 * ds)
+
+    def at_ends(coef_u: ca.SX, coef_x: ca.SX, width: int) -> ca.SX:
+        left = coef_u[:-1, :] * ca.repmat(u, 1, width) + coef_x[:-1, :] * ca.repmat(x[:-1], 1, width)
+        right = coef_u[1:, :] * ca.repmat(u, 1, width) + coef_x[1:, :] * ca.repmat(x[1:], 1, width)
+        return ca.vertcat(ca.vec(left), ca.vec(right))
+
+    duration = ca.sum1(2.0 * ds / (ca.sqrt(x[:-1] + _EPS) + ca.sqrt(x[1:] + _EPS)))
+    nlp = {
+        "x": x,
+        "p": ca.vertcat(ds, ca.vec(dq), ca.vec(ddq), ca.vec(fu), ca.vec(fx)),
+        "f": duration,
+        "g": ca.vertcat(at_ends(dq, ddq, nq), at_ends(fu, fx, 2)),
+    }
+    options = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.tol": 1e-8,
+               "ipopt.mu_strategy": "adaptive", "ipopt.max_iter": 500, "ipopt.bound_relax_factor": 0.0}  # fmt: skip
+    return ca.nlpsol("oracle", "ipopt", nlp, options)
+
+
+def solve_oracle(
+    path: JointPath,
+    s: np.ndarray,
+    velocity_limit: np.ndarray,
+    acceleration_limit: np.ndarray,
+    shear: ShearCoefficients,
+    force_limit_n: float,
+    x_start: float = 0.0,
+    x_guess: np.ndarray | None = None,
+) -> OracleSolution:
+    """Solve the force-limited time-optimal problem on grid ``s`` (rad); ``shear`` is given on ``s``."""
+    n, nq = len(s) - 1, path.nq
+    _, dq, ddq = path.evaluate(s)
+    ds = np.diff(s)
+    with np.errstate(divide="ignore"):
+        x_max = np.min((velocity_limit / np.maximum(np.abs(dq), 1e-12)) ** 2, axis=1)
+    lbx, ubx = np.zeros(n + 1), x_max.copy()
+    lbx[0] = ubx[0] = x_start
+    lbx[n] = ubx[n] = 0.0
+    acc = np.tile(np.repeat(acceleration_limit, n), 2)
+    # shear bounds shifted by the gravity part; a point where gravity alone exceeds the limit is infeasible
+    f0 = np.vstack([shear.f0[:-1], shear.f0[1:]])  # left ends then right ends, (2n, 2)
+    f_upper = np.concatenate([force_limit_n - f0[:n].T.ravel(), force_limit_n - f0[n:].T.ravel()])
+    f_lower = np.concatenate([-force_limit_n - f0[:n].T.ravel(), -force_limit_n - f0[n:].T.ravel()])
+    lbg = np.concatenate([-acc, f_lower])
+    ubg = np.concatenate([acc, f_upper])
+    params = np.concatenate([ds, dq.T.ravel(), ddq.T.ravel(), shear.fu.T.ravel(), shear.fx.T.ravel()])
+    if x_guess is None:
+        x_guess = np.minimum(x_max, 0.1 * np.ones(n + 1))
+        x_guess[0], x_guess[-1] = x_start, 0.0
+    x_guess = np.clip(x_guess, 0.0, x_max)
+    solver = _solver(n, nq)
+    start = time.perf_counter()
+    result = solver(x0=x_guess, p=params, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+    solve_time = time.perf_counter() - start
+    stats = solver.stats()
+    x = np.maximum(np.asarray(result["x"]).ravel(), 0.0)
+    return OracleSolution(
+        s=np.asarray(s, dtype=float),
+        x=x,
+        u=np.diff(x) / (2.0 * ds),
+        duration_s=float(np.sum(2.0 * ds / (np.sqrt(x[:-1]) + np.sqrt(x[1:])))),
+        solve_time_s=solve_time,
+        status=str(stats["return_status"]),
+    )
+
+
+def oracle_trajectory(
+    plant: Plant,
+    path: JointPath,
+    velocity_limit: np.ndarray,
+    acceleration_limit: np.ndarray,
+    force_limit_n: float,
+    grid_per_segment: int = 30,
+) -> tuple[Trajectory, OracleSolution]:
+    """The force-limited time-optimal trajectory for the plant's current payload (mass and centre known).
+
+    Warm-started from the joint-limited time-optimal profile, clipped to what the force limit allows.
+    """
+    grid = path_grid(path, grid_per_segment)
+    shear = shear_coefficients(plant, path, grid.s)
+    unconstrained = time_parameterize(path, velocity_limit, acceleration_limit, grid_per_segment=grid_per_segment)
+    solution = solve_oracle(path, grid.s, velocity_limit, acceleration_limit, shear, force_limit_n,
+                            x_guess=0.5 * unconstrained.x_grid)  # fmt: skip
+    if solution.status != "Solve_Succeeded":
+        raise OracleError(f"oracle: IPOPT returned {solution.status} (is the force limit below the static shear?)")
+    x = solution.x
+    return Trajectory(path, grid.s, x, np.diff(x) / (2.0 * np.diff(grid.s))), solution
+
+
+class OracleError(RuntimeError):
+    """The force-limited problem could not be solved (e.g. gravity alone exceeds the shear limit)."""

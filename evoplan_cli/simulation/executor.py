@@ -1,0 +1,205 @@
+"""Execution of a timed trajectory on a plant at the control rate (1 kHz by default).
+
+The motion is streamed one path segment at a time (paper Fig. 4): at each waypoint k the controller
+reads the 24 sensor features and picks the acceleration scale of segment k -> k+1; the timing source
+(the windowed retimer, or a fixed trajectory for the baselines) returns that segment; its ticks are
+interpolated, optionally passed through a joint servo model, and evaluated by the plant. Events: a
+segment *violates* when |F_x| or |F_y| of the physical strut force exceeds ``violation_n``; the object
+*drops* at the first tick beyond ``drop_n`` (or when the plant reports it detached) and the run ends there.
+
+Before the motion the arm rests ``settle_s`` at the start: those readings give the observation at
+waypoint 0 and the static wrench used for payload identification; they are not part of the transfer.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable, Protocol
+
+import numpy as np
+
+from evoplan_cli.plant import FEATURE_GROUPS, Payload
+from evoplan_cli.simulation.plant_interface import StrutPlant, TickReadings
+from evoplan_cli.simulation.servo import ServoModel
+from evoplan_cli.timing.parameterize import Trajectory
+from evoplan_cli.timing.retime import Retimer
+
+
+@dataclass(frozen=True)
+class ExecutionSettings:
+    rate_hz: float = 1000.0
+    violation_n: float = 15.0  # |F_x| or |F_y| above this is a violation (paper: +-15 N)
+    drop_n: float = 25.0  # above this the object falls (paper: -25 N)
+    settle_s: float = 0.1  # rest before the motion: static readings for observation 0 / identification
+    feature_mask: tuple[str, ...] = ()  # feature groups zeroed in the observation (e.g. ("accel",))
+    servo: ServoModel | None = None  # None: ideal tracking
+
+    @property
+    def dt(self) -> float:
+        return 1.0 / self.rate_hz
+
+
+class TimingSource(Protocol):
+    """The motion's timing, one path segment at a time (time of each piece starts at 0)."""
+
+    n_segments: int
+
+    def segment(self, k: int, sdot_k: float, scale: float) -> Trajectory: ...
+
+
+class FixedTiming:
+    """A precomputed trajectory cut at the path knots; the controller's scale is ignored."""
+
+    def __init__(self, trajectory: Trajectory) -> None:
+        self.trajectory = trajectory
+        self._knots = trajectory.knot_index
+        self.n_segments = len(self._knots) - 1
+
+    def segment(self, k: int, sdot_k: float, scale: float) -> Trajectory:
+        a, b = self._knots[k], self._knots[k + 1]
+        tr = self.trajectory
+        return Trajectory(tr.path, tr.s_grid[a : b + 1], tr.x_grid[a : b + 1], tr.u_grid[a:b])
+
+
+class RetimedTiming:
+    """The windowed retimer: segment k re-timed from the current path velocity at the chosen scale."""
+
+    def __init__(self, retimer: Retimer) -> None:
+        self.retimer = retimer
+        self.n_segments = retimer.n_segments
+
+    def segment(self, k: int, sdot_k: float, scale: float) -> Trajectory:
+        return self.retimer.segment(k, sdot_k, scale)
+
+
+#: A controller maps (waypoint index, 24-feature observation) to the acceleration scale of the next segment.
+Controller = Callable[[int, np.ndarray], float]
+
+
+def full_speed(k: int, observation: np.ndarray) -> float:
+    return 1.0
+
+
+@dataclass
+class Episode:
+    """One executed transfer. Tick arrays are (n, ...) at the control rate from t = 0 (motion start)."""
+
+    t: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    qdd: np.ndarray
+    readings: TickReadings
+    observations: np.ndarray  # (K_decided, 24) at each waypoint where a scale was chosen
+    scales: np.ndarray  # (K_decided,) acceleration scale applied to segment k
+    segment_violated: np.ndarray  # (K_decided,) bool
+    waypoint_times: np.ndarray  # (K_decided,) s, time each decision was taken
+    dropped: bool
+    rest_readings: TickReadings  # the settle period before the motion
+    rest_q: np.ndarray
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def executed_time_s(self) -> float:
+        return float(self.t[-1]) if len(self.t) else 0.0
+
+    @property
+    def peak_shear(self) -> np.ndarray:
+        """(2,) peak |F_x|, |F_y| in N over the run."""
+        return np.abs(self.readings.force[:, :2]).max(axis=0) if len(self.t) else np.zeros(2)
+
+    @property
+    def violations(self) -> int:
+        return int(self.segment_violated.sum())
+
+
+def _concat(parts: list[TickReadings]) -> TickReadings:
+    return TickReadings(*(np.concatenate([getattr(p, f) for p in parts]) for f in TickReadings.__dataclass_fields__))
+
+
+def _slice(readings: TickReadings, stop: int) -> TickReadings:
+    return TickReadings(*(getattr(readings, f)[:stop] for f in TickReadings.__dataclass_fields__))
+
+
+def observation(readings: TickReadings, q: np.ndarray, qd: np.ndarray, mask: tuple[str, ...]) -> np.ndarray:
+    """The 24 features (DESIGN.md order) at the last tick of ``readings``: measured F, T, mount V, measured A, q, qd."""
+    features = np.concatenate([
+        readings.measured_force[-1], readings.measured_torque[-1], readings.velocity[-1], readings.measured_accel[-1],
+        q[-1], qd[-1],
+    ])  # fmt: skip
+    for group in mask:
+        features[list(FEATURE_GROUPS[group])] = 0.0
+    return features
+
+
+def execute(
+    timing: TimingSource,
+    plant: StrutPlant,
+    payload: Payload,
+    q_start: np.ndarray,
+    settings: ExecutionSettings = ExecutionSettings(),
+    controller: Controller = full_speed,
+    seed: int = 0,
+) -> Episode:
+    """Run the motion from rest at ``q_start`` (rad) with ``payload`` and return the episode."""
+    dt = settings.dt
+    plant.reset(payload, q_start, seed)
+    n_rest = max(1, int(round(settings.settle_s / dt)))
+    rest_q = np.repeat(np.asarray(q_start, dtype=float)[None], n_rest, axis=0)
+    zero = np.zeros_like(rest_q)
+    rest = plant.step(rest_q, zero, zero)
+    servo = settings.servo.start(q_start, dt) if settings.servo is not None else None
+
+    parts, qs, qds, qdds, times = [], [], [], [], []
+    obs, scales, violated, decided_at = [], [], [], []
+    last_readings, last_q, last_qd = rest, rest_q, zero
+    t_knot, sdot, tick, dropped = 0.0, 0.0, 0, False
+    for k in range(timing.n_segments):
+        o = observation(last_readings, last_q, last_qd, settings.feature_mask)
+        scale = float(controller(k, o))
+        piece = timing.segment(k, sdot, scale)
+        last = k == timing.n_segments - 1
+        t_end = t_knot + piece.duration
+        n_end = int(np.ceil(t_end / dt - 1e-9)) + (1 if last else 0)  # the last segment includes its end
+        ticks = np.arange(tick, max(n_end, tick))
+        t = ticks * dt
+        q, qd, qdd = piece.sample(t - t_knot)
+        if servo is not None:
+            q, qd, qdd = servo.track(q, qd, qdd)
+        readings = plant.step(q, qd, qdd) if len(t) else _slice(rest, 0)
+        shear = np.abs(readings.force[:, :2]).max(axis=1) if len(t) else np.zeros(0)
+        fallen = (shear > settings.drop_n) | ~readings.attached
+        obs.append(o)
+        scales.append(scale)
+        decided_at.append(t_knot)
+        violated.append(bool(np.any(shear > settings.violation_n)))
+        if np.any(fallen):
+            stop = int(np.argmax(fallen)) + 1
+            readings, t, q, qd, qdd = _slice(readings, stop), t[:stop], q[:stop], qd[:stop], qdd[:stop]
+            dropped = True
+        parts.append(readings), times.append(t), qs.append(q), qds.append(qd), qdds.append(qdd)
+        if dropped:
+            break
+        if len(t):
+            last_readings, last_q, last_qd = readings, q, qd
+        tick, t_knot, sdot = n_end, t_end, piece.sdot_grid[-1]
+    if servo is not None and not dropped:
+        q, qd, qdd = servo.settle()
+        # the servo catches up after the reference has stopped: those ticks belong to the transfer
+        if len(q):
+            t = tick * dt + np.arange(len(q)) * dt
+            readings = plant.step(q, qd, qdd)
+            parts.append(readings), times.append(t), qs.append(q), qds.append(qd), qdds.append(qdd)
+    return Episode(
+        t=np.concatenate(times),
+        q=np.concatenate(qs),
+        qd=np.concatenate(qds),
+        qdd=np.concatenate(qdds),
+        readings=_concat(parts),
+        observations=np.array(obs),
+        scales=np.array(scales),
+        segment_violated=np.array(violated),
+        waypoint_times=np.array(decided_at),
+        dropped=dropped,
+        rest_readings=rest,
+        rest_q=rest_q,
+    )
