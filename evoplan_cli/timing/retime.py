@@ -1,0 +1,163 @@
+"""The windowed retimer (paper III-C, Fig. 4): at each waypoint, re-time the rest of the path with a
+reduced acceleration and stream the next segment to the controller.
+
+At knot k the controller picks a scale c of the acceleration limits for the segment k -> k+1 (the
+paper's reduction of 0..50 %: c in [0.5, 1]); position and path velocity sdot_k at the knot carry
+over. Like re-running the time parameterization of the remaining waypoints with
+``acceleration_scaling = c`` from the current state (what the paper does with MoveIt before it sends
+the next waypoints), the segment follows the greedy profile under the c-limits, clipped by the
+scale-c controllable curve X^c (the backward pass over the whole path at scale c, computed once per
+scale value and cached; everything else is computed once per path). A segment then costs
+O(its grid intervals), and a constant scale c reproduces ``time_parameterize(...,
+acceleration_scaling=c)`` exactly.
+
+Feasibility first: after a higher scale the state can lie above X^c (too fast to stop in time
+under the c-limits). The segment then brakes back toward X^c, using on each interval the smallest
+scale sigma in [c, 1] that keeps the step feasible and inside the full-scale controllable set X^1:
+
+    sigma     = min(1, max(c, x_i / xa_i, max_m (g_m x_i - X^1_{i+1}) / p_m)),
+    x_{i+1}   = clip(X^c_{i+1},  max_m (g_m x_i - sigma p_m),  min(X^1_{i+1}, min_m (g_m x_i + sigma p_m)))
+
+(rows p, g at full scale; xa_i: the acceleration bound of x_i, see ``parameterize``). Whenever
+x_i <= X^c_i this is the ordinary step with sigma = c. The motion thus always respects the full joint
+limits and stops at the end; ``Segment.applied_scale`` records sigma per interval.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from evoplan_cli.timing.parameterize import ScaledLimits, Trajectory, box_constraints, trajectory_from_rest
+from evoplan_cli.timing.path import JointPath
+
+STATE_TOLERANCE = 1e-9  # relative: a knot state this far above the controllable curve is rounding
+
+
+class Segment(Trajectory):
+    """Segment ``knot`` -> ``knot + 1`` of a retimed trajectory; its time starts at 0 at the knot.
+
+    ``scale``: the requested acceleration scale; ``applied_scale`` (n,): the scale each grid interval
+    was held to (above ``scale`` only where braking back into the controllable set needed it).
+    """
+
+    def __init__(
+        self,
+        path: JointPath,
+        s_grid: np.ndarray,
+        x_grid: np.ndarray,
+        u_grid: np.ndarray,
+        knot: int,
+        scale: float,
+        applied_scale: np.ndarray,
+    ) -> None:
+        super().__init__(path, s_grid, x_grid, u_grid)
+        self.knot = knot
+        self.scale = scale
+        self.applied_scale = applied_scale
+
+    @property
+    def sdot_end(self) -> float:
+        """Path velocity at knot ``knot + 1``, rad/s: the next segment starts from it."""
+        return float(self.sdot_grid[-1])
+
+    @property
+    def fallback(self) -> bool:
+        """Whether some interval needed more than the requested scale."""
+        return bool(np.any(self.applied_scale > self.scale))
+
+
+class Retimer:
+    """Per-waypoint acceleration scaling along one path; same arguments as ``time_parameterize``.
+
+    Scales are relative to the limits given here (after ``acceleration_scaling``). ``original`` is the
+    trajectory at scale 1, as planned.
+    """
+
+    def __init__(
+        self,
+        path: JointPath,
+        velocity_limit: np.ndarray,
+        acceleration_limit: np.ndarray,
+        velocity_scaling: float = 1.0,
+        acceleration_scaling: float | np.ndarray = 1.0,
+        grid_per_segment: int = 10,
+    ) -> None:
+        self.constraints, self._base_scale = box_constraints(
+            path, velocity_limit, acceleration_limit, velocity_scaling, acceleration_scaling, grid_per_segment
+        )
+        self.grid = self.constraints.grid
+        self.path = path
+        self._knot_index = self.grid.knot_index.tolist()
+        self._delta = self.grid.delta
+        self._limits: dict[float, ScaledLimits] = {}
+        self._full = self.limits(1.0)
+        self._full_x_acceleration = (self._base_scale * self.constraints.x_acceleration).tolist()
+        self.original = trajectory_from_rest(self._full, self.grid)
+
+    @property
+    def n_segments(self) -> int:
+        return len(self._knot_index) - 1
+
+    def limits(self, scale: float) -> ScaledLimits:
+        """The limits at ``scale`` with their controllable curve (cached per scale value)."""
+        if scale not in self._limits:
+            self._limits[scale] = self.constraints.at_scale(scale * self._base_scale)
+        return self._limits[scale]
+
+    def controllable(self, scale: float = 1.0) -> np.ndarray:
+        """(N+1,) the largest x = sdot^2 at each grid point from which scale ``scale`` still stops at the end."""
+        return np.array(self.limits(scale).x_max)
+
+    def _brake(self, i: int, x: float, scale: float, target: float) -> tuple[float, float]:
+        """One step from x above the scale curve: toward ``target`` with the least scale that stays controllable."""
+        rows = list(zip(self.constraints.p_rows[i], self.constraints.g_rows[i]))
+        base = self._base_scale[i]
+        x_next_max = self._full.x_max[i + 1]
+        needed = max((g * x - x_next_max) / p for p, g in rows) / base
+        sigma = min(1.0, max(scale, x / self._full_x_acceleration[i], needed))
+        c = sigma * base
+        lowest = max(g * x - c * p for p, g in rows)
+        highest = min(x_next_max, min(g * x + c * p for p, g in rows))
+        return min(max(lowest, target), highest), sigma
+
+    def _segment(self, k: int, x: float, scale: float) -> Segment:
+        if not 0 <= k < self.n_segments:
+            raise ValueError(f"segment {k}: the path has segments 0..{self.n_segments - 1}")
+        if not 0.0 < scale <= 1.0:
+            raise ValueError(f"scale {scale}: need a value in (0, 1]")
+        start, stop = self._knot_index[k], self._knot_index[k + 1]
+        x_max = self._full.x_max[start]
+        if x > x_max:
+            if x > x_max * (1.0 + STATE_TOLERANCE) + STATE_TOLERANCE:
+                raise ValueError(f"sdot {math.sqrt(x):.6g} rad/s at knot {k} exceeds the controllable {math.sqrt(x_max):.6g}")
+            x = x_max
+        reduced = self.limits(scale)
+        profile, applied = [x], [scale] * (stop - start)
+        for i in range(start, stop):
+            if x <= reduced.x_max[i]:
+                x = reduced.step(i, x)
+            else:
+                x, applied[i - start] = self._brake(i, x, scale, reduced.x_max[i + 1])
+            profile.append(x)
+        x_grid = np.array(profile)
+        u_grid = np.diff(x_grid) / (2.0 * self._delta[start:stop])
+        return Segment(self.path, self.grid.s[start : stop + 1], x_grid, u_grid, k, scale, np.array(applied))
+
+    def segment(self, k: int, sdot_k: float, scale: float) -> Segment:
+        """Re-time segment k -> k+1 from path velocity ``sdot_k`` (rad/s) at knot k with acceleration ``scale``."""
+        return self._segment(k, float(sdot_k) ** 2, float(scale))
+
+    def run(self, scales: np.ndarray) -> Trajectory:
+        """The whole path from rest, segment k at ``scales[k]`` (one per segment), as one trajectory."""
+        scales = np.asarray(scales, dtype=float)
+        if scales.shape != (self.n_segments,):
+            raise ValueError(f"scales: need one per segment ({self.n_segments}), got shape {scales.shape}")
+        x_grid, x = [0.0], 0.0
+        for k, scale in enumerate(scales.tolist()):
+            segment = self._segment(k, x, scale)
+            x_grid.extend(segment.x_grid[1:].tolist())
+            x = x_grid[-1]
+        x_grid = np.array(x_grid)
+        return Trajectory(self.path, self.grid.s, x_grid, np.diff(x_grid) / (2.0 * self._delta))
