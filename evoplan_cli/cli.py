@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import sys
+from pathlib import Path
 
 import click
 
@@ -75,6 +76,28 @@ def plant_wrench_cmd(robot: str, mass: float, com: str, q_text: str, v_text: str
         raise InputError(f"--mass: must be >= 0 kg, got {mass}")
     report = wrench_report(p, mass, _floats(com, "com", 3), q, v, a)
     _emit(report, as_json, wrench_text(report))
+
+
+@cli.command("plan")
+@click.argument("recipe")
+@click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None,
+              help="Output folder (default datasets/plan-<recipe stem>).")
+@click.option("--seed", type=click.IntRange(min=0), default=None, help="Override the recipe's seed.")
+@click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE",
+              help="Override a recipe value, e.g. --set planning.queries=8 (value parsed as YAML); repeatable.")
+@click.option("--json", "as_json", is_flag=True, help="Machine-readable summary.")
+def plan_cmd(recipe: str, out: Path | None, seed: int | None, overrides: tuple[str, ...], as_json: bool) -> None:
+    """Plan RECIPE's pool of pallet -> conveyor transfers (RRT, dense check, time parameterization).
+
+    Writes plans.parquet (one row per query, failed ones with a reason), trajectories.parquet (the
+    original waypoints t, q, qd, qdd) and meta/info.json.
+    """
+    from evoplan_cli.planning.pool import run_plan, summary_text
+    from evoplan_cli.recipe import load_recipe
+
+    loaded = load_recipe(recipe, [*overrides, *([f"seed={seed}"] if seed is not None else [])])
+    summary = run_plan(loaded, out)
+    _emit(summary, as_json, summary_text(summary))
 
 
 def main() -> None:

@@ -1,0 +1,85 @@
+"""Planning-stage benchmark: prints JSON.
+
+Over N random obstacle heights of a recipe (default paper-ur5, 100 queries): success rate, median
+and p95 RRT solve time, median time-parameterization time, median total time per query; collision
+checks per second (exact meshes and the planner's convex hulls); and the evaluation meander's peak
+horizontal payload acceleration and duration.
+
+    python benchmarks/bench_planning.py [--recipe paper-ur5] [--queries 100]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import numpy as np
+
+from evoplan_cli.planning.meander import meander_trajectory, peak_horizontal_acceleration
+from evoplan_cli.planning.pool import TransferPlanner, obstacle_heights
+from evoplan_cli.recipe import load_recipe
+from evoplan_cli.timing.parameterize import time_parameterize
+
+
+def checks_per_second(scene, lower: np.ndarray, upper: np.ndarray, n: int = 20000) -> float:
+    configurations = np.random.default_rng(0).uniform(lower, upper, (n, len(lower)))
+    start = time.perf_counter()
+    for q in configurations:
+        scene.is_valid(q)
+    return n / (time.perf_counter() - start)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--recipe", default="paper-ur5")
+    parser.add_argument("--queries", type=int, default=100)
+    args = parser.parse_args()
+    recipe = load_recipe(args.recipe, [f"planning.queries={args.queries}"])
+    planner = TransferPlanner(recipe)
+    plant, timing = planner.plant, recipe.timing
+
+    solve, total, parameterize, lengths, durations, reasons = [], [], [], [], [], []
+    for plan_id, height in enumerate(obstacle_heights(recipe)):
+        start = time.perf_counter()
+        transfer = planner.plan(plan_id, float(height))
+        total.append(time.perf_counter() - start)
+        if not transfer.ok:
+            reasons.append(transfer.plan.reason)
+            continue
+        solve.append(transfer.plan.solve_time_s)
+        lengths.append(transfer.plan.path.length)
+        durations.append(transfer.trajectory.duration)
+        start = time.perf_counter()
+        time_parameterize(transfer.plan.path, plant.velocity_limit, plant.acceleration_limit,
+                          timing.velocity_scaling, timing.acceleration_scaling, timing.grid_per_segment)  # fmt: skip
+        parameterize.append(time.perf_counter() - start)
+
+    height = float(np.mean(recipe.scene.obstacle_height_m))
+    meander = meander_trajectory(plant, recipe.evaluation_path, timing)
+    report = {
+        "recipe": str(recipe.source),
+        "planner": recipe.planning.planner,
+        "queries": args.queries,
+        "success_rate": len(solve) / args.queries,
+        "failure_reasons": sorted(set(reasons)),
+        "rrt_solve_time_s": {"median": float(np.median(solve)), "p95": float(np.percentile(solve, 95))},
+        "query_time_s": {"median": float(np.median(total)), "p95": float(np.percentile(total, 95))},
+        "time_parameterization_s": {"median": float(np.median(parameterize))},
+        "path_length_rad": {"median": float(np.median(lengths))},
+        "trajectory_duration_s": {"median": float(np.median(durations))},
+        "collision_checks_per_s": {
+            "exact_meshes": checks_per_second(planner.workcell.scene(height), planner.lower, planner.upper),
+            "planning_hulls": checks_per_second(planner.workcell.planning_scene(height), planner.lower, planner.upper),
+        },
+        "meander": {
+            "duration_s": meander.duration,
+            "peak_horizontal_payload_accel_mps2": peak_horizontal_acceleration(plant, meander),
+            "measured_at": "payload centre of mass, per horizontal sensor axis, 1 kHz samples",
+        },
+    }
+    print(json.dumps(report, indent=2))
+
+
+if __name__ == "__main__":
+    main()

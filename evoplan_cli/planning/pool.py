@@ -1,0 +1,194 @@
+"""The planning stage: a pool of transfers from the pallet to the conveyor, one per obstacle height.
+
+Each query (paper III-C, III-D): draw the obstacle height, solve IK for the tool-down start (over the
+pallet) and goal (over the conveyor), plan with OMPL, verify the spline, and time it under the
+plant's joint limits. The result is the "original" trajectory that the retimer later slows down.
+Infeasible queries are kept as failed records with a reason, never raised.
+"""
+
+from __future__ import annotations
+
+import statistics
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+
+from evoplan_cli.data import table_from_columns, write_meta, write_table
+from evoplan_cli.errors import InputError
+from evoplan_cli.planning.ik import IKError, solve_ik, tool_down_pose
+from evoplan_cli.planning.rrt import GeometricPlan, plan_joint_path
+from evoplan_cli.planning.scene import Workcell
+from evoplan_cli.plant.model import Plant, load_plant
+from evoplan_cli.recipe import Recipe, ToolPose
+from evoplan_cli.timing.parameterize import Trajectory, time_parameterize
+
+PLANS_SCHEMA = pa.schema([
+    ("plan_id", pa.int64()), ("obstacle_height_m", pa.float64()), ("planner", pa.string()),
+    ("status", pa.string()), ("reason", pa.string()), ("solve_time_s", pa.float64()),
+    ("path_length_rad", pa.float64()), ("duration_s", pa.float64()), ("n_waypoints", pa.int64()),
+])  # fmt: skip
+TRAJECTORIES_SCHEMA = pa.schema([
+    ("plan_id", pa.int64()), ("waypoint_index", pa.int64()), ("t", pa.float64()),
+    ("q", pa.list_(pa.float64())), ("qd", pa.list_(pa.float64())), ("qdd", pa.list_(pa.float64())),
+])  # fmt: skip
+
+
+@dataclass(frozen=True)
+class PlannedTransfer:
+    """One query of the pool: the geometric plan and, when it succeeded, its timed trajectory."""
+
+    plan_id: int
+    obstacle_height_m: float
+    plan: GeometricPlan
+    trajectory: Trajectory | None = None
+
+    @property
+    def ok(self) -> bool:
+        return self.plan.status == "success"
+
+    def row(self) -> dict:
+        """The query's row of ``plans.parquet``."""
+        path = self.plan.path
+        return {
+            "plan_id": self.plan_id,
+            "obstacle_height_m": self.obstacle_height_m,
+            "planner": self.plan.planner,
+            "status": self.plan.status,
+            "reason": self.plan.reason,
+            "solve_time_s": self.plan.solve_time_s,
+            "path_length_rad": path.length if path is not None else float("nan"),
+            "duration_s": self.trajectory.duration if self.trajectory is not None else float("nan"),
+            "n_waypoints": len(path.waypoints) if path is not None else 0,
+        }
+
+
+def planning_box(plant: Plant, recipe: Recipe) -> tuple[np.ndarray, np.ndarray]:
+    """The joint box the planner samples (rad): the recipe's, which must lie inside the plant's limits."""
+    planning = recipe.planning
+    if planning.joint_lower_rad is None:
+        return plant.lower.copy(), plant.upper.copy()
+    lower, upper = np.array(planning.joint_lower_rad), np.array(planning.joint_upper_rad)
+    if len(lower) != plant.nq:
+        raise InputError(f"{recipe.source}: planning.joint_lower_rad: expected {plant.nq} values, got {len(lower)}")
+    if np.any(lower < plant.lower - 1e-12) or np.any(upper > plant.upper + 1e-12):
+        raise InputError(f"{recipe.source}: planning.joint_lower_rad: the planning box must lie inside the joint limits")
+    return lower, upper
+
+
+def query_seed(seed: int, plan_id: int) -> int:
+    """A per-query seed (31 bits) derived from the recipe seed, independent of the other queries."""
+    return int(np.random.SeedSequence([seed, plan_id]).generate_state(1)[0] % (2**31 - 2))
+
+
+def obstacle_heights(recipe: Recipe) -> np.ndarray:
+    """The pool's obstacle heights (m), uniform in the recipe's range, seeded by the recipe."""
+    low, high = recipe.scene.obstacle_height_m
+    return np.random.default_rng(recipe.seed).uniform(low, high, recipe.planning.queries)
+
+
+def _recipe_plant(recipe: Recipe) -> Plant:
+    try:
+        return load_plant(recipe.robot)
+    except InputError as e:
+        raise InputError(f"{recipe.source}: robot: {e}") from None
+
+
+class TransferPlanner:
+    """Plans pallet -> conveyor transfers for one recipe (collision models loaded once)."""
+
+    def __init__(self, recipe: Recipe, plant: Plant | None = None) -> None:
+        self.recipe = recipe
+        self.plant = plant if plant is not None else _recipe_plant(recipe)
+        self.lower, self.upper = planning_box(self.plant, recipe)
+        self.workcell = Workcell(self.plant, recipe.scene, 0.5 * recipe.planning.max_motion_step_m)
+
+    def _ik(self, pose: ToolPose, accept, rng: np.random.Generator) -> np.ndarray:  # noqa: ANN001
+        return solve_ik(
+            self.plant, tool_down_pose(np.array(pose.position_m), pose.yaw_rad), seeds=[self.plant.home],
+            restarts=self.recipe.planning.ik_restarts, rng=rng, lower=self.lower, upper=self.upper, accept=accept,
+        )  # fmt: skip
+
+    def plan(self, plan_id: int, obstacle_height_m: float) -> PlannedTransfer:
+        """One query: IK for start and goal, RRT, dense check, time parameterization."""
+        recipe, planner = self.recipe, self.recipe.planning.planner
+        seed = query_seed(recipe.seed, plan_id)
+        scene, planning_scene = self.workcell.scene(obstacle_height_m), self.workcell.planning_scene(obstacle_height_m)
+        rng = np.random.default_rng(seed)
+        try:
+            start = self._ik(recipe.scene.start, planning_scene.is_valid, rng)
+        except IKError as e:
+            return PlannedTransfer(plan_id, obstacle_height_m, GeometricPlan("failed", f"start: {e}", planner, 0.0))
+        try:
+            goal = self._ik(recipe.scene.goal, planning_scene.is_valid, rng)
+        except IKError as e:
+            return PlannedTransfer(plan_id, obstacle_height_m, GeometricPlan("failed", f"goal: {e}", planner, 0.0))
+        plan = plan_joint_path(scene, planning_scene, start, goal, recipe.planning, self.lower, self.upper, seed)
+        if plan.path is None:
+            return PlannedTransfer(plan_id, obstacle_height_m, plan)
+        timing = recipe.timing
+        trajectory = time_parameterize(
+            plan.path, self.plant.velocity_limit, self.plant.acceleration_limit,
+            timing.velocity_scaling, timing.acceleration_scaling, timing.grid_per_segment,
+        )  # fmt: skip
+        return PlannedTransfer(plan_id, obstacle_height_m, plan, trajectory)
+
+    def pool(self) -> list[PlannedTransfer]:
+        """Every query of the recipe, in plan_id order."""
+        return [self.plan(i, float(h)) for i, h in enumerate(obstacle_heights(self.recipe))]
+
+
+def trajectories_table(transfers: list[PlannedTransfer]) -> pa.Table:
+    """``trajectories.parquet``: the original waypoints (t, q, qd, qdd) of every successful transfer."""
+    parts = [(tr.plan_id, tr.trajectory.waypoints()) for tr in transfers if tr.trajectory is not None]
+    if not parts:
+        return TRAJECTORIES_SCHEMA.empty_table()
+    columns = {
+        "plan_id": np.concatenate([np.full(len(w[0]), pid) for pid, w in parts]),
+        "waypoint_index": np.concatenate([np.arange(len(w[0])) for _, w in parts]),
+        **{name: np.concatenate([w[k] for _, w in parts]) for k, name in enumerate(("t", "q", "qd", "qdd"))},
+    }
+    return table_from_columns(columns, TRAJECTORIES_SCHEMA)
+
+
+def write_plans(folder: Path, recipe: Recipe, transfers: list[PlannedTransfer]) -> None:
+    """Write plans.parquet, trajectories.parquet and meta/info.json into ``folder``."""
+    write_table(folder / "plans.parquet", [tr.row() for tr in transfers], PLANS_SCHEMA)
+    write_table(folder / "trajectories.parquet", trajectories_table(transfers))
+    write_meta(folder, recipe, tables=["plans.parquet", "trajectories.parquet"])
+
+
+def summarize(transfers: list[PlannedTransfer]) -> dict:
+    solved = [tr for tr in transfers if tr.ok]
+    return {
+        "queries": len(transfers),
+        "succeeded": len(solved),
+        "failed": len(transfers) - len(solved),
+        "median_solve_time_s": statistics.median(tr.plan.solve_time_s for tr in solved) if solved else None,
+        "median_duration_s": statistics.median(tr.trajectory.duration for tr in solved) if solved else None,
+    }
+
+
+def default_out(recipe: Recipe) -> Path:
+    """``datasets/plan-<recipe stem>`` (relative to the working directory)."""
+    return Path("datasets") / f"plan-{recipe.source.stem}"
+
+
+def run_plan(recipe: Recipe, out: Path | None = None) -> dict:
+    """The ``evoplan plan`` command: plan the recipe's pool and write it to ``out``; returns the summary."""
+    folder = Path(out) if out is not None else default_out(recipe)
+    transfers = TransferPlanner(recipe).pool()
+    write_plans(folder, recipe, transfers)
+    return {**summarize(transfers), "out": str(folder)}
+
+
+def summary_text(summary: dict) -> str:
+    """One line: counts, median solve time and duration, output folder."""
+    timing = ""
+    if summary["succeeded"]:
+        timing = f"; median solve {summary['median_solve_time_s']:.3f} s, median duration {summary['median_duration_s']:.2f} s"
+    return (
+        f"planned {summary['queries']} transfers: {summary['succeeded']} succeeded, {summary['failed']} failed"
+        f"{timing}; wrote {summary['out']}"
+    )

@@ -1,0 +1,167 @@
+"""Joint-space RRT through OMPL (paper III-C), and the dense check of the spline that is executed.
+
+One query: start and goal configurations -> OMPL planner (RRTConnect by default) in the planning
+scene -> shortcut simplification -> interpolation to a waypoint count ->
+:class:`~evoplan_cli.timing.path.JointPath` (C2 cubic spline through the waypoints) -> dense re-check
+of that spline against the exact meshes. Where the spline cuts a corner of the polyline into an
+obstacle, the polyline is subdivided there and the spline rebuilt.
+
+Motion validity. :meth:`Scene.geometry_lever_arms` bounds how far any robot or payload point moves
+for a joint step, ``|dp| <= arms . |dq| <= ||arms|| ||dq||``. OMPL checks straight segments at a
+joint-space resolution (L2) of ``max_motion_step_m / ||arms||``, so no point moves more than
+``max_motion_step_m`` (default 5 mm) between checks, and the planning scene (convex hulls of the
+links, see :class:`~evoplan_cli.planning.scene.Workcell`) is grown by half of that: the whole
+segment between two checked states is then collision-free for the exact meshes too.
+
+Simplification: ``reduceVertices`` then ``ropeShortcutPath`` (both deterministic given OMPL's seed);
+on this cell they give paths as short as ``SimpleSetup.simplifySolution`` at about a third of its
+collision checks.
+
+Determinism: OMPL's global seed is reset before each query, so the same seed gives the same path
+for the exact-solution planners (RRTConnect, RRT); planners that optimise until the time limit
+(RRTstar, PRM, ...) depend on the machine's speed. All OMPL objects stay local to a query: nanobind
+reports objects still alive at interpreter exit as leaks, and its switch to silence that
+(``nb::set_leak_warnings``) is not exposed by the ``ompl`` module.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from ompl import base as ob
+from ompl import geometric as og
+from ompl import util as ou
+
+from evoplan_cli.planning.scene import Scene
+from evoplan_cli.recipe import PlanningSection
+from evoplan_cli.timing.path import JointPath
+
+ou.setLogLevel(ou.LOG_NONE)
+
+MAX_REFINEMENTS = 8
+
+
+@dataclass(frozen=True)
+class GeometricPlan:
+    """Result of one query. On failure ``reason`` says why and ``path`` is None."""
+
+    status: str  # "success" or "failed"
+    reason: str
+    planner: str
+    solve_time_s: float
+    path: JointPath | None = None
+
+    @property
+    def waypoints(self) -> np.ndarray:
+        """(K, nq) rad; empty when the query failed."""
+        return self.path.waypoints if self.path is not None else np.empty((0, 0))
+
+
+def dense_samples(path: JointPath, lever_arms: np.ndarray, step_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """Path parameters s (K,) and configurations q (K, nq) such that no robot point moves more than
+    ``step_m`` (m) between neighbours, by the lever-arm bound on each chord."""
+    n = int(np.ceil(path.length * np.linalg.norm(lever_arms) / step_m)) + 2
+    while True:
+        s = np.linspace(0.0, path.length, n)
+        q = path.evaluate(s)[0]
+        largest = float(np.max(np.abs(np.diff(q, axis=0)) @ lever_arms))
+        if largest <= step_m:
+            return s, q
+        n = int(np.ceil(n * 1.2 * largest / step_m))
+
+
+def first_invalid(scene: Scene, path: JointPath, step_m: float, lower: np.ndarray, upper: np.ndarray) -> float | None:
+    """The first path parameter s where the spline leaves the joint box or collides, else None."""
+    s, q = dense_samples(path, scene.geometry_lever_arms(), step_m)
+    outside = np.any((q < lower) | (q > upper), axis=1)
+    for si, qi, out in zip(s, q, outside):
+        if out or not scene.is_valid(qi):
+            return float(si)
+    return None
+
+
+def subdivide_around(waypoints: np.ndarray, knots: np.ndarray, s: float) -> np.ndarray:
+    """Insert the midpoints of the three polyline segments around parameter s (they lie on the
+    collision-free polyline, so the spline through them hugs it more closely there)."""
+    k = int(np.clip(np.searchsorted(knots, s) - 1, 0, len(waypoints) - 2))
+    segments = range(max(k - 1, 0), min(k + 2, len(waypoints) - 1))
+    midpoints = {j: 0.5 * (waypoints[j] + waypoints[j + 1]) for j in segments}
+    rows = []
+    for j, w in enumerate(waypoints):
+        rows.append(w)
+        if j in midpoints:
+            rows.append(midpoints[j])
+    return np.array(rows)
+
+
+def _space(lower: np.ndarray, upper: np.ndarray) -> ob.RealVectorStateSpace:
+    space = ob.RealVectorStateSpace(len(lower))
+    bounds = ob.RealVectorBounds(len(lower))
+    for i, (lo, hi) in enumerate(zip(lower, upper)):
+        bounds.setLow(i, float(lo))
+        bounds.setHigh(i, float(hi))
+    space.setBounds(bounds)
+    return space
+
+
+def _state(space: ob.RealVectorStateSpace, q: np.ndarray) -> ob.State:
+    state = space.allocState()
+    for i, value in enumerate(q):
+        state[i] = float(value)
+    return state
+
+
+def solve_polyline(
+    planning_scene: Scene, start: np.ndarray, goal: np.ndarray, config: PlanningSection,
+    lower: np.ndarray, upper: np.ndarray, seed: int,
+) -> tuple[np.ndarray | None, float, str]:  # fmt: skip
+    """OMPL query in the planning scene: the simplified, interpolated polyline (K, nq) or None,
+    the solve time (s) and OMPL's status text."""
+    ou.RNG.setSeed(int(seed) + 1)  # OMPL seeds must be > 0
+    nq = len(start)
+    arms = planning_scene.geometry_lever_arms()
+    space = _space(lower, upper)
+    setup = og.SimpleSetup(space)
+    setup.setStateValidityChecker(lambda state: planning_scene.is_valid(np.array(state[0:nq])))
+    info = setup.getSpaceInformation()
+    info.setStateValidityCheckingResolution(config.max_motion_step_m / np.linalg.norm(arms) / space.getMaximumExtent())
+    setup.setStartAndGoalStates(_state(space, start), _state(space, goal))
+    setup.setPlanner(getattr(og, config.planner)(info))
+    status = setup.solve(config.time_limit_s)
+    solve_time = setup.getLastPlanComputationTime()
+    if not setup.haveExactSolutionPath():
+        return None, solve_time, status.asString()
+    path = setup.getSolutionPath()
+    simplifier = setup.getPathSimplifier()
+    simplifier.reduceVertices(path)
+    simplifier.ropeShortcutPath(path)
+    path.interpolate(config.n_waypoints)
+    polyline = np.array([path.getState(i)[0:nq] for i in range(path.getStateCount())])
+    return polyline, solve_time, status.asString()
+
+
+def plan_joint_path(
+    scene: Scene, planning_scene: Scene, start: np.ndarray, goal: np.ndarray, config: PlanningSection,
+    lower: np.ndarray, upper: np.ndarray, seed: int,
+) -> GeometricPlan:  # fmt: skip
+    """Plan from ``start`` to ``goal`` (rad) inside [lower, upper] in ``planning_scene`` (conservative,
+    grown by half of ``config.max_motion_step_m``); the spline is verified densely in ``scene``."""
+    for name, q in (("start", start), ("goal", goal)):
+        if np.any(q < lower) or np.any(q > upper):
+            return GeometricPlan("failed", f"{name} configuration outside the planning box", config.planner, 0.0)
+        if not planning_scene.is_valid(q):
+            pairs = planning_scene.colliding_pairs(q)
+            return GeometricPlan("failed", f"{name} configuration in collision ({pairs[0]})", config.planner, 0.0)
+    polyline, solve_time, status = solve_polyline(planning_scene, start, goal, config, lower, upper, seed)
+    if polyline is None:
+        reason = f"no path within {config.time_limit_s:g} s ({status.lower()})"
+        return GeometricPlan("failed", reason, config.planner, solve_time)
+    for _ in range(MAX_REFINEMENTS + 1):
+        path = JointPath(polyline)
+        s_bad = first_invalid(scene, path, config.verify_step_m, lower, upper)
+        if s_bad is None:
+            return GeometricPlan("success", "", config.planner, solve_time, path)
+        polyline = subdivide_around(polyline, path.knots, s_bad)
+    reason = f"spline leaves free space at s = {s_bad:.3f} rad after {MAX_REFINEMENTS} refinements"
+    return GeometricPlan("failed", reason, config.planner, solve_time)

@@ -1,0 +1,200 @@
+"""Recipes: one YAML file per experiment, validated with pydantic (one model per section).
+
+A recipe fixes everything a run needs: the robot, the seed, the scene, the planner, the timing and
+the evaluation path. SI units throughout (m, rad, s, N). ``load_recipe`` reads the YAML, applies
+``--set key.sub=value`` overrides (values parsed as YAML) and validates; every problem becomes one
+:class:`~evoplan_cli.errors.InputError` line naming the file and the key path, e.g.
+``recipes/x.yaml: scene.obstacle_height_m: ...``.
+
+Later stages add their own section: a new ``BaseModel`` subclass of :class:`Section` and one field
+on :class:`Recipe`.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Literal, get_args
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+from evoplan_cli.errors import InputError
+from evoplan_cli.paths import RECIPES_DIR
+from evoplan_cli.plant.config import read_yaml
+
+Vector3 = tuple[float, float, float]
+Planner = Literal["RRTConnect", "RRT", "RRTstar", "InformedRRTstar", "PRM", "PRMstar"]
+PLANNERS: tuple[str, ...] = get_args(Planner)
+
+
+class Section(BaseModel):
+    """Base of every recipe section: unknown keys are errors, values are immutable."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class Box(Section):
+    """An axis-aligned box in the world frame: centre and full edge lengths, m."""
+
+    center_m: Vector3
+    size_m: Vector3
+
+    @field_validator("size_m")
+    @classmethod
+    def _positive(cls, v: Vector3) -> Vector3:
+        if min(v) <= 0:
+            raise ValueError("all edge lengths must be > 0 m")
+        return v
+
+
+class ToolPose(Section):
+    """A tool-down target: sensor origin at ``position_m`` (world), sensor z = world -z, turned by ``yaw_rad``."""
+
+    position_m: Vector3
+    yaw_rad: float = 0.0
+
+
+class SceneSection(Section):
+    """The work cell (paper Fig. 5): floor at z = 0, a pallet (start side), a conveyor (goal side) and
+    one box obstacle between them standing on the floor, its height drawn per query from
+    ``obstacle_height_m`` (paper: 0 to 1000 mm)."""
+
+    pallet: Box = Box(center_m=(0.40, 0.45, 0.075), size_m=(0.40, 0.30, 0.15))
+    conveyor: Box = Box(center_m=(0.40, -0.45, 0.10), size_m=(0.80, 0.25, 0.20))
+    obstacle_center_xy_m: tuple[float, float] = (0.45, 0.0)
+    obstacle_size_xy_m: tuple[float, float] = (0.30, 0.10)
+    obstacle_height_m: tuple[float, float] = (0.0, 1.0)
+    start: ToolPose = ToolPose(position_m=(0.40, 0.45, 0.30))
+    goal: ToolPose = ToolPose(position_m=(0.40, -0.45, 0.35))
+
+    @field_validator("obstacle_height_m")
+    @classmethod
+    def _height_range(cls, v: tuple[float, float]) -> tuple[float, float]:
+        if not 0.0 <= v[0] <= v[1]:
+            raise ValueError("must satisfy 0 <= low <= high (m)")
+        return v
+
+    @field_validator("obstacle_size_xy_m")
+    @classmethod
+    def _footprint(cls, v: tuple[float, float]) -> tuple[float, float]:
+        if min(v) <= 0:
+            raise ValueError("both edge lengths must be > 0 m")
+        return v
+
+
+class PlanningSection(Section):
+    """OMPL geometric planning in joint space (paper III-C: RRT from start to goal)."""
+
+    planner: Planner = "RRTConnect"
+    time_limit_s: float = Field(1.0, gt=0)
+    queries: int = Field(100, ge=1)  # planning queries (obstacle heights) in the pool
+    n_waypoints: int = Field(40, ge=2)  # waypoints of the interpolated path
+    max_motion_step_m: float = Field(0.005, gt=0)  # no point of robot or payload moves more between checks
+    verify_step_m: float = Field(0.001, gt=0)  # step of the dense re-check of the final spline
+    joint_lower_rad: list[float] | None = None  # planning box; default the plant's position limits
+    joint_upper_rad: list[float] | None = None
+    ik_restarts: int = Field(20, ge=1)
+
+    @model_validator(mode="after")
+    def _box(self) -> "PlanningSection":
+        if (self.joint_lower_rad is None) != (self.joint_upper_rad is None):
+            raise ValueError("give both joint_lower_rad and joint_upper_rad, or neither")
+        if self.joint_lower_rad is not None:
+            if len(self.joint_lower_rad) != len(self.joint_upper_rad):  # type: ignore[arg-type]
+                raise ValueError("joint_lower_rad and joint_upper_rad need the same length")
+            if any(lo >= hi for lo, hi in zip(self.joint_lower_rad, self.joint_upper_rad)):  # type: ignore[arg-type]
+                raise ValueError("joint_lower_rad must be below joint_upper_rad for every joint")
+        return self
+
+
+class TimingSection(Section):
+    """Time parameterization of the planned path: fractions of the plant's joint limits."""
+
+    velocity_scaling: float = Field(1.0, gt=0, le=1)
+    acceleration_scaling: float = Field(1.0, gt=0, le=1)
+    grid_per_segment: int = Field(10, ge=2)
+
+
+class EvaluationPathSection(Section):
+    """The evaluation meander (paper Fig. 6): tool-down points in the plane z = ``height_m``, no
+    obstacles, never used in training. Its own joint limits (rad/s, rad/s^2, same for every joint)
+    set how hard it drives the payload; default the plant's."""
+
+    points_xy_m: list[tuple[float, float]] = Field(min_length=2)
+    height_m: float
+    yaw_rad: float = 0.0
+    velocity_limit_rad_s: float | None = Field(None, gt=0)
+    acceleration_limit_rad_s2: float | None = Field(None, gt=0)
+
+
+class LimitsSection(Section):
+    """Force limits on the strut shear |F_x|, |F_y| (DESIGN.md): violation and drop, N."""
+
+    violation_n: float = Field(15.0, gt=0)
+    drop_n: float = Field(25.0, gt=0)
+
+    @model_validator(mode="after")
+    def _order(self) -> "LimitsSection":
+        if self.drop_n < self.violation_n:
+            raise ValueError("drop_n must be >= violation_n")
+        return self
+
+
+class Recipe(Section):
+    """A whole experiment. ``source`` is the file it came from (not part of the recipe)."""
+
+    robot: str = "ur5"  # a plant name in plants/ or a path to a plant YAML
+    seed: int = Field(0, ge=0)
+    scene: SceneSection = SceneSection()
+    planning: PlanningSection = PlanningSection()
+    timing: TimingSection = TimingSection()
+    evaluation_path: EvaluationPathSection | None = None
+    limits: LimitsSection = LimitsSection()
+    source: Path = Field(default=Path("."), exclude=True)
+
+
+def resolve_recipe_path(recipe: str | Path) -> Path:
+    """A bare name (``quickstart``) names a file in ``recipes/``; anything else is a path."""
+    text = str(recipe)
+    if "/" not in text and not text.endswith((".yaml", ".yml")):
+        return RECIPES_DIR / f"{text}.yaml"
+    return Path(text)
+
+
+def apply_override(data: dict, override: str, source: Path) -> None:
+    """Apply one ``key.sub=value`` override in place; ``value`` is parsed as YAML."""
+    key, sep, text = override.partition("=")
+    if not sep or not key:
+        raise InputError(f"--set {override}: expected key.sub=value")
+    try:
+        value = yaml.safe_load(text)
+    except yaml.YAMLError:
+        raise InputError(f"--set {key}: value '{text}' is not valid YAML") from None
+    *parents, leaf = key.split(".")
+    node = data
+    for depth, part in enumerate(parents):
+        child = node.setdefault(part, {})
+        if not isinstance(child, dict):
+            raise InputError(f"{source}: {'.'.join(parents[: depth + 1])}: is not a section, cannot set {key}")
+        node = child
+    node[leaf] = value
+
+
+def _first_error(error: ValidationError, source: Path) -> str:
+    first = error.errors()[0]
+    where = ".".join(str(p) for p in first["loc"]) or "(top level)"
+    return f"{source}: {where}: {first['msg']}"
+
+
+def load_recipe(path: str | Path, overrides: list[str] | tuple[str, ...] = ()) -> Recipe:
+    """Read, override and validate a recipe; any problem is an :class:`InputError` naming file and key."""
+    source = resolve_recipe_path(path)
+    data = read_yaml(source)
+    for override in overrides:
+        apply_override(data, override, source)
+    if "source" in data:
+        raise InputError(f"{source}: source: unknown key")
+    try:
+        return Recipe.model_validate({**data, "source": source})
+    except ValidationError as e:
+        raise InputError(_first_error(e, source)) from None

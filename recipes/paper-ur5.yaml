@@ -1,0 +1,42 @@
+# Paper Section IV (simulation study), planning stage: UR5 (example-robot-data), the paper's cell
+# (Fig. 5) with one obstacle between pallet and conveyor whose height is drawn from 0-1000 mm per
+# transfer (III-D), RRT between tool-down points over the pallet and over the conveyor (III-C), and
+# the evaluation meander of Fig. 6 (IV-A), which is never used in training.
+robot: ur5
+seed: 0
+scene:
+  pallet: {center_m: [0.40, 0.45, 0.075], size_m: [0.40, 0.30, 0.15]}
+  conveyor: {center_m: [0.40, -0.45, 0.10], size_m: [0.80, 0.25, 0.20]}
+  obstacle_center_xy_m: [0.45, 0.0]
+  obstacle_size_xy_m: [0.30, 0.10]
+  obstacle_height_m: [0.0, 1.0]
+  start: {position_m: [0.40, 0.45, 0.30], yaw_rad: 0.0}   # sensor origin 15 cm above the pallet
+  goal: {position_m: [0.40, -0.45, 0.35], yaw_rad: 0.0}   # 15 cm above the conveyor belt
+planning:
+  planner: RRTConnect
+  time_limit_s: 2.0
+  queries: 100
+  n_waypoints: 40
+  max_motion_step_m: 0.005   # no point of arm or payload moves more than 5 mm between checks
+  verify_step_m: 0.001       # dense re-check of the executed spline
+  # planning box: +-pi on every joint (the UR "joint_limited" convention), inside the URDF's +-2 pi
+  joint_lower_rad: [-3.14159, -3.14159, -3.14159, -3.14159, -3.14159, -3.14159]
+  joint_upper_rad: [3.14159, 3.14159, 3.14159, 3.14159, 3.14159, 3.14159]
+  ik_restarts: 20
+timing:
+  velocity_scaling: 1.0
+  acceleration_scaling: 1.0
+  grid_per_segment: 10
+evaluation_path:
+  # Fig. 6: a serpentine of 10 points in the plane z = 0.3 m, x 0.35 <-> 0.55 m, y -0.3 ... 0.3 m.
+  height_m: 0.3
+  points_xy_m: [[0.35, -0.30], [0.55, -0.30], [0.55, -0.15], [0.35, -0.15], [0.35, 0.00],
+                [0.55, 0.00], [0.55, 0.15], [0.35, 0.15], [0.35, 0.30], [0.55, 0.30]]
+  yaw_rad: 0.0
+  # pi rad/s and 8 rad/s^2: 3.15 s, payload centre of mass 5.8 m/s^2 peak per horizontal sensor axis,
+  # |F_x|, |F_y| up to 14.6 N at 2.5 kg and 28.5 N at 4.89 kg (the paper's limit crossing and fall).
+  velocity_limit_rad_s: 3.14159
+  acceleration_limit_rad_s2: 8.0
+limits:
+  violation_n: 15.0
+  drop_n: 25.0

@@ -1,0 +1,27 @@
+# CI-sized planning run (seconds): a handful of pallet -> conveyor transfers over the paper's
+# obstacle-height range. The evaluation meander is the paper's (see paper-ur5.yaml).
+robot: ur5
+seed: 0
+scene:
+  obstacle_height_m: [0.0, 1.0]
+planning:
+  planner: RRTConnect
+  time_limit_s: 1.0
+  queries: 4
+  n_waypoints: 30
+  # planning box: +-pi on every joint (the UR "joint_limited" convention), inside the URDF's +-2 pi
+  joint_lower_rad: [-3.14159, -3.14159, -3.14159, -3.14159, -3.14159, -3.14159]
+  joint_upper_rad: [3.14159, 3.14159, 3.14159, 3.14159, 3.14159, 3.14159]
+timing:
+  velocity_scaling: 1.0
+  acceleration_scaling: 1.0
+  grid_per_segment: 10
+evaluation_path:
+  height_m: 0.3
+  points_xy_m: [[0.35, -0.30], [0.55, -0.30], [0.55, -0.15], [0.35, -0.15], [0.35, 0.00],
+                [0.55, 0.00], [0.55, 0.15], [0.35, 0.15], [0.35, 0.30], [0.55, 0.30]]
+  velocity_limit_rad_s: 3.14159
+  acceleration_limit_rad_s2: 8.0
+limits:
+  violation_n: 15.0
+  drop_n: 25.0

@@ -1,0 +1,109 @@
+"""Recipes: schema, overrides, and one-line errors naming the key (exit 2 from ``evoplan plan``)."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+
+from evoplan_cli.cli import main
+from evoplan_cli.data import read_meta
+from evoplan_cli.errors import InputError
+from evoplan_cli.recipe import load_recipe
+
+RECIPES = Path(__file__).resolve().parent.parent / "recipes"
+
+
+def run_cli(monkeypatch, capsys, *args: str) -> tuple[int, str, str]:
+    monkeypatch.setattr(sys, "argv", ["evoplan", *args])
+    with pytest.raises(SystemExit) as exit_info:
+        main()
+    out, err = capsys.readouterr()
+    return exit_info.value.code, out, err
+
+
+def recipe_file(tmp_path: Path, edit) -> Path:  # noqa: ANN001
+    """A copy of quickstart.yaml with ``edit(data)`` applied."""
+    data = yaml.safe_load((RECIPES / "quickstart.yaml").read_text())
+    edit(data)
+    path = tmp_path / "edited.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+@pytest.mark.parametrize("name", ["quickstart", "paper-ur5"])
+def test_shipped_recipes_load(name):
+    recipe = load_recipe(RECIPES / f"{name}.yaml")
+    assert recipe.robot == "ur5" and recipe.scene.obstacle_height_m == (0.0, 1.0)
+    assert recipe.limits.violation_n == 15.0 and recipe.limits.drop_n == 25.0
+    assert len(recipe.evaluation_path.points_xy_m) == 10
+    assert load_recipe(name) == recipe  # a bare name is looked up in recipes/
+
+
+def test_quickstart_is_ci_sized_and_paper_is_the_study():
+    assert load_recipe("quickstart").planning.queries <= 10
+    assert load_recipe("paper-ur5").planning.queries >= 100
+
+
+def test_overrides_are_parsed_as_yaml():
+    recipe = load_recipe("quickstart", ["planning.queries=3", "scene.obstacle_height_m=[0.2, 0.4]", "seed=9"])
+    assert recipe.planning.queries == 3 and recipe.scene.obstacle_height_m == (0.2, 0.4) and recipe.seed == 9
+    assert load_recipe("quickstart").planning.queries != 3  # the file itself is unchanged
+
+
+@pytest.mark.parametrize(
+    "edit, key",
+    [
+        (lambda d: d["planning"].update(bogus=1), "planning.bogus"),  # unknown key
+        (lambda d: d.update(trian={}), "trian"),  # unknown section
+        (lambda d: d["planning"].update(queries="many"), "planning.queries"),  # wrong type
+        (lambda d: d["scene"].update(obstacle_height_m=[0.8, 0.2]), "scene.obstacle_height_m"),  # out of range
+        (lambda d: d["timing"].update(velocity_scaling=1.5), "timing.velocity_scaling"),  # out of range
+        (lambda d: d["scene"].update(pallet={"center_m": [0.4, 0.4, 0.1], "size_m": [0.4, 0.0, 0.1]}), "scene.pallet.size_m"),
+        (lambda d: d["planning"].update(planner="A*"), "planning.planner"),
+        (lambda d: d["limits"].update(drop_n=10.0), "limits"),  # drop below violation
+    ],
+)
+def test_bad_values_name_the_key(tmp_path, monkeypatch, capsys, edit, key):
+    path = recipe_file(tmp_path, edit)
+    with pytest.raises(InputError, match=rf"^{path}: {key}\b"):
+        load_recipe(path)
+    code, _, err = run_cli(monkeypatch, capsys, "plan", str(path), "--out", str(tmp_path / "out"))
+    assert code == 2
+    assert err.count("\n") == 1 and f"{path}: {key}" in err
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize(
+    "override, key",
+    [("planning.bogus=1", "planning.bogus"), ("planning.queries=0", "planning.queries"), ("seed.x=1", "seed"),
+     ("planning", "--set planning")],
+)  # fmt: skip
+def test_bad_overrides_name_the_key(monkeypatch, capsys, override, key):
+    code, _, err = run_cli(monkeypatch, capsys, "plan", "quickstart", "--set", override)
+    assert code == 2 and err.count("\n") == 1 and key in err
+
+
+def test_malformed_yaml_names_the_file_and_line(tmp_path, monkeypatch, capsys):
+    path = tmp_path / "broken.yaml"
+    path.write_text("seed: 1\nplanning: {queries: [1, 2\n")
+    code, _, err = run_cli(monkeypatch, capsys, "plan", str(path))
+    assert code == 2 and err.count("\n") == 1 and str(path) in err and "malformed YAML" in err
+
+
+def test_missing_recipe_is_a_usage_error(tmp_path, monkeypatch, capsys):
+    code, _, err = run_cli(monkeypatch, capsys, "plan", str(tmp_path / "none.yaml"))
+    assert code == 2 and "no such file" in err
+
+
+def test_seed_option_reaches_the_recipe_in_meta(tmp_path, monkeypatch, capsys):
+    code, out, _ = run_cli(
+        monkeypatch, capsys, "plan", "quickstart", "--out", str(tmp_path), "--seed", "7",
+        "--set", "planning.queries=1", "--set", "scene.obstacle_height_m=[0.0, 0.0]",
+    )  # fmt: skip
+    assert code == 0 and "1 succeeded" in out
+    meta = read_meta(tmp_path)
+    assert meta["recipe"]["seed"] == 7 and meta["recipe"]["planning"]["queries"] == 1
+    assert meta["schema_version"] >= 1
