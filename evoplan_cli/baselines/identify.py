@@ -4,11 +4,11 @@ At rest the sensor reads the weight of strut + object: F = m R^T g and T = c x F
 body's centre of mass). Over n readings, least squares gives
 
     m = sum_k F_k . g_k / sum_k |g_k|^2,            g_k = R_k^T g,
-    c = argmin sum_k |T_k + F_k x c|^2 + lam |c - c_prior|^2.
+    c = argmin sum_k |T_k + F_k x c|^2   with c . f = c_prior . f,
 
-From one pose the component of c along gravity is unobservable (a force does no moment along its own
-line), so the small ridge term takes it from the payload's nominal geometry; lateral offsets are
-identified. The strut's known mass and centre are then removed to give the object's mass and offset.
+f the mean force direction. From one pose the component of c along the force is unobservable (a force
+has no moment about its own line of action), so it is taken from the payload's nominal geometry and
+the two lateral components are fitted (lateral offsets are what biased packing produces). The strut's known mass and centre are then removed to give the object's mass and offset.
 """
 
 from __future__ import annotations
@@ -18,7 +18,6 @@ import numpy as np
 from evoplan_cli.plant import GRAVITY, Payload, Plant
 from evoplan_cli.plant.payload import payload_inertia
 
-_RIDGE = 1e-6  # relative weight of the prior on c (N^2 per m^2 against the moment residual)
 
 
 def _skew(v: np.ndarray) -> np.ndarray:
@@ -39,12 +38,16 @@ def identify_payload(plant: Plant, rotation: np.ndarray, force: np.ndarray, torq
     m_total = float(np.sum(force * g_local) / np.sum(g_local * g_local))
     config = plant.payload_config
     strut = payload_inertia(config, Payload(0.0))  # strut alone
-    prior = payload_inertia(config, Payload(max(m_total - strut.mass, 1e-6)))
-    a = _skew(force)  # F x c = skew(F) c, so T + F x c = 0 -> skew(F) c = -T
-    scale = float(np.mean(np.sum(force**2, axis=1))) + 1e-12
-    lhs = np.einsum("nji,njk->ik", a, a) + _RIDGE * scale * np.eye(3)
-    rhs = np.einsum("nji,nj->i", a, -torque) + _RIDGE * scale * prior.lever
-    c_total = np.linalg.solve(lhs, rhs)
+    prior = payload_inertia(config, Payload(max(m_total - strut.mass, 0.0)))
+    along = np.mean(force, axis=0) / np.linalg.norm(np.mean(force, axis=0))
+    lateral = np.linalg.svd(np.eye(3) - np.outer(along, along))[0][:, :2]  # (3,2) basis orthogonal to f
+    # T + F x c = 0  ->  skew(F) c = -T, with c = (c_prior . f) f + lateral w
+    a = _skew(force)
+    c_along = float(prior.lever @ along) * along
+    lhs = np.einsum("nij,jk->nik", a, lateral).reshape(-1, 2)
+    rhs = (-torque - np.einsum("nij,j->ni", a, c_along)).reshape(-1)
+    w = np.linalg.lstsq(lhs, rhs, rcond=None)[0]
+    c_total = c_along + lateral @ w
     m_object = max(m_total - strut.mass, 0.0)
     if m_object < 1e-6:
         return Payload(0.0)

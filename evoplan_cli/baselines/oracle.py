@@ -31,6 +31,7 @@ from evoplan_cli.timing.parameterize import Trajectory, path_grid, time_paramete
 from evoplan_cli.timing.path import JointPath
 
 _EPS = 1e-9  # (rad/s)^2 added under the square roots: keeps the gradient finite at rest
+PLANNING_MARGIN = 0.01  # the force limit is planned 1 % tight: the grid-point constraints then hold at 1 kHz
 
 
 @dataclass(frozen=True)
@@ -123,15 +124,18 @@ def oracle_trajectory(
     acceleration_limit: np.ndarray,
     force_limit_n: float,
     grid_per_segment: int = 30,
+    margin: float = PLANNING_MARGIN,
 ) -> tuple[Trajectory, OracleSolution]:
     """The force-limited time-optimal trajectory for the plant's current payload (mass and centre known).
 
-    Warm-started from the joint-limited time-optimal profile, clipped to what the force limit allows.
+    The limits hold exactly at the grid points; between them the force can overshoot by a fraction of
+    a percent, so the problem is solved for ``(1 - margin) * force_limit_n`` and the executed motion
+    stays under the limit when re-checked at 1 kHz. Warm-started from half the joint-limited optimum.
     """
     grid = path_grid(path, grid_per_segment)
     shear = shear_coefficients(plant, path, grid.s)
     unconstrained = time_parameterize(path, velocity_limit, acceleration_limit, grid_per_segment=grid_per_segment)
-    solution = solve_oracle(path, grid.s, velocity_limit, acceleration_limit, shear, force_limit_n,
+    solution = solve_oracle(path, grid.s, velocity_limit, acceleration_limit, shear, (1.0 - margin) * force_limit_n,
                             x_guess=0.5 * unconstrained.x_grid)  # fmt: skip
     if solution.status != "Solve_Succeeded":
         raise OracleError(f"oracle: IPOPT returned {solution.status} (is the force limit below the static shear?)")

@@ -131,6 +131,15 @@ def observation(readings: TickReadings, q: np.ndarray, qd: np.ndarray, mask: tup
     return features
 
 
+def rest_readings(plant: StrutPlant, payload: Payload, q_start: np.ndarray, settings: ExecutionSettings, seed: int) -> TickReadings:
+    """Reset the plant and read it while the arm rests ``settings.settle_s`` at ``q_start``."""
+    plant.reset(payload, q_start, seed)
+    n_rest = max(1, int(round(settings.settle_s / settings.dt)))
+    rest_q = np.repeat(np.asarray(q_start, dtype=float)[None], n_rest, axis=0)
+    zero = np.zeros_like(rest_q)
+    return plant.step(rest_q, zero, zero)
+
+
 def execute(
     timing: TimingSource,
     plant: StrutPlant,
@@ -142,11 +151,9 @@ def execute(
 ) -> Episode:
     """Run the motion from rest at ``q_start`` (rad) with ``payload`` and return the episode."""
     dt = settings.dt
-    plant.reset(payload, q_start, seed)
-    n_rest = max(1, int(round(settings.settle_s / dt)))
-    rest_q = np.repeat(np.asarray(q_start, dtype=float)[None], n_rest, axis=0)
+    rest = rest_readings(plant, payload, q_start, settings, seed)
+    rest_q = np.repeat(np.asarray(q_start, dtype=float)[None], len(rest.force), axis=0)
     zero = np.zeros_like(rest_q)
-    rest = plant.step(rest_q, zero, zero)
     servo = settings.servo.start(q_start, dt) if settings.servo is not None else None
 
     parts, qs, qds, qdds, times = [], [], [], [], []
