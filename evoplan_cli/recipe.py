@@ -13,7 +13,7 @@ on :class:`Recipe`.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Literal, get_args
+from typing import Literal
 
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
@@ -24,7 +24,6 @@ from evoplan_cli.plant.config import read_yaml
 
 Vector3 = tuple[float, float, float]
 Planner = Literal["RRTConnect", "RRT", "RRTstar", "InformedRRTstar", "PRM", "PRMstar"]
-PLANNERS: tuple[str, ...] = get_args(Planner)
 
 
 class Section(BaseModel):

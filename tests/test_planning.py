@@ -25,9 +25,11 @@ from evoplan_cli.data import read_meta, write_table
 from evoplan_cli.planning.ik import IKError, solve_ik, tool_down_pose
 from evoplan_cli.planning.meander import meander_points, meander_trajectory, meander_waypoints
 from evoplan_cli.planning.pool import TransferPlanner
+from evoplan_cli.planning.rrt import verified_spline
 from evoplan_cli.planning.scene import STRUT, OBJECT, adjacent
 from evoplan_cli.plant import load_plant, strut_wrench
 from evoplan_cli.recipe import load_recipe
+from evoplan_cli.timing.path import JointPath
 
 QUICKSTART = Path(__file__).resolve().parent.parent / "recipes" / "quickstart.yaml"
 LIMIT_TOLERANCE = 0.02  # time parameterization holds the limits on its grid; 2 % between grid points
@@ -80,10 +82,9 @@ def test_home_is_free_and_pairs_follow_the_kinematic_tree(planner):
         assert (body, "forearm_link_0") in pairs  # the payload can hit the arm itself
 
 
-def test_obstacle_height_decides_a_collision(planner):
-    """At home the forearm reaches over the obstacle's footprint. The lowest mesh vertex above the
-    footprint (world coordinates from the geometry placements) is the height from which the
-    obstacle touches the arm: free 1 mm below it, in collision 1 mm above."""
+def obstacle_threshold(planner) -> float:
+    """The obstacle height from which it touches the arm at home: the lowest mesh vertex above the
+    obstacle's footprint (world coordinates from the geometry placements)."""
     plant, scene = planner.plant, planner.workcell.scene(0.0)
     pin.updateGeometryPlacements(plant.model, plant.model.createData(), scene.geometry_model, scene.geometry_data, plant.home)
     (x0, y0), (sx, sy) = planner.recipe.scene.obstacle_center_xy_m, planner.recipe.scene.obstacle_size_xy_m
@@ -93,9 +94,16 @@ def test_obstacle_height_decides_a_collision(planner):
             world = np.array(obj.geometry.vertices()) @ placement.rotation.T + placement.translation
             above = (np.abs(world[:, 0] - x0) <= sx / 2) & (np.abs(world[:, 1] - y0) <= sy / 2)
             lowest = min(lowest, world[above, 2].min(initial=np.inf))
+    return lowest
+
+
+def test_obstacle_height_decides_a_collision(planner):
+    """At home the forearm reaches over the obstacle's footprint: free 1 mm below the lowest vertex
+    there, in collision 1 mm above."""
+    lowest = obstacle_threshold(planner)
     assert 0.3 < lowest < 0.6
-    assert planner.workcell.scene(lowest - 1e-3).is_valid(plant.home)
-    assert not planner.workcell.scene(lowest + 1e-3).is_valid(plant.home)
+    assert planner.workcell.scene(lowest - 1e-3).is_valid(planner.plant.home)
+    assert not planner.workcell.scene(lowest + 1e-3).is_valid(planner.plant.home)
 
 
 # --- IK ----------------------------------------------------------------------------------------
@@ -124,24 +132,46 @@ def test_ik_reports_an_unreachable_point():
 # --- RRT paths and their timing ----------------------------------------------------------------
 
 
+def densely_free(scene, path, lower, upper) -> bool:
+    """Re-sample ``path`` until the tool (sensor origin) moves <= 1 mm between samples, and check
+    every sample for collisions (exact meshes) and joint limits."""
+    plant = scene.plant
+    s = np.linspace(0.0, path.length, 2001)
+    while True:
+        q = path.evaluate(s)[0]
+        step = np.linalg.norm(np.diff(sensor_positions(plant, q), axis=0), axis=1).max()
+        if step <= 1e-3:
+            break
+        s = np.linspace(0.0, path.length, int(len(s) * step / 1e-3 * 1.2))
+    inside = np.all(q >= lower) and np.all(q <= upper) and all(plant.within_limits(qi) for qi in q)
+    return inside and all(scene.is_valid(qi) for qi in q)
+
+
 def test_paths_are_collision_free_on_a_dense_recheck(planner, transfers):
-    plant = planner.plant
     for transfer in transfers:
         assert transfer.ok, transfer.plan.reason
-        path = transfer.plan.path
         scene = planner.workcell.scene(transfer.obstacle_height_m)
-        s = np.linspace(0.0, path.length, 4001)
-        for _ in range(6):  # refine until the tool moves <= 1 mm between samples
-            tool = sensor_positions(plant, path.evaluate(s)[0])
-            step = np.linalg.norm(np.diff(tool, axis=0), axis=1).max()
-            if step <= 1e-3:
-                break
-            s = np.linspace(0.0, path.length, int(len(s) * step / 1e-3 * 1.2))
-        assert step <= 1e-3
-        q = path.evaluate(s)[0]
-        assert all(scene.is_valid(qi) for qi in q)
-        assert np.all(q >= planner.lower) and np.all(q <= planner.upper)
-        assert all(plant.within_limits(qi) for qi in q)
+        assert densely_free(scene, transfer.plan.path, planner.lower, planner.upper)
+
+
+def test_a_spline_that_cuts_into_the_obstacle_is_refined(planner):
+    """Lower the arm beside the obstacle, then swing it over the obstacle, 3 mm above its top at home:
+    the polyline is free but the spline through its three points dips into the obstacle; the
+    refinement inserts polyline midpoints until the spline is free."""
+    plant = planner.plant
+    height = obstacle_threshold(planner) - 3e-3
+    scene = planner.workcell.scene(height)
+    beside = plant.home + np.array([0.8, 0.0, 0.0, 0.0, 0.0, 0.0])
+    raised = beside - np.array([0.0, 0.3, 0.0, 0.0, 0.0, 0.0])
+    polyline = np.array([raised, beside, plant.home])
+    segments = np.linspace(0.0, 1.0, 1000)[:, None, None]
+    straight = (polyline[:-1] + segments * np.diff(polyline, axis=0)).reshape(-1, plant.nq)
+    assert all(scene.is_valid(q) for q in straight)
+    assert not densely_free(scene, JointPath(polyline), planner.lower, planner.upper)
+    path, _ = verified_spline(scene, polyline, 1e-3, planner.lower, planner.upper)
+    assert path is not None and len(path.waypoints) > len(polyline)
+    assert all(any(np.array_equal(w, p) for p in path.waypoints) for w in polyline)
+    assert densely_free(scene, path, planner.lower, planner.upper)
 
 
 def test_tall_obstacle_changes_the_path(transfers):

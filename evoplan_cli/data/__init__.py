@@ -6,7 +6,6 @@ from evoplan_cli.data.io import (
     atomic_write,
     list_column,
     read_meta,
-    read_table,
     table_from_columns,
     table_from_rows,
     write_meta,
@@ -14,6 +13,6 @@ from evoplan_cli.data.io import (
 )
 
 __all__ = [
-    "META_FILE", "SCHEMA_VERSION", "atomic_write", "list_column", "read_meta", "read_table",
+    "META_FILE", "SCHEMA_VERSION", "atomic_write", "list_column", "read_meta",
     "table_from_columns", "table_from_rows", "write_meta", "write_table",
 ]  # fmt: skip

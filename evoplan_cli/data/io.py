@@ -82,10 +82,6 @@ def write_table(path: str | Path, data: pa.Table | Iterable[Mapping[str, Any]], 
     return atomic_write(path, lambda file: pq.write_table(table, file))
 
 
-def read_table(path: str | Path) -> pa.Table:
-    return pq.read_table(path)
-
-
 def write_meta(folder: str | Path, recipe: Any, feature_names: Iterable[str] = (), **extra: Any) -> Path:
     """Write ``folder/meta/info.json``: schema version, code version, the recipe as a dict, feature
     names and any further JSON-serialisable fields (e.g. the tables the folder holds)."""

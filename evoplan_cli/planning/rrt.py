@@ -50,12 +50,7 @@ class GeometricPlan:
     reason: str
     planner: str
     solve_time_s: float
-    path: JointPath | None = None
-
-    @property
-    def waypoints(self) -> np.ndarray:
-        """(K, nq) rad; empty when the query failed."""
-        return self.path.waypoints if self.path is not None else np.empty((0, 0))
+    path: JointPath | None = None  # the verified spline; its waypoints (K, nq) rad
 
 
 def dense_samples(path: JointPath, lever_arms: np.ndarray, step_m: float) -> tuple[np.ndarray, np.ndarray]:
@@ -93,6 +88,20 @@ def subdivide_around(waypoints: np.ndarray, knots: np.ndarray, s: float) -> np.n
         if j in midpoints:
             rows.append(midpoints[j])
     return np.array(rows)
+
+
+def verified_spline(
+    scene: Scene, polyline: np.ndarray, step_m: float, lower: np.ndarray, upper: np.ndarray
+) -> tuple[JointPath | None, float | None]:
+    """The spline through the collision-free ``polyline`` (K, nq), re-checked every ``step_m`` of
+    robot motion and refined where it leaves free space: (path, None), or (None, last bad s)."""
+    for _ in range(MAX_REFINEMENTS + 1):
+        path = JointPath(polyline)
+        s_bad = first_invalid(scene, path, step_m, lower, upper)
+        if s_bad is None:
+            return path, None
+        polyline = subdivide_around(polyline, path.knots, s_bad)
+    return None, s_bad
 
 
 def _space(lower: np.ndarray, upper: np.ndarray) -> ob.RealVectorStateSpace:
@@ -157,11 +166,8 @@ def plan_joint_path(
     if polyline is None:
         reason = f"no path within {config.time_limit_s:g} s ({status.lower()})"
         return GeometricPlan("failed", reason, config.planner, solve_time)
-    for _ in range(MAX_REFINEMENTS + 1):
-        path = JointPath(polyline)
-        s_bad = first_invalid(scene, path, config.verify_step_m, lower, upper)
-        if s_bad is None:
-            return GeometricPlan("success", "", config.planner, solve_time, path)
-        polyline = subdivide_around(polyline, path.knots, s_bad)
-    reason = f"spline leaves free space at s = {s_bad:.3f} rad after {MAX_REFINEMENTS} refinements"
-    return GeometricPlan("failed", reason, config.planner, solve_time)
+    path, s_bad = verified_spline(scene, polyline, config.verify_step_m, lower, upper)
+    if path is None:
+        reason = f"spline leaves free space at s = {s_bad:.3f} rad after {MAX_REFINEMENTS} refinements"
+        return GeometricPlan("failed", reason, config.planner, solve_time)
+    return GeometricPlan("success", "", config.planner, solve_time, path)
