@@ -140,6 +140,84 @@ def rest_readings(plant: StrutPlant, payload: Payload, q_start: np.ndarray, sett
     return plant.step(rest_q, zero, zero)
 
 
+class Execution:
+    """One transfer in progress, advanced one waypoint at a time (what a learning environment steps).
+
+    After construction the arm has rested at ``q_start``; ``observation`` is the 24-feature vector at
+    the current waypoint ``k``. ``step(scale)`` runs segment k -> k+1 at that acceleration scale and
+    returns whether it violated the force limit; ``done`` is set at the last waypoint or on a drop.
+    """
+
+    def __init__(
+        self,
+        timing: TimingSource,
+        plant: StrutPlant,
+        payload: Payload,
+        q_start: np.ndarray,
+        settings: ExecutionSettings = ExecutionSettings(),
+        seed: int = 0,
+    ) -> None:
+        self.timing, self.plant, self.settings = timing, plant, settings
+        self.rest = rest_readings(plant, payload, q_start, settings, seed)
+        self.rest_q = np.repeat(np.asarray(q_start, dtype=float)[None], len(self.rest.force), axis=0)
+        self.servo = settings.servo.start(q_start, settings.dt) if settings.servo is not None else None
+        self.k, self.dropped = 0, False
+        self._tick, self._t_knot, self._sdot = 0, 0.0, 0.0
+        self._parts: list[TickReadings] = []
+        self._states: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []  # t, q, qd, qdd
+        self._decisions: list[tuple[np.ndarray, float, bool, float]] = []  # observation, scale, violated, time
+        self.observation = observation(self.rest, self.rest_q, np.zeros_like(self.rest_q), settings.feature_mask)
+
+    @property
+    def done(self) -> bool:
+        return self.dropped or self.k >= self.timing.n_segments
+
+    def step(self, scale: float) -> bool:
+        """Execute segment k at acceleration ``scale``; True if its strut shear exceeded the violation limit."""
+        settings, dt = self.settings, self.settings.dt
+        piece = self.timing.segment(self.k, self._sdot, float(scale))
+        last = self.k == self.timing.n_segments - 1
+        t_end = self._t_knot + piece.duration
+        n_end = int(np.ceil(t_end / dt - 1e-9)) + (1 if last else 0)  # the last segment includes its end
+        t = np.arange(self._tick, max(n_end, self._tick)) * dt
+        q, qd, qdd = piece.sample(t - self._t_knot)
+        if self.servo is not None:
+            q, qd, qdd = self.servo.track(q, qd, qdd)
+            if last:
+                q, qd, qdd, t = self._settle(q, qd, qdd, t)
+        readings = self.plant.step(q, qd, qdd) if len(t) else _slice(self.rest, 0)
+        shear = np.abs(readings.force[:, :2]).max(axis=1)
+        violated = bool(np.any(shear > settings.violation_n))
+        fallen = (shear > settings.drop_n) | ~readings.attached
+        self._decisions.append((self.observation, float(scale), violated, self._t_knot))
+        if np.any(fallen):
+            stop = int(np.argmax(fallen)) + 1
+            readings, t, q, qd, qdd = _slice(readings, stop), t[:stop], q[:stop], qd[:stop], qdd[:stop]
+            self.dropped = True
+        self._parts.append(readings)
+        self._states.append((t, q, qd, qdd))
+        if len(t):
+            self.observation = observation(readings, q, qd, settings.feature_mask)
+        self.k += 1
+        self._tick, self._t_knot, self._sdot = n_end, t_end, float(piece.sdot_grid[-1])
+        return violated
+
+    def _settle(self, q, qd, qdd, t):  # noqa: ANN001, ANN202
+        """After the last segment the servo catches up with the stopped reference: those ticks count."""
+        q2, qd2, qdd2 = self.servo.settle()
+        t2 = t[-1] + self.settings.dt * np.arange(1, len(q2) + 1) if len(t) else np.zeros(0)
+        return np.vstack([q, q2]), np.vstack([qd, qd2]), np.vstack([qdd, qdd2]), np.concatenate([t, t2])
+
+    def episode(self) -> Episode:
+        t, q, qd, qdd = (np.concatenate(parts) for parts in zip(*self._states))
+        obs, scales, violated, times = zip(*self._decisions)
+        return Episode(
+            t=t, q=q, qd=qd, qdd=qdd, readings=_concat(self._parts), observations=np.array(obs),
+            scales=np.array(scales), segment_violated=np.array(violated), waypoint_times=np.array(times),
+            dropped=self.dropped, rest_readings=self.rest, rest_q=self.rest_q,
+        )  # fmt: skip
+
+
 def execute(
     timing: TimingSource,
     plant: StrutPlant,
@@ -149,64 +227,8 @@ def execute(
     controller: Controller = full_speed,
     seed: int = 0,
 ) -> Episode:
-    """Run the motion from rest at ``q_start`` (rad) with ``payload`` and return the episode."""
-    dt = settings.dt
-    rest = rest_readings(plant, payload, q_start, settings, seed)
-    rest_q = np.repeat(np.asarray(q_start, dtype=float)[None], len(rest.force), axis=0)
-    zero = np.zeros_like(rest_q)
-    servo = settings.servo.start(q_start, dt) if settings.servo is not None else None
-
-    parts, qs, qds, qdds, times = [], [], [], [], []
-    obs, scales, violated, decided_at = [], [], [], []
-    last_readings, last_q, last_qd = rest, rest_q, zero
-    t_knot, sdot, tick, dropped = 0.0, 0.0, 0, False
-    for k in range(timing.n_segments):
-        o = observation(last_readings, last_q, last_qd, settings.feature_mask)
-        scale = float(controller(k, o))
-        piece = timing.segment(k, sdot, scale)
-        last = k == timing.n_segments - 1
-        t_end = t_knot + piece.duration
-        n_end = int(np.ceil(t_end / dt - 1e-9)) + (1 if last else 0)  # the last segment includes its end
-        ticks = np.arange(tick, max(n_end, tick))
-        t = ticks * dt
-        q, qd, qdd = piece.sample(t - t_knot)
-        if servo is not None:
-            q, qd, qdd = servo.track(q, qd, qdd)
-        readings = plant.step(q, qd, qdd) if len(t) else _slice(rest, 0)
-        shear = np.abs(readings.force[:, :2]).max(axis=1) if len(t) else np.zeros(0)
-        fallen = (shear > settings.drop_n) | ~readings.attached
-        obs.append(o)
-        scales.append(scale)
-        decided_at.append(t_knot)
-        violated.append(bool(np.any(shear > settings.violation_n)))
-        if np.any(fallen):
-            stop = int(np.argmax(fallen)) + 1
-            readings, t, q, qd, qdd = _slice(readings, stop), t[:stop], q[:stop], qd[:stop], qdd[:stop]
-            dropped = True
-        parts.append(readings), times.append(t), qs.append(q), qds.append(qd), qdds.append(qdd)
-        if dropped:
-            break
-        if len(t):
-            last_readings, last_q, last_qd = readings, q, qd
-        tick, t_knot, sdot = n_end, t_end, piece.sdot_grid[-1]
-    if servo is not None and not dropped:
-        q, qd, qdd = servo.settle()
-        # the servo catches up after the reference has stopped: those ticks belong to the transfer
-        if len(q):
-            t = tick * dt + np.arange(len(q)) * dt
-            readings = plant.step(q, qd, qdd)
-            parts.append(readings), times.append(t), qs.append(q), qds.append(qd), qdds.append(qdd)
-    return Episode(
-        t=np.concatenate(times),
-        q=np.concatenate(qs),
-        qd=np.concatenate(qds),
-        qdd=np.concatenate(qdds),
-        readings=_concat(parts),
-        observations=np.array(obs),
-        scales=np.array(scales),
-        segment_violated=np.array(violated),
-        waypoint_times=np.array(decided_at),
-        dropped=dropped,
-        rest_readings=rest,
-        rest_q=rest_q,
-    )
+    """Run the motion from rest at ``q_start`` (rad) with ``payload``; ``controller`` picks each segment's scale."""
+    run = Execution(timing, plant, payload, q_start, settings, seed)
+    while not run.done:
+        run.step(controller(run.k, run.observation))
+    return run.episode()
