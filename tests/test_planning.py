@@ -230,6 +230,14 @@ def test_blocked_goal_is_a_failed_row_and_the_cli_exits_0(tmp_path):
     assert meta["recipe"]["planning"]["queries"] == 1 and meta["code_version"]
 
 
+def test_planner_timeout_is_a_failed_record():
+    recipe = load_recipe(QUICKSTART, ["planning.time_limit_s=0.001"])
+    transfer = TransferPlanner(recipe).plan(0, 0.95)  # the tall obstacle needs > 10 ms of RRTConnect
+    assert not transfer.ok and transfer.trajectory is None
+    assert transfer.plan.reason.startswith("no path within 0.001 s")
+    assert transfer.row()["status"] == "failed" and np.isnan(transfer.row()["duration_s"])
+
+
 # --- evaluation meander ------------------------------------------------------------------------
 
 

@@ -44,17 +44,6 @@ def pose_error(plant: Plant, data: pin.Data, q: np.ndarray, target: pin.SE3) -> 
     return position, rotation
 
 
-def wrap_into_limits(q: np.ndarray, reference: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
-    """Shift each angle by whole turns to the representative nearest ``reference`` inside [lower, upper]."""
-    turns = np.round((reference - q) / (2 * np.pi))
-    shifted = q + 2 * np.pi * turns
-    for k in (-1.0, 1.0):  # the nearest turn may sit just outside a limit: try its neighbours
-        outside = (shifted < lower) | (shifted > upper)
-        candidate = shifted + k * 2 * np.pi
-        shifted = np.where(outside & (candidate >= lower) & (candidate <= upper), candidate, shifted)
-    return shifted
-
-
 def _clik(plant: Plant, data: pin.Data, target: pin.SE3, q: np.ndarray, lower: np.ndarray, upper: np.ndarray,
           iterations: int, damping: float, tolerance: float, max_step_rad: float = 0.5) -> np.ndarray:
     """One damped-least-squares descent from q (steps capped at ``max_step_rad``); the last q, unverified."""  # fmt: skip
@@ -102,7 +91,6 @@ def solve_ik(
     best_position, rejected = np.inf, 0
     for seed in candidates:
         q = _clik(plant, data, target, seed, lower, upper, iterations, damping, 0.1 * position_tolerance_m)
-        q = wrap_into_limits(q, seed, lower, upper)
         position, rotation = pose_error(plant, data, q, target)
         best_position = min(best_position, position)
         if position > position_tolerance_m or rotation > rotation_tolerance_rad:

@@ -9,6 +9,7 @@ Infeasible queries are kept as failed records with a reason, never raised.
 from __future__ import annotations
 
 import statistics
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -104,7 +105,7 @@ class TransferPlanner:
         self.lower, self.upper = planning_box(self.plant, recipe)
         self.workcell = Workcell(self.plant, recipe.scene, 0.5 * recipe.planning.max_motion_step_m)
 
-    def _ik(self, pose: ToolPose, accept, rng: np.random.Generator) -> np.ndarray:  # noqa: ANN001
+    def _ik(self, pose: ToolPose, accept: Callable[[np.ndarray], bool], rng: np.random.Generator) -> np.ndarray:
         return solve_ik(
             self.plant, tool_down_pose(np.array(pose.position_m), pose.yaw_rad), seeds=[self.plant.home],
             restarts=self.recipe.planning.ik_restarts, rng=rng, lower=self.lower, upper=self.upper, accept=accept,
@@ -116,15 +117,13 @@ class TransferPlanner:
         seed = query_seed(recipe.seed, plan_id)
         scene, planning_scene = self.workcell.scene(obstacle_height_m), self.workcell.planning_scene(obstacle_height_m)
         rng = np.random.default_rng(seed)
-        try:
-            start = self._ik(recipe.scene.start, planning_scene.is_valid, rng)
-        except IKError as e:
-            return PlannedTransfer(plan_id, obstacle_height_m, GeometricPlan("failed", f"start: {e}", planner, 0.0))
-        try:
-            goal = self._ik(recipe.scene.goal, planning_scene.is_valid, rng)
-        except IKError as e:
-            return PlannedTransfer(plan_id, obstacle_height_m, GeometricPlan("failed", f"goal: {e}", planner, 0.0))
-        plan = plan_joint_path(scene, planning_scene, start, goal, recipe.planning, self.lower, self.upper, seed)
+        ends = []
+        for name, pose in (("start", recipe.scene.start), ("goal", recipe.scene.goal)):
+            try:
+                ends.append(self._ik(pose, planning_scene.is_valid, rng))
+            except IKError as e:
+                return PlannedTransfer(plan_id, obstacle_height_m, GeometricPlan("failed", f"{name}: {e}", planner, 0.0))
+        plan = plan_joint_path(scene, planning_scene, *ends, recipe.planning, self.lower, self.upper, seed)
         if plan.path is None:
             return PlannedTransfer(plan_id, obstacle_height_m, plan)
         timing = recipe.timing

@@ -134,7 +134,8 @@ def solve_polyline(
     setup = og.SimpleSetup(space)
     setup.setStateValidityChecker(lambda state: planning_scene.is_valid(np.array(state[0:nq])))
     info = setup.getSpaceInformation()
-    info.setStateValidityCheckingResolution(config.max_motion_step_m / np.linalg.norm(arms) / space.getMaximumExtent())
+    resolution_rad = config.max_motion_step_m / np.linalg.norm(arms)  # joint step (L2) per check
+    info.setStateValidityCheckingResolution(resolution_rad / space.getMaximumExtent())  # OMPL: fraction of the extent
     setup.setStartAndGoalStates(_state(space, start), _state(space, goal))
     setup.setPlanner(getattr(og, config.planner)(info))
     status = setup.solve(config.time_limit_s)
@@ -160,8 +161,8 @@ def plan_joint_path(
         if np.any(q < lower) or np.any(q > upper):
             return GeometricPlan("failed", f"{name} configuration outside the planning box", config.planner, 0.0)
         if not planning_scene.is_valid(q):
-            pairs = planning_scene.colliding_pairs(q)
-            return GeometricPlan("failed", f"{name} configuration in collision ({pairs[0]})", config.planner, 0.0)
+            pairs = ", ".join(f"{a} / {b}" for a, b in planning_scene.colliding_pairs(q)[:3])
+            return GeometricPlan("failed", f"{name} configuration in collision ({pairs})", config.planner, 0.0)
     polyline, solve_time, status = solve_polyline(planning_scene, start, goal, config, lower, upper, seed)
     if polyline is None:
         reason = f"no path within {config.time_limit_s:g} s ({status.lower()})"

@@ -64,8 +64,9 @@ def robot_geometry(plant: Plant, convex: bool = False) -> pin.GeometryModel:
     return geometry
 
 
-def _box_object(name: str, center: np.ndarray, size: np.ndarray) -> pin.GeometryObject:
-    return pin.GeometryObject(name, 0, 0, pin.SE3(np.eye(3), np.asarray(center, float)), coal.Box(*np.asarray(size, float)))
+def _box_object(name: str, box: Box) -> pin.GeometryObject:
+    """A box fixed to the world (joint 0, frame 0)."""
+    return pin.GeometryObject(name, 0, 0, pin.SE3(np.eye(3), np.array(box.center_m)), coal.Box(*box.size_m))
 
 
 def environment_boxes(config: SceneSection, obstacle_height_m: float) -> dict[str, Box]:
@@ -135,7 +136,8 @@ class Scene:
             obj.geometry.computeLocalAABB()
             box = obj.geometry.aabb_local
             corner = np.maximum(np.abs(box.min_), np.abs(box.max_))
-            reach[obj.parentJoint] = max(reach[obj.parentJoint], np.linalg.norm(obj.placement.translation) + np.linalg.norm(corner))
+            radius = np.linalg.norm(obj.placement.translation) + np.linalg.norm(corner)
+            reach[obj.parentJoint] = max(reach[obj.parentJoint], radius)
         arms = np.zeros(model.nq)
         for i in range(1, model.njoints):
             for j in model.subtrees[i]:
@@ -162,7 +164,7 @@ def build_scene(
     geometry = (robot if robot is not None else robot_geometry(plant)).copy()
     robot_ids = list(range(geometry.ngeoms))
     boxes = environment_boxes(config, obstacle_height_m)
-    env_ids = [geometry.addGeometryObject(_box_object(name, np.array(b.center_m), np.array(b.size_m))) for name, b in boxes.items()]
+    env_ids = [geometry.addGeometryObject(_box_object(name, box)) for name, box in boxes.items()]
     objects = geometry.geometryObjects
     for n, a in enumerate(robot_ids):
         for b in robot_ids[n + 1 :]:
@@ -194,6 +196,8 @@ class Workcell:
 
     ``scene(h)``: the exact URDF meshes, for verification; ``planning_scene(h)``: convex hulls grown
     by ``margin_m``, the conservative model the planner checks (free there implies free in ``scene``).
+    A check costs about 25 us on the meshes and 11 us on the grown hulls (coal's security margins
+    on mesh-mesh pairs would cost 80 us).
     """
 
     def __init__(self, plant: Plant, config: SceneSection, margin_m: float) -> None:
