@@ -20,19 +20,26 @@ a band of straight lines, so both passes are closed form:
   (velocity limit, and where the rows cross);
 - forward pass (greedy from rest at the start): x_{i+1} = min(X_{i+1}, min_m (g_m x_i + p_m)).
 
-The recurrences run over plain Python floats; everything else is vectorised. The limits hold exactly
-(to rounding, ~1e-12 relative) at every grid point with the acceleration of both adjacent intervals.
-Between grid points u is constant and x linear in s, so qdd(s) is a smooth function that can overshoot
-its end-point values slightly: with the default 10 intervals per path segment the dense (1 kHz)
-re-check stays within 2 % of the limits on random 6-axis paths (``tests/test_timing.py``).
+The recurrences run over plain Python floats; everything else is vectorised.
+
+Tolerance: the limits hold exactly (to rounding, ~1e-12 relative) at every grid point, the
+acceleration with the u of both adjacent intervals. Between grid points u is constant and x linear
+in s while q'(s) is quadratic, so |qd| and |qdd| can overshoot their end-point values by O(Delta^2):
+on a dense (1 kHz) re-check of random 6-axis random-walk paths, at most 5 % (velocity) and 3 %
+(acceleration) with the default 10 intervals per path segment, 2 % and 0.6 % with 20; paths that
+bend less overshoot less (the UR5 meander: 2.4 % acceleration). This is the grid that the oracle
+(CasADi) uses too, so both solve the same discretized problem.
+
+The greedy forward pass is time-optimal when every one-step reach g_m x + p_m grows with x. A row
+with g_m < 0 (a joint reversing within about 2 Delta, its q'' x term dominating) breaks this
+and the greedy profile can dip there: IPOPT on the same grid is up to ~1 % faster on random paths.
 A row with |alpha_m| < ALPHA_MIN (the joint does not move there) is a pure state bound |beta_m| x <= a_m.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -79,31 +86,16 @@ def path_grid(path: JointPath, grid_per_segment: int = 10) -> PathGrid:
     return PathGrid(path, s, dq_ds, d2q_ds2, knot_index)
 
 
-def _peak_speed(grid: PathGrid) -> np.ndarray:
-    """(nq, N+1): the largest |q'_j| on the intervals next to each grid point.
-
-    q' is quadratic on an interval (q'' is linear in s inside a spline segment); where q'' changes
-    sign at tau = Delta q''_i / (q''_i - q''_{i+1}), q' peaks at q'_i + q''_i tau / 2. With x linear
-    in s on the interval, |q'_j| sdot then stays within v_j everywhere, not only at the grid points.
-    """
-    dq, d2q, delta = grid.dq_ds.T, grid.d2q_ds2.T, grid.delta
-    start, end = d2q[:, :-1], d2q[:, 1:]
-    turns = start * end < 0.0
-    with np.errstate(divide="ignore", invalid="ignore"):
-        tau = np.where(turns, delta * start / (start - end), 0.0)
-    peak = np.maximum(np.maximum(np.abs(dq[:, :-1]), np.abs(dq[:, 1:])), np.abs(dq[:, :-1] + start * tau / 2.0))
-    return np.maximum(np.pad(peak, ((0, 0), (1, 0))), np.pad(peak, ((0, 0), (0, 1))))
-
-
 class PathConstraints:
     """Joint velocity and acceleration limits as bands of lines (p, g) on every grid interval.
 
     ``velocity_limit`` and ``acceleration_limit`` (nq,) rad/s and rad/s^2 are the limits that
     ``scale = 1`` stands for; an acceleration scale c multiplies every p (and every acceleration
     bound on x) by c. ``x_velocity`` (N+1,) and ``x_acceleration`` (N,) are the static bounds of x_i
-    from the velocity limit and, at scale 1, from the acceleration rows alone. ``p``, ``g`` (N, M)
-    are the rows, M = 2 nq (the joints at s_i, then at s_{i+1}); ``p_rows``, ``g_rows`` and
-    ``w_rows`` (w = 1/g where g > 0, else inf) are the same as Python lists for the recurrences.
+    from the velocity limit and, at scale 1, from the acceleration rows alone (where a lower line
+    crosses an upper one, where x_{i+1} >= 0 stops being reachable, pure state rows). ``p_rows``,
+    ``g_rows`` and ``w_rows`` (w = 1/g where g > 0, else inf; N lists of M = 2 nq rows: the joints at
+    s_i, then at s_{i+1}) are the rows as Python floats for the recurrences.
     """
 
     def __init__(self, grid: PathGrid, velocity_limit: np.ndarray, acceleration_limit: np.ndarray) -> None:
@@ -122,10 +114,9 @@ class PathConstraints:
             for k in range(len(p) - 1):
                 np.minimum(crossing, ((p[k] + p[k + 1 :]) / np.abs(g[k] - g[k + 1 :])).min(axis=0), out=crossing)
             nonnegative = np.where(g < 0.0, p / -g, np.inf).min(axis=0)  # x_{i+1} >= 0 stays reachable
-            self.x_velocity = ((velocity_limit[:, None] / _peak_speed(grid)) ** 2).min(axis=0)
+            self.x_velocity = ((velocity_limit[:, None] / np.abs(dq)) ** 2).min(axis=0)
             w = np.where(g > 0.0, 1.0 / g, np.inf)
         self.x_acceleration = np.minimum(np.minimum(crossing, nonnegative), state_bound)
-        self.p, self.g = p.T, g.T
         self.p_rows, self.g_rows, self.w_rows = p.T.tolist(), g.T.tolist(), w.T.tolist()
 
     def at_scale(self, scale: np.ndarray) -> ScaledLimits:
@@ -186,7 +177,7 @@ class Trajectory:
     (rad/s)^2 and u_grid = sddot (n,) rad/s^2, constant on each interval; time starts at 0 at s_grid[0].
 
     s(t) is piecewise quadratic, so sdot, qd = q' sdot and q are continuous; qdd = q' u + q'' sdot^2
-    jumps where u does.
+    jumps where u does. Any (s, x, u) on a grid from ``path_grid`` (e.g. the oracle's) makes one.
     """
 
     def __init__(self, path: JointPath, s_grid: np.ndarray, x_grid: np.ndarray, u_grid: np.ndarray) -> None:
@@ -194,7 +185,7 @@ class Trajectory:
         self.s_grid = np.asarray(s_grid, dtype=float)
         self.x_grid = np.asarray(x_grid, dtype=float)
         self.u_grid = np.asarray(u_grid, dtype=float)
-        self.sdot_grid = np.sqrt(self.x_grid)
+        self.sdot_grid = np.sqrt(np.maximum(self.x_grid, 0.0))
         interval_time = 2.0 * np.diff(self.s_grid) / (self.sdot_grid[:-1] + self.sdot_grid[1:])
         self.t_grid = np.concatenate(([0.0], np.cumsum(interval_time)))
 
@@ -231,7 +222,7 @@ class Trajectory:
     def sample(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """q, qd, qdd (n, nq) at ``times`` (n,) s, clipped to [0, duration]; at a grid time qdd is
         that of the interval starting there."""
-        t = np.clip(np.asarray(times, dtype=float), 0.0, self.t_grid[-1])
+        t = np.clip(np.atleast_1d(np.asarray(times, dtype=float)), 0.0, self.t_grid[-1])
         i = np.clip(np.searchsorted(self.t_grid, t, side="right") - 1, 0, len(self.u_grid) - 1)
         tau = t - self.t_grid[i]
         u, sdot_start = self.u_grid[i], self.sdot_grid[i]
@@ -250,7 +241,7 @@ def _limit(name: str, value: np.ndarray, nq: int) -> np.ndarray:
 def _scaling(name: str, value: float | np.ndarray, n_intervals: int) -> np.ndarray:
     scale = np.asarray(value, dtype=float)
     if scale.ndim > 0 and scale.shape != (n_intervals,):
-        raise InputError(f"{name}: need a number or one value per grid interval ({n_intervals}), got shape {scale.shape}")
+        raise InputError(f"{name}: need a number or one per grid interval ({n_intervals}), got shape {scale.shape}")
     if not np.all((scale > 0.0) & (scale <= 1.0)):
         raise InputError(f"{name}: need values in (0, 1], got {value}")
     return np.broadcast_to(scale, (n_intervals,)).astype(float)

@@ -131,7 +131,8 @@ class Retimer:
         x_max = self._full.x_max[start]
         if x > x_max:
             if x > x_max * (1.0 + STATE_TOLERANCE) + STATE_TOLERANCE:
-                raise ValueError(f"sdot {math.sqrt(x):.6g} rad/s at knot {k} exceeds the controllable {math.sqrt(x_max):.6g}")
+                sdot, sdot_max = math.sqrt(x), math.sqrt(x_max)
+                raise ValueError(f"sdot {sdot:.6g} rad/s at knot {k} is above the controllable {sdot_max:.6g}")
             x = x_max
         reduced = self.limits(scale)
         profile, applied = [x], [scale] * (stop - start)
