@@ -139,6 +139,26 @@ class LimitsSection(Section):
         return self
 
 
+FeatureGroup = Literal["force", "torque", "velocity", "accel", "q", "qd"]
+
+
+class ServoSection(Section):
+    """Joint servo model (PD position loop with lag); absent = ideal tracking."""
+
+    bandwidth_hz: float = Field(8.0, gt=0)
+    damping: float = Field(1.0, gt=0)
+    feedforward: float = Field(0.0, ge=0, le=1)
+
+
+class ExecutionSection(Section):
+    """How trajectories are executed: control rate, rest before the motion, observation masking, servo."""
+
+    rate_hz: float = Field(1000.0, ge=50, le=10000)
+    settle_s: float = Field(0.1, gt=0, le=5)  # rest at the start: static F/T readings (observation 0, identification)
+    feature_mask: list[FeatureGroup] = []  # feature groups zeroed in the observation (the RV-7FL study drops "accel")
+    servo: ServoSection | None = None
+
+
 class Recipe(Section):
     """A whole experiment. ``source`` is the file it came from (not part of the recipe)."""
 
@@ -149,6 +169,7 @@ class Recipe(Section):
     timing: TimingSection = TimingSection()
     evaluation_path: EvaluationPathSection | None = None
     limits: LimitsSection = LimitsSection()
+    execution: ExecutionSection = ExecutionSection()
     source: Path = Field(default=Path("."), exclude=True)
 
 
