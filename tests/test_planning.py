@@ -218,7 +218,7 @@ def test_blocked_goal_is_a_failed_row_and_the_cli_exits_0(tmp_path):
     args = [sys.executable, "-m", "evoplan_cli.cli", "plan", str(QUICKSTART), "--out", str(tmp_path)]
     for override in overrides:
         args += ["--set", override]
-    result = subprocess.run(args, capture_output=True, text=True, timeout=120, env={**os.environ, "PYTHONWARNINGS": ""})
+    result = subprocess.run(args, capture_output=True, text=True, timeout=120)
     assert result.returncode == 0, result.stderr
     assert "1 failed" in result.stdout
     assert "leaked" not in result.stderr  # nanobind reports OMPL objects alive at exit
