@@ -100,6 +100,28 @@ def plan_cmd(recipe: str, out: Path | None, seed: int | None, overrides: tuple[s
     _emit(summary, as_json, summary_text(summary))
 
 
+@cli.command("simulate")
+@click.argument("recipe")
+@click.option("--method", required=True, help="original, speed-adjust, speed-adjust-worst-case, oracle, identify-oracle.")
+@click.option("--mass", "masses", type=float, multiple=True, help="Object mass, kg (repeatable; default 4.89).")
+@click.option("--path", "path_kind", type=click.Choice(["meander", "rrt"]), default="meander", show_default=True,
+              help="The recipe's evaluation meander, or one RRT transfer planned with --seed.")
+@click.option("--seed", type=int, default=0, show_default=True, help="RRT query and sensor-noise seed.")
+@click.option("--out", type=click.Path(path_type=Path), default=None, help="Output folder (default datasets/simulate-<method>).")
+@click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE", help="Override a recipe value (repeatable).")
+@click.option("--json", "as_json", is_flag=True, help="Machine-readable output.")
+def simulate_cmd(recipe: str, method: str, masses: tuple[float, ...], path_kind: str, seed: int, out: Path | None,
+                 overrides: tuple[str, ...], as_json: bool) -> None:  # fmt: skip
+    """Execute one method at 1 kHz on the evaluation path; writes episodes.parquet and ticks.parquet."""
+    from evoplan_cli.recipe import load_recipe
+    from evoplan_cli.simulation.simulate import episode_line, run_simulate
+
+    loaded = load_recipe(recipe, overrides)
+    folder = out if out is not None else Path("datasets") / f"simulate-{method}"
+    rows = run_simulate(loaded, method, list(masses) or [4.89], path_kind, seed, folder)
+    _emit({"out": str(folder), "episodes": rows}, as_json, "\n".join([*map(episode_line, rows), f"wrote {folder}"]))
+
+
 def main() -> None:
     """Console entry point: turns :class:`InputError` into exit code 2 with one line."""
     try:

@@ -111,7 +111,7 @@ class TimingSection(Section):
 
     velocity_scaling: float = Field(1.0, gt=0, le=1)
     acceleration_scaling: float = Field(1.0, gt=0, le=1)
-    grid_per_segment: int = Field(10, ge=2)
+    grid_per_segment: int = Field(20, ge=2)  # 20: joint limits within 1 % between grid points
 
 
 class EvaluationPathSection(Section):

@@ -26,7 +26,7 @@ planning:
 timing:
   velocity_scaling: 1.0
   acceleration_scaling: 1.0
-  grid_per_segment: 10
+  grid_per_segment: 20
 evaluation_path:
   # Fig. 6: a serpentine of 10 points in the plane z = 0.3 m, x 0.35 <-> 0.55 m, y -0.3 ... 0.3 m.
   height_m: 0.3

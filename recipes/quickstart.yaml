@@ -15,7 +15,7 @@ planning:
 timing:
   velocity_scaling: 1.0
   acceleration_scaling: 1.0
-  grid_per_segment: 10
+  grid_per_segment: 20
 evaluation_path:
   height_m: 0.3
   points_xy_m: [[0.35, -0.30], [0.55, -0.30], [0.55, -0.15], [0.35, -0.15], [0.35, 0.00],

@@ -18,7 +18,7 @@ from evoplan_cli.timing.path import JointPath
 
 SETTINGS = ExecutionSettings()
 WORST = Payload(5.0)
-LIMIT_TOLERANCE = 0.02  # joint limits between grid points (timing module: < 2 % on a dense re-check)
+LIMIT_TOLERANCE = 0.01  # joint limits between grid points at 20 intervals per segment (timing module)
 
 
 @pytest.fixture(scope="module")

@@ -66,7 +66,7 @@ def _solver(n: int, nq: int) -> ca.Function:
         "g": ca.vertcat(at_ends(dq, ddq, nq), at_ends(fu, fx, 2)),
     }
     options = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.tol": 1e-8,
-               "ipopt.mu_strategy": "adaptive", "ipopt.max_iter": 500, "ipopt.bound_relax_factor": 0.0}  # fmt: skip
+               "ipopt.mu_strategy": "adaptive", "ipopt.max_iter": 500, "ipopt.bound_relax_factor": 0.0, "ipopt.jac_c_constant": "yes", "ipopt.jac_d_constant": "yes"}  # fmt: skip
     return ca.nlpsol("oracle", "ipopt", nlp, options)
 
 
@@ -123,7 +123,7 @@ def oracle_trajectory(
     velocity_limit: np.ndarray,
     acceleration_limit: np.ndarray,
     force_limit_n: float,
-    grid_per_segment: int = 30,
+    grid_per_segment: int = 20,
     margin: float = PLANNING_MARGIN,
 ) -> tuple[Trajectory, OracleSolution]:
     """The force-limited time-optimal trajectory for the plant's current payload (mass and centre known).

@@ -38,7 +38,7 @@ class Transfer:
     path: JointPath
     velocity_limit: np.ndarray
     acceleration_limit: np.ndarray
-    grid_per_segment: int = 10
+    grid_per_segment: int = 20
     obstacle_height_m: float = float("nan")
 
     @property
@@ -81,7 +81,7 @@ def baseline_timing(
             known = identify_payload(plant, rotation, rest.measured_force, rest.measured_torque)
         plant.set_payload(known.mass_kg, known.com_offset_m)
         trajectory, solution = oracle_trajectory(plant, tr.path, tr.velocity_limit, tr.acceleration_limit,
-                                                 settings.violation_n)  # fmt: skip
+                                                 settings.violation_n, tr.grid_per_segment)  # fmt: skip
         found = {"oracle_solve_time_s": solution.solve_time_s}
         if method == "identify-oracle":
             found |= {"identified_mass_kg": known.mass_kg, "identified_com_offset_m": list(known.com_offset_m)}
