@@ -18,7 +18,7 @@ from typing import Literal
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
-from evoplan_cli.errors import InputError
+from evoplan_cli.errors import InputError, validation_error
 from evoplan_cli.paths import RECIPES_DIR
 from evoplan_cli.plant.config import read_yaml
 
@@ -200,12 +200,6 @@ def apply_override(data: dict, override: str, source: Path) -> None:
     node[leaf] = value
 
 
-def _first_error(error: ValidationError, source: Path) -> str:
-    first = error.errors()[0]
-    where = ".".join(str(p) for p in first["loc"]) or "(top level)"
-    return f"{source}: {where}: {first['msg']}"
-
-
 def load_recipe(path: str | Path, overrides: list[str] | tuple[str, ...] = ()) -> Recipe:
     """Read, override and validate a recipe; any problem is an :class:`InputError` naming file and key."""
     source = resolve_recipe_path(path)
@@ -217,4 +211,4 @@ def load_recipe(path: str | Path, overrides: list[str] | tuple[str, ...] = ()) -
     try:
         return Recipe.model_validate({**data, "source": source})
     except ValidationError as e:
-        raise InputError(_first_error(e, source)) from None
+        raise validation_error(e, source) from None
