@@ -21,6 +21,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 from evoplan_cli.errors import InputError, validation_error
 from evoplan_cli.paths import RECIPES_DIR
 from evoplan_cli.plant.config import read_yaml
+from evoplan_cli.timing.parameterize import GRID_PER_SEGMENT
 
 Vector3 = tuple[float, float, float]
 Planner = Literal["RRTConnect", "RRT", "RRTstar", "InformedRRTstar", "PRM", "PRMstar"]
@@ -111,7 +112,7 @@ class TimingSection(Section):
 
     velocity_scaling: float = Field(1.0, gt=0, le=1)
     acceleration_scaling: float = Field(1.0, gt=0, le=1)
-    grid_per_segment: int = Field(20, ge=2)  # 20: joint limits within 1 % between grid points
+    grid_per_segment: int = Field(GRID_PER_SEGMENT, ge=2)  # joint limits within 1 % between grid points
 
 
 class EvaluationPathSection(Section):

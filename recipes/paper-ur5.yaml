@@ -33,7 +33,7 @@ evaluation_path:
   points_xy_m: [[0.35, -0.30], [0.55, -0.30], [0.55, -0.15], [0.35, -0.15], [0.35, 0.00],
                 [0.55, 0.00], [0.55, 0.15], [0.35, 0.15], [0.35, 0.30], [0.55, 0.30]]
   yaw_rad: 0.0
-  # pi rad/s and 8 rad/s^2: 3.15 s, payload centre of mass 5.8 m/s^2 peak per horizontal sensor axis,
+  # pi rad/s and 8 rad/s^2: 3.12 s, payload centre of mass 5.8 m/s^2 peak per horizontal sensor axis,
   # |F_x|, |F_y| up to 14.6 N at 2.5 kg and 28.5 N at 4.89 kg (the paper's limit crossing and fall).
   velocity_limit_rad_s: 3.14159
   acceleration_limit_rad_s2: 8.0

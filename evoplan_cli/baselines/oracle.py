@@ -27,7 +27,7 @@ import numpy as np
 
 from evoplan_cli.baselines.force_model import ShearCoefficients, shear_coefficients
 from evoplan_cli.plant import Plant
-from evoplan_cli.timing.parameterize import Trajectory, path_grid, time_parameterize
+from evoplan_cli.timing.parameterize import GRID_PER_SEGMENT, Trajectory, path_grid, time_parameterize
 from evoplan_cli.timing.path import JointPath
 
 _EPS = 1e-9  # (rad/s)^2 added under the square roots: keeps the gradient finite at rest
@@ -123,7 +123,7 @@ def oracle_trajectory(
     velocity_limit: np.ndarray,
     acceleration_limit: np.ndarray,
     force_limit_n: float,
-    grid_per_segment: int = 20,
+    grid_per_segment: int = GRID_PER_SEGMENT,
     margin: float = PLANNING_MARGIN,
 ) -> tuple[Trajectory, OracleSolution]:
     """The force-limited time-optimal trajectory for the plant's current payload (mass and centre known).

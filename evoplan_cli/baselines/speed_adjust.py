@@ -15,7 +15,7 @@ import numpy as np
 from evoplan_cli.plant import Payload
 from evoplan_cli.simulation.executor import ExecutionSettings, FixedTiming, execute
 from evoplan_cli.simulation.plant_interface import StrutPlant
-from evoplan_cli.timing.parameterize import Trajectory, time_parameterize
+from evoplan_cli.timing.parameterize import GRID_PER_SEGMENT, Trajectory, time_parameterize
 from evoplan_cli.timing.path import JointPath
 
 MIN_OVERRIDE = 0.01
@@ -36,7 +36,7 @@ def speed_adjust(
     plant: StrutPlant,
     payload: Payload,
     settings: ExecutionSettings,
-    grid_per_segment: int = 10,
+    grid_per_segment: int = GRID_PER_SEGMENT,
     iterations: int = 14,
 ) -> SpeedAdjustment:
     """The largest override (to 2^-iterations) whose executed peak |F_x|, |F_y| is <= settings.violation_n."""

@@ -6,7 +6,7 @@ previous solution so that the arm stays on one continuous branch; it is timed wi
 joint limits (recipe ``evaluation_path``), chosen so that the horizontal acceleration of the payload's
 centre of mass, per sensor axis (the axes of the shear forces F_x, F_y), peaks near 6 m/s^2: about
 15 N at 2.5 kg and 30 N at 4.89 kg (DESIGN.md calibration). Measured for ``paper-ur5.yaml``
-(pi rad/s, 8 rad/s^2): 3.15 s, 5.8 m/s^2 per axis (6.8 m/s^2 for the horizontal vector), peak
+(pi rad/s, 8 rad/s^2): 3.12 s, 5.8 m/s^2 per axis (6.8 m/s^2 for the horizontal vector), peak
 |F_x|, |F_y| 14.6 N at 2.5 kg and 28.5 N at 4.89 kg.
 """
 

@@ -23,7 +23,7 @@ from evoplan_cli.errors import InputError
 from evoplan_cli.plant import Payload, Plant, mount_motion
 from evoplan_cli.simulation.executor import Episode, ExecutionSettings, FixedTiming, TimingSource, execute, rest_readings
 from evoplan_cli.simulation.plant_interface import StrutPlant
-from evoplan_cli.timing.parameterize import Trajectory, time_parameterize
+from evoplan_cli.timing.parameterize import GRID_PER_SEGMENT, Trajectory, time_parameterize
 from evoplan_cli.timing.path import JointPath
 from evoplan_cli.timing.retime import Retimer
 
@@ -38,7 +38,7 @@ class Transfer:
     path: JointPath
     velocity_limit: np.ndarray
     acceleration_limit: np.ndarray
-    grid_per_segment: int = 20
+    grid_per_segment: int = GRID_PER_SEGMENT
     obstacle_height_m: float = float("nan")
 
     @property

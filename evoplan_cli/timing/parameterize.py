@@ -46,6 +46,7 @@ import numpy as np
 from evoplan_cli.errors import InputError
 from evoplan_cli.timing.path import JointPath
 
+GRID_PER_SEGMENT = 20  # intervals per path segment: limits within 1 % between grid points
 ALPHA_MIN = 1e-9  # rad/rad: |alpha| below this makes a row a pure state bound (error < 1e-9 u)
 
 
@@ -74,7 +75,7 @@ class PathGrid:
         return len(self.s) - 1
 
 
-def path_grid(path: JointPath, grid_per_segment: int = 10) -> PathGrid:
+def path_grid(path: JointPath, grid_per_segment: int = GRID_PER_SEGMENT) -> PathGrid:
     """Sample ``path`` with ``grid_per_segment`` (>= 2) equal intervals in every segment between knots."""
     if int(grid_per_segment) != grid_per_segment or grid_per_segment < 2:
         raise InputError(f"grid_per_segment: need an integer >= 2, got {grid_per_segment}")
@@ -253,7 +254,7 @@ def box_constraints(
     acceleration_limit: np.ndarray,
     velocity_scaling: float = 1.0,
     acceleration_scaling: float | np.ndarray = 1.0,
-    grid_per_segment: int = 10,
+    grid_per_segment: int = GRID_PER_SEGMENT,
 ) -> tuple[PathConstraints, np.ndarray]:
     """The grid and limit rows of ``path``, and the per-interval acceleration scale (N,)."""
     grid = path_grid(path, grid_per_segment)
@@ -275,7 +276,7 @@ def time_parameterize(
     acceleration_limit: np.ndarray,
     velocity_scaling: float = 1.0,
     acceleration_scaling: float | np.ndarray = 1.0,
-    grid_per_segment: int = 10,
+    grid_per_segment: int = GRID_PER_SEGMENT,
 ) -> Trajectory:
     """Time-optimal trajectory along ``path`` under joint limits (rad/s, rad/s^2), at rest at both ends.
 

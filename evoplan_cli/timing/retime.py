@@ -29,7 +29,7 @@ import math
 
 import numpy as np
 
-from evoplan_cli.timing.parameterize import ScaledLimits, Trajectory, box_constraints, trajectory_from_rest
+from evoplan_cli.timing.parameterize import GRID_PER_SEGMENT, ScaledLimits, Trajectory, box_constraints, trajectory_from_rest
 from evoplan_cli.timing.path import JointPath
 
 STATE_TOLERANCE = 1e-9  # relative: a knot state this far above the controllable curve is rounding
@@ -82,7 +82,7 @@ class Retimer:
         acceleration_limit: np.ndarray,
         velocity_scaling: float = 1.0,
         acceleration_scaling: float | np.ndarray = 1.0,
-        grid_per_segment: int = 10,
+        grid_per_segment: int = GRID_PER_SEGMENT,
     ) -> None:
         self.constraints, self._base_scale = box_constraints(
             path, velocity_limit, acceleration_limit, velocity_scaling, acceleration_scaling, grid_per_segment
