@@ -160,6 +160,26 @@ class ExecutionSection(Section):
     servo: ServoSection | None = None
 
 
+class EvalSection(Section):
+    """The evaluation (paper IV-A) on the evaluation path: ``trials`` masses drawn uniformly from
+    ``mass_range_kg`` with ``seed`` (default the recipe's), plus the paper's ``case_mass_kg`` (Fig. 9);
+    tables per ``bin_width_kg`` of mass; ``workers`` processes (0: one per CPU core)."""
+
+    trials: int = Field(50, ge=1)
+    seed: int | None = Field(None, ge=0)
+    mass_range_kg: tuple[float, float] = (0.0, 5.0)
+    case_mass_kg: float = Field(4.89, ge=0)
+    bin_width_kg: float = Field(0.5, gt=0)
+    workers: int = Field(0, ge=0)
+
+    @field_validator("mass_range_kg")
+    @classmethod
+    def _mass_range(cls, v: tuple[float, float]) -> tuple[float, float]:
+        if not 0.0 <= v[0] < v[1]:
+            raise ValueError("must satisfy 0 <= low < high (kg)")
+        return v
+
+
 class Recipe(Section):
     """A whole experiment. ``source`` is the file it came from (not part of the recipe)."""
 
@@ -171,6 +191,7 @@ class Recipe(Section):
     evaluation_path: EvaluationPathSection | None = None
     limits: LimitsSection = LimitsSection()
     execution: ExecutionSection = ExecutionSection()
+    eval: EvalSection = EvalSection()
     source: Path = Field(default=Path("."), exclude=True)
 
 
