@@ -122,6 +122,22 @@ def simulate_cmd(recipe: str, method: str, masses: tuple[float, ...], path_kind:
     _emit({"out": str(folder), "episodes": rows}, as_json, "\n".join([*map(episode_line, rows), f"wrote {folder}"]))
 
 
+@cli.command("export")
+@click.argument("run_dir", type=click.Path(path_type=Path))
+@click.option("--format", "fmt", type=click.Choice(["ros"]), default="ros", show_default=True,
+              help="ros: trajectory_msgs/JointTrajectory, one message per episode.")
+@click.option("--encoding", type=click.Choice(["yaml", "json"]), default="yaml", show_default=True)
+@click.option("--rate", "rate_hz", type=float, default=100.0, show_default=True, help="Points per second of motion.")
+@click.option("--out", type=click.Path(path_type=Path), default=None, help="Output folder (default RUN_DIR/export-ros).")
+def export_cmd(run_dir: Path, fmt: str, encoding: str, rate_hz: float, out: Path | None) -> None:
+    """Write the executed trajectories of RUN_DIR (a simulate or eval output) for ROS / MoveIt replay."""
+    from evoplan_cli.export.ros import export_ros
+
+    folder = out if out is not None else run_dir / f"export-{fmt}"
+    files = export_ros(run_dir, folder, encoding, rate_hz)
+    click.echo(f"wrote {len(files)} JointTrajectory messages to {folder}")
+
+
 def main() -> None:
     """Console entry point: turns :class:`InputError` into exit code 2 with one line."""
     try:

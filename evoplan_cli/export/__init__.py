@@ -1,0 +1,1 @@
+"""Export of executed trajectories for other tools (ROS ``trajectory_msgs/JointTrajectory``)."""

@@ -1,0 +1,77 @@
+"""Export executed trajectories as ROS ``trajectory_msgs/JointTrajectory`` messages (YAML or JSON).
+
+One message per episode of a dataset folder (``episodes.parquet`` + ``ticks.parquet``, as written by
+``simulate`` and ``eval``), with the field names of the ROS message so that a ROS or MoveIt user can
+replay it (``rostopic pub``/``ros2 topic pub`` from YAML, or a small script from JSON):
+
+    joint_names: [...]
+    points: [{positions, velocities, accelerations, time_from_start: {sec, nanosec}}, ...]
+
+The 1 kHz ticks are decimated to ``rate_hz`` (the last tick, at rest at the goal, is always kept).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import yaml
+
+from evoplan_cli.data import atomic_write, read_meta
+from evoplan_cli.errors import InputError
+from evoplan_cli.plant import load_plant
+
+
+def _duration(t: float) -> dict:
+    """builtin_interfaces/Duration (ROS 2 field names; ROS 1 ``secs``/``nsecs`` hold the same numbers)."""
+    sec = int(np.floor(t))
+    return {"sec": sec, "nanosec": int(round((t - sec) * 1e9))}
+
+
+def joint_trajectory(joint_names: list[str], ticks: pd.DataFrame, rate_hz: float) -> dict:
+    """One JointTrajectory from one episode's ticks (timestamps in s from the motion start)."""
+    t = ticks["timestamp"].to_numpy()
+    step = max(1, int(round(1.0 / (rate_hz * np.median(np.diff(t)))))) if len(t) > 1 else 1
+    keep = np.unique(np.append(np.arange(0, len(t), step), len(t) - 1))
+    q, qd, qdd = (np.stack(ticks[c].to_numpy())[keep] for c in ("q", "qd", "qdd"))
+    points = [
+        {"positions": q[i].tolist(), "velocities": qd[i].tolist(), "accelerations": qdd[i].tolist(),
+         "time_from_start": _duration(float(t[keep[i]]))}
+        for i in range(len(keep))
+    ]  # fmt: skip
+    return {"joint_names": list(joint_names), "points": points}
+
+
+def read_joint_trajectory(path: Path) -> dict:
+    """Read back a message written by :func:`export_ros` (YAML or JSON, by suffix)."""
+    text = Path(path).read_text()
+    return json.loads(text) if Path(path).suffix == ".json" else yaml.safe_load(text)
+
+
+def dataset_folder(run_dir: Path) -> Path:
+    """The folder holding the executed episodes: ``run_dir`` itself (simulate) or its ``eval/`` (a run)."""
+    for folder in (Path(run_dir), Path(run_dir) / "eval"):
+        if (folder / "episodes.parquet").is_file() and (folder / "ticks.parquet").is_file():
+            return folder
+    raise InputError(f"{run_dir}: no episodes.parquet + ticks.parquet here or in eval/ (a simulate or eval output)")
+
+
+def export_ros(run_dir: Path, out: Path, encoding: str = "yaml", rate_hz: float = 100.0) -> list[Path]:
+    """Write ``out/episode_<i>.<encoding>`` for every executed episode of ``run_dir``; returns the files."""
+    folder = dataset_folder(run_dir)
+    if encoding not in ("yaml", "json"):
+        raise InputError(f"--encoding: unknown encoding '{encoding}' (yaml, json)")
+    if rate_hz <= 0:
+        raise InputError(f"--rate: must be > 0 Hz, got {rate_hz}")
+    robot = read_meta(folder)["recipe"]["robot"]
+    joint_names = load_plant(robot).joint_names
+    episodes = pd.read_parquet(folder / "episodes.parquet")
+    ticks = pd.read_parquet(folder / "ticks.parquet")
+    written = []
+    for index in episodes["episode_index"]:
+        message = joint_trajectory(joint_names, ticks[ticks["episode_index"] == index], rate_hz)
+        text = json.dumps(message) if encoding == "json" else yaml.safe_dump(message, sort_keys=False)
+        written.append(atomic_write(Path(out) / f"episode_{index:04d}.{encoding}", lambda f, b=text.encode(): f.write(b)))
+    return written
