@@ -180,6 +180,70 @@ class EvalSection(Section):
         return v
 
 
+class TrainSection(Section):
+    """Learning (paper III-B, III-D): a recurrent DQN trained on waypoint-level episodes.
+
+    Each episode draws a payload (mass uniform in ``mass_range_kg``, centre-of-mass offset uniform in
+    +-``com_offset_max_m`` per axis) and a transfer of the RRT pool (planned from ``scene`` and
+    ``planning``; re-planned every ``replan_every_episodes``, 0 = never) on which that payload rests
+    with a shear below ``static_shear_fraction`` x ``limits.violation_n`` (a tilted tool's gravity
+    shear is no acceleration the policy could reduce). Reward (eq. 1): -``violation_penalty`` per
+    violating waypoint, ``T_original / T_executed - 1`` at the end (``time_reward: per_waypoint``:
+    the same slowdown charged per segment), -``drop_penalty`` on a drop. ``plan_preview`` appends the
+    planned shear per kg of the next segments to the paper's 24 features. ``checkpoint_every`` and
+    the epsilon schedule count episodes; ``updates_per_episode`` gradient steps per collected episode.
+    """
+
+    episodes: int = Field(2000, ge=1)
+    seed: int | None = Field(None, ge=0)  # default: the recipe's seed
+    n_envs: int = Field(16, ge=1)  # environments stepped in lock-step, one batched forward pass
+    workers: int = Field(0, ge=0)  # simulation processes (0: in-process)
+    threads: int = Field(1, ge=1)  # torch CPU threads
+    mass_range_kg: tuple[float, float] = (0.0, 5.0)
+    com_offset_max_m: Vector3 = (0.0, 0.0, 0.0)
+    static_shear_fraction: float = Field(0.5, gt=0, le=1)
+    replan_every_episodes: int = Field(0, ge=0)
+    plan_preview: bool = False
+    violation_penalty: float = Field(1.0, ge=0)
+    drop_penalty: float = Field(10.0, ge=0)
+    time_reward: Literal["final", "per_waypoint"] = "final"
+    gamma: float = Field(0.99, gt=0, le=1)
+    n_step: int = Field(1, ge=1)
+    lr: float = Field(1e-3, gt=0)
+    hidden_size: int = Field(64, ge=1)
+    batch_size: int = Field(32, ge=1)  # episodes per gradient step
+    replay_episodes: int = Field(5000, ge=1)
+    learning_starts: int = Field(200, ge=1)  # episodes collected before the first gradient step
+    updates_per_episode: float = Field(0.5, gt=0)
+    target_update_every: int = Field(100, ge=1)  # gradient steps between target-network copies
+    grad_clip: float = Field(10.0, gt=0)
+    epsilon_start: float = Field(1.0, ge=0, le=1)
+    epsilon_end: float = Field(0.05, ge=0, le=1)
+    epsilon_decay_episodes: int = Field(1000, ge=1)
+    normalizer_episodes: int = Field(32, ge=1)  # random-policy episodes that fix the observation normaliser
+    checkpoint_every: int = Field(500, ge=1)
+
+    @field_validator("mass_range_kg")
+    @classmethod
+    def _masses(cls, v: tuple[float, float]) -> tuple[float, float]:
+        if not 0.0 <= v[0] <= v[1]:
+            raise ValueError("must satisfy 0 <= low <= high (kg)")
+        return v
+
+    @field_validator("com_offset_max_m")
+    @classmethod
+    def _offsets(cls, v: Vector3) -> Vector3:
+        if min(v) < 0:
+            raise ValueError("each bound must be >= 0 m")
+        return v
+
+    @model_validator(mode="after")
+    def _schedule(self) -> "TrainSection":
+        if self.epsilon_end > self.epsilon_start:
+            raise ValueError("epsilon_end must be <= epsilon_start")
+        return self
+
+
 class Recipe(Section):
     """A whole experiment. ``source`` is the file it came from (not part of the recipe)."""
 
@@ -192,6 +256,7 @@ class Recipe(Section):
     limits: LimitsSection = LimitsSection()
     execution: ExecutionSection = ExecutionSection()
     eval: EvalSection = EvalSection()
+    train: TrainSection = TrainSection()
     source: Path = Field(default=Path("."), exclude=True)
 
 
