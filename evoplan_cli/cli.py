@@ -138,6 +138,28 @@ def export_cmd(run_dir: Path, fmt: str, encoding: str, rate_hz: float, out: Path
     click.echo(f"wrote {len(files)} JointTrajectory messages to {folder}")
 
 
+@cli.command("depalletize")
+@click.argument("recipe")
+@click.option("--registry", "registry_file", required=True, type=click.Path(path_type=Path),
+              help="Registered objects with their hand-tuned acceleration overrides (YAML).")
+@click.option("--model", "model_dir", required=True, type=click.Path(path_type=Path), help="Run folder of `evoplan train`.")
+@click.option("--out", type=click.Path(path_type=Path), default=None, help="Output folder (default MODEL/depalletize).")
+@click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE", help="Override a recipe value (repeatable).")
+@click.option("--json", "as_json", is_flag=True, help="Machine-readable output.")
+def depalletize_cmd(recipe: str, registry_file: Path, model_dir: Path, out: Path | None, overrides: tuple[str, ...],
+                    as_json: bool) -> None:  # fmt: skip
+    """A shift of picks from a mixed pallet: registered objects at their hand-tuned speed, unknown ones with
+    the learned policy; compared with every object at the worst-case manual speed and with the oracle."""
+    from evoplan_cli.depalletize.registry import load_registry
+    from evoplan_cli.depalletize.shift import run_depalletize, report_text
+    from evoplan_cli.recipe import load_recipe
+
+    loaded, registry = load_recipe(recipe, overrides), load_registry(registry_file)
+    folder = out if out is not None else model_dir / "depalletize"
+    report = run_depalletize(loaded, registry, model_dir, folder)
+    _emit(report, as_json, report_text(report, folder))
+
+
 def main() -> None:
     """Console entry point: turns :class:`InputError` into exit code 2 with one line."""
     try:

@@ -244,6 +244,28 @@ class TrainSection(Section):
         return self
 
 
+class DepalletizeSection(Section):
+    """A depalletizing shift (paper Fig. 3, Phase 2): ``picks`` objects from a mixed pallet, each a
+    registered object with probability 1 - ``unknown_share`` (registry) or else an unknown one with a
+    mass uniform in ``unknown_mass_range_kg``; transfers cycle through ``transfers`` RRT paths of the
+    planning pool. A pick costs the loaded transfer, the empty return (original timing) and
+    ``handling_time_s`` (suction grip and release)."""
+
+    picks: int = Field(20, ge=1)
+    unknown_share: float = Field(0.5, ge=0, le=1)
+    unknown_mass_range_kg: tuple[float, float] = (0.0, 5.0)
+    transfers: int = Field(4, ge=1)
+    handling_time_s: float = Field(1.0, ge=0)
+    seed: int | None = Field(None, ge=0)
+
+    @field_validator("unknown_mass_range_kg")
+    @classmethod
+    def _range(cls, v: tuple[float, float]) -> tuple[float, float]:
+        if not 0.0 <= v[0] <= v[1]:
+            raise ValueError("must satisfy 0 <= low <= high (kg)")
+        return v
+
+
 class Recipe(Section):
     """A whole experiment. ``source`` is the file it came from (not part of the recipe)."""
 
@@ -255,6 +277,7 @@ class Recipe(Section):
     evaluation_path: EvaluationPathSection | None = None
     limits: LimitsSection = LimitsSection()
     execution: ExecutionSection = ExecutionSection()
+    depalletize: DepalletizeSection = DepalletizeSection()
     eval: EvalSection = EvalSection()
     train: TrainSection = TrainSection()
     source: Path = Field(default=Path("."), exclude=True)

@@ -1,0 +1,61 @@
+"""The object registry of a depalletizing cell (paper Fig. 1, Fig. 3 Phase 2).
+
+Objects whose weight is known and whose speed a technician has tuned by hand; every other object on
+the pallet is unknown and gets the learned policy. Validated like recipes (unknown keys, wrong types,
+out-of-range values: one line naming the file and key).
+
+    objects:
+      - name: detergent-case
+        mass_kg: 4.2
+        com_offset_m: [0.0, 0.01, 0.0]   # optional
+        acceleration_override: 0.55      # the hand-tuned uniform acceleration scale, (0, 1]
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+
+from evoplan_cli.errors import validation_error
+from evoplan_cli.plant import Payload
+from evoplan_cli.plant.config import read_yaml
+
+
+class RegisteredObject(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    name: str = Field(min_length=1)
+    mass_kg: float = Field(ge=0)
+    com_offset_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    acceleration_override: float = Field(gt=0, le=1)
+
+    @property
+    def payload(self) -> Payload:
+        return Payload(self.mass_kg, self.com_offset_m)
+
+
+class Registry(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    objects: list[RegisteredObject] = Field(min_length=1)
+
+    @field_validator("objects")
+    @classmethod
+    def _unique(cls, v: list[RegisteredObject]) -> list[RegisteredObject]:
+        names = [o.name for o in v]
+        if len(set(names)) != len(names):
+            raise ValueError("object names must be unique")
+        return v
+
+
+def load_registry(path: str | Path) -> Registry:
+    path = Path(path)
+    data = read_yaml(path)
+    try:
+        return Registry.model_validate(data)
+    except ValidationError as e:
+        raise validation_error(e, path) from None
+
+
+__all__ = ["RegisteredObject", "Registry", "load_registry"]

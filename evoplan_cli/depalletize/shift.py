@@ -1,0 +1,179 @@
+"""A depalletizing shift (paper Fig. 3, Phase 2): registered objects use their hand-tuned speed,
+unknown objects the learned policy; compared with "every object at the worst-case manual speed" and
+with the oracle.
+
+Each pick moves one object pallet -> conveyor along one of the recipe's RRT transfers; its cycle is
+the loaded transfer + the empty return (the path's original timing) + the handling time. Throughput
+counts completed picks (a dropped object is a failed pick whose time still elapses).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+
+from evoplan_cli.baselines.oracle import oracle_trajectory
+from evoplan_cli.baselines.speed_adjust import speed_adjust
+from evoplan_cli.data import write_meta, write_table
+from evoplan_cli.data.io import atomic_write
+from evoplan_cli.depalletize.registry import Registry
+from evoplan_cli.errors import InputError
+from evoplan_cli.planning.pool import TransferPlanner
+from evoplan_cli.plant import Payload, Plant, load_plant
+from evoplan_cli.recipe import Recipe
+from evoplan_cli.simulation.executor import Episode, ExecutionSettings, FixedTiming, RetimedTiming, TimingSource, execute
+from evoplan_cli.simulation.methods import Transfer
+from evoplan_cli.simulation.plant_interface import PinocchioStrutPlant, StrutPlant
+from evoplan_cli.simulation.simulate import execution_settings
+from evoplan_cli.timing.parameterize import time_parameterize
+
+STRATEGIES: tuple[str, ...] = ("registry+proposed", "worst-case", "oracle")
+SHIFT_SCHEMA = pa.schema([
+    ("strategy", pa.string()), ("pick_index", pa.int64()), ("object", pa.string()), ("registered", pa.bool_()),
+    ("mass_kg", pa.float64()), ("transfer", pa.int64()), ("timing", pa.string()), ("executed_time_s", pa.float64()),
+    ("return_time_s", pa.float64()), ("handling_time_s", pa.float64()), ("cycle_time_s", pa.float64()),
+    ("peak_fx_n", pa.float64()), ("peak_fy_n", pa.float64()), ("violations", pa.int64()), ("dropped", pa.bool_()),
+])  # fmt: skip
+
+
+@dataclass(frozen=True)
+class Pick:
+    index: int
+    name: str
+    registered: bool
+    payload: Payload
+    override: float | None  # hand-tuned acceleration scale of a registered object
+    transfer: int
+
+
+def shift_picks(recipe: Recipe, registry: Registry, n_transfers: int) -> list[Pick]:
+    """The shift's picks, drawn with the section's seed (default the recipe's)."""
+    section = recipe.depalletize
+    rng = np.random.default_rng(section.seed if section.seed is not None else recipe.seed)
+    low, high = section.unknown_mass_range_kg
+    picks = []
+    for i in range(section.picks):
+        transfer = i % n_transfers
+        if rng.random() >= section.unknown_share:
+            obj = registry.objects[int(rng.integers(len(registry.objects)))]
+            picks.append(Pick(i, obj.name, True, obj.payload, obj.acceleration_override, transfer))
+        else:
+            picks.append(Pick(i, "unknown", False, Payload(float(rng.uniform(low, high))), None, transfer))
+    return picks
+
+
+def shift_transfers(plant: Plant, recipe: Recipe) -> list[Transfer]:
+    """The recipe's first ``depalletize.transfers`` successful RRT transfers (obstacle heights seeded)."""
+    planner, low, high = TransferPlanner(recipe, plant), *recipe.scene.obstacle_height_m
+    rng = np.random.default_rng(recipe.seed)
+    transfers = []
+    for plan_id in range(4 * recipe.depalletize.transfers):
+        planned = planner.plan(plan_id, float(rng.uniform(low, high)))
+        if planned.ok:
+            transfers.append(Transfer(f"rrt-{plan_id}", planned.plan.path, plant.velocity_limit, plant.acceleration_limit,
+                                      recipe.timing.grid_per_segment, planned.obstacle_height_m))  # fmt: skip
+        if len(transfers) == recipe.depalletize.transfers:
+            return transfers
+    raise InputError(f"{recipe.source}: depalletize.transfers: only {len(transfers)} RRT transfers could be planned")
+
+
+class ShiftRunner:
+    """Times and executes picks for each strategy; worst-case overrides are tuned once per transfer."""
+
+    def __init__(self, recipe: Recipe, registry: Registry, policy, plant: Plant, strut: StrutPlant,  # noqa: ANN001
+                 settings: ExecutionSettings, transfers: list[Transfer]) -> None:  # fmt: skip
+        self.recipe, self.registry, self.policy = recipe, registry, policy
+        self.plant, self.strut, self.settings, self.transfers = plant, strut, settings, transfers
+        heaviest = max([recipe.depalletize.unknown_mass_range_kg[1], *(o.mass_kg for o in registry.objects)])
+        self._worst = Payload(heaviest)
+        self._worst_case: dict[int, TimingSource] = {}
+
+    def _timing(self, strategy: str, pick: Pick) -> tuple[TimingSource, str, object]:
+        tr = self.transfers[pick.transfer]
+        if strategy == "worst-case":
+            if pick.transfer not in self._worst_case:
+                found = speed_adjust(tr.path, tr.velocity_limit, tr.acceleration_limit, self.strut, self._worst,
+                                     self.settings, tr.grid_per_segment)  # fmt: skip
+                self._worst_case[pick.transfer] = FixedTiming(found.trajectory)
+            return self._worst_case[pick.transfer], "worst-case override", None
+        if strategy == "oracle":
+            self.plant.set_payload(pick.payload.mass_kg, pick.payload.com_offset_m)
+            trajectory, _ = oracle_trajectory(self.plant, tr.path, tr.velocity_limit, tr.acceleration_limit,
+                                              self.settings.violation_n, tr.grid_per_segment)  # fmt: skip
+            return FixedTiming(trajectory), "oracle", None
+        if pick.registered:
+            trajectory = time_parameterize(tr.path, tr.velocity_limit, tr.acceleration_limit,
+                                           acceleration_scaling=pick.override, grid_per_segment=tr.grid_per_segment)  # fmt: skip
+            return FixedTiming(trajectory), "hand-tuned", None
+        return RetimedTiming(tr.retimer()), "proposed", self.policy.controller()
+
+    def run(self, strategy: str, pick: Pick) -> tuple[dict, Episode]:
+        timing, label, controller = self._timing(strategy, pick)
+        tr = self.transfers[pick.transfer]
+        kwargs = {"controller": controller} if controller is not None else {}
+        episode = execute(timing, self.strut, pick.payload, tr.q_start, self.settings, seed=pick.index, **kwargs)
+        back, handling = tr.original().duration, self.recipe.depalletize.handling_time_s
+        peak = episode.peak_shear
+        row = {
+            "strategy": strategy, "pick_index": pick.index, "object": pick.name, "registered": pick.registered,
+            "mass_kg": pick.payload.mass_kg, "transfer": pick.transfer, "timing": label,
+            "executed_time_s": episode.executed_time_s, "return_time_s": back, "handling_time_s": handling,
+            "cycle_time_s": episode.executed_time_s + back + handling, "peak_fx_n": float(peak[0]),
+            "peak_fy_n": float(peak[1]), "violations": episode.violations, "dropped": episode.dropped,
+        }  # fmt: skip
+        return row, episode
+
+
+def totals(rows: list[dict]) -> dict:
+    """Shift totals of one strategy: sums over its picks, and completed picks per hour."""
+    cycle = float(sum(r["cycle_time_s"] for r in rows))
+    completed = sum(not r["dropped"] for r in rows)
+    return {
+        "picks": len(rows), "completed": completed, "drops": sum(r["dropped"] for r in rows),
+        "violations": int(sum(r["violations"] for r in rows)),
+        "transfer_time_s": float(sum(r["executed_time_s"] for r in rows)), "cycle_time_s": cycle,
+        "picks_per_hour": 3600.0 * completed / cycle if cycle > 0 else 0.0,
+    }  # fmt: skip
+
+
+def run_depalletize(recipe: Recipe, registry: Registry, model_dir: Path, out: Path) -> dict:
+    """The `evoplan depalletize` command: the shift under every strategy; writes shift.parquet and depalletize.json."""
+    from evoplan_cli.learning.policy import LearnedPolicy  # the learning stage
+
+    policy = LearnedPolicy.load(model_dir)
+    plant = load_plant(recipe.robot)
+    settings = execution_settings(recipe)
+    strut = PinocchioStrutPlant(plant, settings.dt)
+    transfers = shift_transfers(plant, recipe)
+    picks = shift_picks(recipe, registry, len(transfers))
+    runner = ShiftRunner(recipe, registry, policy, plant, strut, settings, transfers)
+    rows = [runner.run(strategy, pick)[0] for strategy in STRATEGIES for pick in picks]
+    report = {s: totals([r for r in rows if r["strategy"] == s]) for s in STRATEGIES}
+    mixed, worst, oracle = (report[s]["picks_per_hour"] for s in STRATEGIES)
+    report["comparison"] = {
+        "throughput_gain_vs_worst_case": mixed / worst - 1.0 if worst > 0 else None,
+        "throughput_share_of_oracle": mixed / oracle if oracle > 0 else None,
+        "registered_picks": sum(p.registered for p in picks), "unknown_picks": sum(not p.registered for p in picks),
+    }  # fmt: skip
+    write_table(out / "shift.parquet", rows, SHIFT_SCHEMA)
+    text = json.dumps(report, indent=2).encode()
+    atomic_write(out / "depalletize.json", lambda f: f.write(text))
+    write_meta(out, recipe, tables=["shift.parquet"], registry=registry.model_dump(mode="json"), model=str(model_dir))
+    return report
+
+
+def report_text(report: dict, folder: Path) -> str:
+    lines = [f"{'strategy':<20}{'picks/h':>9}{'done':>6}{'drops':>7}{'viol.':>7}{'transfer s':>12}{'cycle s':>10}"]
+    for s in STRATEGIES:
+        t = report[s]
+        lines.append(f"{s:<20}{t['picks_per_hour']:>9.1f}{t['completed']:>6}{t['drops']:>7}{t['violations']:>7}"
+                     f"{t['transfer_time_s']:>12.2f}{t['cycle_time_s']:>10.2f}")  # fmt: skip
+    gain = report["comparison"]["throughput_gain_vs_worst_case"]
+    if gain is not None:
+        lines.append(f"registry + learned policy: {100 * gain:+.1f} % picks/h against the worst-case manual speed")
+    lines.append(f"wrote {folder}")
+    return "\n".join(lines)
