@@ -266,6 +266,56 @@ class DepalletizeSection(Section):
         return v
 
 
+Names3 = tuple[str, str, str]  # FMU variable names of a vector's x, y, z (sensor frame)
+
+
+class FmuMapping(Section):
+    """FMU variable names for each role of the FMU plant; the defaults are ``fmus/suction_gripper``'s.
+
+    Inputs are set every tick (sensor frame: mount linear acceleration without gravity, gravity,
+    angular velocity and acceleration); outputs are read every tick; the payload parameters are set at
+    every reset from the episode's payload and the plant's payload definition. A role set to null is
+    not used: no ``strut_force``/``strut_torque`` -> the sensor reading is taken as the physical wrench;
+    no ``attached`` -> the FMU never drops the object; no ``inertia``/strut roles/``seed`` -> left at the
+    FMU's values.
+    """
+
+    linear_acceleration: Names3 = ("acceleration_x", "acceleration_y", "acceleration_z")
+    gravity: Names3 = ("gravity_x", "gravity_y", "gravity_z")
+    angular_velocity: Names3 = ("angular_velocity_x", "angular_velocity_y", "angular_velocity_z")
+    angular_acceleration: Names3 = ("angular_acceleration_x", "angular_acceleration_y", "angular_acceleration_z")
+    sensor_force: Names3 = ("sensor_force_x", "sensor_force_y", "sensor_force_z")
+    sensor_torque: Names3 = ("sensor_torque_x", "sensor_torque_y", "sensor_torque_z")
+    accelerometer: Names3 = ("accelerometer_x", "accelerometer_y", "accelerometer_z")
+    strut_force: Names3 | None = ("strut_force_x", "strut_force_y", "strut_force_z")
+    strut_torque: Names3 | None = ("strut_torque_x", "strut_torque_y", "strut_torque_z")
+    attached: str | None = "attached"
+    mass: str = "mass"
+    center_of_mass: Names3 = ("com_x", "com_y", "com_z")
+    inertia: Names3 | None = ("inertia_xx", "inertia_yy", "inertia_zz")
+    strut_mass: str | None = "strut_mass"
+    strut_length: str | None = "strut_length"
+    strut_diameter: str | None = "strut_diameter"
+    seed: str | None = "seed"
+
+
+class PlantSection(Section):
+    """What carries the payload: the rigid Pinocchio strut (``pinocchio``), or an FMI 2.0
+    Co-Simulation FMU (``fmu``: path relative to the current directory) driven with the arm's
+    Pinocchio kinematics through ``mapping``; ``parameters`` sets further FMU parameters by name."""
+
+    kind: Literal["pinocchio", "fmu"] = "pinocchio"
+    fmu: Path | None = None
+    mapping: FmuMapping = FmuMapping()
+    parameters: dict[str, float] = {}
+
+    @model_validator(mode="after")
+    def _fmu_file(self) -> "PlantSection":
+        if self.kind == "fmu" and self.fmu is None:
+            raise ValueError("kind fmu needs fmu: the path of the .fmu file")
+        return self
+
+
 class Recipe(Section):
     """A whole experiment. ``source`` is the file it came from (not part of the recipe)."""
 
@@ -280,6 +330,7 @@ class Recipe(Section):
     depalletize: DepalletizeSection = DepalletizeSection()
     eval: EvalSection = EvalSection()
     train: TrainSection = TrainSection()
+    plant: PlantSection = PlantSection()
     source: Path = Field(default=Path("."), exclude=True)
 
 
