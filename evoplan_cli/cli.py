@@ -160,6 +160,28 @@ def depalletize_cmd(recipe: str, registry_file: Path, model_dir: Path, out: Path
     _emit(report, as_json, report_text(report, folder))
 
 
+@cli.command("sweep")
+@click.argument("recipe")
+@click.option("--seeds", required=True, help="Seeds, e.g. 0-4 or 0,2,7.")
+@click.option("--set", "grid", multiple=True, metavar="KEY=V1,V2", help="A swept setting (repeatable).")
+@click.option("--executor", type=click.Choice(["local", "ray"]), default="local", show_default=True)
+@click.option("--address", default=None, help="Ray cluster to join (default: start a local one).")
+@click.option("--workers", type=click.IntRange(min=0), default=0, help="Parallel runs (0: one per CPU core).")
+@click.option("--out", type=click.Path(path_type=Path), default=None, help="Sweep folder (default runs/sweep-<recipe stem>).")
+@click.option("--json", "as_json", is_flag=True, help="Machine-readable output.")
+def sweep_cmd(recipe: str, seeds: str, grid: tuple[str, ...], executor: str, address: str | None, workers: int,
+              out: Path | None, as_json: bool) -> None:  # fmt: skip
+    """Train and evaluate every combination of seeds and settings; merge the results into one dataset."""
+    from evoplan_cli.recipe import resolve_recipe_path
+    from evoplan_cli.sweep.grid import expand, parse_grid, parse_seeds
+    from evoplan_cli.sweep.run import report_text, run_sweep
+
+    specs = expand(parse_seeds(seeds), parse_grid(grid))
+    folder = out if out is not None else Path("runs") / f"sweep-{resolve_recipe_path(recipe).stem}"
+    report = run_sweep(recipe, specs, folder, executor, address, workers)
+    _emit(report, as_json, report_text(report, folder))
+
+
 def main() -> None:
     """Console entry point: turns :class:`InputError` into exit code 2 with one line."""
     try:

@@ -1,0 +1,154 @@
+"""`evoplan sweep`: a grid of runs (train + eval), on a local process pool or as Ray tasks.
+
+Each run writes a complete run folder ``SWEEP/runs/<run>/`` and, last, its ``done.json`` (atomic), so
+re-running a sweep skips finished runs and redoes only the missing or interrupted ones; a failed run is
+reported in ``sweep.json`` and does not stop the others. The finished runs' evaluation episodes merge
+into one Parquet dataset partitioned by run (``SWEEP/dataset/run=<run>/...``, hive partitioning,
+readable with ``pyarrow.dataset`` or ``pandas.read_parquet``), and ``summary.parquet`` holds, per
+combination of swept settings, the mean and standard deviation across seeds of the evaluation figures.
+"""
+
+from __future__ import annotations
+
+import json
+import multiprocessing
+import os
+import shutil
+import tempfile
+import traceback
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import pandas as pd
+import pyarrow as pa
+import pyarrow.dataset as ds
+
+from evoplan_cli.data import atomic_write, write_table
+from evoplan_cli.errors import InputError
+from evoplan_cli.recipe import load_recipe
+from evoplan_cli.sweep.grid import RunSpec
+
+DONE = "done.json"
+
+
+def run_folder(sweep_dir: Path, spec: RunSpec) -> Path:
+    return Path(sweep_dir) / "runs" / spec.folder_name
+
+
+def execute_run(recipe_path: str, spec: RunSpec, sweep_dir: str) -> dict:
+    """One run of the grid, in whatever process or Ray worker it lands: train, evaluate, mark done."""
+    from evoplan_cli.evaluation.pipeline import train_and_evaluate
+
+    folder = run_folder(Path(sweep_dir), spec)
+    try:
+        recipe = load_recipe(recipe_path, spec.overrides())
+        summary = train_and_evaluate(recipe, folder)
+    except Exception as e:  # a failed run is a row of the sweep report, never the end of the sweep
+        last = traceback.format_exception_only(type(e), e)[-1].strip()
+        return {"run_id": spec.run_id, "status": "failed", "error": last}
+    record = {"run_id": spec.run_id, "status": "done", "seed": spec.seed, "settings": dict(spec.settings),
+              "summary": summary}  # fmt: skip
+    text = json.dumps(record, indent=2).encode()
+    atomic_write(folder / DONE, lambda f: f.write(text))
+    return record
+
+
+def _run_local(recipe_path: str, specs: list[RunSpec], sweep_dir: Path, workers: int) -> list[dict]:
+    if workers <= 1:
+        return [execute_run(recipe_path, spec, str(sweep_dir)) for spec in specs]
+    with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+        return list(pool.map(execute_run, [recipe_path] * len(specs), specs, [str(sweep_dir)] * len(specs)))
+
+
+def _run_ray(recipe_path: str, specs: list[RunSpec], sweep_dir: Path, address: str | None, workers: int) -> list[dict]:
+    try:
+        import ray
+    except ImportError:
+        raise InputError("--executor ray: Ray is not installed (pip install -e \".[ray]\")") from None
+    started_here = not ray.is_initialized()
+    if started_here:
+        options = {"address": address} if address else {"num_cpus": max(workers, 1), "include_dashboard": False}
+        ray.init(log_to_driver=False, configure_logging=False, **options)
+    try:
+        task = ray.remote(num_cpus=1)(execute_run)
+        return ray.get([task.remote(recipe_path, spec, str(sweep_dir)) for spec in specs])
+    finally:
+        if started_here:
+            ray.shutdown()
+
+
+def merge_dataset(sweep_dir: Path, records: list[dict]) -> int:
+    """Write the finished runs' evaluation episodes as one hive-partitioned dataset; returns its rows."""
+    tables = []
+    for record in sorted(records, key=lambda r: r["run_id"]):
+        folder = run_folder(sweep_dir, RunSpec(record["seed"], tuple(record["settings"].items())))
+        table = pa.Table.from_pandas(pd.read_parquet(folder / "eval" / "episodes.parquet"), preserve_index=False)
+        n = table.num_rows
+        table = table.append_column("run_seed", pa.array([record["seed"]] * n, pa.int64()))
+        for key, value in record["settings"].items():
+            table = table.append_column(key, pa.array([str(value)] * n))
+        tables.append(table.append_column("run", pa.array([record["run_id"]] * n)))
+    if not tables:
+        return 0
+    merged = pa.concat_tables(tables, promote_options="default")
+    target = Path(sweep_dir) / "dataset"
+    staging = Path(tempfile.mkdtemp(dir=sweep_dir, prefix=".dataset."))
+    ds.write_dataset(merged, staging, format="parquet", partitioning=["run"], partitioning_flavor="hive",
+                     existing_data_behavior="overwrite_or_ignore")  # fmt: skip
+    if target.exists():
+        shutil.rmtree(target)
+    os.replace(staging, target)
+    return merged.num_rows
+
+
+def summary_table(records: list[dict]) -> pd.DataFrame:
+    """Mean and standard deviation across seeds of each method's evaluation figures, per setting combination."""
+    rows = []
+    for record in records:
+        for method, stats in record["summary"].get("methods", {}).items():
+            rows.append({**{k: str(v) for k, v in record["settings"].items()}, "seed": record["seed"], "method": method,
+                         **{k: v for k, v in stats.items() if isinstance(v, (int, float))}})  # fmt: skip
+    if not rows:
+        return pd.DataFrame()
+    frame = pd.DataFrame(rows)
+    keys = [c for c in frame.columns if c not in ("seed",) and frame[c].dtype == object]
+    figures = [c for c in frame.columns if c not in keys and c != "seed"]
+    grouped = frame.groupby(keys, sort=True)[figures].agg(["mean", "std"])
+    grouped.columns = [f"{figure}_{stat}" for figure, stat in grouped.columns]
+    return grouped.reset_index().assign(seeds=frame.groupby(keys, sort=True).size().to_numpy())
+
+
+def run_sweep(recipe_path: str, specs: list[RunSpec], out: Path, executor: str = "local", address: str | None = None,
+              workers: int = 0) -> dict:  # fmt: skip
+    """Run the missing runs of the grid, merge, summarise; returns the sweep report (also ``sweep.json``)."""
+    load_recipe(recipe_path, specs[0].overrides())  # a bad recipe or setting fails here, before any run starts
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    finished = {s.run_id: json.loads((run_folder(out, s) / DONE).read_text()) for s in specs
+                if (run_folder(out, s) / DONE).is_file()}  # fmt: skip
+    missing = [s for s in specs if s.run_id not in finished]
+    workers = workers or os.cpu_count() or 1
+    if executor == "ray":
+        results = _run_ray(recipe_path, missing, out, address, workers)
+    else:
+        results = _run_local(recipe_path, missing, out, min(workers, len(missing)))
+    done = [*finished.values(), *(r for r in results if r["status"] == "done")]
+    rows = merge_dataset(out, done)
+    table = summary_table(done)
+    if len(table):
+        write_table(out / "summary.parquet", pa.Table.from_pandas(table, preserve_index=False))
+    report = {
+        "runs": len(specs), "skipped": sorted(finished), "executed": sorted(r["run_id"] for r in results),
+        "failed": [{"run_id": r["run_id"], "error": r["error"]} for r in results if r["status"] == "failed"],
+        "dataset_rows": rows, "executor": executor,
+    }  # fmt: skip
+    text = json.dumps(report, indent=2).encode()
+    atomic_write(out / "sweep.json", lambda f: f.write(text))
+    return report
+
+
+def report_text(report: dict, folder: Path) -> str:
+    lines = [f"sweep of {report['runs']} runs: {len(report['executed'])} executed, {len(report['skipped'])} already done, "
+             f"{len(report['failed'])} failed; {report['dataset_rows']} episodes merged into {folder / 'dataset'}"]  # fmt: skip
+    lines += [f"failed {f['run_id']}: {f['error']}" for f in report["failed"]]
+    return "\n".join(lines)
