@@ -182,6 +182,54 @@ def sweep_cmd(recipe: str, seeds: str, grid: tuple[str, ...], executor: str, add
     _emit(report, as_json, report_text(report, folder))
 
 
+@cli.group()
+def fmu() -> None:
+    """Build, inspect and check FMU plant models (FMI 2.0 Co-Simulation, e.g. fmus/suction_gripper)."""
+
+
+@fmu.command("build")
+@click.argument("source", type=click.Path(path_type=Path))
+@click.option("--out", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="The .fmu to write (default SOURCE.fmu, e.g. fmus/suction_gripper.fmu).")
+@click.option("--json", "as_json", is_flag=True, help="Machine-readable output.")
+def fmu_build_cmd(source: Path, out: Path | None, as_json: bool) -> None:
+    """Compile the FMU source folder SOURCE (modelDescription.xml + sources/) with fmpy's CMake build."""
+    from evoplan_cli.fmu.build import BuildError, build_fmu
+
+    try:
+        target = build_fmu(source, out)
+    except BuildError as e:
+        raise click.ClickException(str(e)) from None
+    _emit({"fmu": str(target)}, as_json, f"built {target}")
+
+
+@fmu.command("info")
+@click.argument("path", type=click.Path(path_type=Path))
+@click.option("--json", "as_json", is_flag=True, help="Machine-readable output.")
+def fmu_info_cmd(path: Path, as_json: bool) -> None:
+    """Interfaces, platforms and variables of the FMU at PATH."""
+    from evoplan_cli.fmu.info import fmu_info, fmu_info_text
+
+    info = fmu_info(path)
+    _emit(info, as_json, fmu_info_text(info))
+
+
+@fmu.command("check")
+@click.argument("path", type=click.Path(path_type=Path))
+@click.option("--recipe", default=None, help="Robot, plant.mapping and plant.parameters from this recipe (default: UR5, default mapping).")
+@click.option("--mass", type=float, default=2.5, show_default=True, help="Object mass for the short simulation, kg.")
+@click.option("--json", "as_json", is_flag=True, help="Machine-readable output.")
+def fmu_check_cmd(path: Path, recipe: str | None, mass: float, as_json: bool) -> None:
+    """fmpy's validation of PATH plus a short simulation through the FMU plant."""
+    from evoplan_cli.fmu.check import check_fmu, check_text
+    from evoplan_cli.recipe import load_recipe
+
+    if mass < 0:
+        raise InputError(f"--mass: must be >= 0 kg, got {mass}")
+    report = check_fmu(path, load_recipe(recipe) if recipe is not None else None, mass)
+    _emit(report, as_json, check_text(report))
+
+
 def main() -> None:
     """Console entry point: turns :class:`InputError` into exit code 2 with one line."""
     try:

@@ -117,11 +117,11 @@
     </ScalarVariable>
     <!-- 23 -->
     <ScalarVariable name="stiffness_lateral" valueReference="22" causality="parameter" variability="fixed" description="cup and strut stiffness along sensor x and y">
-      <Real unit="N/m" start="20000.0"/>
+      <Real unit="N/m" start="40000.0"/>
     </ScalarVariable>
     <!-- 24 -->
     <ScalarVariable name="stiffness_axial" valueReference="23" causality="parameter" variability="fixed" description="cup and strut stiffness along sensor z">
-      <Real unit="N/m" start="100000.0"/>
+      <Real unit="N/m" start="200000.0"/>
     </ScalarVariable>
     <!-- 25 -->
     <ScalarVariable name="stiffness_tilt" valueReference="24" causality="parameter" variability="fixed" description="tilt stiffness about sensor x and y">
@@ -129,15 +129,15 @@
     </ScalarVariable>
     <!-- 26 -->
     <ScalarVariable name="damping_lateral" valueReference="25" causality="parameter" variability="fixed" description="damping along sensor x and y">
-      <Real unit="N.s/m" start="30.0"/>
+      <Real unit="N.s/m" start="100.0"/>
     </ScalarVariable>
     <!-- 27 -->
     <ScalarVariable name="damping_axial" valueReference="26" causality="parameter" variability="fixed" description="damping along sensor z">
-      <Real unit="N.s/m" start="100.0"/>
+      <Real unit="N.s/m" start="200.0"/>
     </ScalarVariable>
     <!-- 28 -->
     <ScalarVariable name="damping_tilt" valueReference="27" causality="parameter" variability="fixed" description="tilt damping about sensor x and y">
-      <Real unit="N.m.s/rad" start="0.05"/>
+      <Real unit="N.m.s/rad" start="0.1"/>
     </ScalarVariable>
     <!-- 29 -->
     <ScalarVariable name="suction_force" valueReference="28" causality="parameter" variability="fixed" description="vacuum holding force of the cup">

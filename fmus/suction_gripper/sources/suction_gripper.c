@@ -100,12 +100,12 @@ static void set_start_values(Gripper *g) {
     r[VR_STRUT_MASS] = 0.0106;
     r[VR_STRUT_LENGTH] = 0.05;
     r[VR_STRUT_DIAMETER] = 0.01;
-    r[VR_STIFFNESS_LATERAL] = 2.0e4;
-    r[VR_STIFFNESS_AXIAL] = 1.0e5;
+    r[VR_STIFFNESS_LATERAL] = 4.0e4;
+    r[VR_STIFFNESS_AXIAL] = 2.0e5;
     r[VR_STIFFNESS_TILT] = 50.0;
-    r[VR_DAMPING_LATERAL] = 30.0;
-    r[VR_DAMPING_AXIAL] = 100.0;
-    r[VR_DAMPING_TILT] = 0.05;
+    r[VR_DAMPING_LATERAL] = 100.0;
+    r[VR_DAMPING_AXIAL] = 200.0;
+    r[VR_DAMPING_TILT] = 0.1;
     r[VR_SUCTION_FORCE] = 100.0;
     r[VR_FRICTION_COEFFICIENT] = 0.5;
     r[VR_SENSOR_CUTOFF] = 100.0;

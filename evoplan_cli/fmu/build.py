@@ -1,0 +1,104 @@
+"""`evoplan fmu build`: compile an FMU source folder into ``NAME.fmu`` through fmpy's CMake build.
+
+A source folder holds ``modelDescription.xml`` (FMI 2.0, its ``<SourceFiles>`` listing the C files)
+and ``sources/``. The FMI 2.0 headers come from fmpy's ``c-code`` folder (its CMake project adds it to
+the include path). The archive gets ``modelDescription.xml``, ``sources/`` and
+``binaries/<platform>/NAME.so`` and is written atomically: a failed or interrupted build leaves the
+previous ``.fmu`` (or none), never half of one.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import zipfile
+from contextlib import contextmanager
+from pathlib import Path
+from typing import IO, Iterator
+
+import fmpy
+from fmpy.build import build_platform_binary
+
+from evoplan_cli.data.io import atomic_write
+from evoplan_cli.errors import InputError
+from evoplan_cli.fmu.archive import _first_line, check_interface
+
+
+class BuildError(RuntimeError):
+    """The C build failed; the message names the log with CMake's and the compiler's output."""
+
+
+def source_description(source: Path) -> fmpy.model_description.ModelDescription:
+    """Read and check the source folder's model description (FMI 2.0 CS, listed sources present)."""
+    xml = source / "modelDescription.xml"
+    if not source.is_dir():
+        raise InputError(f"{source}: no such FMU source folder")
+    if not xml.is_file():
+        raise InputError(f"{source}: no modelDescription.xml (an FMU source folder holds it and sources/)")
+    try:
+        description = fmpy.read_model_description(str(xml), validate=True)
+    except Exception as e:
+        raise InputError(f"{xml}: {_first_line(e)}") from None
+    check_interface(xml, description)
+    if not description.buildConfigurations:
+        raise InputError(f"{xml}: CoSimulation lists no <SourceFiles>")
+    for name in description.buildConfigurations[0].sourceFileSets[0].sourceFiles:
+        if not (source / "sources" / name).is_file():
+            raise InputError(f"{xml}: SourceFiles: no file sources/{name}")
+    return description
+
+
+@contextmanager
+def _output_to(log: Path) -> Iterator[None]:
+    """Send this process's stdout and stderr (file descriptors 1 and 2, so subprocesses too) to ``log``."""
+    sys.stdout.flush()
+    sys.stderr.flush()
+    saved = [os.dup(1), os.dup(2)]
+    with open(log, "wb") as file:
+        os.dup2(file.fileno(), 1)
+        os.dup2(file.fileno(), 2)
+        try:
+            yield
+        finally:
+            os.dup2(saved[0], 1)
+            os.dup2(saved[1], 2)
+            for fd in saved:
+                os.close(fd)
+
+
+def _zip_folder(folder: Path) -> "callable[[IO[bytes]], None]":
+    def write(file: IO[bytes]) -> None:
+        with zipfile.ZipFile(file, "w", zipfile.ZIP_DEFLATED) as archive:
+            for member in sorted(p for p in folder.rglob("*") if p.is_file()):
+                archive.write(member, member.relative_to(folder).as_posix())
+
+    return write
+
+
+def build_fmu(source: str | Path, target: str | Path | None = None) -> Path:
+    """Build ``source`` (e.g. ``fmus/suction_gripper``) into ``target`` (default ``fmus/suction_gripper.fmu``).
+
+    The CMake and compiler output goes to ``<target>.build.log`` (kept only when the build fails).
+    """
+    source = Path(source)
+    source_description(source)
+    target = Path(target) if target is not None else source.with_suffix(".fmu")
+    log = target.with_name(target.name + ".build.log")
+    with tempfile.TemporaryDirectory(prefix="evoplan-fmu-build-") as scratch:
+        staging, build = Path(scratch) / "fmu", Path(scratch) / "build"
+        staging.mkdir()
+        build.mkdir()
+        shutil.copy2(source / "modelDescription.xml", staging / "modelDescription.xml")
+        shutil.copytree(source / "sources", staging / "sources")
+        try:
+            with _output_to(log):
+                # -lm at the end of the link line: the model uses exp, sqrt, log, cos
+                build_platform_binary(staging, build, cmake_options={"CMAKE_C_STANDARD_LIBRARIES:STRING": "-lm"})
+        except subprocess.CalledProcessError:
+            raise BuildError(f"{source}: build failed, see {log}") from None
+        atomic_write(target, _zip_folder(staging))
+    log.unlink(missing_ok=True)
+    return target
