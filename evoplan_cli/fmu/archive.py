@@ -10,6 +10,7 @@ from __future__ import annotations
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
+from xml.etree import ElementTree
 
 import fmpy
 from fmpy.model_description import ModelDescription, ScalarVariable
@@ -33,22 +34,42 @@ class Fmu:
         return {v.name: v for v in self.description.modelVariables}
 
 
-def _first_line(error: Exception) -> str:
+def first_line(error: Exception) -> str:
     problems = getattr(error, "problems", None)
     text = problems[0] if problems else str(error)
     return (text.strip().splitlines() or [type(error).__name__])[0]
 
 
-def read_description(path: Path) -> ModelDescription:
-    """The model description of an FMU file, or :class:`InputError` naming the file."""
+def _raw_description(path: Path) -> bytes:
+    """The bytes of ``modelDescription.xml`` in the FMU file ``path``, or :class:`InputError`."""
     if not path.is_file():
         raise InputError(f"{path}: no such file")
     if not zipfile.is_zipfile(path):
         raise InputError(f"{path}: not an FMU (not a zip archive)")
     try:
+        with zipfile.ZipFile(path) as archive:
+            return archive.read("modelDescription.xml")
+    except KeyError:
+        raise InputError(f"{path}: not an FMU (no modelDescription.xml in the archive)") from None
+    except (zipfile.BadZipFile, OSError) as e:
+        raise InputError(f"{path}: broken zip archive ({e})") from None
+
+
+def fmi_version(path: Path) -> str:
+    """The ``fmiVersion`` attribute of the FMU's model description (read before any schema validation)."""
+    try:
+        return ElementTree.fromstring(_raw_description(path)).get("fmiVersion", "")
+    except ElementTree.ParseError as e:
+        raise InputError(f"{path}: broken modelDescription.xml ({e})") from None
+
+
+def read_description(path: Path) -> ModelDescription:
+    """The model description of an FMU file (any FMI version fmpy reads), or :class:`InputError`."""
+    _raw_description(path)
+    try:
         return fmpy.read_model_description(str(path))
-    except Exception as e:  # fmpy raises plain Exceptions (missing entry, XML and schema errors)
-        raise InputError(f"{path}: broken modelDescription.xml ({_first_line(e)})") from None
+    except Exception as e:  # fmpy raises plain Exceptions (XML syntax, schema, unknown version)
+        raise InputError(f"{path}: broken modelDescription.xml ({first_line(e)})") from None
 
 
 def check_interface(path: Path, description: ModelDescription) -> None:
@@ -62,6 +83,9 @@ def check_interface(path: Path, description: ModelDescription) -> None:
 def open_fmu(path: str | Path) -> Fmu:
     """Check ``path`` as an FMI 2.0 Co-Simulation FMU with a binary for this platform."""
     path = Path(path)
+    version = fmi_version(path)
+    if version != "2.0":
+        raise InputError(f"{path}: fmiVersion {version or '(missing)'}: evoplan drives FMI 2.0 FMUs")
     description = read_description(path)
     check_interface(path, description)
     if fmpy.platform not in fmpy.supported_platforms(str(path)):
@@ -74,4 +98,4 @@ def extract(fmu: Fmu, folder: Path) -> Path:
     try:
         return Path(fmpy.extract(str(fmu.path), unzipdir=str(folder)))
     except Exception as e:  # illegal member paths, truncated archive
-        raise InputError(f"{fmu.path}: cannot be unpacked ({_first_line(e)})") from None
+        raise InputError(f"{fmu.path}: cannot be unpacked ({first_line(e)})") from None

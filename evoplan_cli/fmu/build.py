@@ -24,7 +24,7 @@ from fmpy.build import build_platform_binary
 
 from evoplan_cli.data.io import atomic_write
 from evoplan_cli.errors import InputError
-from evoplan_cli.fmu.archive import _first_line, check_interface
+from evoplan_cli.fmu.archive import first_line, check_interface
 
 
 class BuildError(RuntimeError):
@@ -41,7 +41,7 @@ def source_description(source: Path) -> fmpy.model_description.ModelDescription:
     try:
         description = fmpy.read_model_description(str(xml), validate=True)
     except Exception as e:
-        raise InputError(f"{xml}: {_first_line(e)}") from None
+        raise InputError(f"{xml}: {first_line(e)}") from None
     check_interface(xml, description)
     if not description.buildConfigurations:
         raise InputError(f"{xml}: CoSimulation lists no <SourceFiles>")
