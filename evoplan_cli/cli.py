@@ -122,6 +122,45 @@ def simulate_cmd(recipe: str, method: str, masses: tuple[float, ...], path_kind:
     _emit({"out": str(folder), "episodes": rows}, as_json, "\n".join([*map(episode_line, rows), f"wrote {folder}"]))
 
 
+@cli.command("eval")
+@click.argument("recipe")
+@click.option("--model", "model_dir", required=True, type=click.Path(path_type=Path), help="Run folder of `evoplan train`.")
+@click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None, help="Output folder (default MODEL/eval).")
+@click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE", help="Override a recipe value (repeatable).")
+@click.option("--json", "as_json", is_flag=True, help="Print summary.json.")
+def eval_cmd(recipe: str, model_dir: Path, out: Path | None, overrides: tuple[str, ...], as_json: bool) -> None:
+    """Evaluate on the meander (paper IV): original, proposed, speed-adjust (per mass and worst case), oracle,
+    identify-oracle on the same trials; writes episodes.parquet, ticks.parquet and summary.json."""
+    from evoplan_cli.evaluation.runner import run_eval
+    from evoplan_cli.evaluation.summary import summary_text
+    from evoplan_cli.recipe import load_recipe
+
+    summary = run_eval(load_recipe(recipe, overrides), model_dir, out)
+    _emit(summary, as_json, f"{summary_text(summary)}\nwrote {summary['out']}")
+
+
+@cli.command("report")
+@click.argument("run_dir", type=click.Path(path_type=Path))
+def report_cmd(run_dir: Path) -> None:
+    """Write RUN_DIR/report.md (claims, tables, figures) from the evaluation in RUN_DIR/eval or RUN_DIR."""
+    from evoplan_cli.evaluation.report import run_report
+
+    click.echo(f"wrote {run_report(run_dir)}")
+
+
+@cli.command("run")
+@click.argument("recipe")
+@click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None,
+              help="Run folder (default runs/<recipe stem>).")
+@click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE", help="Override a recipe value (repeatable).")
+def run_cmd(recipe: str, out: Path | None, overrides: tuple[str, ...]) -> None:
+    """Plan, train, evaluate and report RECIPE in one run folder: the main job."""
+    from evoplan_cli.evaluation.pipeline import run_pipeline
+    from evoplan_cli.recipe import load_recipe
+
+    run_pipeline(load_recipe(recipe, overrides), out, echo=click.echo)
+
+
 @cli.command("export")
 @click.argument("run_dir", type=click.Path(path_type=Path))
 @click.option("--format", "fmt", type=click.Choice(["ros"]), default="ros", show_default=True,

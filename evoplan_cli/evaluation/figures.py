@@ -1,0 +1,133 @@
+"""The evaluation figures (PNG, matplotlib Agg): paper Figs. 7, 8, 9 and transport time against mass.
+
+Each function draws one figure from ``episodes.parquet`` (and ``ticks.parquet`` for Fig. 9) and the
+summary, writes it to ``path`` and returns the path. Forces are the strut shear in the sensor frame
+(N), accelerations the accelerometer's (m/s^2), times in s, masses in kg.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+
+from evoplan_cli.evaluation.runner import ACTION_STEP, METHODS, N_ACTIONS  # noqa: E402
+from evoplan_cli.evaluation.summary import bin_index  # noqa: E402
+
+STYLE = {  # colour and marker per method, the same in every figure
+    "original": ("tab:red", "o"),
+    "proposed": ("tab:blue", "s"),
+    "speed-adjust": ("tab:green", "^"),
+    "speed-adjust-worst-case": ("tab:olive", "v"),
+    "oracle": ("black", "D"),
+    "identify-oracle": ("tab:purple", "x"),
+}
+DPI = 120
+
+
+def _save(figure: plt.Figure, path: Path) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    figure.savefig(path, dpi=DPI, bbox_inches="tight")
+    plt.close(figure)
+    return path
+
+
+def _limit_lines(axis: plt.Axes, violation_n: float, drop_n: float, symmetric: bool) -> None:
+    """Dashed violation limit and dotted drop threshold (both signs when ``symmetric``)."""
+    for sign in (1, -1) if symmetric else (1,):
+        axis.axhline(sign * violation_n, color="tab:orange", ls="--", lw=1,
+                     label=f"limit ±{violation_n:g} N" if sign == 1 else None)  # fmt: skip
+        axis.axhline(sign * drop_n, color="tab:red", ls=":", lw=1, label=f"drop ±{drop_n:g} N" if sign == 1 else None)
+
+
+def action_rates_figure(summary: dict, path: Path) -> Path:
+    """Paper Fig. 7: share of each action (acceleration reduction 0..50 %) per mass bin, stacked."""
+    bins = summary["action_rate_by_mass"]
+    labels = [f"{b['mass_lo_kg']:.1f}–{b['mass_hi_kg']:.1f}\nn={b['episodes']}" for b in bins]
+    rates = np.array([b["rates"] or [0.0] * N_ACTIONS for b in bins])
+    colours = plt.get_cmap("viridis_r")(np.linspace(0.1, 0.95, N_ACTIONS))
+    figure, axis = plt.subplots(figsize=(8, 4.2))
+    bottom = np.zeros(len(bins))
+    for k in range(N_ACTIONS):
+        axis.bar(labels, 100 * rates[:, k], bottom=bottom, color=colours[k], label=f"−{100 * ACTION_STEP * k:.0f} %")
+        bottom += 100 * rates[:, k]
+    axis.set(xlabel="object mass (kg), n = episodes", ylabel="share of waypoints (%)", ylim=(0, 100),
+             title="Selected action rate by mass, proposed (paper Fig. 7)")  # fmt: skip
+    axis.legend(title="acceleration", bbox_to_anchor=(1.01, 1), loc="upper left", fontsize=9)
+    axis.tick_params(axis="x", labelsize=8)
+    return _save(figure, path)
+
+
+def sensor_by_mass_figure(episodes: pd.DataFrame, summary: dict, edges: np.ndarray, path: Path) -> Path:
+    """Paper Fig. 8: mean peak |A_x|, |A_y| (accelerometer) and |F_x|, |F_y| per mass bin, original vs proposed."""
+    trials = episodes[~episodes.case].assign(bin=lambda d: bin_index(d.mass_kg, edges))
+    centre = 0.5 * (edges[:-1] + edges[1:])
+    panels = [("peak_ax_mps2", "mean peak |A_x| (m/s²)"), ("peak_ay_mps2", "mean peak |A_y| (m/s²)"),
+              ("peak_fx_n", "mean peak |F_x| (N)"), ("peak_fy_n", "mean peak |F_y| (N)")]  # fmt: skip
+    figure, axes = plt.subplots(2, 2, figsize=(10, 6.5), sharex=True)
+    for axis, (column, label) in zip(axes.flat, panels):
+        for method in ("original", "proposed"):
+            mean = trials[trials.method == method].groupby("bin")[column].mean()
+            colour, marker = STYLE[method]
+            axis.plot(centre[mean.index], mean.to_numpy(), color=colour, marker=marker, label=method)
+        if column.endswith("_n"):
+            _limit_lines(axis, summary["violation_n"], summary["drop_n"], symmetric=False)
+        axis.set(ylabel=label)
+        axis.grid(alpha=0.3)
+    for axis in axes[1]:
+        axis.set(xlabel="object mass (kg, bin centre)")
+    axes[0, 0].legend()
+    axes[1, 0].legend(fontsize=8)
+    figure.suptitle("Sensor peaks by mass, averaged per bin (paper Fig. 8)")
+    return _save(figure, path)
+
+
+def force_at_case_figure(episodes: pd.DataFrame, ticks: pd.DataFrame, summary: dict, path: Path) -> Path:
+    """Paper Fig. 9: strut shear F_x, F_y over time at the case mass for original, proposed, speed-adjust."""
+    case = episodes[episodes.case].set_index("method")
+    figure, axes = plt.subplots(2, 1, figsize=(9, 6.5), sharex=True)
+    for method in ("original", "proposed", "speed-adjust"):
+        row = case.loc[method]
+        force = np.vstack(ticks.force[ticks.episode_index == row.episode_index].to_numpy())
+        t = ticks.timestamp[ticks.episode_index == row.episode_index].to_numpy()
+        colour, _ = STYLE[method]
+        end = f"dropped at {row.executed_time_s:.2f} s" if row.dropped else f"T = {row.executed_time_s:.2f} s"
+        for axis, component in zip(axes, range(2)):
+            axis.plot(t, force[:, component], color=colour, lw=1.2, label=f"{method} ({end})")
+        if row.dropped:  # on the axis whose shear crossed the drop threshold
+            component = int(np.argmax(np.abs(force[-1, :2])))
+            axes[component].plot(t[-1], force[-1, component], "X", color=colour, ms=10)
+    for axis, name in zip(axes, ("F_x", "F_y")):
+        _limit_lines(axis, summary["violation_n"], summary["drop_n"], symmetric=True)
+        axis.set(ylabel=f"${name}$ on the strut (N)")
+        axis.grid(alpha=0.3)
+    handles, labels = axes[0].get_legend_handles_labels()
+    figure.legend(handles, labels, loc="lower center", ncol=3, fontsize=9, bbox_to_anchor=(0.5, -0.06))
+    axes[1].set(xlabel="time from motion start (s)")
+    mass = summary["case_4_89kg"]["original"]["mass_kg"]
+    figure.suptitle(f"Strut force at {mass:g} kg (paper Fig. 9; × marks the drop)")
+    return _save(figure, path)
+
+
+def transport_time_figure(episodes: pd.DataFrame, summary: dict, path: Path) -> Path:
+    """Transport time against mass for every method; a drop is drawn hollow at the time it happened."""
+    figure, axis = plt.subplots(figsize=(9, 5))
+    for method in [m for m in METHODS if m in set(episodes.method)]:
+        runs = episodes[episodes.method == method].sort_values("mass_kg")
+        colour, marker = STYLE[method]
+        done, dropped = runs[~runs.dropped], runs[runs.dropped]
+        axis.plot(done.mass_kg, done.executed_time_s, color=colour, marker=marker, ms=5, lw=0.8, label=method)
+        if len(dropped):
+            axis.scatter(dropped.mass_kg, dropped.executed_time_s, facecolors="none", edgecolors=colour, marker="o",
+                         s=40, label=f"{method}: dropped (time of drop)")  # fmt: skip
+    axis.axhline(summary["planned_time_s"], color="gray", ls="--", lw=1, label="planned (original timing)")
+    axis.set(xlabel="object mass (kg)", ylabel="transport time (s)",
+             title="Transport time by mass on the evaluation meander")  # fmt: skip
+    axis.grid(alpha=0.3)
+    axis.legend(fontsize=8, bbox_to_anchor=(1.01, 1), loc="upper left")
+    return _save(figure, path)

@@ -1,0 +1,148 @@
+"""The `evoplan report` command: ``report.md`` with the claims checked, the tables and the figures.
+
+RUN_DIR is a training run folder with an ``eval/`` folder inside (what ``evoplan eval`` writes by
+default), or an evaluation folder itself. Figures go to ``<eval>/figures/``; ``report.md`` to RUN_DIR.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import pandas as pd
+import pyarrow.parquet as pq
+from pydantic import ValidationError
+
+from evoplan_cli.data import atomic_write
+from evoplan_cli.errors import InputError
+from evoplan_cli.evaluation.figures import action_rates_figure, force_at_case_figure, sensor_by_mass_figure, transport_time_figure
+from evoplan_cli.evaluation.runner import ACTION_STEP, METHODS, N_ACTIONS
+from evoplan_cli.evaluation.summary import Summary, summary_bins
+
+FIGURES = {  # file name -> caption
+    "fig7_action_rate_by_mass.png": "Selected action rate by mass (paper Fig. 7)",
+    "fig8_sensor_by_mass.png": "Mean peak acceleration and force by mass, original vs proposed (paper Fig. 8)",
+    "fig9_force_at_case.png": "Strut force over time at the case mass (paper Fig. 9)",
+    "transport_time_by_mass.png": "Transport time by mass, every method",
+}
+
+
+def eval_folder(run_dir: Path) -> Path:
+    """The evaluation folder of ``run_dir`` (``run_dir/eval``, or ``run_dir`` itself)."""
+    for folder in (run_dir / "eval", run_dir):
+        if (folder / "summary.json").is_file():
+            return folder
+    raise InputError(f"{run_dir}: no summary.json in it or in {run_dir / 'eval'} (run `evoplan eval` first)")
+
+
+def read_summary(folder: Path) -> dict:
+    path = folder / "summary.json"
+    try:
+        return Summary.model_validate(json.loads(path.read_text())).model_dump(mode="json")
+    except (json.JSONDecodeError, ValidationError) as e:
+        raise InputError(f"{path}: not an evoplan summary ({type(e).__name__})") from None
+
+
+def _value(x: object) -> str:
+    if x is None:
+        return "–"
+    if isinstance(x, bool):
+        return "yes" if x else "no"
+    if isinstance(x, float):
+        return f"{x:.3g}" if abs(x) < 1e-2 or abs(x) >= 1e3 else f"{x:.2f}"
+    return str(x)
+
+
+def _table(header: list[str], rows: list[list[object]]) -> str:
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(_value(v) for v in row) + " |" for row in rows]
+    return "\n".join(lines)
+
+
+def _verdict(passed: bool | None) -> str:
+    return {True: "**pass**", False: "**FAIL**", None: "not measurable"}[passed]
+
+
+def report_text(summary: dict, figures: dict[str, str]) -> str:
+    """The report as Markdown; ``figures`` maps captions to paths relative to the report."""
+    s = summary
+    case_mass = next(iter(s["case_4_89kg"].values()))["mass_kg"]
+    methods = [m for m in METHODS if m in s["methods"]]
+    claims = _table(["claim", "paper", "measured", "result"], [
+        [c["statement"], c["paper"], ", ".join(f"{k} = {_value(v)}" for k, v in c["measured"].items()), _verdict(c["passed"])]
+        for c in s["claims"]
+    ])  # fmt: skip
+    stats = _table(
+        ["method", "completed", "mean T (s)", "max T (s)", "max abs F_x (N)", "max abs F_y (N)", "violating waypoints", "drops"],
+        [[m, f"{st['completed']}/{st['episodes']}", st["mean_time_s"], st["max_time_s"], st["max_abs_fx_n"],
+          st["max_abs_fy_n"], st["violations"], st["drops"]] for m, st in ((m, s["methods"][m]) for m in methods)],
+    )  # fmt: skip
+    case = _table(
+        ["method", "T (s)", "peak abs F_x (N)", "peak abs F_y (N)", "violating waypoints", "dropped"],
+        [[m, c["time_s"], c["peak_fx_n"], c["peak_fy_n"], c["violations"], c["dropped"]]
+         for m, c in ((m, s["case_4_89kg"][m]) for m in methods)],
+    )  # fmt: skip
+    bins = lambda b: f"{b['mass_lo_kg']:.1f}–{b['mass_hi_kg']:.1f}"  # noqa: E731
+    actions = _table(
+        ["mass (kg)", "episodes", *[f"−{100 * ACTION_STEP * k:.0f} %" for k in range(N_ACTIONS)]],
+        [[bins(b), b["episodes"], *([f"{100 * r:.0f} %" for r in b["rates"]] if b["rates"] else [None] * N_ACTIONS)]
+         for b in s["action_rate_by_mass"]],
+    )  # fmt: skip
+    ratios = _table(["mass (kg)", "episodes", "proposed / oracle", "proposed / speed-adjust"],
+                    [[bins(b), b["episodes"], b["proposed_over_oracle"], b["proposed_over_speed_adjust"]] for b in s["ratios"]])  # fmt: skip
+    passed = sum(c["passed"] is True for c in s["claims"])
+    pictures = "\n\n".join(f"![{caption}]({path})\n\n*{caption}.*" for caption, path in figures.items())
+    return f"""# Evaluation report
+
+Recipe `{s['recipe']}`, model `{s['model']}`, robot `{s['robot']}`, path `{s['path']}` (never used in training).
+{s['trials']} trials with random masses, plus the paper's {case_mass:g} kg case; limits: violation
+±{s['violation_n']:g} N, drop ±{s['drop_n']:g} N on the strut shear F_x, F_y (sensor frame). The
+original timing takes {s['planned_time_s']:.3f} s. Times are transport times of completed runs.
+
+## Claims ({passed} of {len(s['claims'])} pass)
+
+{claims}
+
+## Methods over the {s['trials']} trials
+
+{stats}
+
+## The {case_mass:g} kg case (Fig. 9)
+
+{case}
+
+## Actions of the proposed method by mass (Fig. 7)
+
+{actions}
+
+## Time ratios by mass (mean of per-trial ratios, completed runs)
+
+{ratios}
+
+## Figures
+
+{pictures}
+"""
+
+
+def run_report(run_dir: Path) -> Path:
+    """The ``evoplan report`` command: draw the figures and write ``run_dir/report.md``; returns its path."""
+    run_dir = Path(run_dir)
+    folder = eval_folder(run_dir)
+    summary = read_summary(folder)
+    episodes = pd.read_parquet(folder / "episodes.parquet")
+    case_ids = episodes.episode_index[episodes.case].tolist()
+    ticks = pq.read_table(folder / "ticks.parquet", columns=["episode_index", "timestamp", "force"],
+                          filters=[("episode_index", "in", case_ids)]).to_pandas()  # fmt: skip
+    paths = list(FIGURES)
+    figure_dir = folder / "figures"
+    drawn = [
+        action_rates_figure(summary, figure_dir / paths[0]),
+        sensor_by_mass_figure(episodes, summary, summary_bins(summary), figure_dir / paths[1]),
+        force_at_case_figure(episodes, ticks, summary, figure_dir / paths[2]),
+        transport_time_figure(episodes, summary, figure_dir / paths[3]),
+    ]
+    figures = {FIGURES[p.name]: os.path.relpath(p, run_dir) for p in drawn}
+    text = report_text(summary, figures).encode()
+    return atomic_write(run_dir / "report.md", lambda file: file.write(text))

@@ -1,0 +1,205 @@
+"""The `evoplan eval` command: every method on the evaluation meander (paper IV-A), the same trials for each.
+
+Trials: ``eval.trials`` object masses drawn uniformly from ``eval.mass_range_kg`` (seeded with
+``eval.seed``, default the recipe's seed), then the paper's case ``eval.case_mass_kg`` (Fig. 9) as one
+more trial. Every method runs every trial with the same sensor-noise seed, so methods are compared on
+identical conditions. The centre of mass stays at its nominal place (paper: "fixed").
+
+Episodes are independent and seeded, so they run in a process pool and are gathered in task order:
+the output does not depend on the number of workers.
+
+Writes into the output folder: ``episodes.parquet`` (:data:`EVAL_EPISODES_SCHEMA`), ``ticks.parquet``
+(:data:`~evoplan_cli.simulation.dataset.TICKS_SCHEMA`, every tick of every episode), ``summary.json``
+(:mod:`evoplan_cli.evaluation.summary`) and ``meta/info.json``.
+"""
+
+from __future__ import annotations
+
+import json
+import multiprocessing
+import os
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pyarrow as pa
+import torch
+
+from evoplan_cli.data import atomic_write, write_meta, write_table
+from evoplan_cli.errors import InputError
+from evoplan_cli.fmu.plant import strut_plant_from_recipe
+from evoplan_cli.learning.policy import LearnedPolicy
+from evoplan_cli.plant import FEATURE_NAMES, Payload, load_plant
+from evoplan_cli.recipe import Recipe
+from evoplan_cli.simulation.dataset import EPISODES_SCHEMA, EpisodeInfo, episode_row, ticks_table
+from evoplan_cli.simulation.executor import Controller, Episode, FixedTiming, RetimedTiming, TimingSource, execute, full_speed
+from evoplan_cli.simulation.methods import baseline_timing
+from evoplan_cli.simulation.simulate import execution_settings, meander_transfer
+
+#: The methods of the evaluation, in table order: the paper's three, then the two informed baselines.
+METHODS: tuple[str, ...] = ("original", "proposed", "speed-adjust", "speed-adjust-worst-case", "oracle", "identify-oracle")
+#: Acceleration reduction per action step (DESIGN.md: action k reduces by 10 k %).
+ACTION_STEP = 0.1
+N_ACTIONS = 6
+
+_LIST = pa.list_(pa.float64())
+EVAL_EPISODES_SCHEMA = pa.schema([
+    *EPISODES_SCHEMA,
+    ("trial", pa.int64()),  # trial number; the same trial (mass, noise seed) for every method
+    ("case", pa.bool_()),  # the paper's 4.89 kg case (Fig. 9), not one of the random trials
+    ("peak_ax_mps2", pa.float64()), ("peak_ay_mps2", pa.float64()),  # peak |A_x|, |A_y| of the accelerometer
+    ("actions", pa.list_(pa.int64())),  # the policy's action at each waypoint (proposed; empty for fixed timings)
+    ("override", pa.float64()),  # speed-adjust acceleration override (NaN for other methods)
+    ("identified_mass_kg", pa.float64()),  # identify-oracle's mass estimate (NaN for other methods)
+])  # fmt: skip
+
+
+@dataclass(frozen=True)
+class Trial:
+    """One evaluation condition: object mass (kg) and sensor-noise seed."""
+
+    index: int
+    mass_kg: float
+    seed: int
+    case: bool = False
+
+
+def eval_trials(recipe: Recipe) -> list[Trial]:
+    """The recipe's random trials, then the paper's case mass as the last trial."""
+    ev = recipe.eval
+    rng = np.random.default_rng(recipe.seed if ev.seed is None else ev.seed)
+    masses = rng.uniform(*ev.mass_range_kg, size=ev.trials)
+    seeds = rng.integers(0, 2**31 - 1, size=ev.trials + 1)
+    trials = [Trial(i, float(m), int(s)) for i, (m, s) in enumerate(zip(masses, seeds[:-1]))]
+    return [*trials, Trial(ev.trials, ev.case_mass_kg, int(seeds[-1]), case=True)]
+
+
+def actions_from_scales(scales: np.ndarray) -> np.ndarray:
+    """Action k of each acceleration scale: scale = 1 - 0.1 k."""
+    return np.rint((1.0 - np.asarray(scales)) / ACTION_STEP).astype(np.int64)
+
+
+def load_policy(model_dir: Path) -> LearnedPolicy:
+    """The trained policy of a run folder (an :class:`InputError` naming the file if it is unusable).
+
+    Torch runs on one thread: the policy takes one LSTM step per waypoint, where starting a thread
+    team costs ~50 times the step itself, and evaluation parallelises over episodes instead.
+    """
+    torch.set_num_threads(1)
+    return LearnedPolicy.load(model_dir)
+
+
+class MeanderRunner:
+    """Runs any method on the meander for one trial: everything one process needs, built once."""
+
+    def __init__(self, recipe: Recipe, model_dir: Path | None) -> None:
+        self.plant = load_plant(recipe.robot)
+        self.transfer = meander_transfer(self.plant, recipe)
+        self.settings = execution_settings(recipe)
+        self.strut_plant = strut_plant_from_recipe(recipe, self.plant, self.settings.dt)  # rigid strut or FMU
+        self.worst_case = Payload(self.plant.payload_config.mass_range_kg[1])
+        self.planned_time_s = self.transfer.original().duration
+        self.policy = load_policy(model_dir) if model_dir is not None else None
+        self._retimer = self.transfer.retimer()
+        self._worst_case_timing: tuple[TimingSource, dict] | None = None
+
+    def timing(self, method: str, payload: Payload, seed: int) -> tuple[TimingSource, Controller, dict]:
+        """The timing source, controller and findings of ``method`` for ``payload``."""
+        if method == "proposed":
+            if self.policy is None:
+                raise InputError("--model: method 'proposed' needs a trained model")
+            return RetimedTiming(self._retimer), self.policy.controller(self.transfer), {}
+        if method == "speed-adjust-worst-case":  # tuned once for the heaviest object, then used for every trial
+            if self._worst_case_timing is None:
+                self._worst_case_timing = self._baseline(method, self.worst_case, seed)
+            timing, found = self._worst_case_timing
+        else:
+            timing, found = self._baseline(method, payload, seed)
+        return timing, full_speed, found
+
+    def _baseline(self, method: str, payload: Payload, seed: int) -> tuple[TimingSource, dict]:
+        return baseline_timing(method, self.transfer, self.plant, self.strut_plant, payload, self.settings,
+                               self.worst_case, seed)  # fmt: skip
+
+    def run(self, method: str, trial: Trial, episode_index: int) -> tuple[dict, pa.Table]:
+        """Execute one episode; its row of ``episodes.parquet`` and its ticks."""
+        payload = Payload(trial.mass_kg)
+        timing, controller, found = self.timing(method, payload, trial.seed)
+        episode = execute(timing, self.strut_plant, payload, self.transfer.q_start, self.settings, controller, trial.seed)
+        return self.row(method, trial, episode_index, episode, found), ticks_table([(episode_index, episode)])
+
+    def row(self, method: str, trial: Trial, episode_index: int, episode: Episode, found: dict) -> dict:
+        info = EpisodeInfo(episode_index, self.plant.name, method, self.transfer.name, Payload(trial.mass_kg),
+                           self.transfer.obstacle_height_m, trial.seed, self.planned_time_s)  # fmt: skip
+        accel = np.abs(episode.readings.measured_accel[:, :2]).max(axis=0) if len(episode.t) else np.zeros(2)
+        return episode_row(info, episode) | {
+            "trial": trial.index, "case": trial.case, "peak_ax_mps2": float(accel[0]), "peak_ay_mps2": float(accel[1]),
+            "actions": actions_from_scales(episode.scales).tolist() if method == "proposed" else [],
+            "override": found.get("override", float("nan")),
+            "identified_mass_kg": found.get("identified_mass_kg", float("nan")),
+        }  # fmt: skip
+
+
+_runner: MeanderRunner | None = None  # one per worker process
+
+
+def _start_worker(recipe: Recipe, model_dir: Path | None) -> None:
+    global _runner
+    _runner = MeanderRunner(recipe, model_dir)
+
+
+def _run_task(task: tuple[str, Trial, int]) -> tuple[dict, pa.Table]:
+    assert _runner is not None, "worker not started"
+    return _runner.run(*task)
+
+
+def run_episodes(recipe: Recipe, model_dir: Path | None, methods: tuple[str, ...], trials: list[Trial]) -> tuple[list[dict], pa.Table]:
+    """Every method on every trial: (episode rows, all ticks); episode_index numbers method-major."""
+    tasks = [(method, trial, i * len(trials) + trial.index) for i, method in enumerate(methods) for trial in trials]
+    workers = min(recipe.eval.workers or os.cpu_count() or 1, len(tasks))
+    if workers == 1:
+        runner = MeanderRunner(recipe, model_dir)
+        results = [runner.run(*task) for task in tasks]
+    else:  # spawn: fresh interpreters, no forked torch / CasADi state
+        context = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(workers, context, initializer=_start_worker, initargs=(recipe, model_dir)) as pool:
+            results = list(pool.map(_run_task, tasks))
+    rows, ticks = zip(*results)
+    return list(rows), pa.concat_tables(ticks)
+
+
+def check_model(recipe: Recipe, model_dir: Path) -> None:
+    """The model must exist and observe what the recipe's executor gives it (same feature mask)."""
+    policy = load_policy(model_dir)
+    if policy.robot != recipe.robot:
+        raise InputError(f"--model {model_dir}: trained on robot '{policy.robot}', but {recipe.source}: robot is '{recipe.robot}'")
+    if set(policy.feature_mask) != set(recipe.execution.feature_mask):
+        raise InputError(
+            f"--model {model_dir}: trained with feature mask {sorted(policy.feature_mask)}, but "
+            f"{recipe.source}: execution.feature_mask is {sorted(recipe.execution.feature_mask)}"
+        )
+
+
+def run_eval(recipe: Recipe, model_dir: Path, out: Path | None = None, methods: tuple[str, ...] = METHODS) -> dict:
+    """The ``evoplan eval`` command: run ``methods`` on the meander and write the evaluation folder
+    (default ``model_dir/eval``); returns the summary (see :mod:`evoplan_cli.evaluation.summary`)."""
+    from evoplan_cli.evaluation.summary import summarize
+
+    unknown = [m for m in methods if m not in METHODS]
+    if unknown:
+        raise InputError(f"--method: unknown method '{unknown[0]}' (known: {', '.join(METHODS)})")
+    model_dir = Path(model_dir)
+    if "proposed" in methods:
+        check_model(recipe, model_dir)
+    folder = Path(out) if out is not None else model_dir / "eval"
+    rows, ticks = run_episodes(recipe, model_dir if "proposed" in methods else None, methods, eval_trials(recipe))
+    write_table(folder / "episodes.parquet", rows, EVAL_EPISODES_SCHEMA)
+    write_table(folder / "ticks.parquet", ticks)
+    summary = summarize(pd.DataFrame(rows), recipe, model_dir)
+    text = json.dumps(summary, indent=2).encode()
+    atomic_write(folder / "summary.json", lambda file: file.write(text))
+    write_meta(folder, recipe, FEATURE_NAMES, tables=["episodes.parquet", "ticks.parquet"], model=str(model_dir),
+               methods=list(methods))  # fmt: skip
+    return {**summary, "out": str(folder)}

@@ -1,0 +1,293 @@
+"""``summary.json``: the evaluation in numbers, a contract for scripts (schema version 1).
+
+The pydantic models below are the schema (``Summary.model_json_schema()`` prints it as JSON Schema).
+Times in s, forces in N (strut shear in the sensor frame), masses in kg. A value that the trials give
+no evidence for is ``null`` (never NaN).
+
+Top level, :class:`Summary`:
+
+- ``schema_version``, ``robot``, ``path`` ("meander"), ``recipe`` (file), ``model`` (run folder);
+  ``trials``: number of random trials; ``planned_time_s``: the original timing's duration;
+  ``violation_n``, ``drop_n``: the force limits; ``mass_bin_kg``: width of the mass bins.
+- ``methods``: {method: :class:`MethodStats`} over the random trials (not the paper's case):
+  ``episodes``, ``completed`` (not dropped), ``mean_time_s``/``max_time_s`` (transport time of the
+  completed episodes), ``max_abs_fx_n``/``max_abs_fy_n`` (over all ticks, up to a drop),
+  ``violations`` (violating waypoints, summed), ``violating_episodes``, ``drops``.
+- ``case_4_89kg``: {method: :class:`CaseResult`} the paper's Fig. 9 case: ``mass_kg``, ``time_s``
+  (to the end, or to the drop), ``peak_fx_n``, ``peak_fy_n``, ``violations``, ``dropped``.
+- ``action_rate_by_mass``: [:class:`ActionRates`] one per bin [``mass_lo_kg``, ``mass_hi_kg``) (the
+  last bin includes its upper edge): ``episodes``, ``decisions`` (waypoints), ``rates`` (share of
+  actions 0..5 = reductions 0..50 %, summing to 1) of ``proposed``.
+- ``ratios``: [:class:`TimeRatios`] per bin: mean over the bin's trials of the per-trial time ratios
+  ``proposed_over_oracle`` and ``proposed_over_speed_adjust`` (trials where ``proposed`` completed).
+- ``claims``: [:class:`Claim`] the paper's claims (Section IV-B) and one beyond it: ``id``,
+  ``statement``, ``paper`` (what the paper reports), ``measured`` {name: value}, ``passed``
+  (``null`` where the trials cannot decide, e.g. no trial below 2 kg).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from pydantic import BaseModel, ConfigDict
+
+from evoplan_cli.evaluation.runner import N_ACTIONS
+from evoplan_cli.recipe import Recipe
+
+SCHEMA_VERSION = 1
+LIGHT_KG = 2.0  # paper: acceleration kept "until the weight ... is 2.0 kg"
+HEAVY_KG = 2.5  # paper: reduced "when the weight ... exceeds 2.5 kg"
+LIGHT_TOLERANCE = 0.05  # proposed within 5 % of original's time below LIGHT_KG
+ORACLE_TOLERANCE = 0.10  # beyond the paper: proposed within 10 % of the oracle at every mass bin
+
+Number = float | None
+
+
+class Schema(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+class MethodStats(Schema):
+    episodes: int
+    completed: int
+    mean_time_s: Number
+    max_time_s: Number
+    max_abs_fx_n: float
+    max_abs_fy_n: float
+    violations: int
+    violating_episodes: int
+    drops: int
+
+
+class CaseResult(Schema):
+    mass_kg: float
+    time_s: float
+    peak_fx_n: float
+    peak_fy_n: float
+    violations: int
+    dropped: bool
+
+
+class ActionRates(Schema):
+    mass_lo_kg: float
+    mass_hi_kg: float
+    episodes: int
+    decisions: int
+    rates: list[float] | None
+
+
+class TimeRatios(Schema):
+    mass_lo_kg: float
+    mass_hi_kg: float
+    episodes: int
+    proposed_over_oracle: Number
+    proposed_over_speed_adjust: Number
+
+
+class Claim(Schema):
+    id: str
+    statement: str
+    paper: str
+    measured: dict[str, Number | bool | int]
+    passed: bool | None
+
+
+class Summary(Schema):
+    schema_version: int
+    robot: str
+    path: str
+    recipe: str
+    model: str
+    trials: int
+    planned_time_s: float
+    violation_n: float
+    drop_n: float
+    mass_bin_kg: float
+    methods: dict[str, MethodStats]
+    case_4_89kg: dict[str, CaseResult]
+    action_rate_by_mass: list[ActionRates]
+    ratios: list[TimeRatios]
+    claims: list[Claim]
+
+
+def _number(x: float) -> Number:
+    return None if x is None or not math.isfinite(x) else float(x)
+
+
+def mass_bins(recipe: Recipe) -> np.ndarray:
+    """Bin edges over the recipe's mass range, ``eval.bin_width_kg`` apart (kg)."""
+    lo, hi = recipe.eval.mass_range_kg
+    count = max(1, int(math.ceil((hi - lo) / recipe.eval.bin_width_kg - 1e-9)))
+    return lo + recipe.eval.bin_width_kg * np.arange(count + 1)
+
+
+def summary_bins(summary: dict) -> np.ndarray:
+    """The mass bin edges (kg) of a summary."""
+    bins = summary["ratios"]
+    return np.array([b["mass_lo_kg"] for b in bins] + [bins[-1]["mass_hi_kg"]])
+
+
+def bin_index(mass_kg: np.ndarray | pd.Series, edges: np.ndarray) -> np.ndarray:
+    """Bin of each mass; the last bin includes its upper edge."""
+    return np.clip(np.searchsorted(edges, np.asarray(mass_kg), side="right") - 1, 0, len(edges) - 2)
+
+
+def method_stats(episodes: pd.DataFrame) -> MethodStats:
+    done = episodes[~episodes.dropped]
+    return MethodStats(
+        episodes=len(episodes), completed=len(done),
+        mean_time_s=_number(done.executed_time_s.mean()), max_time_s=_number(done.executed_time_s.max()),
+        max_abs_fx_n=float(episodes.peak_fx_n.max()), max_abs_fy_n=float(episodes.peak_fy_n.max()),
+        violations=int(episodes.violations.sum()), violating_episodes=int((episodes.violations > 0).sum()),
+        drops=int(episodes.dropped.sum()),
+    )  # fmt: skip
+
+
+def case_result(row: tuple) -> CaseResult:
+    """The paper's case for one method, from an ``itertuples`` row of the episodes."""
+    return CaseResult(mass_kg=row.mass_kg, time_s=row.executed_time_s, peak_fx_n=row.peak_fx_n, peak_fy_n=row.peak_fy_n,
+                      violations=row.violations, dropped=row.dropped)  # fmt: skip
+
+
+def action_rates(proposed: pd.DataFrame, edges: np.ndarray) -> list[ActionRates]:
+    """Share of each action per mass bin (paper Fig. 7), over all waypoints of the bin's episodes."""
+    bins = bin_index(proposed.mass_kg, edges)
+    table = []
+    for b in range(len(edges) - 1):
+        actions = np.concatenate([np.asarray(a, dtype=int) for a in proposed.actions[bins == b]] or [np.zeros(0, int)])
+        counts = np.bincount(actions, minlength=N_ACTIONS)
+        rates = (counts / counts.sum()).tolist() if counts.sum() else None
+        table.append(ActionRates(mass_lo_kg=edges[b], mass_hi_kg=edges[b + 1], episodes=int((bins == b).sum()),
+                                 decisions=int(counts.sum()), rates=rates))  # fmt: skip
+    return table
+
+
+def paired(trials: pd.DataFrame, column: str) -> pd.DataFrame:
+    """One row per trial, one column per method."""
+    return trials.pivot(index="trial", columns="method", values=column)
+
+
+def time_ratios(trials: pd.DataFrame, edges: np.ndarray) -> list[TimeRatios]:
+    """Per-trial proposed/oracle and proposed/speed-adjust time ratios (completed proposed runs), per bin."""
+    time, dropped, mass = paired(trials, "executed_time_s"), paired(trials, "dropped"), paired(trials, "mass_kg")
+    ratio = pd.DataFrame({
+        "mass_kg": mass["proposed"],
+        "oracle": time["proposed"] / time["oracle"],
+        "speed_adjust": time["proposed"] / time["speed-adjust"],
+    })[~dropped["proposed"].astype(bool)]  # fmt: skip
+    bins = bin_index(ratio.mass_kg, edges)
+    return [
+        TimeRatios(mass_lo_kg=edges[b], mass_hi_kg=edges[b + 1], episodes=int((bins == b).sum()),
+                   proposed_over_oracle=_number(ratio.oracle[bins == b].mean()),
+                   proposed_over_speed_adjust=_number(ratio.speed_adjust[bins == b].mean()))
+        for b in range(len(edges) - 1)
+    ]  # fmt: skip
+
+
+def rank_correlation(x: pd.Series, y: pd.Series) -> Number:
+    """Spearman's rho (Pearson correlation of the ranks, ties averaged); None if either is constant."""
+    rx, ry = x.rank().to_numpy(), y.rank().to_numpy()
+    if len(rx) < 2 or rx.std() == 0 or ry.std() == 0:
+        return None
+    return float(np.corrcoef(rx, ry)[0, 1])
+
+
+def claims(trials: pd.DataFrame, case: dict[str, CaseResult], stats: dict[str, MethodStats],
+           bins: list[TimeRatios], limits: tuple[float, float]) -> list[Claim]:  # fmt: skip
+    """The paper's claims of Section IV-B and one beyond it, each with its measured values."""
+    violation_n, drop_n = limits
+    original, proposed, adjusted = case["original"], case["proposed"], case["speed-adjust"]
+    peak = {m: max(c.peak_fx_n, c.peak_fy_n) for m, c in case.items()}
+    by_trial = paired(trials, "executed_time_s")
+    mass = paired(trials, "mass_kg")["proposed"]
+
+    policy = trials[trials.method == "proposed"]
+    reducing = policy.actions.map(lambda a: float(np.mean(np.asarray(a) > 0)) if len(a) else 0.0)
+    light, heavy = reducing[policy.mass_kg < LIGHT_KG], reducing[policy.mass_kg >= HEAVY_KG]
+    rho = rank_correlation(policy.mass_kg, reducing)
+    rises = None if light.empty or heavy.empty else bool(rho is not None and rho > 0 and heavy.mean() > light.mean())
+
+    light_trials = mass < LIGHT_KG
+    completed = ~paired(trials, "dropped")[["original", "proposed"]].astype(bool).any(axis=1)
+    slowdown = (by_trial["proposed"] / by_trial["original"] - 1.0)[light_trials & completed]
+    light_ok = None if not light_trials.any() else bool(completed[light_trials].all() and slowdown.max() <= LIGHT_TOLERANCE)
+
+    worst = max((b for b in bins if b.proposed_over_oracle is not None), key=lambda b: b.proposed_over_oracle, default=None)
+    p = stats["proposed"]
+    near_oracle = None if worst is None else bool(worst.proposed_over_oracle <= 1 + ORACLE_TOLERANCE and p.violations == 0 and p.drops == 0)
+    shorter = 1.0 - proposed.time_s / adjusted.time_s
+
+    return [
+        Claim(id="original-drops-at-case", statement=f"at {original.mass_kg:g} kg 'original' exceeds {drop_n:g} N and drops",
+              paper="-25 N crossed at 0.4 s, the object falls",
+              measured={"peak_shear_n": peak["original"], "dropped": original.dropped, "time_s": original.time_s},
+              passed=peak["original"] > drop_n and original.dropped),
+        Claim(id="proposed-within-limit-at-case",
+              statement=f"at {proposed.mass_kg:g} kg 'proposed' stays within +-{violation_n:g} N and does not drop",
+              paper="within +-15 N, no fall",
+              measured={"peak_fx_n": proposed.peak_fx_n, "peak_fy_n": proposed.peak_fy_n, "dropped": proposed.dropped},
+              passed=peak["proposed"] <= violation_n and not proposed.dropped),
+        Claim(id="proposed-faster-than-speed-adjust-at-case",
+              statement=f"at {proposed.mass_kg:g} kg 'proposed' completes within the limit and faster than 'speed-adjust'",
+              paper="1.7 s vs 2.6 s, 35 % shorter",
+              measured={"proposed_time_s": proposed.time_s, "speed_adjust_time_s": adjusted.time_s,
+                        "shorter_pct": 100.0 * shorter},
+              passed=peak["proposed"] <= violation_n and not proposed.dropped and shorter > 0),
+        Claim(id="proposed-no-drops", statement="over the trials 'proposed' never drops the object",
+              paper="no fall over 50 trials", measured={"drops": p.drops, "trials": p.episodes}, passed=p.drops == 0),
+        Claim(id="reducing-actions-rise-with-mass",
+              statement="the share of reducing actions rises with mass (rank correlation > 0, "
+                        f"share at >= {HEAVY_KG:g} kg above share below {LIGHT_KG:g} kg)",
+              paper="more reducing actions as the weight increases (Fig. 7)",
+              measured={"spearman_rho": rho, "share_below_light": _number(light.mean()),
+                        "share_above_heavy": _number(heavy.mean())},
+              passed=rises),
+        Claim(id="proposed-light-matches-original",
+              statement=f"below {LIGHT_KG:g} kg 'proposed' is within {100 * LIGHT_TOLERANCE:g} % of the time of 'original'",
+              paper="acceleration unchanged up to 2.0 kg (Fig. 8)",
+              measured={"max_slowdown_pct": _number(100.0 * slowdown.max()), "trials": int(light_trials.sum())},
+              passed=light_ok),
+        Claim(id="proposed-near-oracle",
+              statement=f"'proposed' within {100 * ORACLE_TOLERANCE:g} % of the time of 'oracle' in every mass bin, "
+                        "with no violations and no drops",
+              paper="(beyond the paper)",
+              measured={"worst_bin_ratio": None if worst is None else worst.proposed_over_oracle,
+                        "worst_bin_lo_kg": None if worst is None else worst.mass_lo_kg,
+                        "violations": p.violations, "drops": p.drops},
+              passed=near_oracle),
+    ]  # fmt: skip
+
+
+def summarize(episodes: pd.DataFrame, recipe: Recipe, model_dir: Path) -> dict:
+    """``summary.json`` from the rows of ``episodes.parquet`` (all six methods)."""
+    trials, cases = episodes[~episodes.case], episodes[episodes.case]
+    edges = mass_bins(recipe)
+    stats = {m: method_stats(group) for m, group in trials.groupby("method", sort=False)}
+    case = {row.method: case_result(row) for row in cases.itertuples()}
+    bins = time_ratios(trials, edges)
+    summary = Summary(
+        schema_version=SCHEMA_VERSION, robot=str(episodes.robot.iloc[0]), path=str(episodes.path.iloc[0]),
+        recipe=str(recipe.source), model=str(model_dir), trials=recipe.eval.trials,
+        planned_time_s=float(episodes.planned_time_s.iloc[0]), violation_n=recipe.limits.violation_n,
+        drop_n=recipe.limits.drop_n, mass_bin_kg=recipe.eval.bin_width_kg, methods=stats, case_4_89kg=case,
+        action_rate_by_mass=action_rates(trials[trials.method == "proposed"], edges), ratios=bins,
+        claims=claims(trials, case, stats, bins, (recipe.limits.violation_n, recipe.limits.drop_n)),
+    )  # fmt: skip
+    return summary.model_dump(mode="json")
+
+
+def summary_text(summary: dict) -> str:
+    """Terminal lines: one per method (over the trials), one per claim."""
+    lines = [f"{summary['trials']} trials on the {summary['path']} (planned {summary['planned_time_s']:.3f} s):"]
+    for method, st in summary["methods"].items():
+        mean = "–" if st["mean_time_s"] is None else f"{st['mean_time_s']:.3f} s"
+        lines.append(f"  {method:<24} mean T {mean:>8}  max |Fx| {st['max_abs_fx_n']:5.1f} N |Fy| {st['max_abs_fy_n']:5.1f} N  "
+                     f"violating waypoints {st['violations']:3d}  drops {st['drops']}")  # fmt: skip
+    lines.append("claims:")
+    for claim in summary["claims"]:
+        verdict = {True: "pass", False: "FAIL", None: "n/a "}[claim["passed"]]
+        lines.append(f"  [{verdict}] {claim['statement']}")
+    return "\n".join(lines)
