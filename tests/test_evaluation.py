@@ -1,0 +1,268 @@
+"""Evaluation stage: trials, summary.json against hand-computed values, and `evoplan run` end to end.
+
+The end-to-end run is a tiny recipe (2 planned transfers, 24 training episodes, 3 trials): its
+outputs are checked against the DESIGN.md columns, against a dense re-check of the ticks, and against
+the summary recomputed here from episodes.parquet with plain pandas.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+import pytest  # noqa: E402
+
+from evoplan_cli.evaluation.runner import METHODS, eval_trials  # noqa: E402
+from evoplan_cli.evaluation.summary import Summary, rank_correlation, summarize  # noqa: E402
+from evoplan_cli.recipe import load_recipe  # noqa: E402
+
+MEANDER = """
+evaluation_path:
+  height_m: 0.3
+  points_xy_m: [[0.35, -0.30], [0.55, -0.30], [0.55, -0.15], [0.35, -0.15], [0.35, 0.00],
+                [0.55, 0.00], [0.55, 0.15], [0.35, 0.15], [0.35, 0.30], [0.55, 0.30]]
+  velocity_limit_rad_s: 3.14159
+  acceleration_limit_rad_s2: 8.0
+"""
+TINY = f"""
+robot: ur5
+seed: 3
+planning:
+  queries: 2
+  n_waypoints: 20
+  joint_lower_rad: [-3.14159, -3.14159, -3.14159, -3.14159, -3.14159, -3.14159]
+  joint_upper_rad: [3.14159, 3.14159, 3.14159, 3.14159, 3.14159, 3.14159]
+{MEANDER}
+train:
+  episodes: 24
+  n_envs: 4
+  learning_starts: 8
+  normalizer_episodes: 4
+  batch_size: 4
+  epsilon_decay_episodes: 16
+eval:
+  trials: 3
+  workers: 2
+"""
+# DESIGN.md dataset columns ("at least")
+EPISODE_COLUMNS = ["episode_index", "robot", "method", "mass_kg", "com_offset_m", "obstacle_height_m", "seed",
+                   "planned_time_s", "executed_time_s", "peak_fx_n", "peak_fy_n", "violations", "dropped"]  # fmt: skip
+TICK_COLUMNS = {"episode_index": None, "timestamp": None, "q": 6, "qd": 6, "qdd": 6, "force": 3, "torque": 3, "accel": 3}
+FIGURES = ["fig7_action_rate_by_mass.png", "fig8_sensor_by_mass.png", "fig9_force_at_case.png", "transport_time_by_mass.png"]
+
+
+def evoplan(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "evoplan_cli.cli", *args], capture_output=True, text=True, timeout=600)
+
+
+def write_recipe(folder: Path, text: str) -> Path:
+    path = folder / "recipe.yaml"
+    path.write_text(text)
+    return path
+
+
+# --- trials and summary, without simulation -----------------------------------------------------
+
+
+def test_trials_are_seeded_and_end_with_the_case(tmp_path: Path) -> None:
+    recipe = load_recipe(write_recipe(tmp_path, MEANDER + "eval: {trials: 40, seed: 7}\n"))
+    trials = eval_trials(recipe)
+    assert len(trials) == 41 and trials[-1].case and trials[-1].mass_kg == 4.89
+    masses = np.array([t.mass_kg for t in trials[:-1]])
+    assert masses.min() >= 0.0 and masses.max() <= 5.0 and masses.std() > 1.0  # uniform on 0-5 kg: std 1.44
+    assert [t.index for t in trials] == list(range(41)) and not any(t.case for t in trials[:-1])
+    assert eval_trials(recipe) == trials
+    other = load_recipe(write_recipe(tmp_path, MEANDER + "eval: {trials: 40, seed: 8}\n"))
+    assert not np.allclose([t.mass_kg for t in eval_trials(other)[:-1]], masses)
+
+
+def _episodes() -> pd.DataFrame:
+    """Four trials (0.5, 1.5, 3.0, 4.0 kg) and the 4.89 kg case for every method, values chosen by hand."""
+    masses = [0.5, 1.5, 3.0, 4.0, 4.89]
+    table = {  # method: times, peak F_x, peak F_y, violating waypoints, dropped (4 trials + case)
+        "original": ([3, 3, 3, 1.0, 1.2], [2, 5, 12, 20, 20], [3, 6, 16, 26, 25.5], [0, 0, 2, 4, 5], [0, 0, 0, 1, 1]),
+        "proposed": ([3, 3.1, 3.6, 3.9, 4.0], [2, 5, 10, 12, 12], [3, 6, 13, 14.5, 14], [0] * 5, [0] * 5),
+        "speed-adjust": ([3, 3, 3.8, 4.2, 4.3], [2, 5, 10, 11, 11], [3, 6, 14, 15, 15], [0] * 5, [0] * 5),
+        "speed-adjust-worst-case": ([4.4] * 5, [1] * 5, [1] * 5, [0] * 5, [0] * 5),
+        "oracle": ([3, 3, 3.3, 3.5, 3.4], [2, 5, 12, 15, 15], [3, 6, 15, 15, 15], [0] * 5, [0] * 5),
+        "identify-oracle": ([3, 3, 3.3, 3.5, 3.4], [2, 5, 12, 15, 15], [3, 6, 15, 15, 15], [0] * 5, [0] * 5),
+    }
+    actions = [[0, 0, 0, 0], [0, 0, 0, 1], [1, 2, 2, 0], [3, 3, 2, 1], [3, 4, 4, 5]]
+    rows = []
+    for method, (time, fx, fy, violations, dropped) in table.items():
+        for trial in range(5):
+            rows.append({
+                "robot": "ur5", "path": "meander", "planned_time_s": 3.0, "method": method, "trial": trial,
+                "case": trial == 4, "mass_kg": masses[trial], "executed_time_s": float(time[trial]),
+                "peak_fx_n": float(fx[trial]), "peak_fy_n": float(fy[trial]), "violations": violations[trial],
+                "dropped": bool(dropped[trial]), "actions": actions[trial] if method == "proposed" else [],
+            })  # fmt: skip
+    return pd.DataFrame(rows)
+
+
+def test_summary_matches_hand_computation(tmp_path: Path) -> None:
+    recipe = load_recipe(write_recipe(tmp_path, MEANDER + "eval: {trials: 4, bin_width_kg: 2.5}\n"))
+    summary = summarize(_episodes(), recipe, tmp_path)
+    Summary.model_validate(summary)
+    json.dumps(summary, allow_nan=False)  # valid JSON: no NaN anywhere
+
+    original = summary["methods"]["original"]
+    assert original == {"episodes": 4, "completed": 3, "mean_time_s": 3.0, "max_time_s": 3.0, "max_abs_fx_n": 20.0,
+                        "max_abs_fy_n": 26.0, "violations": 6, "violating_episodes": 2, "drops": 1}  # fmt: skip
+    assert summary["methods"]["proposed"]["mean_time_s"] == pytest.approx((3 + 3.1 + 3.6 + 3.9) / 4)
+    assert summary["case_4_89kg"]["speed-adjust"]["time_s"] == 4.3 and summary["case_4_89kg"]["original"]["dropped"]
+
+    light, heavy = summary["action_rate_by_mass"]
+    assert (light["mass_lo_kg"], light["mass_hi_kg"], heavy["mass_hi_kg"]) == (0.0, 2.5, 5.0)
+    assert light["decisions"] == 8 and light["rates"] == pytest.approx([7 / 8, 1 / 8, 0, 0, 0, 0])
+    assert heavy["rates"] == pytest.approx([1 / 8, 2 / 8, 3 / 8, 2 / 8, 0, 0])
+
+    low, high = summary["ratios"]
+    assert low["proposed_over_oracle"] == pytest.approx((1 + 3.1 / 3) / 2)
+    assert high["proposed_over_oracle"] == pytest.approx((3.6 / 3.3 + 3.9 / 3.5) / 2)
+    assert high["proposed_over_speed_adjust"] == pytest.approx((3.6 / 3.8 + 3.9 / 4.2) / 2)
+
+    claims = {c["id"]: c for c in summary["claims"]}
+    assert claims["original-drops-at-case"]["passed"] is True  # 25.5 N > 25 N, dropped
+    assert claims["proposed-within-limit-at-case"]["passed"] is True  # 14 N
+    faster = claims["proposed-faster-than-speed-adjust-at-case"]
+    assert faster["passed"] is True and faster["measured"]["shorter_pct"] == pytest.approx(100 * (1 - 4.0 / 4.3))
+    assert claims["proposed-no-drops"]["passed"] is True
+    rise = claims["reducing-actions-rise-with-mass"]  # per-episode reducing shares 0, 1/4, 3/4, 1 at rising mass
+    assert rise["passed"] is True and rise["measured"]["spearman_rho"] == pytest.approx(1.0)
+    assert rise["measured"]["share_below_light"] == pytest.approx(0.125)
+    assert rise["measured"]["share_above_heavy"] == pytest.approx(0.875)
+    light_claim = claims["proposed-light-matches-original"]  # 3.1 s vs 3.0 s: 3.3 % slower
+    assert light_claim["passed"] is True and light_claim["measured"]["max_slowdown_pct"] == pytest.approx(100 / 30)
+    near = claims["proposed-near-oracle"]  # the heavy bin is 10.3 % slower than the oracle
+    assert near["passed"] is False and near["measured"]["worst_bin_ratio"] == pytest.approx(high["proposed_over_oracle"])
+
+
+def test_claims_fail_when_the_policy_misbehaves(tmp_path: Path) -> None:
+    recipe = load_recipe(write_recipe(tmp_path, MEANDER + "eval: {trials: 4, bin_width_kg: 2.5}\n"))
+    episodes = _episodes()
+    case = (episodes.method == "proposed") & episodes.case
+    episodes.loc[case, ["peak_fy_n", "executed_time_s", "dropped"]] = [26.0, 1.1, True]
+    claims = {c["id"]: c["passed"] for c in summarize(episodes, recipe, tmp_path)["claims"]}
+    assert claims["proposed-within-limit-at-case"] is False
+    assert claims["proposed-faster-than-speed-adjust-at-case"] is False  # 1.1 s, but dropped
+    assert claims["proposed-no-drops"] is True  # the case is not one of the trials
+
+
+def test_rank_correlation_with_ties() -> None:
+    # ranks of x: 1, 2.5, 2.5, 4; of y: 1, 2, 3, 4 -> Pearson of the ranks, by hand: 4.5 / sqrt(4.5 * 5)
+    rho = rank_correlation(pd.Series([1.0, 2.0, 2.0, 3.0]), pd.Series([10.0, 20.0, 30.0, 40.0]))
+    assert rho == pytest.approx(4.5 / np.sqrt(4.5 * 5.0))
+    assert rank_correlation(pd.Series([1.0, 2.0]), pd.Series([0.0, 0.0])) is None
+
+
+# --- `evoplan run` end to end -------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
+    folder = tmp_path_factory.mktemp("run")
+    recipe = write_recipe(folder, TINY)
+    result = evoplan("run", str(recipe), "--out", str(folder / "run"))
+    assert result.returncode == 0, result.stderr
+    return recipe, folder / "run"
+
+
+@pytest.mark.slow
+def test_run_writes_every_output(run: tuple[Path, Path]) -> None:
+    _, run_dir = run
+    for name in ["pools/000/plans.parquet", "model.pt", "train_log.parquet", "eval/episodes.parquet",
+                 "eval/ticks.parquet", "eval/summary.json", "eval/meta/info.json", "report.md"]:  # fmt: skip
+        assert (run_dir / name).is_file(), name
+    for name in FIGURES:
+        data = (run_dir / "eval" / "figures" / name).read_bytes()
+        assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 10_000, name
+        image = plt.imread(run_dir / "eval" / "figures" / name)
+        assert image.shape[0] > 300 and image.shape[1] > 300 and image.std() > 0.05, name  # drawn, not blank
+    report = (run_dir / "report.md").read_text()
+    assert all(f"eval/figures/{name}" in report for name in FIGURES)
+    summary = json.loads((run_dir / "eval" / "summary.json").read_text())
+    for claim in summary["claims"]:
+        assert claim["statement"] in report
+
+
+@pytest.mark.slow
+def test_episodes_and_ticks_agree(run: tuple[Path, Path]) -> None:
+    _, run_dir = run
+    episodes = pd.read_parquet(run_dir / "eval" / "episodes.parquet")
+    ticks = pd.read_parquet(run_dir / "eval" / "ticks.parquet")
+    assert set(EPISODE_COLUMNS) <= set(episodes.columns) and set(TICK_COLUMNS) <= set(ticks.columns)
+    for column, width in TICK_COLUMNS.items():
+        if width is not None:
+            assert ticks[column].map(len).eq(width).all(), column
+    assert len(episodes) == len(METHODS) * 4 and list(episodes.method.unique()) == list(METHODS)
+    by_trial = episodes.groupby("trial")
+    assert by_trial.mass_kg.nunique().eq(1).all() and by_trial.seed.nunique().eq(1).all()  # same trial for every method
+    assert episodes[episodes.case].mass_kg.eq(4.89).all() and episodes.case.sum() == len(METHODS)
+    # dense re-check: every episode's peaks, drop and time from its own ticks
+    for row in episodes.itertuples():
+        mine = ticks[ticks.episode_index == row.episode_index]
+        force = np.vstack(mine.force.to_numpy())
+        assert np.abs(force[:, 0]).max() == pytest.approx(row.peak_fx_n)
+        assert np.abs(force[:, 1]).max() == pytest.approx(row.peak_fy_n)
+        assert row.dropped == (np.abs(force[:, :2]).max() > 25.0)
+        assert mine.timestamp.iloc[-1] == pytest.approx(row.executed_time_s)
+        if row.method == "proposed" and not row.dropped:
+            assert len(row.actions) == 9  # one decision per segment of the 10-point meander
+    assert episodes[episodes.method != "proposed"].actions.map(len).eq(0).all()
+
+
+@pytest.mark.slow
+def test_summary_is_the_episodes_recomputed(run: tuple[Path, Path]) -> None:
+    _, run_dir = run
+    summary = json.loads((run_dir / "eval" / "summary.json").read_text())
+    Summary.model_validate(summary)
+    assert set(summary) >= {"trials", "methods", "case_4_89kg", "action_rate_by_mass", "ratios", "claims"}
+    assert summary["trials"] == 3 and set(summary["methods"]) == set(METHODS) == set(summary["case_4_89kg"])
+    episodes = pd.read_parquet(run_dir / "eval" / "episodes.parquet")
+    trials = episodes[~episodes.case]
+    for method, stats in summary["methods"].items():
+        mine = trials[trials.method == method]
+        done = mine[~mine.dropped]
+        assert stats["drops"] == mine.dropped.sum() and stats["violations"] == mine.violations.sum()
+        assert stats["max_abs_fy_n"] == pytest.approx(mine.peak_fy_n.max())
+        if len(done):
+            assert stats["mean_time_s"] == pytest.approx(done.executed_time_s.mean())
+    decisions = sum(len(a) for a in trials[trials.method == "proposed"].actions)
+    assert sum(b["decisions"] for b in summary["action_rate_by_mass"]) == decisions
+    for b in summary["action_rate_by_mass"]:
+        assert b["rates"] is None or sum(b["rates"]) == pytest.approx(1.0)
+    assert len(summary["claims"]) == 7 and all(c["passed"] in (True, False, None) for c in summary["claims"])
+
+
+@pytest.mark.slow
+def test_eval_is_independent_of_the_worker_count(run: tuple[Path, Path], tmp_path: Path) -> None:
+    recipe, run_dir = run
+    result = evoplan("eval", str(recipe), "--model", str(run_dir), "--out", str(tmp_path), "--set", "eval.workers=1")
+    assert result.returncode == 0, result.stderr
+    one = pd.read_parquet(tmp_path / "episodes.parquet").drop(columns=["actions", "com_offset_m"])
+    two = pd.read_parquet(run_dir / "eval" / "episodes.parquet").drop(columns=["actions", "com_offset_m"])
+    pd.testing.assert_frame_equal(one, two)
+    assert (tmp_path / "summary.json").read_text() == (run_dir / "eval" / "summary.json").read_text()
+
+
+@pytest.mark.slow
+def test_bad_models_exit_2_with_one_line(run: tuple[Path, Path], tmp_path: Path) -> None:
+    recipe, run_dir = run
+    missing = evoplan("eval", str(recipe), "--model", str(tmp_path / "nowhere"))
+    (tmp_path / "model.pt").write_bytes(b"not a torch file")
+    corrupt = evoplan("eval", str(recipe), "--model", str(tmp_path))
+    masked = evoplan("eval", str(recipe), "--model", str(run_dir), "--set", "execution.feature_mask=[accel]")
+    for result, named in ((missing, "nowhere"), (corrupt, "model.pt"), (masked, "feature_mask")):
+        assert result.returncode == 2 and len(result.stderr.strip().splitlines()) == 1, result.stderr
+        assert named in result.stderr and "Traceback" not in result.stderr
+    no_eval = evoplan("report", str(tmp_path))
+    assert no_eval.returncode == 2 and "summary.json" in no_eval.stderr
