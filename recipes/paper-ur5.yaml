@@ -40,3 +40,11 @@ evaluation_path:
 limits:
   violation_n: 15.0
   drop_n: 25.0
+eval:
+  # Section IV-A: 50 masses drawn uniformly from 0-5 kg (seeded with the recipe's seed), centre of
+  # gravity fixed, on the meander; plus the 4.89 kg case of Fig. 9. Tables per 0.5 kg (Figs. 7, 8).
+  trials: 50
+  mass_range_kg: [0.0, 5.0]
+  case_mass_kg: 4.89
+  bin_width_kg: 0.5
+  workers: 0               # processes; 0 = one per CPU core

@@ -25,3 +25,11 @@ evaluation_path:
 limits:
   violation_n: 15.0
   drop_n: 25.0
+eval:
+  # CI-sized evaluation on the meander: 20 masses drawn uniformly from 0-5 kg (seeded with the
+  # recipe's seed) plus the paper's 4.89 kg case, every method on the same trials.
+  trials: 20
+  mass_range_kg: [0.0, 5.0]
+  case_mass_kg: 4.89
+  bin_width_kg: 0.5
+  workers: 0               # processes; 0 = one per CPU core
