@@ -185,12 +185,15 @@ class TrainSection(Section):
 
     Each episode draws a payload (mass uniform in ``mass_range_kg``, centre-of-mass offset uniform in
     +-``com_offset_max_m`` per axis) and a transfer of the RRT pool (planned from ``scene`` and
-    ``planning``; re-planned every ``replan_every_episodes``, 0 = never) on which that payload rests
-    with a shear below ``static_shear_fraction`` x ``limits.violation_n`` (a tilted tool's gravity
-    shear is no acceleration the policy could reduce). Reward (eq. 1): -``violation_penalty`` per
+    ``planning``, each path timed once per factor of ``velocity_scalings`` on the joint velocity
+    limits; re-planned every ``replan_every_episodes``, 0 = never) on which that payload stays below
+    ``feasible_shear_fraction`` x ``limits.violation_n`` when the whole transfer runs at the largest
+    reduction (the shear of a tilted tool's gravity or of joint velocity is beyond any acceleration
+    reduction). Reward (eq. 1): -``violation_penalty`` per
     violating waypoint, ``T_original / T_executed - 1`` at the end (``time_reward: per_waypoint``:
     the same slowdown charged per segment), -``drop_penalty`` on a drop. ``plan_preview`` appends the
-    planned shear per kg of the next segments to the paper's 24 features. ``checkpoint_every`` and
+    planned shear per kg of the next two segments (at full and at the largest reduction) to the
+    paper's 24 features. ``checkpoint_every`` and
     the epsilon schedule count episodes; ``updates_per_episode`` gradient steps per collected episode.
     """
 
@@ -201,7 +204,8 @@ class TrainSection(Section):
     threads: int = Field(1, ge=1)  # torch CPU threads
     mass_range_kg: tuple[float, float] = (0.0, 5.0)
     com_offset_max_m: Vector3 = (0.0, 0.0, 0.0)
-    static_shear_fraction: float = Field(0.5, gt=0, le=1)
+    feasible_shear_fraction: float = Field(1.0, gt=0, le=1)
+    velocity_scalings: list[float] = Field([1.0], min_length=1)
     replan_every_episodes: int = Field(0, ge=0)
     plan_preview: bool = False
     violation_penalty: float = Field(1.0, ge=0)
@@ -228,6 +232,13 @@ class TrainSection(Section):
     def _masses(cls, v: tuple[float, float]) -> tuple[float, float]:
         if not 0.0 <= v[0] <= v[1]:
             raise ValueError("must satisfy 0 <= low <= high (kg)")
+        return v
+
+    @field_validator("velocity_scalings")
+    @classmethod
+    def _scalings(cls, v: list[float]) -> list[float]:
+        if not all(0.0 < s <= 1.0 for s in v):
+            raise ValueError("every factor must be in (0, 1]")
         return v
 
     @field_validator("com_offset_max_m")
