@@ -58,7 +58,7 @@ def meander(ur5: Plant) -> Transfer:
     return meander_transfer(ur5, load_recipe("recipes/paper-ur5.yaml"))
 
 
-def run_meander(plant, ur5: Plant, meander: Transfer, mass: float, com=(0.0, 0.0, 0.0)) -> Episode:  # noqa: ANN001
+def run_meander(plant, meander: Transfer, mass: float, com=(0.0, 0.0, 0.0)) -> Episode:  # noqa: ANN001
     return execute(FixedTiming(meander.original()), plant, Payload(mass, com), meander.q_start, NO_DROP)
 
 
@@ -142,7 +142,7 @@ def test_stiff_limit_agrees_with_the_rigid_strut_on_the_meander(fmu_file, ur5, m
         "damping_tilt": 2 * np.sqrt(tilt_stiffness * tilt_inertia),  # critically damped
         "sensor_cutoff": 0.0, "accelerometer_cutoff": 0.0, "suction_force": 1e6, "internal_step": 1e-5,
     }  # fmt: skip
-    episode = run_meander(FmuStrutPlant(ur5, open_fmu(fmu_file), parameters=stiff), ur5, meander, mass, com)
+    episode = run_meander(FmuStrutPlant(ur5, open_fmu(fmu_file), parameters=stiff), meander, mass, com)
     assert not episode.dropped and len(episode.t) > 3000
     ur5.set_payload(mass, com)
     rigid = strut_wrench(ur5, episode.q, episode.qd, episode.qdd)
@@ -226,7 +226,7 @@ def lag_ticks(reference: np.ndarray, delayed: np.ndarray, max_lag: int = 30) -> 
 
 def test_on_the_meander_the_compliant_strut_rings_overshoots_and_lags(fmu_file, ur5, meander) -> None:  # noqa: ANN001
     mass = 2.5
-    episode = run_meander(FmuStrutPlant(ur5, open_fmu(fmu_file), parameters=NO_NOISE), ur5, meander, mass)
+    episode = run_meander(FmuStrutPlant(ur5, open_fmu(fmu_file), parameters=NO_NOISE), meander, mass)
     assert not episode.dropped
     ur5.set_payload(mass)
     rigid = strut_wrench(ur5, episode.q, episode.qd, episode.qdd).force[:, :2]
@@ -284,14 +284,14 @@ def test_the_seal_fails_at_the_quasi_static_friction_and_suction_limits(fmu_file
 
 def test_the_executor_reports_the_drop_of_a_heavy_object(fmu_file, ur5, meander) -> None:  # noqa: ANN001
     mass = 4.89  # rigid peak shear about 30 N; the seal holds 0.5 (100 - 48) = 26 N of shear
-    episode = run_meander(FmuStrutPlant(ur5, open_fmu(fmu_file)), ur5, meander, mass)
+    episode = run_meander(FmuStrutPlant(ur5, open_fmu(fmu_file)), meander, mass)
     assert episode.dropped and episode.executed_time_s < meander.original().duration
     attached = episode.readings.attached
     assert attached[:-1].all() and not attached[-1]
     ur5.set_payload(0.0)  # strut only
     strut_only = strut_wrench(ur5, episode.q[-1], episode.qd[-1], episode.qdd[-1]).force[0]
     assert episode.readings.force[-1] == pytest.approx(strut_only, abs=1e-9)
-    assert not run_meander(PinocchioStrutPlant(ur5), ur5, meander, mass).dropped  # with drop_n out of the way
+    assert not run_meander(PinocchioStrutPlant(ur5), meander, mass).dropped  # with drop_n out of the way
 
 
 # ---- mapping, plant swap, bad inputs ---------------------------------------------------------------
@@ -334,7 +334,7 @@ def test_the_recipe_picks_the_plant(fmu_file: Path, ur5: Plant, tmp_path: Path) 
     with pytest.raises(InputError, match=r"r.yaml: plant: .*needs fmu"):
         load_recipe(recipe)
     recipe.write_text(f"plant: {{kind: fmu, fmu: {fmu_file}, parameters: {{mass: 3.0}}}}\n")
-    with pytest.raises(InputError, match=r"plant.parameters.mass: set from the payload"):
+    with pytest.raises(InputError, match=r"plant.parameters.mass: set by evoplan at every reset"):
         strut_plant_from_recipe(load_recipe(recipe), ur5, DT)
 
 

@@ -15,9 +15,10 @@ import subprocess
 import sys
 import tempfile
 import zipfile
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import IO, Iterator
+from typing import IO
 
 import fmpy
 from fmpy.build import build_platform_binary
@@ -69,7 +70,7 @@ def _output_to(log: Path) -> Iterator[None]:
                 os.close(fd)
 
 
-def _zip_folder(folder: Path) -> "callable[[IO[bytes]], None]":
+def _zip_folder(folder: Path) -> Callable[[IO[bytes]], None]:
     def write(file: IO[bytes]) -> None:
         with zipfile.ZipFile(file, "w", zipfile.ZIP_DEFLATED) as archive:
             for member in sorted(p for p in folder.rglob("*") if p.is_file()):
@@ -87,6 +88,7 @@ def build_fmu(source: str | Path, target: str | Path | None = None) -> Path:
     source_description(source)
     target = Path(target) if target is not None else source.with_suffix(".fmu")
     log = target.with_name(target.name + ".build.log")
+    target.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix="evoplan-fmu-build-") as scratch:
         staging, build = Path(scratch) / "fmu", Path(scratch) / "build"
         staging.mkdir()
@@ -97,8 +99,8 @@ def build_fmu(source: str | Path, target: str | Path | None = None) -> Path:
             with _output_to(log):
                 # -lm at the end of the link line: the model uses exp, sqrt, log, cos
                 build_platform_binary(staging, build, cmake_options={"CMAKE_C_STANDARD_LIBRARIES:STRING": "-lm"})
-        except subprocess.CalledProcessError:
-            raise BuildError(f"{source}: build failed, see {log}") from None
+        except (subprocess.CalledProcessError, OSError) as e:  # a compiler error, or no cmake
+            raise BuildError(f"{source}: build failed ({first_line(e)}); output in {log}") from None
         atomic_write(target, _zip_folder(staging))
     log.unlink(missing_ok=True)
     return target

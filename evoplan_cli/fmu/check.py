@@ -21,7 +21,8 @@ from evoplan_cli.plant import Payload, Plant, load_plant, strut_wrench
 from evoplan_cli.recipe import PlantSection, Recipe
 
 
-def swing(plant: Plant, dt: float, amplitude_rad: float = 0.5, duration_s: float = 0.5, rest_s: float = 0.2):
+def swing(plant: Plant, dt: float, amplitude_rad: float = 0.5, duration_s: float = 0.5,
+          rest_s: float = 0.2) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Joint states (q, qd, qdd), each (n, nq): rest, a cosine move of joint 1 by ``amplitude_rad``, rest."""
     t = np.arange(int(round((duration_s + 2 * rest_s) / dt))) * dt
     phase = np.clip((t - rest_s) / duration_s, 0.0, 1.0)

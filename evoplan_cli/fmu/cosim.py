@@ -19,7 +19,7 @@ from fmpy.fmi2 import FMU2Slave, fmi2Boolean, fmi2Integer, fmi2True, fmi2ValueRe
 from fmpy.model_description import ScalarVariable
 
 from evoplan_cli.errors import InputError
-from evoplan_cli.fmu.archive import Fmu, extract
+from evoplan_cli.fmu.archive import Fmu, extract, first_line
 
 
 def _release(slave: FMU2Slave, folder: tempfile.TemporaryDirectory) -> None:
@@ -50,14 +50,15 @@ class CoSimulation:
         self.fmu, self.dt = fmu, dt
         folder = tempfile.TemporaryDirectory(prefix="evoplan-fmu-")
         try:
-            self.slave = FMU2Slave(guid=fmu.description.guid, unzipDirectory=str(extract(fmu, Path(folder.name))),
+            unzipdir = extract(fmu, Path(folder.name))
+            self.slave = FMU2Slave(guid=fmu.description.guid, unzipDirectory=str(unzipdir),
                                    modelIdentifier=fmu.model_identifier, instanceName="evoplan")  # fmt: skip
             self.slave.instantiate()
-        except InputError:
-            raise
-        except Exception as e:  # the binary does not load, lacks FMI functions, or refuses to instantiate
+        except Exception as e:  # not unpackable; the binary does not load, lacks functions, refuses to instantiate
             folder.cleanup()
-            raise InputError(f"{fmu.path}: cannot instantiate ({str(e).splitlines()[0]})") from None
+            if isinstance(e, InputError):
+                raise
+            raise InputError(f"{fmu.path}: cannot instantiate ({first_line(e)})") from None
         weakref.finalize(self, _release, self.slave, folder)
         self._u, self._y = np.zeros(len(inputs)), np.zeros(len(outputs))
         self._u_ptr = self._u.ctypes.data_as(POINTER(c_double))

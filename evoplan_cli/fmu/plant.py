@@ -29,9 +29,17 @@ from evoplan_cli.plant.payload import solid_cylinder_inertia
 from evoplan_cli.recipe import FmuMapping, Recipe
 from evoplan_cli.simulation.plant_interface import PinocchioStrutPlant, StrutPlant, TickReadings
 
-INPUT_ROLES = ("linear_acceleration", "gravity", "angular_velocity", "angular_acceleration")
-OUTPUT_ROLES = ("sensor_force", "sensor_torque", "accelerometer", "strut_force", "strut_torque")
-PAYLOAD_ROLES = ("mass", "center_of_mass", "inertia", "strut_mass", "strut_length", "strut_diameter", "seed")
+INPUT_ROLES = ("linear_acceleration", "gravity", "angular_velocity", "angular_acceleration")  # set every tick
+OUTPUT_ROLES = ("sensor_force", "sensor_torque", "accelerometer", "strut_force", "strut_torque")  # read every tick
+RESET_ROLES = ("mass", "center_of_mass", "inertia", "strut_mass", "strut_length", "strut_diameter", "seed")
+#: causality and accepted types of each role's variables
+ROLE_KINDS: dict[str, tuple[str, tuple[str, ...]]] = {
+    **{role: ("input", ("Real",)) for role in INPUT_ROLES},
+    **{role: ("output", ("Real",)) for role in OUTPUT_ROLES},
+    "attached": ("output", ("Boolean", "Integer", "Real")),
+    **{role: ("parameter", ("Real",)) for role in RESET_ROLES if role != "seed"},
+    "seed": ("parameter", ("Integer", "Real")),
+}
 
 
 def _names(value: str | tuple[str, ...] | None) -> tuple[str, ...]:
@@ -78,7 +86,7 @@ class FmuChannels:
             "strut_mass": [config.strut.mass_kg], "strut_length": [config.strut.length_m],
             "strut_diameter": [config.strut.diameter_m], "seed": [seed],
         }  # fmt: skip
-        mapped = [pair for role in PAYLOAD_ROLES if role in self.roles for pair in zip(self.roles[role], values[role])]
+        mapped = [pair for role in RESET_ROLES if role in self.roles for pair in zip(self.roles[role], values[role])]
         return [*self.parameters, *mapped]
 
 
@@ -95,22 +103,17 @@ def _variable(fmu: Fmu, where: str, name: str, causality: str, types: tuple[str,
 
 def resolve_channels(fmu: Fmu, mapping: FmuMapping = FmuMapping(), parameters: dict[str, float] | None = None) -> FmuChannels:
     """Check every mapped name against the FMU (exists, causality, type); :class:`InputError` names the role."""
-    numbers = ("Real", "Integer", "Boolean")
-    expected = {role: ("input", ("Real",)) for role in INPUT_ROLES}
-    expected |= {role: ("output", ("Real",)) for role in OUTPUT_ROLES}
-    expected |= {"attached": ("output", numbers)}
-    expected |= {role: ("parameter", ("Real",)) for role in PAYLOAD_ROLES} | {"seed": ("parameter", ("Integer", "Real"))}
     roles = {}
-    for role, (causality, types) in expected.items():
+    for role, (causality, types) in ROLE_KINDS.items():
         names = _names(getattr(mapping, role))
         if names:
             roles[role] = tuple(_variable(fmu, f"plant.mapping.{role}", n, causality, types) for n in names)
-    payload_names = {v.name for role in PAYLOAD_ROLES for v in roles.get(role, ())}
+    reset_names = {v.name for role in RESET_ROLES for v in roles.get(role, ())}
     fixed = []
     for name, value in (parameters or {}).items():
-        if name in payload_names:
-            raise InputError(f"{fmu.path}: plant.parameters.{name}: set from the payload at every reset (plant.mapping)")
-        fixed.append((_variable(fmu, f"plant.parameters.{name}", name, "parameter", numbers), value))
+        if name in reset_names:
+            raise InputError(f"{fmu.path}: plant.parameters.{name}: set by evoplan at every reset from the payload and seed (plant.mapping)")
+        fixed.append((_variable(fmu, f"plant.parameters.{name}", name, "parameter", ("Real", "Integer", "Boolean")), value))
     return FmuChannels(fmu, roles, tuple(fixed))
 
 
