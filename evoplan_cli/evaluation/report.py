@@ -60,6 +60,10 @@ def _table(header: list[str], rows: list[list[object]]) -> str:
     return "\n".join(lines)
 
 
+def _bin(b: dict) -> str:
+    return f"{b['mass_lo_kg']:.1f}–{b['mass_hi_kg']:.1f}"
+
+
 def _verdict(passed: bool | None) -> str:
     return {True: "**pass**", False: "**FAIL**", None: "not measurable"}[passed]
 
@@ -83,14 +87,15 @@ def report_text(summary: dict, figures: dict[str, str]) -> str:
         [[m, c["time_s"], c["peak_fx_n"], c["peak_fy_n"], c["violations"], c["dropped"]]
          for m, c in ((m, s["case_4_89kg"][m]) for m in methods)],
     )  # fmt: skip
-    bins = lambda b: f"{b['mass_lo_kg']:.1f}–{b['mass_hi_kg']:.1f}"  # noqa: E731
     actions = _table(
         ["mass (kg)", "episodes", *[f"−{100 * ACTION_STEP * k:.0f} %" for k in range(N_ACTIONS)]],
-        [[bins(b), b["episodes"], *([f"{100 * r:.0f} %" for r in b["rates"]] if b["rates"] else [None] * N_ACTIONS)]
+        [[_bin(b), b["episodes"], *([f"{100 * r:.0f} %" for r in b["rates"]] if b["rates"] else [None] * N_ACTIONS)]
          for b in s["action_rate_by_mass"]],
     )  # fmt: skip
-    ratios = _table(["mass (kg)", "episodes", "proposed / oracle", "proposed / speed-adjust"],
-                    [[bins(b), b["episodes"], b["proposed_over_oracle"], b["proposed_over_speed_adjust"]] for b in s["ratios"]])  # fmt: skip
+    ratios = _table(
+        ["mass (kg)", "episodes", "proposed / oracle", "proposed / speed-adjust"],
+        [[_bin(b), b["episodes"], b["proposed_over_oracle"], b["proposed_over_speed_adjust"]] for b in s["ratios"]],
+    )
     passed = sum(c["passed"] is True for c in s["claims"])
     pictures = "\n\n".join(f"![{caption}]({path})\n\n*{caption}.*" for caption, path in figures.items())
     return f"""# Evaluation report

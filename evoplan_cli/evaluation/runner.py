@@ -34,17 +34,16 @@ from evoplan_cli.learning.policy import LearnedPolicy
 from evoplan_cli.plant import FEATURE_NAMES, Payload, load_plant
 from evoplan_cli.recipe import Recipe
 from evoplan_cli.simulation.dataset import EPISODES_SCHEMA, EpisodeInfo, episode_row, ticks_table
-from evoplan_cli.simulation.executor import Controller, Episode, FixedTiming, RetimedTiming, TimingSource, execute, full_speed
+from evoplan_cli.simulation.executor import Controller, Episode, RetimedTiming, TimingSource, execute, full_speed
 from evoplan_cli.simulation.methods import baseline_timing
 from evoplan_cli.simulation.simulate import execution_settings, meander_transfer
 
-#: The methods of the evaluation, in table order: the paper's three, then the two informed baselines.
+#: The methods of the evaluation, in table order: the paper's three, the worst-case override, the two oracles.
 METHODS: tuple[str, ...] = ("original", "proposed", "speed-adjust", "speed-adjust-worst-case", "oracle", "identify-oracle")
 #: Acceleration reduction per action step (DESIGN.md: action k reduces by 10 k %).
 ACTION_STEP = 0.1
 N_ACTIONS = 6
 
-_LIST = pa.list_(pa.float64())
 EVAL_EPISODES_SCHEMA = pa.schema([
     *EPISODES_SCHEMA,
     ("trial", pa.int64()),  # trial number; the same trial (mass, noise seed) for every method
@@ -155,7 +154,9 @@ def _run_task(task: tuple[str, Trial, int]) -> tuple[dict, pa.Table]:
     return _runner.run(*task)
 
 
-def run_episodes(recipe: Recipe, model_dir: Path | None, methods: tuple[str, ...], trials: list[Trial]) -> tuple[list[dict], pa.Table]:
+def run_episodes(
+    recipe: Recipe, model_dir: Path | None, methods: tuple[str, ...], trials: list[Trial]
+) -> tuple[list[dict], pa.Table]:
     """Every method on every trial: (episode rows, all ticks); episode_index numbers method-major."""
     tasks = [(method, trial, i * len(trials) + trial.index) for i, method in enumerate(methods) for trial in trials]
     workers = min(recipe.eval.workers or os.cpu_count() or 1, len(tasks))

@@ -35,7 +35,7 @@ import pandas as pd
 from pydantic import BaseModel, ConfigDict
 
 from evoplan_cli.evaluation.runner import N_ACTIONS
-from evoplan_cli.recipe import Recipe
+from evoplan_cli.recipe import LimitsSection, Recipe
 
 SCHEMA_VERSION = 1
 LIGHT_KG = 2.0  # paper: acceleration kept "until the weight ... is 2.0 kg"
@@ -195,70 +195,96 @@ def rank_correlation(x: pd.Series, y: pd.Series) -> Number:
     return float(np.corrcoef(rx, ry)[0, 1])
 
 
-def claims(trials: pd.DataFrame, case: dict[str, CaseResult], stats: dict[str, MethodStats],
-           bins: list[TimeRatios], limits: tuple[float, float]) -> list[Claim]:  # fmt: skip
-    """The paper's claims of Section IV-B and one beyond it, each with its measured values."""
-    violation_n, drop_n = limits
+def case_claims(case: dict[str, CaseResult], violation_n: float, drop_n: float) -> list[Claim]:
+    """Paper Fig. 9: at the case mass, original drops, proposed stays within the limit and beats speed-adjust."""
     original, proposed, adjusted = case["original"], case["proposed"], case["speed-adjust"]
-    peak = {m: max(c.peak_fx_n, c.peak_fy_n) for m, c in case.items()}
-    by_trial = paired(trials, "executed_time_s")
-    mass = paired(trials, "mass_kg")["proposed"]
-
-    policy = trials[trials.method == "proposed"]
-    reducing = policy.actions.map(lambda a: float(np.mean(np.asarray(a) > 0)) if len(a) else 0.0)
-    light, heavy = reducing[policy.mass_kg < LIGHT_KG], reducing[policy.mass_kg >= HEAVY_KG]
-    rho = rank_correlation(policy.mass_kg, reducing)
-    rises = None if light.empty or heavy.empty else bool(rho is not None and rho > 0 and heavy.mean() > light.mean())
-
-    light_trials = mass < LIGHT_KG
-    completed = ~paired(trials, "dropped")[["original", "proposed"]].astype(bool).any(axis=1)
-    slowdown = (by_trial["proposed"] / by_trial["original"] - 1.0)[light_trials & completed]
-    light_ok = None if not light_trials.any() else bool(completed[light_trials].all() and slowdown.max() <= LIGHT_TOLERANCE)
-
-    worst = max((b for b in bins if b.proposed_over_oracle is not None), key=lambda b: b.proposed_over_oracle, default=None)
-    p = stats["proposed"]
-    near_oracle = None if worst is None else bool(worst.proposed_over_oracle <= 1 + ORACLE_TOLERANCE and p.violations == 0 and p.drops == 0)
+    peak = {method: max(c.peak_fx_n, c.peak_fy_n) for method, c in case.items()}
+    stable = peak["proposed"] <= violation_n and not proposed.dropped
     shorter = 1.0 - proposed.time_s / adjusted.time_s
-
+    mass = f"at {original.mass_kg:g} kg"
     return [
-        Claim(id="original-drops-at-case", statement=f"at {original.mass_kg:g} kg 'original' exceeds {drop_n:g} N and drops",
+        Claim(id="original-drops-at-case", statement=f"{mass} 'original' exceeds {drop_n:g} N and drops",
               paper="-25 N crossed at 0.4 s, the object falls",
               measured={"peak_shear_n": peak["original"], "dropped": original.dropped, "time_s": original.time_s},
               passed=peak["original"] > drop_n and original.dropped),
         Claim(id="proposed-within-limit-at-case",
-              statement=f"at {proposed.mass_kg:g} kg 'proposed' stays within +-{violation_n:g} N and does not drop",
+              statement=f"{mass} 'proposed' stays within +-{violation_n:g} N and does not drop",
               paper="within +-15 N, no fall",
               measured={"peak_fx_n": proposed.peak_fx_n, "peak_fy_n": proposed.peak_fy_n, "dropped": proposed.dropped},
-              passed=peak["proposed"] <= violation_n and not proposed.dropped),
+              passed=stable),
         Claim(id="proposed-faster-than-speed-adjust-at-case",
-              statement=f"at {proposed.mass_kg:g} kg 'proposed' completes within the limit and faster than 'speed-adjust'",
+              statement=f"{mass} 'proposed' completes within the limit and faster than 'speed-adjust'",
               paper="1.7 s vs 2.6 s, 35 % shorter",
               measured={"proposed_time_s": proposed.time_s, "speed_adjust_time_s": adjusted.time_s,
                         "shorter_pct": 100.0 * shorter},
-              passed=peak["proposed"] <= violation_n and not proposed.dropped and shorter > 0),
-        Claim(id="proposed-no-drops", statement="over the trials 'proposed' never drops the object",
-              paper="no fall over 50 trials", measured={"drops": p.drops, "trials": p.episodes}, passed=p.drops == 0),
-        Claim(id="reducing-actions-rise-with-mass",
-              statement="the share of reducing actions rises with mass (rank correlation > 0, "
-                        f"share at >= {HEAVY_KG:g} kg above share below {LIGHT_KG:g} kg)",
-              paper="more reducing actions as the weight increases (Fig. 7)",
-              measured={"spearman_rho": rho, "share_below_light": _number(light.mean()),
-                        "share_above_heavy": _number(heavy.mean())},
-              passed=rises),
-        Claim(id="proposed-light-matches-original",
-              statement=f"below {LIGHT_KG:g} kg 'proposed' is within {100 * LIGHT_TOLERANCE:g} % of the time of 'original'",
-              paper="acceleration unchanged up to 2.0 kg (Fig. 8)",
-              measured={"max_slowdown_pct": _number(100.0 * slowdown.max()), "trials": int(light_trials.sum())},
-              passed=light_ok),
-        Claim(id="proposed-near-oracle",
-              statement=f"'proposed' within {100 * ORACLE_TOLERANCE:g} % of the time of 'oracle' in every mass bin, "
-                        "with no violations and no drops",
-              paper="(beyond the paper)",
-              measured={"worst_bin_ratio": None if worst is None else worst.proposed_over_oracle,
-                        "worst_bin_lo_kg": None if worst is None else worst.mass_lo_kg,
-                        "violations": p.violations, "drops": p.drops},
-              passed=near_oracle),
+              passed=stable and shorter > 0),
     ]  # fmt: skip
+
+
+def reducing_share_claim(policy: pd.DataFrame) -> Claim:
+    """Paper Fig. 7: the share of waypoints with a reducing action (k > 0) rises with mass."""
+    reducing = policy.actions.map(lambda a: float(np.mean(np.asarray(a) > 0)) if len(a) else 0.0)
+    light, heavy = reducing[policy.mass_kg < LIGHT_KG], reducing[policy.mass_kg >= HEAVY_KG]
+    rho = rank_correlation(policy.mass_kg, reducing)
+    rises = rho is not None and rho > 0 and heavy.mean() > light.mean()
+    return Claim(
+        id="reducing-actions-rise-with-mass",
+        statement="the share of reducing actions rises with mass (rank correlation > 0, "
+                  f"share at >= {HEAVY_KG:g} kg above share below {LIGHT_KG:g} kg)",
+        paper="more reducing actions as the weight increases (Fig. 7)",
+        measured={"spearman_rho": rho, "share_below_light": _number(light.mean()),
+                  "share_above_heavy": _number(heavy.mean())},
+        passed=None if light.empty or heavy.empty else bool(rises),
+    )  # fmt: skip
+
+
+def light_claim(trials: pd.DataFrame) -> Claim:
+    """Paper Fig. 8: below ~2 kg the policy keeps the original speed (time within 5 %, no drop)."""
+    time, dropped = paired(trials, "executed_time_s"), paired(trials, "dropped").astype(bool)
+    light = paired(trials, "mass_kg")["proposed"] < LIGHT_KG
+    completed = ~(dropped["original"] | dropped["proposed"])
+    slowdown = (time["proposed"] / time["original"] - 1.0)[light & completed]
+    kept = bool(completed[light].all() and slowdown.max() <= LIGHT_TOLERANCE)
+    return Claim(
+        id="proposed-light-matches-original",
+        statement=f"below {LIGHT_KG:g} kg 'proposed' is within {100 * LIGHT_TOLERANCE:g} % of the time of 'original'",
+        paper="acceleration unchanged up to 2.0 kg (Fig. 8)",
+        measured={"max_slowdown_pct": _number(100.0 * slowdown.max()), "trials": int(light.sum())},
+        passed=kept if light.any() else None,
+    )
+
+
+def oracle_claim(bins: list[TimeRatios], proposed: MethodStats) -> Claim:
+    """Beyond the paper: the policy's time within 10 % of the oracle's in every mass bin, safely."""
+    measured = [b for b in bins if b.proposed_over_oracle is not None]
+    worst = max(measured, key=lambda b: b.proposed_over_oracle, default=None)
+    safe = proposed.violations == 0 and proposed.drops == 0
+    return Claim(
+        id="proposed-near-oracle",
+        statement=f"'proposed' within {100 * ORACLE_TOLERANCE:g} % of the time of 'oracle' in every mass bin, "
+                  "with no violations and no drops",
+        paper="(beyond the paper)",
+        measured={"worst_bin_ratio": worst.proposed_over_oracle if worst else None,
+                  "worst_bin_lo_kg": worst.mass_lo_kg if worst else None,
+                  "violations": proposed.violations, "drops": proposed.drops},
+        passed=bool(worst.proposed_over_oracle <= 1 + ORACLE_TOLERANCE and safe) if worst else None,
+    )  # fmt: skip
+
+
+def claims(trials: pd.DataFrame, case: dict[str, CaseResult], stats: dict[str, MethodStats], bins: list[TimeRatios],
+           limits: LimitsSection) -> list[Claim]:  # fmt: skip
+    """The paper's claims of Section IV-B and one beyond it, each with its measured values."""
+    proposed = stats["proposed"]
+    no_drops = Claim(id="proposed-no-drops", statement="over the trials 'proposed' never drops the object",
+                     paper="no fall over 50 trials", measured={"drops": proposed.drops, "trials": proposed.episodes},
+                     passed=proposed.drops == 0)  # fmt: skip
+    return [
+        *case_claims(case, limits.violation_n, limits.drop_n),
+        no_drops,
+        reducing_share_claim(trials[trials.method == "proposed"]),
+        light_claim(trials),
+        oracle_claim(bins, proposed),
+    ]
 
 
 def summarize(episodes: pd.DataFrame, recipe: Recipe, model_dir: Path) -> dict:
@@ -274,7 +300,7 @@ def summarize(episodes: pd.DataFrame, recipe: Recipe, model_dir: Path) -> dict:
         planned_time_s=float(episodes.planned_time_s.iloc[0]), violation_n=recipe.limits.violation_n,
         drop_n=recipe.limits.drop_n, mass_bin_kg=recipe.eval.bin_width_kg, methods=stats, case_4_89kg=case,
         action_rate_by_mass=action_rates(trials[trials.method == "proposed"], edges), ratios=bins,
-        claims=claims(trials, case, stats, bins, (recipe.limits.violation_n, recipe.limits.drop_n)),
+        claims=claims(trials, case, stats, bins, recipe.limits),
     )  # fmt: skip
     return summary.model_dump(mode="json")
 

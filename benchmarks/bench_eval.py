@@ -1,0 +1,58 @@
+"""Evaluation cost: seconds per episode of each method (one process) and the wall time of a whole
+`evoplan eval` with one worker and with one per core. Prints JSON.
+
+    python benchmarks/bench_eval.py --model RUN_DIR [--recipe recipes/paper-ur5.yaml] [--trials 5]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import tempfile
+import time
+from pathlib import Path
+
+from evoplan_cli.evaluation.runner import METHODS, MeanderRunner, eval_trials, run_eval
+from evoplan_cli.recipe import load_recipe
+
+
+def per_episode(recipe_path: str, model: Path, trials: int) -> dict[str, float]:
+    recipe = load_recipe(recipe_path)
+    runner = MeanderRunner(recipe, model)
+    chosen = eval_trials(recipe)[:trials]
+    seconds = {}
+    for method in METHODS:
+        runner.run(method, chosen[0], 0)  # warm caches (retimer scales, worst-case tuning)
+        start = time.perf_counter()
+        for trial in chosen:
+            runner.run(method, trial, 0)
+        seconds[method] = (time.perf_counter() - start) / len(chosen)
+    return seconds
+
+
+def whole_eval(recipe_path: str, model: Path, workers: int) -> dict[str, float]:
+    recipe = load_recipe(recipe_path, [f"eval.workers={workers}"])
+    with tempfile.TemporaryDirectory() as out:
+        start = time.perf_counter()
+        run_eval(recipe, model, Path(out))
+        wall = time.perf_counter() - start
+    episodes = len(METHODS) * (recipe.eval.trials + 1)
+    return {"workers": workers or os.cpu_count(), "episodes": episodes, "wall_time_s": wall, "episodes_per_s": episodes / wall}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--model", type=Path, required=True, help="run folder of `evoplan train`")
+    parser.add_argument("--recipe", default="recipes/paper-ur5.yaml")
+    parser.add_argument("--trials", type=int, default=5, help="trials per method for the per-episode timing")
+    args = parser.parse_args()
+    print(json.dumps({
+        "recipe": args.recipe, "cpu_count": os.cpu_count(),
+        "seconds_per_episode": per_episode(args.recipe, args.model, args.trials),
+        "eval": [whole_eval(args.recipe, args.model, 1), whole_eval(args.recipe, args.model, 0)],
+    }, indent=2))  # fmt: skip
+
+
+if __name__ == "__main__":
+    main()
