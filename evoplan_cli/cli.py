@@ -122,6 +122,28 @@ def simulate_cmd(recipe: str, method: str, masses: tuple[float, ...], path_kind:
     _emit({"out": str(folder), "episodes": rows}, as_json, "\n".join([*map(episode_line, rows), f"wrote {folder}"]))
 
 
+@cli.command("train")
+@click.argument("recipe")
+@click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None,
+              help="Run folder (default runs/<recipe stem>).")
+@click.option("--resume", is_flag=True, help="Continue from the run folder's last checkpoint.")
+@click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE",
+              help="Override a recipe value, e.g. --set train.lr=3e-4 (value parsed as YAML); repeatable.")
+@click.option("--quiet", is_flag=True, help="No progress line (it is shown only on a terminal anyway).")
+@click.option("--json", "as_json", is_flag=True, help="Machine-readable summary.")
+def train_cmd(recipe: str, out: Path | None, resume: bool, overrides: tuple[str, ...], quiet: bool, as_json: bool) -> None:
+    """Train RECIPE's LSTM-Q policy on simulated RRT transfers (paper III-B, III-D).
+
+    Writes model.pt, checkpoints/, train_log.parquet, steps.parquet, meta/info.json and the cached
+    transfer pool (pools/) into the run folder.
+    """
+    from evoplan_cli.learning.train import summary_text, train
+    from evoplan_cli.recipe import load_recipe
+
+    summary = train(load_recipe(recipe, overrides), out, resume=resume, progress=False if quiet else None)
+    _emit(summary, as_json, summary_text(summary))
+
+
 @cli.command("eval")
 @click.argument("recipe")
 @click.option("--model", "model_dir", required=True, type=click.Path(path_type=Path), help="Run folder of `evoplan train`.")

@@ -1,0 +1,118 @@
+"""The recurrent DQN (paper III-B): an LSTM action-value function over the episode's observations.
+
+Q(o_0..o_t, a) for the six acceleration reductions a: the observation is normalised with a fixed
+mean and standard deviation (buffers of the network, saved with it), encoded, passed through an
+LSTM that carries the history of the transfer, and mapped to six action values.
+
+Training replays whole episodes (zero initial LSTM state, no burn-in needed) and regresses on
+double-DQN n-step targets:
+
+    y_t = sum_{i<n} gamma^i r_{t+i} + gamma^n Q_target(o_{t+n}, argmax_a Q_online(o_{t+n}, a))
+
+(the bootstrap term only while t+n is inside the episode), with the Huber loss over the valid steps.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from evoplan_cli.learning.env import ACTION_SCALES
+from evoplan_cli.recipe import TrainSection
+
+
+class QNetwork(nn.Module):
+    """normalise -> Linear + ReLU -> LSTM -> Linear + ReLU -> one value per action."""
+
+    def __init__(self, n_features: int, hidden_size: int, n_actions: int = len(ACTION_SCALES)) -> None:
+        super().__init__()
+        self.register_buffer("obs_mean", torch.zeros(n_features))
+        self.register_buffer("obs_std", torch.ones(n_features))
+        self.encoder = nn.Sequential(nn.Linear(n_features, hidden_size), nn.ReLU())
+        self.lstm = nn.LSTM(hidden_size, hidden_size, batch_first=True)
+        self.head = nn.Sequential(nn.Linear(hidden_size, hidden_size), nn.ReLU(), nn.Linear(hidden_size, n_actions))
+
+    def forward(self, obs: torch.Tensor, state: tuple[torch.Tensor, torch.Tensor] | None = None):  # noqa: ANN201
+        """obs (B, T, n_features) raw features -> action values (B, T, n_actions) and the LSTM state."""
+        x = self.encoder((obs - self.obs_mean) / self.obs_std)
+        x, state = self.lstm(x, state)
+        return self.head(x), state
+
+    def set_normalizer(self, observations: np.ndarray) -> None:
+        """Fix the normaliser from (N, n_features) observations; constant (e.g. masked) features get std 1."""
+        mean = observations.mean(axis=0)
+        std = observations.std(axis=0)
+        self.obs_mean.copy_(torch.as_tensor(mean, dtype=torch.float32))
+        self.obs_std.copy_(torch.as_tensor(np.where(std > 1e-6, std, 1.0), dtype=torch.float32))
+
+
+class EpisodeReplay:
+    """The last ``capacity`` episodes (observations, actions, rewards), sampled whole and zero-padded."""
+
+    def __init__(self, capacity: int) -> None:
+        self.capacity = capacity
+        self.episodes: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+        self.next = 0  # the slot the next episode overwrites once full
+
+    def __len__(self) -> int:
+        return len(self.episodes)
+
+    def add(self, observations: np.ndarray, actions: np.ndarray, rewards: np.ndarray) -> None:
+        item = (observations, actions, rewards)
+        if len(self.episodes) < self.capacity:
+            self.episodes.append(item)
+        else:
+            self.episodes[self.next] = item
+            self.next = (self.next + 1) % self.capacity
+
+    def sample(self, rng: np.random.Generator, batch_size: int) -> dict[str, torch.Tensor]:
+        """``batch_size`` episodes (with replacement): obs (B, T, F), actions and rewards (B, T), lengths (B,)."""
+        chosen = [self.episodes[i] for i in rng.integers(len(self.episodes), size=batch_size)]
+        lengths = np.array([len(a) for _, a, _ in chosen])
+        horizon, n_features = int(lengths.max()), chosen[0][0].shape[1]
+        obs = np.zeros((batch_size, horizon, n_features), dtype=np.float32)
+        actions = np.zeros((batch_size, horizon), dtype=np.int64)
+        rewards = np.zeros((batch_size, horizon), dtype=np.float32)
+        for b, (o, a, r) in enumerate(chosen):
+            obs[b, : len(a)], actions[b, : len(a)], rewards[b, : len(a)] = o, a, r
+        return {"obs": torch.from_numpy(obs), "actions": torch.from_numpy(actions),
+                "rewards": torch.from_numpy(rewards), "lengths": torch.from_numpy(lengths)}  # fmt: skip
+
+    def state_dict(self) -> dict:
+        """Flat arrays (tensors) that restore a non-empty buffer exactly."""
+        obs, actions, rewards = (np.concatenate(part) for part in zip(*self.episodes))
+        lengths = np.array([len(a) for _, a, _ in self.episodes], dtype=np.int64)
+        return {"lengths": torch.from_numpy(lengths), "next": self.next, "obs": torch.from_numpy(obs),
+                "actions": torch.from_numpy(actions), "rewards": torch.from_numpy(rewards)}  # fmt: skip
+
+    def load_state_dict(self, state: dict) -> None:
+        bounds = np.concatenate(([0], np.cumsum(state["lengths"].numpy())))
+        obs, actions, rewards = (state[k].numpy() for k in ("obs", "actions", "rewards"))
+        self.episodes = [(obs[a:b], actions[a:b], rewards[a:b]) for a, b in zip(bounds[:-1], bounds[1:])]
+        self.next = int(state["next"])
+
+
+def td_loss(online: QNetwork, target: QNetwork, batch: dict[str, torch.Tensor], gamma: float, n_step: int) -> torch.Tensor:
+    """Huber loss of Q_online(o_t, a_t) against the double-DQN n-step targets (module docstring)."""
+    q, _ = online(batch["obs"])
+    taken = q.gather(2, batch["actions"].unsqueeze(2)).squeeze(2)
+    horizon = taken.shape[1]
+    steps = torch.arange(horizon)
+    valid = steps[None, :] < batch["lengths"][:, None]
+    with torch.no_grad():
+        best = q.argmax(dim=2, keepdim=True)
+        value = target(batch["obs"])[0].gather(2, best).squeeze(2)
+        rewards = F.pad(batch["rewards"], (0, n_step))
+        returns = sum(gamma**i * rewards[:, i : i + horizon] for i in range(n_step))
+        bootstrap = F.pad(value, (0, n_step))[:, n_step : n_step + horizon]
+        inside = (steps[None, :] + n_step) < batch["lengths"][:, None]
+        y = returns + gamma**n_step * bootstrap * inside
+    return F.smooth_l1_loss(taken[valid], y[valid])
+
+
+def epsilon_at(episode: int, train: TrainSection) -> float:
+    """Linear epsilon-greedy schedule over ``epsilon_decay_episodes`` episodes, then ``epsilon_end``."""
+    fraction = min(1.0, episode / train.epsilon_decay_episodes)
+    return train.epsilon_start + fraction * (train.epsilon_end - train.epsilon_start)

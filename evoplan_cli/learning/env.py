@@ -1,0 +1,278 @@
+"""The learning environment (paper III-D): one transfer of an unknown payload, one decision per waypoint.
+
+An episode draws a payload and a transfer of the RRT pool (:class:`EpisodeSampler`), rests the arm at
+the start and then, at each waypoint k, reads the observation and applies action a_k in {0..5}: the
+acceleration of segment k -> k+1 is reduced by 10 a_k % (scale ``ACTION_SCALES[a_k]``, through the
+windowed retimer). Reward (paper eq. 1), per waypoint k:
+
+    r_k = -violation_penalty  if |F_x| or |F_y| exceeded ``limits.violation_n`` during segment k,
+    r_K += T_original / T_executed - 1   at the last waypoint,
+
+and a drop ends the episode with r_k -= drop_penalty (no time term: the transfer did not finish).
+``time_reward: per_waypoint`` replaces the final term by -(tau_k - tau_k^original) / T_original per
+segment (tau: segment durations), the first-order expansion of eq. 1 spread over the waypoints.
+
+Observation: the paper's 24 features (DESIGN.md order, masked groups zeroed by the executor) and,
+with ``train.plan_preview``, :data:`PREVIEW_NAMES` appended: the planned peak shear per kg of
+payload, max(|F_x|, |F_y|)/m, of segments k and k+1 with the transfer at full scale and at the
+largest reduction (:func:`~evoplan_cli.learning.transfers.plan_preview`). The 24 sensor values
+cannot foresee what the next segment will demand (a corner, a reversal); the plan can, and the
+controller knows it because it is about to send it.
+
+Many environments run in lock-step (:class:`VecEnv`): in this process, or spread over worker
+processes that each hold some of them (``train.workers``); results do not depend on the split.
+"""
+
+from __future__ import annotations
+
+import functools
+import multiprocessing
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from evoplan_cli.learning.transfers import ACTION_SCALES, TransferPool
+from evoplan_cli.plant import FEATURE_NAMES, Payload, load_plant
+from evoplan_cli.recipe import TrainSection
+from evoplan_cli.simulation.executor import Execution, ExecutionSettings, RetimedTiming
+from evoplan_cli.simulation.plant_interface import PinocchioStrutPlant, StrutPlant
+
+PREVIEW_NAMES: tuple[str, ...] = (
+    "plan_shear_next", "plan_shear_next_slowest", "plan_shear_after", "plan_shear_after_slowest",
+)  # fmt: skip
+
+
+def feature_names(plan_preview: bool) -> tuple[str, ...]:
+    """Names of the observation vector: the paper's 24, then the preview if enabled."""
+    return FEATURE_NAMES + (PREVIEW_NAMES if plan_preview else ())
+
+
+def pinocchio_strut_plant(robot: str, dt: float) -> StrutPlant:
+    """A fresh rigid-strut plant (its own Pinocchio model, so environments do not share a payload)."""
+    return PinocchioStrutPlant(load_plant(robot), dt)
+
+
+PlantFactory = Callable[[], StrutPlant]
+
+
+def plant_factory(robot: str, dt: float) -> PlantFactory:
+    """The default plant factory (picklable, for worker processes)."""
+    return functools.partial(pinocchio_strut_plant, robot, dt)
+
+
+@dataclass(frozen=True)
+class EpisodeSpec:
+    """What an episode is about: the transfer (index into the pool), the payload and the sensor-noise seed."""
+
+    transfer: int
+    payload: Payload
+    seed: int
+
+
+class EpisodeSampler:
+    """Draws episodes from one numpy generator (its state is checkpointed).
+
+    Mass uniform in ``train.mass_range_kg``; centre-of-mass offset uniform in +-``com_offset_max_m``;
+    transfer uniform among those on which the payload can avoid violations (see :mod:`~evoplan_cli.learning.transfers`).
+    """
+
+    def __init__(self, train: TrainSection, violation_n: float, seed: int) -> None:
+        self.train = train
+        self.feasible_limit_n = train.feasible_shear_fraction * violation_n
+        self.rng = np.random.default_rng(seed)
+
+    def sample(self, pool: TransferPool) -> EpisodeSpec:
+        mass = float(self.rng.uniform(*self.train.mass_range_kg))
+        offset = tuple(float(x) for x in self.rng.uniform(-1.0, 1.0, 3) * np.array(self.train.com_offset_max_m))
+        transfer = int(self.rng.choice(pool.feasible(mass, self.feasible_limit_n)))
+        return EpisodeSpec(transfer, Payload(mass, offset), int(self.rng.integers(2**31 - 1)))  # type: ignore[arg-type]
+
+
+@dataclass
+class EpisodeResult:
+    """One finished episode: per waypoint decision k the observation, action, reward and violation."""
+
+    spec: EpisodeSpec
+    observations: np.ndarray  # (T, n_features) float32, raw (not normalised)
+    actions: np.ndarray  # (T,) int64
+    rewards: np.ndarray  # (T,) float32
+    violated: np.ndarray  # (T,) bool
+    waypoint_times: np.ndarray  # (T,) s, time of each decision from the motion start
+    dropped: bool
+    executed_time_s: float
+    planned_time_s: float
+    peak_shear_n: np.ndarray  # (2,) peak |F_x|, |F_y|
+
+    @property
+    def time_ratio(self) -> float:
+        """T_original / T_executed (eq. 1 plus one); nan after a drop."""
+        return float("nan") if self.dropped else self.planned_time_s / self.executed_time_s
+
+
+def episode_rewards(
+    violated: np.ndarray,
+    dropped: bool,
+    segment_times: np.ndarray,
+    planned_segment_times: np.ndarray,
+    train: TrainSection,
+) -> np.ndarray:
+    """(T,) rewards of one episode (module docstring), from its segment violations and durations (s)."""
+    rewards = -train.violation_penalty * violated.astype(float)
+    planned = float(planned_segment_times.sum())
+    if dropped:
+        rewards[-1] -= train.drop_penalty
+    elif train.time_reward == "final":
+        rewards[-1] += planned / float(segment_times.sum()) - 1.0
+    else:
+        rewards -= (segment_times - planned_segment_times) / planned
+    return rewards
+
+
+class PoolRuntime:
+    """What every environment of one process shares about the pool: retimers, planned segment
+    durations and (with the preview) the plan previews."""
+
+    def __init__(self, pool: TransferPool, plan_preview: bool) -> None:
+        self.transfers = pool.transfers
+        self.retimers = [tr.retimer() for tr in pool.transfers]
+        self.planned_segment_times = [np.diff(r.original.t_grid[r.original.knot_index]) for r in self.retimers]
+        self.previews = [pool.preview(i) for i in range(len(pool.transfers))] if plan_preview else None
+
+
+class TransferEnv:
+    """One environment: a strut plant executing the pool's transfers one waypoint at a time."""
+
+    def __init__(self, runtime: PoolRuntime, plant: StrutPlant, settings: ExecutionSettings, train: TrainSection) -> None:
+        self.runtime, self.plant, self.settings, self.train = runtime, plant, settings, train
+        self.run: Execution | None = None
+        self.spec: EpisodeSpec | None = None
+        self.actions: list[int] = []
+        self.observations: list[np.ndarray] = []
+
+    def observe(self) -> np.ndarray:
+        """The observation at the current waypoint: 24 features (+ preview)."""
+        assert self.run is not None and self.spec is not None
+        features = self.run.observation
+        if self.runtime.previews is not None:
+            preview = self.runtime.previews[self.spec.transfer]
+            features = np.concatenate([features, preview[min(self.run.k, len(preview) - 1)]])
+        return features
+
+    def reset(self, spec: EpisodeSpec) -> np.ndarray:
+        timing = RetimedTiming(self.runtime.retimers[spec.transfer])
+        q_start = self.runtime.transfers[spec.transfer].q_start
+        self.spec, self.actions = spec, []
+        self.run = Execution(timing, self.plant, spec.payload, q_start, self.settings, spec.seed)
+        self.observations = [self.observe()]
+        return self.observations[-1]
+
+    def step(self, action: int) -> tuple[np.ndarray, EpisodeResult | None]:
+        """Apply ``action`` at the current waypoint; the next observation, and the result when done."""
+        assert self.run is not None
+        self.run.step(float(ACTION_SCALES[action]))
+        self.actions.append(int(action))
+        if not self.run.done:
+            self.observations.append(self.observe())
+            return self.observations[-1], None
+        return self.observations[-1], self.result()
+
+    def result(self) -> EpisodeResult:
+        assert self.run is not None and self.spec is not None
+        episode = self.run.episode()
+        planned = self.runtime.planned_segment_times[self.spec.transfer]
+        times = np.append(episode.waypoint_times, episode.executed_time_s)
+        segment_times = np.diff(times)
+        rewards = episode_rewards(episode.segment_violated, episode.dropped, segment_times,
+                                  planned[: len(segment_times)], self.train)  # fmt: skip
+        return EpisodeResult(
+            spec=self.spec, observations=np.array(self.observations, dtype=np.float32),
+            actions=np.array(self.actions, dtype=np.int64), rewards=rewards.astype(np.float32),
+            violated=episode.segment_violated.copy(), waypoint_times=episode.waypoint_times.copy(),
+            dropped=episode.dropped, executed_time_s=episode.executed_time_s, planned_time_s=float(planned.sum()),
+            peak_shear_n=episode.peak_shear,
+        )  # fmt: skip
+
+
+class EnvGroup:
+    """Some environment slots, all in one process, sharing one :class:`PoolRuntime`."""
+
+    def __init__(self, slots: list[int], make_plant: PlantFactory, settings: ExecutionSettings, train: TrainSection) -> None:
+        self.settings, self.train = settings, train
+        self.plants = {slot: make_plant() for slot in slots}
+        self.envs: dict[int, TransferEnv] = {}
+
+    def load(self, pool: TransferPool) -> None:
+        runtime = PoolRuntime(pool, self.train.plan_preview)
+        self.envs = {slot: TransferEnv(runtime, plant, self.settings, self.train) for slot, plant in self.plants.items()}
+
+    def reset(self, specs: dict[int, EpisodeSpec]) -> dict[int, np.ndarray]:
+        return {slot: self.envs[slot].reset(spec) for slot, spec in specs.items()}
+
+    def step(self, actions: dict[int, int]) -> dict[int, tuple[np.ndarray, EpisodeResult | None]]:
+        return {slot: self.envs[slot].step(action) for slot, action in actions.items()}
+
+
+def _worker(connection, slots, make_plant, settings, train) -> None:  # noqa: ANN001
+    """A simulation process: runs commands on its :class:`EnvGroup` until told to close."""
+    group = EnvGroup(slots, make_plant, settings, train)
+    while True:
+        command, argument = connection.recv()
+        if command == "close":
+            break
+        connection.send(getattr(group, command)(argument))
+
+
+class VecEnv:
+    """``n_envs`` environments stepped in lock-step, in this process (``workers`` = 0) or in worker
+    processes (slot i in worker i mod workers). Every call takes and returns dicts keyed by slot."""
+
+    def __init__(self, n_envs: int, make_plant: PlantFactory, settings: ExecutionSettings, train: TrainSection,
+                 workers: int = 0) -> None:  # fmt: skip
+        self.n_envs = n_envs
+        self.workers = min(workers, n_envs)
+        if self.workers == 0:
+            self.local = EnvGroup(list(range(n_envs)), make_plant, settings, train)
+            return
+        context = multiprocessing.get_context("spawn")  # fresh interpreters: no forked torch state
+        self.connections, self.processes = [], []
+        for w in range(self.workers):
+            ours, theirs = context.Pipe()
+            slots = list(range(w, n_envs, self.workers))
+            process = context.Process(target=_worker, args=(theirs, slots, make_plant, settings, train), daemon=True)
+            process.start()
+            self.connections.append(ours)
+            self.processes.append(process)
+
+    def _call(self, command: str, argument: dict) -> dict:
+        if self.workers == 0:
+            return getattr(self.local, command)(argument)
+        for w, connection in enumerate(self.connections):
+            connection.send((command, {s: v for s, v in argument.items() if s % self.workers == w}))
+        merged: dict = {}
+        for connection in self.connections:
+            merged |= connection.recv()
+        return merged
+
+    def load(self, pool: TransferPool) -> None:
+        """Use this pool from now on (every episode's ``spec.transfer`` indexes it)."""
+        if self.workers == 0:
+            self.local.load(pool)
+            return
+        for connection in self.connections:
+            connection.send(("load", pool))
+        for connection in self.connections:
+            connection.recv()
+
+    def reset(self, specs: dict[int, EpisodeSpec]) -> dict[int, np.ndarray]:
+        return self._call("reset", specs)
+
+    def step(self, actions: dict[int, int]) -> dict[int, tuple[np.ndarray, EpisodeResult | None]]:
+        return self._call("step", actions)
+
+    def close(self) -> None:
+        if self.workers == 0:
+            return
+        for connection, process in zip(self.connections, self.processes):
+            connection.send(("close", None))
+            process.join(timeout=10)

@@ -1,0 +1,94 @@
+"""The trained policy, as the evaluation uses it (the method ``proposed``).
+
+    policy = LearnedPolicy.load(run_dir)                  # InputError if model.pt is missing or unusable
+    controller = policy.controller(transfer)              # a fresh greedy controller for one episode
+    execute(RetimedTiming(transfer.retimer()), plant, payload, q_start, settings, controller=controller)
+
+The controller keeps its own LSTM state: one controller per episode. It maps (waypoint k, the
+executor's 24-feature observation) to the acceleration scale of segment k; a model trained with
+``train.plan_preview`` appends the plan preview of ``transfer`` itself, so it needs the transfer.
+The executor must mask the features the model was trained without (``policy.feature_mask``).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from evoplan_cli.errors import InputError
+from evoplan_cli.learning.agent import QNetwork
+from evoplan_cli.learning.env import feature_names
+from evoplan_cli.learning.transfers import transfer_preview
+from evoplan_cli.plant import Plant, load_plant
+from evoplan_cli.simulation.methods import Transfer
+
+MODEL_FILE = "model.pt"
+MODEL_FORMAT = "evoplan-lstm-dqn/1"
+
+
+class GreedyController:
+    """Greedy actions of a Q-network for one episode; ``actions`` records the choices (0..5)."""
+
+    def __init__(self, network: torch.nn.Module, action_scales: np.ndarray, preview: np.ndarray | None) -> None:
+        self.network, self.action_scales, self.preview = network, action_scales, preview
+        self.state: tuple[torch.Tensor, torch.Tensor] | None = None
+        self.actions: list[int] = []
+
+    def __call__(self, k: int, observation: np.ndarray) -> float:
+        features = observation if self.preview is None else np.concatenate([observation, self.preview[min(k, len(self.preview) - 1)]])
+        with torch.no_grad():
+            q, self.state = self.network(torch.as_tensor(features, dtype=torch.float32)[None, None], self.state)
+        self.actions.append(int(q[0, 0].argmax()))
+        return float(self.action_scales[self.actions[-1]])
+
+
+class LearnedPolicy:
+    """An LSTM-Q network read from a run folder's ``model.pt``, with what it was trained on."""
+
+    def __init__(self, network: torch.nn.Module, contents: dict, path: Path) -> None:
+        self.network = network.eval()
+        self.path = path
+        self.feature_names: tuple[str, ...] = tuple(contents["feature_names"])
+        self.feature_mask: tuple[str, ...] = tuple(contents["feature_mask"])
+        self.plan_preview: bool = bool(contents["plan_preview"])
+        self.robot: str = contents["robot"]
+        self.code_version: str = contents["code_version"]
+        self.action_scales = np.array(contents["action_scales"], dtype=float)
+        self._kinematics: Plant | None = None
+        self._previewed: tuple[Transfer, np.ndarray] | None = None  # the last transfer and its preview
+
+    @classmethod
+    def load(cls, run_dir: str | Path) -> "LearnedPolicy":
+        """Read ``run_dir/model.pt``; any problem is one :class:`InputError` line naming the file."""
+        path = Path(run_dir) / MODEL_FILE
+        if not path.is_file():
+            raise InputError(f"{path}: no trained model here (train one with: evoplan train RECIPE --out {run_dir})")
+        try:
+            contents = torch.load(path, weights_only=True)
+            if contents.get("format") != MODEL_FORMAT:
+                raise ValueError(f"format {contents.get('format')!r}")
+        except Exception as e:  # noqa: BLE001 (any unreadable file is bad input)
+            raise InputError(f"{path}: not an evoplan model file ({type(e).__name__}: {str(e).splitlines()[0] if str(e) else ''})") from None
+        names, expected = tuple(contents["feature_names"]), feature_names(bool(contents["plan_preview"]))
+        if names != expected:
+            raise InputError(f"{path}: the model observes {len(names)} features ({', '.join(names)}), this code "
+                             f"gives {len(expected)} ({', '.join(expected)}): retrain it")  # fmt: skip
+        network = QNetwork(len(names), int(contents["hidden_size"]), len(contents["action_scales"]))
+        try:
+            network.load_state_dict(contents["state_dict"])
+        except (RuntimeError, KeyError) as e:
+            raise InputError(f"{path}: weights do not fit the network ({str(e).splitlines()[0]})") from None
+        return cls(network, contents, path)
+
+    def controller(self, transfer: Transfer | None = None) -> GreedyController:
+        """A fresh greedy controller for one episode on ``transfer`` (needed only with the plan preview)."""
+        if not self.plan_preview:
+            return GreedyController(self.network, self.action_scales, None)
+        if transfer is None:
+            raise InputError(f"{self.path}: the model was trained with train.plan_preview: pass the transfer to controller()")
+        if self._previewed is None or self._previewed[0] is not transfer:
+            self._kinematics = self._kinematics or load_plant(self.robot)
+            self._previewed = (transfer, transfer_preview(self._kinematics, transfer))
+        return GreedyController(self.network, self.action_scales, self._previewed[1])

@@ -1,0 +1,405 @@
+"""The learning stage (`evoplan train`), top to bottom: a recurrent DQN on waypoint-level episodes.
+
+1. Seeds: torch, the episode sampler and the action/replay generator all derive from the training
+   seed; torch runs deterministic algorithms on a fixed number of CPU threads.
+2. The RRT pool, planned once and cached in ``<run>/pools`` (:mod:`~evoplan_cli.learning.transfers`).
+3. ``n_envs`` environments (:mod:`~evoplan_cli.learning.env`), in this process or in workers.
+4. The online and target Q-networks (:mod:`~evoplan_cli.learning.agent`), Adam, the episode
+   replay; the observation normaliser fixed from ``normalizer_episodes`` random-policy episodes.
+   With ``--resume`` all of it comes from the last checkpoint instead: networks, optimiser, replay,
+   counters and every generator state, so the run ends with the weights an uninterrupted run has.
+5. Rounds until ``train.episodes``: one episode in each environment, stepped in lock-step with one
+   batched forward pass per waypoint (epsilon-greedy); the episodes go to the replay, the log and the
+   steps dataset; then the gradient steps that ``updates_per_episode`` allows (double DQN,
+   gradient clipping), the target network copied every ``target_update_every`` steps; a checkpoint
+   once ``checkpoint_every`` more episodes are done.
+6. Outputs in the run folder: ``model.pt`` (weights with the normaliser, feature names and mask,
+   recipe, code version), ``train_log.parquet`` (one row per episode), ``steps.parquet`` (one row per
+   decision, LeRobot columns), ``meta/info.json``, ``checkpoints/``.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.compute as pc
+import pyarrow.parquet as pq
+import torch
+
+from evoplan_cli import __version__
+from evoplan_cli.data import atomic_write, table_from_columns, write_meta, write_table
+from evoplan_cli.errors import InputError
+from evoplan_cli.learning.agent import EpisodeReplay, QNetwork, epsilon_at, td_loss
+from evoplan_cli.learning.env import ACTION_SCALES, EpisodeResult, EpisodeSampler, PlantFactory, VecEnv, feature_names, plant_factory
+from evoplan_cli.learning.policy import MODEL_FILE, MODEL_FORMAT
+from evoplan_cli.learning.transfers import TransferPool, load_pool
+from evoplan_cli.plant import load_plant
+from evoplan_cli.recipe import Recipe
+from evoplan_cli.simulation.simulate import execution_settings
+
+CHECKPOINTS = "checkpoints"
+KEEP_CHECKPOINTS = 2
+CHECKPOINT_KEYS = ("episodes", "updates", "pool_index", "wall_time_s", "online", "target", "optimizer", "replay",
+                   "sampler_rng", "rng", "torch_rng", "recipe", "feature_names", "code_version")  # fmt: skip
+TRAIN_LOG_SCHEMA = pa.schema([
+    ("episode_index", pa.int64()), ("pool", pa.int64()), ("transfer", pa.string()), ("obstacle_height_m", pa.float64()),
+    ("mass_kg", pa.float64()), ("com_offset_m", pa.list_(pa.float64())), ("return", pa.float64()),
+    ("violations", pa.int64()), ("dropped", pa.bool_()), ("time_ratio", pa.float64()), ("executed_time_s", pa.float64()),
+    ("planned_time_s", pa.float64()), ("peak_fx_n", pa.float64()), ("peak_fy_n", pa.float64()),
+    ("mean_scale", pa.float64()), ("epsilon", pa.float64()), ("loss", pa.float64()), ("wall_time_s", pa.float64()),
+])  # fmt: skip
+STEPS_SCHEMA = pa.schema([
+    ("index", pa.int64()), ("episode_index", pa.int64()), ("frame_index", pa.int64()), ("timestamp", pa.float32()),
+    ("observation.state", pa.list_(pa.float32())), ("action", pa.int64()), ("next.reward", pa.float32()),
+    ("next.done", pa.bool_()),
+])  # fmt: skip
+
+RoundCallback = Callable[[int], None]
+
+
+def default_run_dir(recipe: Recipe) -> Path:
+    """``runs/<recipe stem>`` (relative to the working directory)."""
+    return Path("runs") / recipe.source.stem
+
+
+def training_seed(recipe: Recipe) -> int:
+    return recipe.train.seed if recipe.train.seed is not None else recipe.seed
+
+
+# --- one round of lock-step episodes -------------------------------------------------------------
+
+
+def run_round(envs: VecEnv, online: QNetwork, sampler: EpisodeSampler, pool: TransferPool, n: int, epsilon: float,
+              rng: np.random.Generator) -> list[EpisodeResult]:  # fmt: skip
+    """One episode in each of the first ``n`` environments, one batched forward pass per waypoint.
+
+    Environments that are done keep their slot (their actions are ignored), so every step draws the
+    same random numbers whatever the episode lengths.
+    """
+    observations = envs.reset({slot: sampler.sample(pool) for slot in range(n)})
+    batch = np.stack([observations[slot] for slot in range(n)]).astype(np.float32)
+    state, results = None, {}
+    while len(results) < n:
+        with torch.no_grad():
+            q, state = online(torch.from_numpy(batch)[:, None, :], state)
+        greedy = q[:, 0].argmax(dim=1).numpy()
+        explore = rng.random(n) < epsilon
+        actions = np.where(explore, rng.integers(len(ACTION_SCALES), size=n), greedy)
+        stepped = envs.step({slot: int(actions[slot]) for slot in range(n) if slot not in results})
+        for slot, (observation, result) in stepped.items():
+            batch[slot] = observation
+            if result is not None:
+                results[slot] = result
+    return [results[slot] for slot in range(n)]
+
+
+# --- datasets ------------------------------------------------------------------------------------
+
+
+def log_row(index: int, result: EpisodeResult, pool_index: int, pool: TransferPool, epsilon: float, loss: float,
+            wall_time_s: float) -> dict:  # fmt: skip
+    transfer = pool.transfers[result.spec.transfer]
+    return {
+        "episode_index": index, "pool": pool_index, "transfer": transfer.name,
+        "obstacle_height_m": transfer.obstacle_height_m, "mass_kg": result.spec.payload.mass_kg,
+        "com_offset_m": list(result.spec.payload.com_offset_m), "return": float(result.rewards.sum()),
+        "violations": int(result.violated.sum()), "dropped": result.dropped, "time_ratio": result.time_ratio,
+        "executed_time_s": result.executed_time_s, "planned_time_s": result.planned_time_s,
+        "peak_fx_n": float(result.peak_shear_n[0]), "peak_fy_n": float(result.peak_shear_n[1]),
+        "mean_scale": float(ACTION_SCALES[result.actions].mean()), "epsilon": epsilon, "loss": loss,
+        "wall_time_s": wall_time_s,
+    }  # fmt: skip
+
+
+def steps_table(first_index: int, first_episode: int, results: list[EpisodeResult]) -> pa.Table:
+    """The decisions of consecutive episodes as ``steps.parquet`` rows (LeRobot columns)."""
+    lengths = [len(r.actions) for r in results]
+    done = [np.arange(n) == n - 1 for n in lengths]
+    columns = {
+        "index": first_index + np.arange(sum(lengths)),
+        "episode_index": np.repeat(first_episode + np.arange(len(results)), lengths),
+        "frame_index": np.concatenate([np.arange(n) for n in lengths]),
+        "timestamp": np.concatenate([r.waypoint_times for r in results]).astype(np.float32),
+        "observation.state": np.concatenate([r.observations for r in results]).astype(np.float32),
+        "action": np.concatenate([r.actions for r in results]),
+        "next.reward": np.concatenate([r.rewards for r in results]).astype(np.float32),
+        "next.done": np.concatenate(done),
+    }
+    return table_from_columns(columns, STEPS_SCHEMA)
+
+
+def _read_prefix(path: Path, schema: pa.Schema, episodes: int) -> pa.Table:
+    """The rows of the first ``episodes`` episodes of a dataset written before a checkpoint."""
+    try:
+        table = pq.read_table(path, schema=schema)
+    except (OSError, pa.ArrowException) as e:
+        raise InputError(f"{path}: cannot resume, unreadable ({type(e).__name__})") from None
+    kept = table.filter(pc.less(table["episode_index"], episodes))
+    if len(kept) and kept["episode_index"][-1].as_py() != episodes - 1:
+        raise InputError(f"{path}: cannot resume, it holds fewer episodes than the checkpoint ({episodes})")
+    return kept
+
+
+# --- checkpoints ---------------------------------------------------------------------------------
+
+
+def _rng_state(rng: np.random.Generator) -> str:
+    return json.dumps(rng.bit_generator.state)
+
+
+def _set_rng_state(rng: np.random.Generator, text: str) -> None:
+    rng.bit_generator.state = json.loads(text)
+
+
+def _recipe_json(recipe: Recipe) -> str:
+    return json.dumps(recipe.model_dump(mode="json"), sort_keys=True)
+
+
+def _first_difference(old: object, new: object, where: str = "") -> str | None:
+    """The dotted key of the first difference between two recipe dumps (None if equal)."""
+    if isinstance(old, dict) and isinstance(new, dict):
+        for key in sorted(set(old) | set(new)):
+            found = _first_difference(old.get(key), new.get(key), f"{where}.{key}" if where else key)
+            if found:
+                return found
+        return None
+    return None if old == new else where
+
+
+def latest_checkpoint(run_dir: Path) -> Path | None:
+    paths = sorted((run_dir / CHECKPOINTS).glob("episode-*.pt"))
+    return paths[-1] if paths else None
+
+
+def read_checkpoint(path: Path, recipe: Recipe, names: tuple[str, ...]) -> dict:
+    """A checkpoint of a run of this recipe (``train.episodes`` may differ: a run can be extended)
+    whose networks observe ``names``."""
+    try:
+        checkpoint = torch.load(path, weights_only=True)
+        missing = set(CHECKPOINT_KEYS) - set(checkpoint)
+        if missing:
+            raise KeyError(sorted(missing)[0])
+        stored = json.loads(checkpoint["recipe"])
+    except Exception as e:  # noqa: BLE001 (any unreadable file is bad input)
+        raise InputError(f"{path}: corrupt checkpoint ({type(e).__name__}); delete it or train without --resume") from None
+    current = json.loads(_recipe_json(recipe))
+    for dump in (stored, current):
+        dump["train"].pop("episodes")
+    key = _first_difference(stored, current)
+    if key is not None:
+        raise InputError(f"{recipe.source}: {key}: differs from the run being resumed ({path})")
+    if tuple(checkpoint["feature_names"]) != names:
+        raise InputError(f"{path}: the checkpoint observes {len(checkpoint['feature_names'])} features, this code "
+                         f"gives {len(names)}: train without --resume")  # fmt: skip
+    return checkpoint
+
+
+def save_checkpoint(run_dir: Path, contents: dict) -> Path:
+    path = run_dir / CHECKPOINTS / f"episode-{contents['episodes']:07d}.pt"
+    atomic_write(path, lambda file: torch.save(contents, file))
+    for old in sorted((run_dir / CHECKPOINTS).glob("episode-*.pt"))[:-KEEP_CHECKPOINTS]:
+        old.unlink()
+    return path
+
+
+def model_contents(online: QNetwork, recipe: Recipe, names: tuple[str, ...]) -> dict:
+    """What ``model.pt`` holds (read back by :class:`~evoplan_cli.learning.policy.LearnedPolicy`)."""
+    return {
+        "format": MODEL_FORMAT, "code_version": __version__, "state_dict": online.state_dict(),
+        "feature_names": list(names), "feature_mask": list(recipe.execution.feature_mask),
+        "plan_preview": recipe.train.plan_preview, "hidden_size": recipe.train.hidden_size,
+        "action_scales": ACTION_SCALES.tolist(), "robot": recipe.robot, "recipe": _recipe_json(recipe),
+    }  # fmt: skip
+
+
+# --- progress ------------------------------------------------------------------------------------
+
+
+class Progress:
+    """One status line on stderr, rewritten in place at most twice a second (only when enabled)."""
+
+    def __init__(self, total: int, enabled: bool) -> None:
+        self.total, self.enabled = total, enabled
+        self.start = self.last = time.perf_counter()
+        self.first: int | None = None
+
+    def update(self, episodes: int, recent: list[dict]) -> None:
+        now = time.perf_counter()
+        self.first = episodes if self.first is None else self.first
+        if not self.enabled or (now - self.last < 0.5 and episodes < self.total):
+            return
+        self.last = now
+        rate = (episodes - self.first) / max(now - self.start, 1e-9)
+        returns = np.mean([r["return"] for r in recent])
+        violating = np.mean([r["violations"] > 0 for r in recent])
+        line = (f"episode {episodes}/{self.total}  {rate:.1f} episodes/s  return {returns:+.3f}  "
+                f"violating {100 * violating:.0f} %  epsilon {recent[-1]['epsilon']:.2f}")  # fmt: skip
+        print(f"\r{line}", end="\n" if episodes >= self.total else "", file=sys.stderr, flush=True)
+
+
+# --- the training run ----------------------------------------------------------------------------
+
+
+def train(
+    recipe: Recipe,
+    out: Path | None = None,
+    resume: bool = False,
+    progress: bool | None = None,
+    make_plant: PlantFactory | None = None,
+    on_round: RoundCallback | None = None,
+) -> dict:
+    """Train the recipe's policy into ``out`` (default ``runs/<recipe stem>``); returns the summary.
+
+    ``progress``: the status line (default: when stderr is a terminal); ``make_plant``: a factory of
+    strut plants (default the Pinocchio rigid strut); ``on_round(episodes_done)`` is called after
+    every round (after its checkpoint, if any).
+    """
+    cfg = recipe.train
+    run_dir = Path(out) if out is not None else default_run_dir(recipe)
+    started = time.perf_counter()
+
+    # 1. seeds and determinism
+    seed = training_seed(recipe)
+    torch.manual_seed(seed)
+    torch.use_deterministic_algorithms(True)
+    torch.set_num_threads(cfg.threads)
+    sampler = EpisodeSampler(cfg, recipe.limits.violation_n, seed)
+    rng = np.random.default_rng([seed, 1])  # epsilon-greedy and replay sampling
+
+    # 2. the transfer pool
+    plant = load_plant(recipe.robot)
+    settings = execution_settings(recipe)
+    pool_index = 0
+    names = feature_names(cfg.plan_preview)
+    checkpoint_path = latest_checkpoint(run_dir) if resume else None
+    checkpoint = read_checkpoint(checkpoint_path, recipe, names) if checkpoint_path is not None else None
+    if checkpoint is not None:
+        pool_index = int(checkpoint["pool_index"])
+    pool = load_pool(run_dir, recipe, plant, seed, pool_index)
+
+    # 3. environments
+    make_plant = make_plant if make_plant is not None else plant_factory(recipe.robot, settings.dt)
+    envs = VecEnv(cfg.n_envs, make_plant, settings, cfg, cfg.workers)
+    envs.load(pool)
+
+    # 4. networks, optimiser, replay: fresh or restored
+    online, target = QNetwork(len(names), cfg.hidden_size), QNetwork(len(names), cfg.hidden_size)
+    optimizer = torch.optim.Adam(online.parameters(), lr=cfg.lr)
+    replay = EpisodeReplay(cfg.replay_episodes)
+    episodes = updates = 0
+    wall_before = 0.0
+    logs: list[dict] = []
+    steps_parts: list[pa.Table] = []
+    if checkpoint is not None:
+        try:
+            online.load_state_dict(checkpoint["online"])
+            target.load_state_dict(checkpoint["target"])
+            optimizer.load_state_dict(checkpoint["optimizer"])
+            replay.load_state_dict(checkpoint["replay"])
+        except (RuntimeError, ValueError, KeyError) as e:
+            raise InputError(f"{checkpoint_path}: does not fit this network ({str(e).splitlines()[0]})") from None
+        episodes, updates, wall_before = int(checkpoint["episodes"]), int(checkpoint["updates"]), float(checkpoint["wall_time_s"])
+        _set_rng_state(sampler.rng, checkpoint["sampler_rng"])
+        _set_rng_state(rng, checkpoint["rng"])
+        torch.set_rng_state(checkpoint["torch_rng"])
+        logs = _read_prefix(run_dir / "train_log.parquet", TRAIN_LOG_SCHEMA, episodes).to_pylist()
+        steps_parts = [_read_prefix(run_dir / "steps.parquet", STEPS_SCHEMA, episodes)]
+    else:
+        for stale in (run_dir / CHECKPOINTS).glob("episode-*.pt"):
+            stale.unlink()
+        random_rounds = []
+        while sum(len(r) for r in random_rounds) < cfg.normalizer_episodes:
+            n = min(cfg.n_envs, cfg.normalizer_episodes - sum(len(r) for r in random_rounds))
+            random_rounds.append(run_round(envs, online, sampler, pool, n, 1.0, rng))
+        online.set_normalizer(np.concatenate([r.observations for batch in random_rounds for r in batch]))
+        target.load_state_dict(online.state_dict())
+
+    # 5. rounds
+    bar = Progress(cfg.episodes, sys.stderr.isatty() if progress is None else progress)
+    next_checkpoint = (episodes // cfg.checkpoint_every + 1) * cfg.checkpoint_every
+    while episodes < cfg.episodes:
+        if cfg.replan_every_episodes and episodes // cfg.replan_every_episodes != pool_index:
+            pool_index = episodes // cfg.replan_every_episodes
+            pool = load_pool(run_dir, recipe, plant, seed, pool_index)
+            envs.load(pool)
+        n = min(cfg.n_envs, cfg.episodes - episodes)
+        epsilon = epsilon_at(episodes, cfg)
+        results = run_round(envs, online, sampler, pool, n, epsilon, rng)
+        for result in results:
+            replay.add(result.observations, result.actions, result.rewards)
+
+        losses = []
+        due = int(cfg.updates_per_episode * max(0, episodes + n - cfg.learning_starts)) - updates
+        for _ in range(max(0, due)):
+            loss = td_loss(online, target, replay.sample(rng, cfg.batch_size), cfg.gamma, cfg.n_step)
+            optimizer.zero_grad()
+            loss.backward()
+            torch.nn.utils.clip_grad_norm_(online.parameters(), cfg.grad_clip)
+            optimizer.step()
+            updates += 1
+            if updates % cfg.target_update_every == 0:
+                target.load_state_dict(online.state_dict())
+            losses.append(loss.item())
+
+        wall = wall_before + time.perf_counter() - started
+        loss = float(np.mean(losses)) if losses else float("nan")
+        steps_parts.append(steps_table(sum(len(t) for t in steps_parts), episodes, results))
+        logs.extend(log_row(episodes + i, r, pool_index, pool, epsilon, loss, wall) for i, r in enumerate(results))
+        episodes += n
+        bar.update(episodes, logs[-100:])
+
+        if episodes >= next_checkpoint or episodes == cfg.episodes:
+            next_checkpoint = (episodes // cfg.checkpoint_every + 1) * cfg.checkpoint_every
+            steps_parts = [pa.concat_tables(steps_parts)]
+            write_table(run_dir / "train_log.parquet", logs, TRAIN_LOG_SCHEMA)
+            write_table(run_dir / "steps.parquet", steps_parts[0])
+            save_checkpoint(run_dir, {
+                "episodes": episodes, "updates": updates, "pool_index": pool_index, "wall_time_s": wall,
+                "online": online.state_dict(), "target": target.state_dict(), "optimizer": optimizer.state_dict(),
+                "replay": replay.state_dict(), "sampler_rng": _rng_state(sampler.rng), "rng": _rng_state(rng),
+                "torch_rng": torch.get_rng_state(), "recipe": _recipe_json(recipe), "feature_names": list(names),
+                "code_version": __version__,
+            })  # fmt: skip
+        if on_round is not None:
+            on_round(episodes)
+    envs.close()
+
+    # 6. outputs (the datasets were written with the last checkpoint)
+    contents = model_contents(online, recipe, names)
+    atomic_write(run_dir / MODEL_FILE, lambda file: torch.save(contents, file))
+    write_meta(run_dir, recipe, names, tables=["train_log.parquet", "steps.parquet"], model=MODEL_FILE,
+               episodes=episodes, updates=updates, action_scales=ACTION_SCALES.tolist())  # fmt: skip
+    return summarize(run_dir, logs, updates, wall_before + time.perf_counter() - started,
+                     checkpoint_path is not None)  # fmt: skip
+
+
+def summarize(run_dir: Path, logs: list[dict], updates: int, wall_time_s: float, resumed: bool) -> dict:
+    """The run's summary; the figures are over the last tenth of the episodes (still epsilon-greedy)."""
+    window = logs[-max(1, len(logs) // 10) :]
+    finished = [r["time_ratio"] for r in window if not r["dropped"]]
+    return {
+        "run_dir": str(run_dir), "episodes": len(logs), "updates": updates, "resumed": resumed,
+        "wall_time_s": wall_time_s, "episodes_per_s": len(logs) / max(wall_time_s, 1e-9),
+        "window_episodes": len(window), "mean_return": float(np.mean([r["return"] for r in window])),
+        "violation_rate": float(np.mean([r["violations"] > 0 for r in window])),
+        "violations_per_episode": float(np.mean([r["violations"] for r in window])),
+        "drop_rate": float(np.mean([r["dropped"] for r in window])),
+        "mean_time_ratio": float(np.mean(finished)) if finished else float("nan"),
+        "final_epsilon": window[-1]["epsilon"],
+    }  # fmt: skip
+
+
+def summary_text(summary: dict) -> str:
+    return (
+        f"trained {summary['episodes']} episodes ({summary['updates']} gradient steps) in {summary['wall_time_s']:.1f} s "
+        f"({summary['episodes_per_s']:.1f} episodes/s); last {summary['window_episodes']}: mean return "
+        f"{summary['mean_return']:+.3f}, {100 * summary['violation_rate']:.1f} % violating, "
+        f"{100 * summary['drop_rate']:.1f} % dropped, time ratio {summary['mean_time_ratio']:.3f}; "
+        f"wrote {summary['run_dir']}"
+    )

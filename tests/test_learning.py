@@ -1,0 +1,356 @@
+"""The learning stage: environment rewards, the DQN target, training, resume, datasets and bad input.
+
+Everything runs on a tiny recipe written here: three short RRT transfers over low obstacles, a few
+hundred episodes at most.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+import torch
+import yaml
+
+from evoplan_cli.errors import InputError
+from evoplan_cli.learning import ACTION_SCALES, LearnedPolicy, feature_names, train
+from evoplan_cli.learning.agent import EpisodeReplay, QNetwork, td_loss
+from evoplan_cli.learning.env import EpisodeSampler, EpisodeSpec, PoolRuntime, TransferEnv, pinocchio_strut_plant
+from evoplan_cli.learning.transfers import TransferPool, load_pool, shear_profile, transfer_preview
+from evoplan_cli.plant import FEATURE_NAMES, Payload, Plant
+from evoplan_cli.recipe import Recipe, load_recipe
+from evoplan_cli.simulation.executor import Execution, RetimedTiming, execute
+from evoplan_cli.simulation.simulate import execution_settings
+from evoplan_cli.timing.parameterize import time_parameterize
+
+TINY = {
+    "robot": "ur5",
+    "seed": 3,
+    "scene": {"obstacle_height_m": [0.0, 0.3]},
+    "planning": {"queries": 3, "n_waypoints": 10, "joint_lower_rad": [-3.14159] * 6, "joint_upper_rad": [3.14159] * 6},
+    "train": {
+        "episodes": 96, "n_envs": 8, "learning_starts": 16, "normalizer_episodes": 8, "checkpoint_every": 32,
+        "updates_per_episode": 0.5, "batch_size": 16, "epsilon_decay_episodes": 64, "hidden_size": 32,
+    },
+}  # fmt: skip
+STEPS_COLUMNS = ["index", "episode_index", "frame_index", "timestamp", "observation.state", "action", "next.reward", "next.done"]
+LOG_COLUMNS = ["episode_index", "return", "violations", "dropped", "time_ratio", "epsilon", "loss", "wall_time_s"]
+
+
+def _recipe_file(folder: Path, **train: object) -> Path:
+    data = yaml.safe_load(yaml.safe_dump(TINY))
+    data["train"].update(train)
+    path = folder / "tiny.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory: pytest.TempPathFactory) -> Recipe:
+    return load_recipe(_recipe_file(tmp_path_factory.mktemp("recipe")))
+
+
+@pytest.fixture(scope="module")
+def pool(tiny: Recipe, ur5: Plant, tmp_path_factory: pytest.TempPathFactory) -> TransferPool:
+    return load_pool(tmp_path_factory.mktemp("pool"), tiny, ur5, 3, 0)
+
+
+@pytest.fixture(scope="module")
+def reference_run(tiny: Recipe, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """An uninterrupted run of the tiny recipe."""
+    out = tmp_path_factory.mktemp("reference")
+    train(tiny, out, progress=False)
+    return out
+
+
+def _weights(run_dir: Path) -> dict[str, torch.Tensor]:
+    return torch.load(run_dir / "model.pt", weights_only=True)["state_dict"]
+
+
+def _assert_same_weights(a: Path, b: Path) -> None:
+    wa, wb = _weights(a), _weights(b)
+    assert wa.keys() == wb.keys()
+    for key in wa:
+        assert torch.equal(wa[key], wb[key]), key
+
+
+# --- environment ---------------------------------------------------------------------------------
+
+
+def _env(tiny: Recipe, pool: TransferPool) -> TransferEnv:
+    runtime = PoolRuntime(pool, False)
+    return TransferEnv(runtime, pinocchio_strut_plant("ur5", 1e-3), execution_settings(tiny), tiny.train)
+
+
+def _play(env: TransferEnv, spec: EpisodeSpec, choose) -> object:  # noqa: ANN001
+    observation, result = env.reset(spec), None
+    k = 0
+    while result is None:
+        observation, result = env.step(choose(k, observation))
+        k += 1
+    return result
+
+
+def test_constant_action_reward_matches_an_independent_time_parameterization(tiny: Recipe, pool: TransferPool) -> None:
+    """Light payload, no violations: the return is eq. (1), T_original / T_executed - 1, with both
+    times from time_parameterize at scale 1 and at the action's scale (the retimer must reproduce it)."""
+    env = _env(tiny, pool)
+    transfer = pool.transfers[0]
+    t_original = transfer.original().duration
+    for action in (0, 3, 5):
+        result = _play(env, EpisodeSpec(0, Payload(0.2), seed=1), lambda k, o, a=action: a)
+        t_scaled = time_parameterize(transfer.path, transfer.velocity_limit, transfer.acceleration_limit,
+                                     acceleration_scaling=ACTION_SCALES[action],
+                                     grid_per_segment=transfer.grid_per_segment).duration  # fmt: skip
+        assert not result.violated.any() and not result.dropped
+        assert result.executed_time_s == pytest.approx(t_scaled, abs=1.5e-3)  # ticks of 1 ms
+        assert result.rewards[:-1] == pytest.approx(0.0)
+        assert float(result.rewards.sum()) == pytest.approx(t_original / t_scaled - 1.0, abs=2e-3)
+
+
+def test_violations_and_drop_are_penalised_per_waypoint(tiny: Recipe, pool: TransferPool) -> None:
+    """A heavy payload at full speed: -1 on every segment whose shear (re-checked from the ticks) exceeded
+    15 N, the drop penalty on the last decision."""
+    env = _env(tiny, pool)
+    result = _play(env, EpisodeSpec(0, Payload(5.0), seed=1), lambda k, o: 0)
+    assert result.violated.any()
+    expected = -tiny.train.violation_penalty * result.violated.astype(float)
+    if result.dropped:
+        expected[-1] -= tiny.train.drop_penalty
+    else:
+        expected[-1] += result.planned_time_s / result.executed_time_s - 1.0
+    assert result.rewards == pytest.approx(expected, abs=1e-5)
+    assert result.peak_shear_n.max() > tiny.limits.violation_n
+
+
+@pytest.mark.parametrize("scale", [1.0, 0.5])
+def test_shear_profile_matches_the_executed_strut_force_per_segment(tiny: Recipe, ur5: Plant, pool: TransferPool,
+                                                                    scale: float) -> None:  # fmt: skip
+    """Per-segment peak shear per kg against the executor's physical strut force at 2 kg, at the same constant scale."""
+    transfer, mass = pool.transfers[1], 2.0
+    profile = shear_profile(ur5, transfer, scale)
+    episode = execute(RetimedTiming(transfer.retimer()), pinocchio_strut_plant("ur5", 1e-3), Payload(mass),
+                      transfer.q_start, execution_settings(tiny), controller=lambda k, o: scale)  # fmt: skip
+    segment = np.searchsorted(episode.waypoint_times, episode.t, side="right") - 1
+    shear = np.abs(episode.readings.force[:, :2]).max(axis=1)
+    strut = ur5.payload_config.strut.mass_kg
+    executed = np.array([shear[segment == k].max() for k in range(len(profile))]) / (mass + strut) * (1.0 + strut)
+    assert profile == pytest.approx(executed, rel=0.02, abs=0.02)
+    preview = transfer_preview(ur5, transfer)
+    assert preview[:, 0] == pytest.approx(shear_profile(ur5, transfer, 1.0))
+    assert preview[:-1, 2:] == pytest.approx(preview[1:, :2]) and np.all(preview[-1, 2:] == 0.0)
+
+
+def test_sampler_draws_only_transfers_on_which_the_payload_can_avoid_violations(tiny: Recipe, pool: TransferPool) -> None:
+    slowest = [np.full(3, level) for level in (1.0, 5.0, 30.0)]  # N/kg at the largest reduction
+    harsh = TransferPool(pool.transfers, slowest, slowest)
+    sampler = EpisodeSampler(tiny.train, tiny.limits.violation_n, seed=0)
+    specs = [sampler.sample(harsh) for _ in range(400)]
+    limit = tiny.train.feasible_shear_fraction * tiny.limits.violation_n
+    masses = np.array([spec.payload.mass_kg for spec in specs])
+    chosen = np.array([spec.transfer for spec in specs])
+    assert np.all(masses * harsh.slowest_peak[chosen] <= limit)
+    assert set(chosen[masses > 3.0]) == {0} and set(chosen[masses < 0.5]) == {0, 1, 2}
+    assert 0.0 <= masses.min() and masses.max() <= 5.0 and abs(masses.mean() - 2.5) < 0.3
+
+
+# --- agent ---------------------------------------------------------------------------------------
+
+
+def test_td_targets_match_a_loop_over_the_double_dqn_n_step_definition() -> None:
+    torch.manual_seed(0)
+    online, target = QNetwork(3, 8), QNetwork(3, 8)
+    replay = EpisodeReplay(10)
+    rng = np.random.default_rng(0)
+    for length in (5, 2, 7):
+        replay.add(rng.normal(size=(length, 3)).astype(np.float32), rng.integers(6, size=length),
+                   rng.normal(size=length).astype(np.float32))  # fmt: skip
+    batch = replay.sample(np.random.default_rng(1), 4)
+    gamma, n_step = 0.9, 3
+    loss = td_loss(online, target, batch, gamma, n_step)
+    errors = []
+    for b in range(4):
+        length = int(batch["lengths"][b])
+        obs = batch["obs"][b : b + 1, :length]
+        q_online, q_target = online(obs)[0][0].detach(), target(obs)[0][0].detach()
+        rewards, actions = batch["rewards"][b], batch["actions"][b]
+        for t in range(length):
+            y = sum(gamma**i * float(rewards[t + i]) for i in range(n_step) if t + i < length)
+            if t + n_step < length:
+                y += gamma**n_step * float(q_target[t + n_step, int(q_online[t + n_step].argmax())])
+            errors.append(float(q_online[t, int(actions[t])]) - y)
+    errors = np.abs(np.array(errors))
+    huber = np.where(errors < 1.0, 0.5 * errors**2, errors - 0.5).mean()
+    assert loss.item() == pytest.approx(huber, rel=1e-5)
+
+
+def test_replay_state_round_trips_exactly() -> None:
+    replay = EpisodeReplay(2)
+    for length in (3, 4, 5):  # the third overwrites the first
+        replay.add(np.full((length, 2), length, np.float32), np.arange(length), np.ones(length, np.float32))
+    restored = EpisodeReplay(2)
+    restored.load_state_dict(replay.state_dict())
+    assert restored.next == replay.next == 1
+    assert [len(a) for _, a, _ in restored.episodes] == [5, 4]
+    a, b = replay.sample(np.random.default_rng(2), 6), restored.sample(np.random.default_rng(2), 6)
+    assert all(torch.equal(a[k], b[k]) for k in a)
+
+
+# --- training ------------------------------------------------------------------------------------
+
+
+def _mean_return(env: TransferEnv, specs: list[EpisodeSpec], choose_for_episode) -> float:  # noqa: ANN001
+    return float(np.mean([_play(env, spec, choose_for_episode()).rewards.sum() for spec in specs]))
+
+
+def test_training_lowers_the_td_loss_and_beats_a_random_policy(tmp_path: Path, pool: TransferPool) -> None:
+    recipe = load_recipe(_recipe_file(tmp_path, episodes=480, epsilon_decay_episodes=300, checkpoint_every=480))
+    train(recipe, tmp_path / "run", progress=False)
+    log = pd.read_parquet(tmp_path / "run" / "train_log.parquet")
+    losses = log.loss.dropna().to_numpy()
+    assert losses[-50:].mean() < 0.6 * losses[:50].mean()
+
+    env = _env(recipe, pool)
+    sampler = EpisodeSampler(recipe.train, recipe.limits.violation_n, seed=99)
+    specs = [sampler.sample(pool) for _ in range(24)]
+    policy = LearnedPolicy.load(tmp_path / "run")
+    rng = np.random.default_rng(5)
+    def greedy():  # noqa: ANN202 (the controller's action index, for the environment)
+        controller = policy.controller()
+        return lambda k, o: (controller(k, o), controller.actions[-1])[1]
+
+    learned = _mean_return(env, specs, greedy)
+    random = _mean_return(env, specs, lambda: (lambda k, o: int(rng.integers(6))))
+    assert learned > random + 0.5, (learned, random)
+
+
+def test_a_resumed_run_ends_with_the_weights_of_an_uninterrupted_one(tiny: Recipe, reference_run: Path,
+                                                                    tmp_path: Path) -> None:  # fmt: skip
+    class Killed(Exception):
+        pass
+
+    def kill_after_72(episodes: int) -> None:  # between the checkpoints at 64 and 96
+        if episodes >= 72:
+            raise Killed
+
+    with pytest.raises(Killed):
+        train(tiny, tmp_path, progress=False, on_round=kill_after_72)
+    assert not (tmp_path / "model.pt").exists()
+    summary = train(tiny, tmp_path, resume=True, progress=False)
+    assert summary["resumed"] and summary["episodes"] == tiny.train.episodes
+    _assert_same_weights(reference_run, tmp_path)
+    pd.testing.assert_frame_equal(pd.read_parquet(reference_run / "steps.parquet"), pd.read_parquet(tmp_path / "steps.parquet"))
+
+
+def test_same_seed_gives_the_same_model_and_steps_with_or_without_workers(tiny: Recipe, reference_run: Path,
+                                                                         tmp_path: Path) -> None:  # fmt: skip
+    workers = tiny.model_copy(update={"train": tiny.train.model_copy(update={"workers": 2})})
+    train(workers, tmp_path, progress=False)
+    _assert_same_weights(reference_run, tmp_path)
+    pd.testing.assert_frame_equal(pd.read_parquet(reference_run / "steps.parquet"), pd.read_parquet(tmp_path / "steps.parquet"))
+
+
+def test_datasets_load_in_pandas_and_agree_with_each_other(tiny: Recipe, reference_run: Path) -> None:
+    steps = pd.read_parquet(reference_run / "steps.parquet")
+    log = pd.read_parquet(reference_run / "train_log.parquet")
+    assert list(steps.columns) == STEPS_COLUMNS
+    assert set(LOG_COLUMNS) <= set(log.columns)
+    assert len(log) == tiny.train.episodes and list(log.episode_index) == list(range(tiny.train.episodes))
+    assert list(steps["index"]) == list(range(len(steps)))
+    assert steps["observation.state"].map(len).eq(len(FEATURE_NAMES)).all()
+    by_episode = steps.groupby("episode_index")
+    assert by_episode["next.reward"].sum().to_numpy() == pytest.approx(log["return"].to_numpy(), abs=1e-4)
+    assert (by_episode["next.done"].sum() == 1).all() and by_episode["next.done"].last().all()
+    assert (by_episode["frame_index"].max() + 1 == by_episode.size()).all()
+    assert steps.action.between(0, 5).all()
+    finished = log[~log.dropped]
+    assert finished.time_ratio.to_numpy() == pytest.approx((finished.planned_time_s / finished.executed_time_s).to_numpy())
+    meta = __import__("json").loads((reference_run / "meta" / "info.json").read_text())
+    assert meta["feature_names"] == list(FEATURE_NAMES) and meta["code_version"]
+
+
+def test_the_policy_controller_drives_execute_and_execution_alike(tiny: Recipe, reference_run: Path,
+                                                                 pool: TransferPool) -> None:  # fmt: skip
+    """A fresh controller per episode; its stepwise LSTM choices equal the argmax of the network run
+    over the whole observation sequence at once."""
+    policy = LearnedPolicy.load(reference_run)
+    assert policy.feature_mask == () and policy.feature_names == feature_names(False)
+    transfer, settings = pool.transfers[2], execution_settings(tiny)
+    strut = pinocchio_strut_plant("ur5", settings.dt)
+    controller = policy.controller()
+    episode = execute(RetimedTiming(transfer.retimer()), strut, Payload(3.0), transfer.q_start, settings,
+                      controller=controller, seed=4)  # fmt: skip
+    q, _ = policy.network(torch.as_tensor(episode.observations, dtype=torch.float32)[None])
+    assert controller.actions == q[0].argmax(dim=1).tolist()
+    assert episode.scales == pytest.approx(ACTION_SCALES[controller.actions])
+
+    stepped, again = Execution(RetimedTiming(transfer.retimer()), strut, Payload(3.0), transfer.q_start, settings, 4), policy.controller()
+    while not stepped.done:
+        stepped.step(again(stepped.k, stepped.observation))
+    assert again.actions == controller.actions
+
+
+# --- bad input -----------------------------------------------------------------------------------
+
+
+def _cli(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "evoplan_cli.cli", "train", *args], capture_output=True, text=True,
+                          timeout=120)  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    ("override", "key"),
+    [("train.lr=-1", "train.lr"), ("train.n_envs=many", "train.n_envs"), ("train.lrate=0.1", "train.lrate"),
+     ("train.time_reward=sometimes", "train.time_reward"), ("train.mass_range_kg=[3,1]", "train.mass_range_kg"),
+     ("train.velocity_scalings=[0.5,1.5]", "train.velocity_scalings")],
+)  # fmt: skip
+def test_bad_recipe_values_are_one_line_naming_the_key(tmp_path: Path, override: str, key: str) -> None:
+    with pytest.raises(InputError) as error:
+        load_recipe(_recipe_file(tmp_path), [override])
+    assert key in str(error.value) and "\n" not in str(error.value)
+
+
+def test_the_cli_exits_2_on_a_bad_recipe_value(tmp_path: Path) -> None:
+    done = _cli(str(_recipe_file(tmp_path)), "--out", str(tmp_path / "run"), "--set", "train.gamma=2")
+    assert done.returncode == 2 and done.stderr.count("\n") == 1 and "train.gamma" in done.stderr, done.stderr
+    assert not (tmp_path / "run").exists()
+
+
+def test_corrupt_or_mismatched_checkpoints_exit_2_naming_the_file(tiny: Recipe, reference_run: Path, tmp_path: Path) -> None:
+    recipe_file = _recipe_file(tmp_path)
+    corrupt = tmp_path / "corrupt"
+    (corrupt / "checkpoints").mkdir(parents=True)
+    (corrupt / "checkpoints" / "episode-0000064.pt").write_bytes(b"not a checkpoint")
+    done = _cli(str(recipe_file), "--out", str(corrupt), "--resume")
+    assert done.returncode == 2 and "episode-0000064.pt" in done.stderr and done.stderr.count("\n") == 1, done.stderr
+
+    latest = sorted((reference_run / "checkpoints").glob("*.pt"))[-1]
+    contents = torch.load(latest, weights_only=True)
+    contents["online"]["encoder.0.weight"] = contents["online"]["encoder.0.weight"][:, :23]  # a 23-feature model
+    contents["feature_names"] = contents["feature_names"][:23]
+    narrow = tmp_path / "narrow"
+    (narrow / "checkpoints").mkdir(parents=True)
+    torch.save(contents, narrow / "checkpoints" / latest.name)
+    done = _cli(str(recipe_file), "--out", str(narrow), "--resume")
+    assert done.returncode == 2 and "23 features" in done.stderr and done.stderr.count("\n") == 1, done.stderr
+
+    with pytest.raises(InputError, match="train.lr: differs from the run being resumed"):
+        train(tiny.model_copy(update={"train": tiny.train.model_copy(update={"lr": 0.5})}), reference_run, resume=True)
+
+
+def test_missing_corrupt_or_mismatched_models_raise_one_line(reference_run: Path, tmp_path: Path) -> None:
+    with pytest.raises(InputError, match="no trained model"):
+        LearnedPolicy.load(tmp_path)
+    (tmp_path / "model.pt").write_bytes(b"not a model")
+    with pytest.raises(InputError, match="not an evoplan model") as error:
+        LearnedPolicy.load(tmp_path)
+    assert "\n" not in str(error.value)
+    contents = torch.load(reference_run / "model.pt", weights_only=True)
+    contents["feature_names"] = contents["feature_names"][:23]
+    torch.save(contents, tmp_path / "model.pt")
+    with pytest.raises(InputError, match="23 features"):
+        LearnedPolicy.load(tmp_path)
