@@ -27,7 +27,8 @@ from evoplan_cli.plant import Payload, Plant, load_plant
 from evoplan_cli.recipe import Recipe
 from evoplan_cli.simulation.executor import Episode, ExecutionSettings, FixedTiming, RetimedTiming, TimingSource, execute
 from evoplan_cli.simulation.methods import Transfer
-from evoplan_cli.simulation.plant_interface import PinocchioStrutPlant, StrutPlant
+from evoplan_cli.fmu.plant import strut_plant_from_recipe
+from evoplan_cli.simulation.plant_interface import StrutPlant
 from evoplan_cli.simulation.simulate import execution_settings
 from evoplan_cli.timing.parameterize import time_parameterize
 
@@ -147,7 +148,7 @@ def run_depalletize(recipe: Recipe, registry: Registry, model_dir: Path, out: Pa
     policy = LearnedPolicy.load(model_dir)
     plant = load_plant(recipe.robot)
     settings = execution_settings(recipe)
-    strut = PinocchioStrutPlant(plant, settings.dt)
+    strut = strut_plant_from_recipe(recipe, plant, settings.dt)
     transfers = shift_transfers(plant, recipe)
     picks = shift_picks(recipe, registry, len(transfers))
     runner = ShiftRunner(recipe, registry, policy, plant, strut, settings, transfers)

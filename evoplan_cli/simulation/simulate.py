@@ -19,7 +19,7 @@ from evoplan_cli.recipe import Recipe
 from evoplan_cli.simulation.dataset import EPISODES_SCHEMA, EpisodeInfo, episode_row, ticks_table
 from evoplan_cli.simulation.executor import ExecutionSettings
 from evoplan_cli.simulation.methods import BASELINES, Transfer, run_baseline
-from evoplan_cli.simulation.plant_interface import PinocchioStrutPlant
+from evoplan_cli.fmu.plant import strut_plant_from_recipe
 from evoplan_cli.simulation.servo import ServoModel
 from evoplan_cli.timing.path import JointPath
 
@@ -64,7 +64,7 @@ def run_simulate(recipe: Recipe, method: str, masses: list[float], path_kind: st
     heaviest = plant.payload_config.mass_range_kg[1]
     transfer = meander_transfer(plant, recipe) if path_kind == "meander" else rrt_transfer(plant, recipe, seed)
     settings = execution_settings(recipe)
-    strut = PinocchioStrutPlant(plant, settings.dt)
+    strut = strut_plant_from_recipe(recipe, plant, settings.dt)
     planned = transfer.original().duration
     rows, episodes = [], []
     for index, mass in enumerate(masses):
