@@ -16,7 +16,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
-from evoplan_cli.evaluation.runner import ACTION_STEP, METHODS, N_ACTIONS  # noqa: E402
+from evoplan_cli.evaluation.runner import METHODS, N_ACTIONS, action_label  # noqa: E402
 from evoplan_cli.evaluation.summary import bin_index  # noqa: E402
 
 STYLE = {  # colour and marker per method, the same in every figure
@@ -50,11 +50,12 @@ def action_rates_figure(summary: dict, path: Path) -> Path:
     bins = summary["action_rate_by_mass"]
     labels = [f"{b['mass_lo_kg']:.1f}–{b['mass_hi_kg']:.1f}\nn={b['episodes']}" for b in bins]
     rates = np.array([b["rates"] or [0.0] * N_ACTIONS for b in bins])
-    colours = plt.get_cmap("viridis_r")(np.linspace(0.1, 0.95, N_ACTIONS))
+    reducing = plt.get_cmap("YlOrRd")(np.linspace(0.25, 1.0, N_ACTIONS - 1))  # darker = stronger reduction
+    colours = [(0.82, 0.82, 0.82, 1.0), *reducing]  # grey: the original acceleration
     figure, axis = plt.subplots(figsize=(8, 4.2))
     bottom = np.zeros(len(bins))
     for k in range(N_ACTIONS):
-        axis.bar(labels, 100 * rates[:, k], bottom=bottom, color=colours[k], label=f"−{100 * ACTION_STEP * k:.0f} %")
+        axis.bar(labels, 100 * rates[:, k], bottom=bottom, color=colours[k], label=action_label(k))
         bottom += 100 * rates[:, k]
     axis.set(xlabel="object mass (kg), n = episodes", ylabel="share of waypoints (%)", ylim=(0, 100),
              title="Selected action rate by mass, proposed (paper Fig. 7)")  # fmt: skip

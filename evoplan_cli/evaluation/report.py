@@ -17,7 +17,7 @@ from pydantic import ValidationError
 from evoplan_cli.data import atomic_write
 from evoplan_cli.errors import InputError
 from evoplan_cli.evaluation.figures import action_rates_figure, force_at_case_figure, sensor_by_mass_figure, transport_time_figure
-from evoplan_cli.evaluation.runner import ACTION_STEP, METHODS, N_ACTIONS
+from evoplan_cli.evaluation.runner import METHODS, N_ACTIONS, action_label
 from evoplan_cli.evaluation.summary import Summary, summary_bins
 
 FIGURES = {  # file name -> caption
@@ -88,7 +88,7 @@ def report_text(summary: dict, figures: dict[str, str]) -> str:
          for m, c in ((m, s["case_4_89kg"][m]) for m in methods)],
     )  # fmt: skip
     actions = _table(
-        ["mass (kg)", "episodes", *[f"−{100 * ACTION_STEP * k:.0f} %" for k in range(N_ACTIONS)]],
+        ["mass (kg)", "episodes", *map(action_label, range(N_ACTIONS))],
         [[_bin(b), b["episodes"], *([f"{100 * r:.0f} %" for r in b["rates"]] if b["rates"] else [None] * N_ACTIONS)]
          for b in s["action_rate_by_mass"]],
     )  # fmt: skip

@@ -75,6 +75,11 @@ def eval_trials(recipe: Recipe) -> list[Trial]:
     return [*trials, Trial(ev.trials, ev.case_mass_kg, int(seeds[-1]), case=True)]
 
 
+def action_label(k: int) -> str:
+    """How action k changes the acceleration, e.g. "-20 %"."""
+    return f"−{100 * ACTION_STEP * k:.0f} %" if k else "0 %"
+
+
 def actions_from_scales(scales: np.ndarray) -> np.ndarray:
     """Action k of each acceleration scale: scale = 1 - 0.1 k."""
     return np.rint((1.0 - np.asarray(scales)) / ACTION_STEP).astype(np.int64)
