@@ -103,19 +103,19 @@ def merge_dataset(sweep_dir: Path, records: list[dict]) -> int:
 
 def summary_table(records: list[dict]) -> pd.DataFrame:
     """Mean and standard deviation across seeds of each method's evaluation figures, per setting combination."""
-    rows = []
-    for record in records:
-        for method, stats in record["summary"].get("methods", {}).items():
-            rows.append({**{k: str(v) for k, v in record["settings"].items()}, "seed": record["seed"], "method": method,
-                         **{k: v for k, v in stats.items() if isinstance(v, (int, float))}})  # fmt: skip
+    keys = [*records[0]["settings"], "method"] if records else []
+    rows = [
+        {**{k: str(v) for k, v in record["settings"].items()}, "method": method,
+         **{k: v for k, v in stats.items() if isinstance(v, (int, float)) and not isinstance(v, bool)}}
+        for record in records for method, stats in record["summary"]["methods"].items()
+    ]  # fmt: skip
     if not rows:
         return pd.DataFrame()
     frame = pd.DataFrame(rows)
-    keys = [c for c in frame.columns if c not in ("seed",) and frame[c].dtype == object]
-    figures = [c for c in frame.columns if c not in keys and c != "seed"]
-    grouped = frame.groupby(keys, sort=True)[figures].agg(["mean", "std"])
-    grouped.columns = [f"{figure}_{stat}" for figure, stat in grouped.columns]
-    return grouped.reset_index().assign(seeds=frame.groupby(keys, sort=True).size().to_numpy())
+    groups = frame.groupby(keys, sort=True)
+    table = groups.agg(["mean", "std"])
+    table.columns = [f"{figure}_{stat}" for figure, stat in table.columns]
+    return table.assign(seeds=groups.size()).reset_index()
 
 
 def run_sweep(recipe_path: str, specs: list[RunSpec], out: Path, executor: str = "local", address: str | None = None,

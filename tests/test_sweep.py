@@ -1,0 +1,102 @@
+"""`evoplan sweep`: local pool and Ray give the same merged dataset; re-runs do only what is missing."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+TINY = """
+robot: ur5
+seed: 0
+planning: {time_limit_s: 1.0, queries: 2, n_waypoints: 12,
+  joint_lower_rad: [-3.14159, -3.14159, -3.14159, -3.14159, -3.14159, -3.14159],
+  joint_upper_rad: [3.14159, 3.14159, 3.14159, 3.14159, 3.14159, 3.14159]}
+evaluation_path:
+  height_m: 0.3
+  points_xy_m: [[0.35, -0.30], [0.55, -0.30], [0.55, -0.15], [0.35, -0.15]]
+  velocity_limit_rad_s: 3.14159
+  acceleration_limit_rad_s2: 8.0
+train: {episodes: 24, n_envs: 4, learning_starts: 8, batch_size: 4, normalizer_episodes: 4, checkpoint_every: 12,
+        epsilon_decay_episodes: 12}
+eval: {trials: 2, workers: 1}
+"""
+
+
+def _sweep(recipe: Path, out: Path, *args: str) -> dict:
+    proc = subprocess.run([sys.executable, "-m", "evoplan_cli.cli", "sweep", str(recipe), "--out", str(out), "--json", *args],
+                          capture_output=True, text=True)  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    return json.loads(proc.stdout)
+
+
+def _dataset(out: Path) -> pd.DataFrame:
+    frame = pd.read_parquet(out / "dataset")
+    frame["run"] = frame["run"].astype(str)
+    return frame.sort_values(["run", "method", "episode_index"]).reset_index(drop=True)
+
+
+@pytest.fixture(scope="module")
+def recipe(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    path = tmp_path_factory.mktemp("sweep") / "tiny.yaml"
+    path.write_text(TINY)
+    return path
+
+
+@pytest.fixture(scope="module")
+def local_sweep(recipe: Path, tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict]:
+    out = tmp_path_factory.mktemp("local")
+    return out, _sweep(recipe, out, "--seeds", "0-1", "--workers", "2")
+
+
+def test_local_sweep_merges_every_run(local_sweep: tuple[Path, dict]) -> None:
+    out, report = local_sweep
+    assert report["executed"] == ["seed=0", "seed=1"] and not report["failed"]
+    frame = _dataset(out)
+    assert set(frame["run"]) == {"seed=0", "seed=1"} and len(frame) == report["dataset_rows"]
+    assert set(frame["run_seed"]) == {0, 1}
+    summary = pd.read_parquet(out / "summary.parquet")
+    assert set(summary["method"]) >= {"original", "proposed", "oracle"} and (summary["seeds"] == 2).all()
+    trials = frame[(frame.method == "proposed") & ~frame.case]  # summary.json's methods: the random trials
+    mean_time = summary.set_index("method").loc["proposed", "mean_time_s_mean"]
+    per_run = trials.groupby("run")["executed_time_s"].mean()
+    assert mean_time == pytest.approx(per_run.mean(), abs=1e-3)  # summary.json rounds times to 1 ms
+
+
+def test_ray_local_mode_gives_the_same_dataset(recipe: Path, local_sweep: tuple[Path, dict], tmp_path: Path) -> None:
+    pytest.importorskip("ray", reason="the ray extra is not installed")
+    report = _sweep(recipe, tmp_path, "--seeds", "0-1", "--executor", "ray", "--workers", "2")
+    assert report["executed"] == ["seed=0", "seed=1"] and report["executor"] == "ray"
+    pd.testing.assert_frame_equal(_dataset(tmp_path), _dataset(local_sweep[0]))
+
+
+def test_rerun_after_a_kill_completes_only_the_missing_run(recipe: Path, local_sweep: tuple[Path, dict], tmp_path: Path) -> None:
+    import shutil
+
+    shutil.copytree(local_sweep[0], tmp_path, dirs_exist_ok=True)
+    # a sweep killed while seed=1 was running: its folder exists, its done marker does not
+    (tmp_path / "runs" / "seed=1" / "done.json").unlink()
+    finished = (tmp_path / "runs" / "seed=0" / "done.json").stat().st_mtime_ns
+    report = _sweep(recipe, tmp_path, "--seeds", "0-1")
+    assert report["skipped"] == ["seed=0"] and report["executed"] == ["seed=1"]
+    assert (tmp_path / "runs" / "seed=0" / "done.json").stat().st_mtime_ns == finished
+    pd.testing.assert_frame_equal(_dataset(tmp_path), _dataset(local_sweep[0]))
+
+
+def test_a_failed_run_is_reported_and_the_others_finish(recipe: Path, tmp_path: Path) -> None:
+    report = _sweep(recipe, tmp_path, "--seeds", "0", "--set", "train.episodes=24,-5", "--workers", "1")
+    assert report["executed"] == ["seed=0,train.episodes=-5", "seed=0,train.episodes=24"]
+    assert [f["run_id"] for f in report["failed"]] == ["seed=0,train.episodes=-5"]
+    assert "train.episodes" in report["failed"][0]["error"]
+    assert set(_dataset(tmp_path)["run"]) == {"seed=0,train.episodes=24"}
+
+
+@pytest.mark.parametrize("args, fragment", [(["--seeds", "a-b"], "--seeds"), (["--seeds", "0", "--set", "train.lr"], "--set")])
+def test_bad_sweep_arguments_exit_2(recipe: Path, tmp_path: Path, args: list[str], fragment: str) -> None:
+    proc = subprocess.run([sys.executable, "-m", "evoplan_cli.cli", "sweep", str(recipe), "--out", str(tmp_path), *args],
+                          capture_output=True, text=True)  # fmt: skip
+    assert proc.returncode == 2 and fragment in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
