@@ -13,7 +13,7 @@ from pathlib import Path
 import click
 
 from evoplan_cli import __version__
-from evoplan_cli.errors import InputError
+from evoplan_cli.errors import InputError, RunFailure
 
 
 def _floats(text: str, name: str, n: int | None = None) -> list[float]:
@@ -212,7 +212,7 @@ def depalletize_cmd(recipe: str, registry_file: Path, model_dir: Path, out: Path
     """A shift of picks from a mixed pallet: registered objects at their hand-tuned speed, unknown ones with
     the learned policy; compared with every object at the worst-case manual speed and with the oracle."""
     from evoplan_cli.depalletize.registry import load_registry
-    from evoplan_cli.depalletize.shift import run_depalletize, report_text
+    from evoplan_cli.depalletize.shift import report_text, run_depalletize
     from evoplan_cli.recipe import load_recipe
 
     loaded, registry = load_recipe(recipe, overrides), load_registry(registry_file)
@@ -255,12 +255,9 @@ def fmu() -> None:
 @click.option("--json", "as_json", is_flag=True, help="Machine-readable output.")
 def fmu_build_cmd(source: Path, out: Path | None, as_json: bool) -> None:
     """Compile the FMU source folder SOURCE (modelDescription.xml + sources/) with fmpy's CMake build."""
-    from evoplan_cli.fmu.build import BuildError, build_fmu
+    from evoplan_cli.fmu.build import build_fmu
 
-    try:
-        target = build_fmu(source, out)
-    except BuildError as e:
-        raise click.ClickException(str(e)) from None
+    target = build_fmu(source, out)
     _emit({"fmu": str(target)}, as_json, f"built {target}")
 
 
@@ -298,6 +295,9 @@ def main() -> None:
     except InputError as e:
         click.echo(f"error: {e}", err=True)
         sys.exit(2)
+    except RunFailure as e:
+        click.echo(f"failed: {e}", err=True)
+        sys.exit(1)
     except click.exceptions.Abort:
         click.echo("aborted", err=True)
         sys.exit(1)

@@ -15,6 +15,11 @@ class InputError(Exception):
     """
 
 
+class RunFailure(RuntimeError):
+    """A run that could not finish for a reason worth one line (an infeasible optimisation, a failed
+    build). The CLI prints ``str(error)`` and exits with code 1."""
+
+
 def validation_error(error: ValidationError, source: Path | str) -> InputError:
     """One line for the first problem pydantic found, naming the file and the key path.
 

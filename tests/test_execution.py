@@ -6,10 +6,17 @@ import numpy as np
 import pytest
 
 from evoplan_cli.baselines.identify import identify_payload
-from evoplan_cli.plant import Payload, Plant, load_plant, mount_motion, strut_wrench
 from evoplan_cli.planning.meander import meander_limits, meander_waypoints
+from evoplan_cli.plant import Payload, Plant, load_plant, mount_motion, strut_wrench
 from evoplan_cli.recipe import load_recipe
-from evoplan_cli.simulation.executor import Episode, ExecutionSettings, FixedTiming, RetimedTiming, execute, rest_readings
+from evoplan_cli.simulation.executor import (
+    Episode,
+    ExecutionSettings,
+    FixedTiming,
+    RetimedTiming,
+    execute,
+    rest_readings,
+)
 from evoplan_cli.simulation.methods import Transfer, run_baseline
 from evoplan_cli.simulation.plant_interface import PinocchioStrutPlant
 from evoplan_cli.simulation.sensors import Delay, LowPass

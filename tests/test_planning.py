@@ -26,7 +26,7 @@ from evoplan_cli.planning.ik import IKError, solve_ik, tool_down_pose
 from evoplan_cli.planning.meander import meander_points, meander_trajectory, meander_waypoints
 from evoplan_cli.planning.pool import TransferPlanner
 from evoplan_cli.planning.rrt import verified_spline
-from evoplan_cli.planning.scene import STRUT, OBJECT, adjacent
+from evoplan_cli.planning.scene import OBJECT, STRUT, adjacent
 from evoplan_cli.plant import load_plant, strut_wrench
 from evoplan_cli.recipe import load_recipe
 from evoplan_cli.timing.path import JointPath

@@ -11,8 +11,8 @@ from click.testing import CliRunner
 
 from evoplan_cli.cli import cli
 from evoplan_cli.plant import (
-    GRAVITY,
     FEATURE_NAMES,
+    GRAVITY,
     Plant,
     joint_torques,
     mount_motion,

@@ -19,7 +19,6 @@ from evoplan_cli.plant import GRAVITY, Payload, Plant
 from evoplan_cli.plant.payload import payload_inertia
 
 
-
 def _skew(v: np.ndarray) -> np.ndarray:
     """(n,3) -> (n,3,3) cross-product matrices: skew(a) b = a x b."""
     zero = np.zeros(len(v))

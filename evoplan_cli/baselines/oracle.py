@@ -26,6 +26,7 @@ import casadi as ca
 import numpy as np
 
 from evoplan_cli.baselines.force_model import ShearCoefficients, shear_coefficients
+from evoplan_cli.errors import RunFailure
 from evoplan_cli.plant import Plant
 from evoplan_cli.timing.parameterize import GRID_PER_SEGMENT, Trajectory, path_grid, time_parameterize
 from evoplan_cli.timing.path import JointPath
@@ -143,5 +144,5 @@ def oracle_trajectory(
     return Trajectory(path, grid.s, x, np.diff(x) / (2.0 * np.diff(grid.s))), solution
 
 
-class OracleError(RuntimeError):
+class OracleError(RunFailure):
     """The force-limited problem could not be solved (e.g. gravity alone exceeds the shear limit)."""

@@ -22,12 +22,19 @@ from evoplan_cli.data import write_meta, write_table
 from evoplan_cli.data.io import atomic_write
 from evoplan_cli.depalletize.registry import Registry
 from evoplan_cli.errors import InputError
+from evoplan_cli.fmu.plant import strut_plant_from_recipe
 from evoplan_cli.planning.pool import TransferPlanner
 from evoplan_cli.plant import Payload, Plant, load_plant
 from evoplan_cli.recipe import Recipe
-from evoplan_cli.simulation.executor import Episode, ExecutionSettings, FixedTiming, RetimedTiming, TimingSource, execute
+from evoplan_cli.simulation.executor import (
+    Episode,
+    ExecutionSettings,
+    FixedTiming,
+    RetimedTiming,
+    TimingSource,
+    execute,
+)
 from evoplan_cli.simulation.methods import Transfer
-from evoplan_cli.fmu.plant import strut_plant_from_recipe
 from evoplan_cli.simulation.plant_interface import StrutPlant
 from evoplan_cli.simulation.simulate import execution_settings
 from evoplan_cli.timing.parameterize import time_parameterize

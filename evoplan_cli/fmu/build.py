@@ -24,11 +24,11 @@ import fmpy
 from fmpy.build import build_platform_binary
 
 from evoplan_cli.data.io import atomic_write
-from evoplan_cli.errors import InputError
-from evoplan_cli.fmu.archive import first_line, check_interface
+from evoplan_cli.errors import InputError, RunFailure
+from evoplan_cli.fmu.archive import check_interface, first_line
 
 
-class BuildError(RuntimeError):
+class BuildError(RunFailure):
     """The C build failed; the message names the log with CMake's and the compiler's output."""
 
 

@@ -21,7 +21,14 @@ from evoplan_cli.baselines.oracle import oracle_trajectory
 from evoplan_cli.baselines.speed_adjust import speed_adjust
 from evoplan_cli.errors import InputError
 from evoplan_cli.plant import Payload, Plant, mount_motion
-from evoplan_cli.simulation.executor import Episode, ExecutionSettings, FixedTiming, TimingSource, execute, rest_readings
+from evoplan_cli.simulation.executor import (
+    Episode,
+    ExecutionSettings,
+    FixedTiming,
+    TimingSource,
+    execute,
+    rest_readings,
+)
 from evoplan_cli.simulation.plant_interface import StrutPlant
 from evoplan_cli.timing.parameterize import GRID_PER_SEGMENT, Trajectory, time_parameterize
 from evoplan_cli.timing.path import JointPath

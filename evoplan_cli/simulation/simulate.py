@@ -12,6 +12,7 @@ import numpy as np
 
 from evoplan_cli.data import write_meta, write_table
 from evoplan_cli.errors import InputError
+from evoplan_cli.fmu.plant import strut_plant_from_recipe
 from evoplan_cli.planning.meander import meander_limits, meander_waypoints
 from evoplan_cli.planning.pool import TransferPlanner
 from evoplan_cli.plant import FEATURE_NAMES, Payload, Plant, load_plant
@@ -19,7 +20,6 @@ from evoplan_cli.recipe import Recipe
 from evoplan_cli.simulation.dataset import EPISODES_SCHEMA, EpisodeInfo, episode_row, ticks_table
 from evoplan_cli.simulation.executor import ExecutionSettings
 from evoplan_cli.simulation.methods import BASELINES, Transfer, run_baseline
-from evoplan_cli.fmu.plant import strut_plant_from_recipe
 from evoplan_cli.simulation.servo import ServoModel
 from evoplan_cli.timing.path import JointPath
 

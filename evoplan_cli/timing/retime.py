@@ -29,7 +29,13 @@ import math
 
 import numpy as np
 
-from evoplan_cli.timing.parameterize import GRID_PER_SEGMENT, ScaledLimits, Trajectory, box_constraints, trajectory_from_rest
+from evoplan_cli.timing.parameterize import (
+    GRID_PER_SEGMENT,
+    ScaledLimits,
+    Trajectory,
+    box_constraints,
+    trajectory_from_rest,
+)
 from evoplan_cli.timing.path import JointPath
 
 STATE_TOLERANCE = 1e-9  # relative: a knot state this far above the controllable curve is rounding
