@@ -74,40 +74,53 @@ def shift_picks(recipe: Recipe, registry: Registry, n_transfers: int) -> list[Pi
     return picks
 
 
-def shift_transfers(plant: Plant, recipe: Recipe) -> list[Transfer]:
-    """The recipe's first ``depalletize.transfers`` successful RRT transfers (obstacle heights seeded)."""
-    planner, low, high = TransferPlanner(recipe, plant), *recipe.scene.obstacle_height_m
+@dataclass(frozen=True)
+class CellTransfer:
+    """A pallet -> conveyor transfer of the shift, with its worst-case manual timing."""
+
+    transfer: Transfer
+    worst_case: TimingSource
+
+
+def shift_transfers(plant: Plant, strut: StrutPlant, recipe: Recipe, settings: ExecutionSettings,
+                    heaviest: Payload) -> list[CellTransfer]:  # fmt: skip
+    """The shift's ``depalletize.transfers`` RRT transfers (obstacle heights seeded by the recipe).
+
+    A transfer is kept only if one acceleration override keeps the heaviest object under the shear
+    limit on it: RRT may tilt the tool so far that gravity alone, which no timing reduces, exceeds the
+    limit for a heavy box, and a cell would not route its boxes that way.
+    """
+    planner, (low, high) = TransferPlanner(recipe, plant), recipe.scene.obstacle_height_m
     rng = np.random.default_rng(recipe.seed)
-    transfers = []
-    for plan_id in range(4 * recipe.depalletize.transfers):
+    cell = []
+    for plan_id in range(8 * recipe.depalletize.transfers):
         planned = planner.plan(plan_id, float(rng.uniform(low, high)))
-        if planned.ok:
-            transfers.append(Transfer(f"rrt-{plan_id}", planned.plan.path, plant.velocity_limit, plant.acceleration_limit,
-                                      recipe.timing.grid_per_segment, planned.obstacle_height_m))  # fmt: skip
-        if len(transfers) == recipe.depalletize.transfers:
-            return transfers
-    raise InputError(f"{recipe.source}: depalletize.transfers: only {len(transfers)} RRT transfers could be planned")
+        if not planned.ok:
+            continue
+        tr = Transfer(f"rrt-{plan_id}", planned.plan.path, plant.velocity_limit, plant.acceleration_limit,
+                      recipe.timing.grid_per_segment, planned.obstacle_height_m)  # fmt: skip
+        worst = speed_adjust(tr.path, tr.velocity_limit, tr.acceleration_limit, strut, heaviest, settings,
+                             tr.grid_per_segment)  # fmt: skip
+        if worst.feasible:
+            cell.append(CellTransfer(tr, FixedTiming(worst.trajectory)))
+        if len(cell) == recipe.depalletize.transfers:
+            return cell
+    raise InputError(f"{recipe.source}: depalletize.transfers: only {len(cell)} RRT transfers keep the heaviest "
+                     f"object ({heaviest.mass_kg} kg) under {settings.violation_n} N")  # fmt: skip
 
 
 class ShiftRunner:
-    """Times and executes picks for each strategy; worst-case overrides are tuned once per transfer."""
+    """Times and executes the picks of a shift under each strategy."""
 
-    def __init__(self, recipe: Recipe, registry: Registry, policy, plant: Plant, strut: StrutPlant,  # noqa: ANN001
-                 settings: ExecutionSettings, transfers: list[Transfer]) -> None:  # fmt: skip
-        self.recipe, self.registry, self.policy = recipe, registry, policy
-        self.plant, self.strut, self.settings, self.transfers = plant, strut, settings, transfers
-        heaviest = max([recipe.depalletize.unknown_mass_range_kg[1], *(o.mass_kg for o in registry.objects)])
-        self._worst = Payload(heaviest)
-        self._worst_case: dict[int, TimingSource] = {}
+    def __init__(self, recipe: Recipe, policy, plant: Plant, strut: StrutPlant,  # noqa: ANN001
+                 settings: ExecutionSettings, cell: list[CellTransfer]) -> None:  # fmt: skip
+        self.recipe, self.policy = recipe, policy
+        self.plant, self.strut, self.settings, self.cell = plant, strut, settings, cell
 
     def _timing(self, strategy: str, pick: Pick) -> tuple[TimingSource, str, object]:
-        tr = self.transfers[pick.transfer]
+        tr = self.cell[pick.transfer].transfer
         if strategy == "worst-case":
-            if pick.transfer not in self._worst_case:
-                found = speed_adjust(tr.path, tr.velocity_limit, tr.acceleration_limit, self.strut, self._worst,
-                                     self.settings, tr.grid_per_segment)  # fmt: skip
-                self._worst_case[pick.transfer] = FixedTiming(found.trajectory)
-            return self._worst_case[pick.transfer], "worst-case override", None
+            return self.cell[pick.transfer].worst_case, "worst-case override", None
         if strategy == "oracle":
             self.plant.set_payload(pick.payload.mass_kg, pick.payload.com_offset_m)
             trajectory, _ = oracle_trajectory(self.plant, tr.path, tr.velocity_limit, tr.acceleration_limit,
@@ -121,7 +134,7 @@ class ShiftRunner:
 
     def run(self, strategy: str, pick: Pick) -> tuple[dict, Episode]:
         timing, label, controller = self._timing(strategy, pick)
-        tr = self.transfers[pick.transfer]
+        tr = self.cell[pick.transfer].transfer
         kwargs = {"controller": controller} if controller is not None else {}
         episode = execute(timing, self.strut, pick.payload, tr.q_start, self.settings, seed=pick.index, **kwargs)
         back, handling = tr.original().duration, self.recipe.depalletize.handling_time_s
@@ -156,9 +169,10 @@ def run_depalletize(recipe: Recipe, registry: Registry, model_dir: Path, out: Pa
     plant = load_plant(recipe.robot)
     settings = execution_settings(recipe)
     strut = strut_plant_from_recipe(recipe, plant, settings.dt)
-    transfers = shift_transfers(plant, recipe)
-    picks = shift_picks(recipe, registry, len(transfers))
-    runner = ShiftRunner(recipe, registry, policy, plant, strut, settings, transfers)
+    heaviest = Payload(max([recipe.depalletize.unknown_mass_range_kg[1], *(o.mass_kg for o in registry.objects)]))
+    cell = shift_transfers(plant, strut, recipe, settings, heaviest)
+    picks = shift_picks(recipe, registry, len(cell))
+    runner = ShiftRunner(recipe, policy, plant, strut, settings, cell)
     rows = [runner.run(strategy, pick)[0] for strategy in STRATEGIES for pick in picks]
     report = {s: totals([r for r in rows if r["strategy"] == s]) for s in STRATEGIES}
     mixed, worst, oracle = (report[s]["picks_per_hour"] for s in STRATEGIES)
