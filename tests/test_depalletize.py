@@ -15,29 +15,17 @@ from evoplan_cli.depalletize.shift import STRATEGIES, shift_picks
 from evoplan_cli.errors import InputError
 from evoplan_cli.recipe import load_recipe
 
-TINY = """
-robot: ur5
-seed: 0
-planning: {time_limit_s: 1.0, queries: 2, n_waypoints: 12,
-  joint_lower_rad: [-3.14159, -3.14159, -3.14159, -3.14159, -3.14159, -3.14159],
-  joint_upper_rad: [3.14159, 3.14159, 3.14159, 3.14159, 3.14159, 3.14159]}
-train: {episodes: 24, n_envs: 4, learning_starts: 8, batch_size: 4, normalizer_episodes: 4, checkpoint_every: 12,
-        epsilon_decay_episodes: 12}
-depalletize: {picks: 6, unknown_share: 0.5, transfers: 2, handling_time_s: 1.5}
-"""
-
 
 def _evoplan(*args: str) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "evoplan_cli.cli", *args], capture_output=True, text=True)
 
 
 @pytest.fixture(scope="module")
-def shift(tmp_path_factory: pytest.TempPathFactory) -> Path:
+def shift(tiny_recipe: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
     root = tmp_path_factory.mktemp("shift")
-    (root / "tiny.yaml").write_text(TINY)
-    train = _evoplan("train", str(root / "tiny.yaml"), "--out", str(root / "run"))
+    train = _evoplan("train", str(tiny_recipe), "--out", str(root / "run"))
     assert train.returncode == 0, train.stderr
-    proc = _evoplan("depalletize", str(root / "tiny.yaml"), "--registry", "recipes/registry.yaml",
+    proc = _evoplan("depalletize", str(tiny_recipe), "--registry", "recipes/registry.yaml",
                     "--model", str(root / "run"), "--out", str(root / "shift"), "--json")  # fmt: skip
     assert proc.returncode == 0, proc.stderr
     return root / "shift"

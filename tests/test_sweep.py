@@ -10,22 +10,6 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-TINY = """
-robot: ur5
-seed: 0
-planning: {time_limit_s: 1.0, queries: 2, n_waypoints: 12,
-  joint_lower_rad: [-3.14159, -3.14159, -3.14159, -3.14159, -3.14159, -3.14159],
-  joint_upper_rad: [3.14159, 3.14159, 3.14159, 3.14159, 3.14159, 3.14159]}
-evaluation_path:
-  height_m: 0.3
-  points_xy_m: [[0.35, -0.30], [0.55, -0.30], [0.55, -0.15], [0.35, -0.15]]
-  velocity_limit_rad_s: 3.14159
-  acceleration_limit_rad_s2: 8.0
-train: {episodes: 24, n_envs: 4, learning_starts: 8, batch_size: 4, normalizer_episodes: 4, checkpoint_every: 12,
-        epsilon_decay_episodes: 12}
-eval: {trials: 2, workers: 1}
-"""
-
 
 def _sweep(recipe: Path, out: Path, *args: str) -> dict:
     proc = subprocess.run([sys.executable, "-m", "evoplan_cli.cli", "sweep", str(recipe), "--out", str(out), "--json", *args],
@@ -41,10 +25,8 @@ def _dataset(out: Path) -> pd.DataFrame:
 
 
 @pytest.fixture(scope="module")
-def recipe(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    path = tmp_path_factory.mktemp("sweep") / "tiny.yaml"
-    path.write_text(TINY)
-    return path
+def recipe(tiny_recipe: Path) -> Path:
+    return tiny_recipe
 
 
 @pytest.fixture(scope="module")
