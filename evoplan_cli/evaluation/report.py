@@ -16,7 +16,12 @@ from pydantic import ValidationError
 
 from evoplan_cli.data import atomic_write
 from evoplan_cli.errors import InputError
-from evoplan_cli.evaluation.figures import action_rates_figure, force_at_case_figure, sensor_by_mass_figure, transport_time_figure
+from evoplan_cli.evaluation.figures import (
+    action_rates_figure,
+    force_at_case_figure,
+    sensor_by_mass_figure,
+    transport_time_figure,
+)
 from evoplan_cli.evaluation.runner import METHODS, N_ACTIONS, action_label
 from evoplan_cli.evaluation.summary import Summary, summary_bins
 
