@@ -19,6 +19,7 @@ import json
 import multiprocessing
 import os
 from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -28,7 +29,7 @@ import pyarrow as pa
 import torch
 
 from evoplan_cli.data import atomic_write, write_meta, write_table
-from evoplan_cli.errors import InputError
+from evoplan_cli.errors import InputError, RunFailure
 from evoplan_cli.fmu.plant import strut_plant_from_recipe
 from evoplan_cli.learning.policy import LearnedPolicy
 from evoplan_cli.plant import FEATURE_NAMES, Payload, load_plant
@@ -170,8 +171,12 @@ def run_episodes(
         results = [runner.run(*task) for task in tasks]
     else:  # spawn: fresh interpreters, no forked torch / CasADi state
         context = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(workers, context, initializer=_start_worker, initargs=(recipe, model_dir)) as pool:
-            results = list(pool.map(_run_task, tasks))
+        try:
+            with ProcessPoolExecutor(workers, context, initializer=_start_worker, initargs=(recipe, model_dir)) as pool:
+                results = list(pool.map(_run_task, tasks))
+        except BrokenProcessPool:
+            raise RunFailure("an evaluation worker process died (killed, or out of memory); rerun, or with "
+                             "--set eval.workers=1 (one process)") from None  # fmt: skip
     rows, ticks = zip(*results)
     return list(rows), pa.concat_tables(ticks)
 
