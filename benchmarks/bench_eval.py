@@ -1,7 +1,10 @@
 """Evaluation cost: seconds per episode of each method (one process) and the wall time of a whole
 `evoplan eval` with one worker and with one per core. Prints JSON.
 
-    python benchmarks/bench_eval.py --model RUN_DIR [--recipe recipes/paper-ur5.yaml] [--trials 5]
+    python benchmarks/bench_eval.py [--model RUN_DIR] [--recipe recipes/paper-ur5.yaml] [--trials 5]
+
+Without ``--model`` it first trains a stand-in policy for a few episodes (the cost of an episode does
+not depend on what the policy has learnt).
 """
 
 from __future__ import annotations
@@ -14,7 +17,10 @@ import time
 from pathlib import Path
 
 from evoplan_cli.evaluation.runner import METHODS, MeanderRunner, eval_trials, run_eval
+from evoplan_cli.learning import train
 from evoplan_cli.recipe import load_recipe
+
+STAND_IN = ["train.episodes=64", "train.learning_starts=16", "train.n_envs=8", "planning.queries=4"]
 
 
 def per_episode(recipe_path: str, model: Path, trials: int) -> dict[str, float]:
@@ -43,15 +49,20 @@ def whole_eval(recipe_path: str, model: Path, workers: int) -> dict[str, float]:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--model", type=Path, required=True, help="run folder of `evoplan train`")
+    parser.add_argument("--model", type=Path, default=None, help="run folder of `evoplan train` (default: a stand-in)")
     parser.add_argument("--recipe", default="recipes/paper-ur5.yaml")
     parser.add_argument("--trials", type=int, default=5, help="trials per method for the per-episode timing")
     args = parser.parse_args()
-    print(json.dumps({
-        "recipe": args.recipe, "cpu_count": os.cpu_count(),
-        "seconds_per_episode": per_episode(args.recipe, args.model, args.trials),
-        "eval": [whole_eval(args.recipe, args.model, 1), whole_eval(args.recipe, args.model, 0)],
-    }, indent=2))  # fmt: skip
+    with tempfile.TemporaryDirectory() as scratch:
+        model = args.model
+        if model is None:
+            model = Path(scratch)
+            train(load_recipe(args.recipe, STAND_IN), model, progress=False)
+        print(json.dumps({
+            "recipe": args.recipe, "cpu_count": os.cpu_count(), "model": str(args.model or "stand-in (64 episodes)"),
+            "seconds_per_episode": per_episode(args.recipe, model, args.trials),
+            "eval": [whole_eval(args.recipe, model, 1), whole_eval(args.recipe, model, 0)],
+        }, indent=2))  # fmt: skip
 
 
 if __name__ == "__main__":
