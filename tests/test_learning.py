@@ -20,8 +20,9 @@ from evoplan_cli.errors import InputError
 from evoplan_cli.learning import ACTION_SCALES, LearnedPolicy, feature_names, train
 from evoplan_cli.learning.agent import EpisodeReplay, QNetwork, td_loss
 from evoplan_cli.learning.env import EpisodeSampler, EpisodeSpec, PoolRuntime, TransferEnv, pinocchio_strut_plant
-from evoplan_cli.learning.transfers import TransferPool, load_pool, shear_profile, transfer_preview
-from evoplan_cli.plant import FEATURE_NAMES, Payload, Plant
+from evoplan_cli.learning.preview import PREVIEW_NAMES, PlanPreview
+from evoplan_cli.learning.transfers import TransferPool, load_pool, shear_profile
+from evoplan_cli.plant import FEATURE_NAMES, Payload, Plant, load_plant
 from evoplan_cli.recipe import Recipe, load_recipe
 from evoplan_cli.simulation.executor import Execution, RetimedTiming, execute
 from evoplan_cli.simulation.simulate import execution_settings
@@ -82,7 +83,7 @@ def _assert_same_weights(a: Path, b: Path) -> None:
 
 
 def _env(tiny: Recipe, pool: TransferPool) -> TransferEnv:
-    runtime = PoolRuntime(pool, False)
+    runtime = PoolRuntime(pool, None)
     return TransferEnv(runtime, pinocchio_strut_plant("ur5", 1e-3), execution_settings(tiny), tiny.train)
 
 
@@ -127,27 +128,54 @@ def test_violations_and_drop_are_penalised_per_waypoint(tiny: Recipe, pool: Tran
     assert result.peak_shear_n.max() > tiny.limits.violation_n
 
 
+def _executed_segment_peaks(episode, mass: float, strut_kg: float) -> np.ndarray:  # noqa: ANN001
+    """Peak physical |F_x|, |F_y| of each executed segment, per kg of a 1 kg payload (N/kg)."""
+    segment = np.searchsorted(episode.waypoint_times, episode.t, side="right") - 1
+    shear = np.abs(episode.readings.force[:, :2]).max(axis=1)
+    peaks = np.array([shear[segment == k].max() for k in range(len(episode.scales))])
+    return peaks / (mass + strut_kg) * (1.0 + strut_kg)
+
+
 @pytest.mark.parametrize("scale", [1.0, 0.5])
 def test_shear_profile_matches_the_executed_strut_force_per_segment(tiny: Recipe, ur5: Plant, pool: TransferPool,
                                                                     scale: float) -> None:  # fmt: skip
-    """Per-segment peak shear per kg against the executor's physical strut force at 2 kg, at the same constant scale."""
+    """The linear force model on the grid against the executor's 1 kHz physical strut force at 2 kg."""
     transfer, mass = pool.transfers[1], 2.0
-    profile = shear_profile(ur5, transfer, scale)
     episode = execute(RetimedTiming(transfer.retimer()), pinocchio_strut_plant("ur5", 1e-3), Payload(mass),
                       transfer.q_start, execution_settings(tiny), controller=lambda k, o: scale)  # fmt: skip
-    segment = np.searchsorted(episode.waypoint_times, episode.t, side="right") - 1
-    shear = np.abs(episode.readings.force[:, :2]).max(axis=1)
-    strut = ur5.payload_config.strut.mass_kg
-    executed = np.array([shear[segment == k].max() for k in range(len(profile))]) / (mass + strut) * (1.0 + strut)
-    assert profile == pytest.approx(executed, rel=0.02, abs=0.02)
-    preview = transfer_preview(ur5, transfer)
-    assert preview[:, 0] == pytest.approx(shear_profile(ur5, transfer, 1.0))
-    assert preview[:-1, 2:] == pytest.approx(preview[1:, :2]) and np.all(preview[-1, 2:] == 0.0)
+    executed = _executed_segment_peaks(episode, mass, ur5.payload_config.strut.mass_kg)
+    assert shear_profile(load_plant("ur5"), transfer, scale) == pytest.approx(executed, rel=0.02, abs=0.02)
+
+
+def test_plan_preview_predicts_the_segments_the_executor_then_runs(tiny: Recipe, pool: TransferPool) -> None:
+    """Following a policy of alternating 0.7 and 0.5, the preview's entries for those scales equal the
+    executed peak shear per kg of the segment, and its look at the next segment (at 0.5 after 0.7)
+    equals what was executed there."""
+    transfer, mass, kinematics = pool.transfers[2], 2.0, load_plant("ur5")
+    preview, sdot, previews = PlanPreview(kinematics, transfer.retimer()), 0.0, []
+
+    def controller(k: int, observation: np.ndarray) -> float:
+        nonlocal sdot
+        scale = 0.7 if k % 2 == 0 else 0.5
+        previews.append(preview.features(k, sdot, rest_force=np.array([0.0, 0.0, 9.81])))  # per kg: a 1 kg load
+        sdot = preview.advance(k, sdot, scale)
+        return scale
+
+    episode = execute(RetimedTiming(transfer.retimer()), pinocchio_strut_plant("ur5", 1e-3), Payload(mass),
+                      transfer.q_start, execution_settings(tiny), controller=controller)  # fmt: skip
+    executed = _executed_segment_peaks(episode, mass, kinematics.payload_config.strut.mass_kg)
+    previews = np.array(previews)
+    now = np.where(np.arange(len(executed)) % 2 == 0, previews[:, PREVIEW_NAMES.index("plan_shear_at_70_n")],
+                   previews[:, PREVIEW_NAMES.index("plan_shear_at_50_n")])  # fmt: skip
+    assert now == pytest.approx(executed, rel=0.02, abs=0.02)
+    after_70 = previews[0::2, PREVIEW_NAMES.index("plan_shear_next_after_70_n")][: len(executed[1::2])]
+    assert after_70 == pytest.approx(executed[1::2], rel=0.02, abs=0.02)  # segment k+1 at 0.5 after k at 0.7
+    assert np.all(previews[-1, 3:] == 0.0)
 
 
 def test_sampler_draws_only_transfers_on_which_the_payload_can_avoid_violations(tiny: Recipe, pool: TransferPool) -> None:
     slowest = [np.full(3, level) for level in (1.0, 5.0, 30.0)]  # N/kg at the largest reduction
-    harsh = TransferPool(pool.transfers, slowest, slowest)
+    harsh = TransferPool(pool.transfers, slowest)
     sampler = EpisodeSampler(tiny.train, tiny.limits.violation_n, seed=0)
     specs = [sampler.sample(harsh) for _ in range(400)]
     limit = tiny.train.feasible_shear_fraction * tiny.limits.violation_n

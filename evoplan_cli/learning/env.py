@@ -13,11 +13,10 @@ and a drop ends the episode with r_k -= drop_penalty (no time term: the transfer
 segment (tau: segment durations), the first-order expansion of eq. 1 spread over the waypoints.
 
 Observation: the paper's 24 features (DESIGN.md order, masked groups zeroed by the executor) and,
-with ``train.plan_preview``, :data:`PREVIEW_NAMES` appended: the planned peak shear per kg of
-payload, max(|F_x|, |F_y|)/m, of segments k and k+1 with the transfer at full scale and at the
-largest reduction (:func:`~evoplan_cli.learning.transfers.plan_preview`). The 24 sensor values
-cannot foresee what the next segment will demand (a corner, a reversal); the plan can, and the
-controller knows it because it is about to send it.
+with ``train.plan_preview``, the six values of :mod:`~evoplan_cli.learning.preview` appended: the
+shear the plan predicts for the next segments at three scales, for the load read at rest, from the
+current path velocity (the environment follows the path velocity the way the executor does, by
+re-timing each segment at the chosen scale).
 
 Many environments run in lock-step (:class:`VecEnv`): in this process, or spread over worker
 processes that each hold some of them (``train.workers``); results do not depend on the split.
@@ -32,16 +31,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from evoplan_cli.learning.preview import PREVIEW_NAMES, PlanPreview
 from evoplan_cli.learning.transfers import ACTION_SCALES, TransferPool
-from evoplan_cli.plant import FEATURE_NAMES, Payload, load_plant
+from evoplan_cli.plant import FEATURE_NAMES, Payload, Plant, load_plant
 from evoplan_cli.recipe import TrainSection
 from evoplan_cli.simulation.executor import Execution, ExecutionSettings, RetimedTiming
 from evoplan_cli.simulation.plant_interface import PinocchioStrutPlant, StrutPlant
-
-PREVIEW_NAMES: tuple[str, ...] = (
-    "plan_shear_next", "plan_shear_next_slowest", "plan_shear_after", "plan_shear_after_slowest",
-)  # fmt: skip
-
 
 def feature_names(plan_preview: bool) -> tuple[str, ...]:
     """Names of the observation vector: the paper's 24, then the preview if enabled."""
@@ -131,13 +126,13 @@ def episode_rewards(
 
 class PoolRuntime:
     """What every environment of one process shares about the pool: retimers, planned segment
-    durations and (with the preview) the plan previews."""
+    durations and, with the preview, one :class:`PlanPreview` per transfer."""
 
-    def __init__(self, pool: TransferPool, plan_preview: bool) -> None:
+    def __init__(self, pool: TransferPool, kinematics: Plant | None) -> None:
         self.transfers = pool.transfers
         self.retimers = [tr.retimer() for tr in pool.transfers]
         self.planned_segment_times = [np.diff(r.original.t_grid[r.original.knot_index]) for r in self.retimers]
-        self.previews = [pool.preview(i) for i in range(len(pool.transfers))] if plan_preview else None
+        self.previews = [PlanPreview(kinematics, r) for r in self.retimers] if kinematics is not None else None
 
 
 class TransferEnv:
@@ -147,30 +142,35 @@ class TransferEnv:
         self.runtime, self.plant, self.settings, self.train = runtime, plant, settings, train
         self.run: Execution | None = None
         self.spec: EpisodeSpec | None = None
+        self.sdot = 0.0  # path velocity at the current waypoint, rad/s (for the preview)
+        self.rest_force = np.zeros(3)  # measured force at rest before the motion, N (for the preview)
         self.actions: list[int] = []
         self.observations: list[np.ndarray] = []
 
     def observe(self) -> np.ndarray:
         """The observation at the current waypoint: 24 features (+ preview)."""
         assert self.run is not None and self.spec is not None
-        features = self.run.observation
-        if self.runtime.previews is not None:
-            preview = self.runtime.previews[self.spec.transfer]
-            features = np.concatenate([features, preview[min(self.run.k, len(preview) - 1)]])
-        return features
+        if self.runtime.previews is None:
+            return self.run.observation
+        preview = self.runtime.previews[self.spec.transfer].features(self.run.k, self.sdot, self.rest_force)
+        return np.concatenate([self.run.observation, preview])
 
     def reset(self, spec: EpisodeSpec) -> np.ndarray:
         timing = RetimedTiming(self.runtime.retimers[spec.transfer])
         q_start = self.runtime.transfers[spec.transfer].q_start
-        self.spec, self.actions = spec, []
+        self.spec, self.actions, self.sdot = spec, [], 0.0
         self.run = Execution(timing, self.plant, spec.payload, q_start, self.settings, spec.seed)
+        self.rest_force = self.run.observation[:3].copy()
         self.observations = [self.observe()]
         return self.observations[-1]
 
     def step(self, action: int) -> tuple[np.ndarray, EpisodeResult | None]:
         """Apply ``action`` at the current waypoint; the next observation, and the result when done."""
-        assert self.run is not None
-        self.run.step(float(ACTION_SCALES[action]))
+        assert self.run is not None and self.spec is not None
+        scale = float(ACTION_SCALES[action])
+        if self.runtime.previews is not None:
+            self.sdot = self.runtime.previews[self.spec.transfer].advance(self.run.k, self.sdot, scale)
+        self.run.step(scale)
         self.actions.append(int(action))
         if not self.run.done:
             self.observations.append(self.observe())
@@ -197,13 +197,15 @@ class TransferEnv:
 class EnvGroup:
     """Some environment slots, all in one process, sharing one :class:`PoolRuntime`."""
 
-    def __init__(self, slots: list[int], make_plant: PlantFactory, settings: ExecutionSettings, train: TrainSection) -> None:
+    def __init__(self, slots: list[int], make_plant: PlantFactory, settings: ExecutionSettings, train: TrainSection,
+                 robot: str) -> None:  # fmt: skip
         self.settings, self.train = settings, train
+        self.kinematics = load_plant(robot) if train.plan_preview else None
         self.plants = {slot: make_plant() for slot in slots}
         self.envs: dict[int, TransferEnv] = {}
 
     def load(self, pool: TransferPool) -> None:
-        runtime = PoolRuntime(pool, self.train.plan_preview)
+        runtime = PoolRuntime(pool, self.kinematics)
         self.envs = {slot: TransferEnv(runtime, plant, self.settings, self.train) for slot, plant in self.plants.items()}
 
     def reset(self, specs: dict[int, EpisodeSpec]) -> dict[int, np.ndarray]:
@@ -213,9 +215,9 @@ class EnvGroup:
         return {slot: self.envs[slot].step(action) for slot, action in actions.items()}
 
 
-def _worker(connection, slots, make_plant, settings, train) -> None:  # noqa: ANN001
+def _worker(connection, slots, make_plant, settings, train, robot) -> None:  # noqa: ANN001
     """A simulation process: runs commands on its :class:`EnvGroup` until told to close."""
-    group = EnvGroup(slots, make_plant, settings, train)
+    group = EnvGroup(slots, make_plant, settings, train, robot)
     while True:
         command, argument = connection.recv()
         if command == "close":
@@ -228,18 +230,18 @@ class VecEnv:
     processes (slot i in worker i mod workers). Every call takes and returns dicts keyed by slot."""
 
     def __init__(self, n_envs: int, make_plant: PlantFactory, settings: ExecutionSettings, train: TrainSection,
-                 workers: int = 0) -> None:  # fmt: skip
+                 robot: str, workers: int = 0) -> None:  # fmt: skip
         self.n_envs = n_envs
         self.workers = min(workers, n_envs)
         if self.workers == 0:
-            self.local = EnvGroup(list(range(n_envs)), make_plant, settings, train)
+            self.local = EnvGroup(list(range(n_envs)), make_plant, settings, train, robot)
             return
         context = multiprocessing.get_context("spawn")  # fresh interpreters: no forked torch state
         self.connections, self.processes = [], []
         for w in range(self.workers):
             ours, theirs = context.Pipe()
             slots = list(range(w, n_envs, self.workers))
-            process = context.Process(target=_worker, args=(theirs, slots, make_plant, settings, train), daemon=True)
+            process = context.Process(target=_worker, args=(theirs, slots, make_plant, settings, train, robot), daemon=True)
             process.start()
             self.connections.append(ours)
             self.processes.append(process)

@@ -20,7 +20,7 @@ import torch
 from evoplan_cli.errors import InputError
 from evoplan_cli.learning.agent import QNetwork
 from evoplan_cli.learning.env import feature_names
-from evoplan_cli.learning.transfers import transfer_preview
+from evoplan_cli.learning.preview import PlanPreview
 from evoplan_cli.plant import Plant, load_plant
 from evoplan_cli.simulation.methods import Transfer
 
@@ -29,19 +29,31 @@ MODEL_FORMAT = "evoplan-lstm-dqn/1"
 
 
 class GreedyController:
-    """Greedy actions of a Q-network for one episode; ``actions`` records the choices (0..5)."""
+    """Greedy actions of a Q-network for one episode; ``actions`` records the choices (0..5).
 
-    def __init__(self, network: torch.nn.Module, action_scales: np.ndarray, preview: np.ndarray | None) -> None:
+    With a :class:`PlanPreview` it follows the path velocity of its own choices, as the executor's
+    retimer does, to preview each next segment.
+    """
+
+    def __init__(self, network: torch.nn.Module, action_scales: np.ndarray, preview: PlanPreview | None) -> None:
         self.network, self.action_scales, self.preview = network, action_scales, preview
         self.state: tuple[torch.Tensor, torch.Tensor] | None = None
         self.actions: list[int] = []
+        self.sdot = 0.0
+        self.rest_force: np.ndarray | None = None  # the force reading at waypoint 0 (at rest)
 
     def __call__(self, k: int, observation: np.ndarray) -> float:
-        features = observation if self.preview is None else np.concatenate([observation, self.preview[min(k, len(self.preview) - 1)]])
+        features = observation
+        if self.preview is not None:
+            self.rest_force = observation[:3] if self.rest_force is None else self.rest_force
+            features = np.concatenate([observation, self.preview.features(k, self.sdot, self.rest_force)])
         with torch.no_grad():
             q, self.state = self.network(torch.as_tensor(features, dtype=torch.float32)[None, None], self.state)
         self.actions.append(int(q[0, 0].argmax()))
-        return float(self.action_scales[self.actions[-1]])
+        scale = float(self.action_scales[self.actions[-1]])
+        if self.preview is not None:
+            self.sdot = self.preview.advance(k, self.sdot, scale)
+        return scale
 
 
 class LearnedPolicy:
@@ -57,7 +69,7 @@ class LearnedPolicy:
         self.code_version: str = contents["code_version"]
         self.action_scales = np.array(contents["action_scales"], dtype=float)
         self._kinematics: Plant | None = None
-        self._previewed: tuple[Transfer, np.ndarray] | None = None  # the last transfer and its preview
+        self._preview: tuple[Transfer, PlanPreview] | None = None  # the last transfer and its preview
 
     @classmethod
     def load(cls, run_dir: str | Path) -> "LearnedPolicy":
@@ -83,12 +95,13 @@ class LearnedPolicy:
         return cls(network, contents, path)
 
     def controller(self, transfer: Transfer | None = None) -> GreedyController:
-        """A fresh greedy controller for one episode on ``transfer`` (needed only with the plan preview)."""
+        """A fresh greedy controller for one episode on ``transfer`` (needed only with the plan
+        preview; the execution must then run ``transfer`` through its windowed retimer)."""
         if not self.plan_preview:
             return GreedyController(self.network, self.action_scales, None)
         if transfer is None:
             raise InputError(f"{self.path}: the model was trained with train.plan_preview: pass the transfer to controller()")
-        if self._previewed is None or self._previewed[0] is not transfer:
+        if self._preview is None or self._preview[0] is not transfer:
             self._kinematics = self._kinematics or load_plant(self.robot)
-            self._previewed = (transfer, transfer_preview(self._kinematics, transfer))
-        return GreedyController(self.network, self.action_scales, self._previewed[1])
+            self._preview = (transfer, PlanPreview(self._kinematics, transfer.retimer()))
+        return GreedyController(self.network, self.action_scales, self._preview[1])

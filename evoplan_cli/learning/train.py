@@ -36,7 +36,15 @@ from evoplan_cli import __version__
 from evoplan_cli.data import atomic_write, table_from_columns, write_meta, write_table
 from evoplan_cli.errors import InputError
 from evoplan_cli.learning.agent import EpisodeReplay, QNetwork, epsilon_at, td_loss
-from evoplan_cli.learning.env import ACTION_SCALES, EpisodeResult, EpisodeSampler, PlantFactory, VecEnv, feature_names, plant_factory
+from evoplan_cli.learning.env import (
+    ACTION_SCALES,
+    EpisodeResult,
+    EpisodeSampler,
+    PlantFactory,
+    VecEnv,
+    feature_names,
+    plant_factory,
+)
 from evoplan_cli.learning.policy import MODEL_FILE, MODEL_FORMAT
 from evoplan_cli.learning.transfers import TransferPool, load_pool
 from evoplan_cli.plant import load_plant
@@ -285,7 +293,7 @@ def train(
 
     # 3. environments
     make_plant = make_plant if make_plant is not None else plant_factory(recipe.robot, settings.dt)
-    envs = VecEnv(cfg.n_envs, make_plant, settings, cfg, cfg.workers)
+    envs = VecEnv(cfg.n_envs, make_plant, settings, cfg, recipe.robot, cfg.workers)
     envs.load(pool)
 
     # 4. networks, optimiser, replay: fresh or restored

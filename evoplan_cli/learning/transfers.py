@@ -27,10 +27,13 @@ import pyarrow.parquet as pq
 from evoplan_cli.data import read_meta
 from evoplan_cli.errors import InputError
 from evoplan_cli.planning.pool import TransferPlanner, write_plans
-from evoplan_cli.plant import Payload, Plant, mount_motion, payload_inertia, wrench_from_motion
+from evoplan_cli.baselines.force_model import shear_coefficients
+from evoplan_cli.plant import Plant
 from evoplan_cli.recipe import Recipe
 from evoplan_cli.simulation.methods import Transfer
+from evoplan_cli.timing.parameterize import Trajectory
 from evoplan_cli.timing.path import JointPath
+from evoplan_cli.timing.retime import Retimer, Segment
 
 ACTION_SCALES = 1.0 - 0.1 * np.arange(6)  # the policy's choices: action k reduces the acceleration by 10 k %
 PLANNING_KEYS = ("robot", "scene", "planning", "timing")  # the recipe sections a pool depends on
@@ -46,40 +49,48 @@ def pool_recipe(recipe: Recipe, train_seed: int, index: int) -> Recipe:
     return recipe if index == 0 else recipe.model_copy(update={"seed": pool_seed(train_seed, index)})
 
 
+class PathShear:
+    """Shear per kg of payload along one path's grid as a function of the timing (the oracle's force
+    model): at grid point i, F_xy = f0_i + fu_i u + fx_i x for a nominal 1 kg payload on the rigid
+    strut, exact at the grid points. Each interval is checked at both ends (its u with x_i and with
+    x_{i+1}), where the joint accelerations, hence the forces, peak."""
+
+    def __init__(self, kinematics: Plant, retimer: Retimer) -> None:
+        kinematics.set_payload(1.0)
+        model = shear_coefficients(kinematics, retimer.path, retimer.grid.s)
+        self.f0, self.fu, self.fx = model.f0, model.fu, model.fx
+        self.knot_index = retimer.grid.knot_index
+
+    def interval_peaks(self, start: int, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """(n,) peak max(|F_x|, |F_y|) per kg (N/kg) on the n intervals from grid index ``start``,
+        with path states x (n+1,) (rad/s)^2 and controls u (n,) rad/s^2."""
+        i = start + np.arange(len(u))
+        begin = self.f0[i] + self.fu[i] * u[:, None] + self.fx[i] * x[:-1, None]
+        end = self.f0[i + 1] + self.fu[i + 1] * u[:, None] + self.fx[i + 1] * x[1:, None]
+        return np.maximum(np.abs(begin).max(axis=1), np.abs(end).max(axis=1))
+
+    def segment_peak(self, segment: Segment) -> float:
+        """Peak shear per kg of one retimed segment, N/kg."""
+        return float(self.interval_peaks(int(self.knot_index[segment.knot]), segment.x_grid, segment.u_grid).max())
+
+    def profile(self, trajectory: Trajectory) -> np.ndarray:
+        """(K-1,) peak shear per kg in each path segment of a whole-path trajectory, N/kg."""
+        peaks = self.interval_peaks(0, trajectory.x_grid, trajectory.u_grid)
+        return np.maximum.reduceat(peaks, self.knot_index[:-1])
+
+
 def shear_profile(plant: Plant, transfer: Transfer, scale: float) -> np.ndarray:
-    """(K-1,) peak max(|F_x|, |F_y|) per kg of payload (N/kg) in each segment of ``transfer`` run at the
-    constant acceleration ``scale``: nominal payload of 1 kg, rigid strut, sampled at 1 kHz."""
+    """(K-1,) peak shear per kg of payload (N/kg) in each segment of ``transfer`` run at the constant
+    acceleration ``scale`` (``plant``: kinematics only; its payload is set to 1 kg)."""
     retimer = transfer.retimer()
-    trajectory = retimer.run(np.full(retimer.n_segments, scale))
-    t = np.append(np.arange(0.0, trajectory.duration, 1e-3), trajectory.duration)
-    body = payload_inertia(plant.payload_config, Payload(1.0))
-    shear = np.abs(wrench_from_motion(body, mount_motion(plant, *trajectory.sample(t))).force[:, :2]).max(axis=1)
-    knot_times = trajectory.t_grid[trajectory.knot_index]
-    segment = np.clip(np.searchsorted(knot_times, t, side="right") - 1, 0, retimer.n_segments - 1)
-    peak = np.zeros(retimer.n_segments)
-    np.maximum.at(peak, segment, shear)
-    return peak
-
-
-def plan_preview(full: np.ndarray, slowest: np.ndarray) -> np.ndarray:
-    """(K-1, 4) at each decision waypoint k: the shear profiles at full scale and at the largest
-    reduction of segment k, then of segment k+1 (zero after the last)."""
-    now = np.column_stack([full, slowest])
-    return np.hstack([now, np.vstack([now[1:], np.zeros((1, 2))])])
-
-
-def transfer_preview(plant: Plant, transfer: Transfer) -> np.ndarray:
-    """The plan preview of one transfer (what a controller appends to the 24 features)."""
-    return plan_preview(shear_profile(plant, transfer, 1.0), shear_profile(plant, transfer, ACTION_SCALES[-1]))
+    return PathShear(plant, retimer).profile(retimer.run(np.full(retimer.n_segments, scale)))
 
 
 @dataclass(frozen=True)
 class TransferPool:
-    """The transfers of one pool and their shear profiles (N/kg per segment) at full scale and at
-    the largest reduction."""
+    """The transfers of one pool and their shear profiles at the largest reduction (N/kg per segment)."""
 
     transfers: list[Transfer]
-    full_shear: list[np.ndarray]
     slowest_shear: list[np.ndarray]
 
     @property
@@ -91,9 +102,6 @@ class TransferPool:
         """Indices of the transfers on which ``mass_kg`` can stay below ``limit_n``; the gentlest one if none."""
         fits = np.flatnonzero(mass_kg * self.slowest_peak <= limit_n)
         return fits if len(fits) else np.array([int(np.argmin(self.slowest_peak))])
-
-    def preview(self, index: int) -> np.ndarray:
-        return plan_preview(self.full_shear[index], self.slowest_shear[index])
 
 
 def _transfers_from_folder(folder: Path, recipe: Recipe, plant: Plant) -> list[Transfer]:
@@ -137,6 +145,4 @@ def load_pool(run_dir: Path, recipe: Recipe, plant: Plant, train_seed: int, inde
         raise InputError(f"{folder}: unreadable transfer pool ({e}); delete the folder to re-plan") from None
     if not transfers:
         raise InputError(f"{recipe.source}: planning.queries: no transfer of pool {index} could be planned")
-    full = [shear_profile(plant, tr, 1.0) for tr in transfers]
-    slowest = [shear_profile(plant, tr, ACTION_SCALES[-1]) for tr in transfers]
-    return TransferPool(transfers, full, slowest)
+    return TransferPool(transfers, [shear_profile(plant, tr, ACTION_SCALES[-1]) for tr in transfers])

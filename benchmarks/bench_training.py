@@ -1,0 +1,165 @@
+"""Training throughput: lock-step environments with one batched forward pass, and gradient steps.
+
+Prints JSON. The environments run the quickstart recipe's transfer pool (planned into a temporary
+folder) in this process; for n_envs = 1, 8 and 32 side by side: environment steps (decisions) and
+episodes per second over the same number of episodes, and the share of that time spent in the
+batched forward pass. Then the time of one gradient step (double-DQN loss, backward, clipping, Adam)
+on a replay of those episodes. Optional:
+
+    python benchmarks/bench_training.py [--episodes 64] [--updates 50]
+    python benchmarks/bench_training.py --train recipes/paper-ur5.yaml [--out DIR]   # + wall time, peak RSS
+    python benchmarks/bench_training.py --meander RUN_DIR [--recipe recipes/paper-ur5.yaml]
+
+``--meander`` evaluates a trained policy on the evaluation meander (never seen in training) at
+masses 0.5..5 kg next to ``original``, ``speed-adjust`` and ``oracle``: executed time, peak shear,
+violations and drops per mass.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import resource
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from evoplan_cli.learning import LearnedPolicy, feature_names, train
+from evoplan_cli.learning.agent import EpisodeReplay, QNetwork, td_loss
+from evoplan_cli.learning.env import EpisodeSampler, VecEnv, plant_factory
+from evoplan_cli.learning.train import run_round
+from evoplan_cli.learning.transfers import load_pool
+from evoplan_cli.plant import Payload, load_plant
+from evoplan_cli.recipe import load_recipe
+from evoplan_cli.simulation.executor import RetimedTiming, execute
+from evoplan_cli.simulation.methods import run_baseline
+from evoplan_cli.simulation.plant_interface import PinocchioStrutPlant
+from evoplan_cli.simulation.simulate import execution_settings, meander_transfer
+
+MEANDER_MASSES = (0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0, 4.5, 4.89, 5.0)
+
+
+class TimedNetwork(QNetwork):
+    """A Q-network that adds up the time of its forward passes."""
+
+    seconds = 0.0
+
+    def forward(self, obs, state=None):  # noqa: ANN001, ANN201
+        start = time.perf_counter()
+        out = super().forward(obs, state)
+        TimedNetwork.seconds += time.perf_counter() - start
+        return out
+
+
+def throughput(episodes: int, updates: int) -> dict:
+    recipe = load_recipe("recipes/quickstart.yaml")
+    cfg = recipe.train
+    plant = load_plant(recipe.robot)
+    settings = execution_settings(recipe)
+    with tempfile.TemporaryDirectory() as folder:
+        pool = load_pool(Path(folder), recipe, plant, recipe.seed, 0)
+    names = feature_names(cfg.plan_preview)
+    torch.set_num_threads(1)
+    rows, replay = [], EpisodeReplay(10_000)
+    for n_envs in (1, 8, 32):
+        envs = VecEnv(n_envs, plant_factory(recipe.robot, settings.dt), settings, cfg, recipe.robot)
+        envs.load(pool)
+        network = TimedNetwork(len(names), cfg.hidden_size)
+        sampler, rng = EpisodeSampler(cfg, recipe.limits.violation_n, 0), np.random.default_rng(0)
+        TimedNetwork.seconds, steps, done = 0.0, 0, 0
+        start = time.perf_counter()
+        while done < episodes:
+            results = run_round(envs, network, sampler, pool, min(n_envs, episodes - done), 0.5, rng)
+            done += len(results)
+            steps += sum(len(r.actions) for r in results)
+            for r in results:
+                replay.add(r.observations, r.actions, r.rewards)
+        seconds = time.perf_counter() - start
+        rows.append({"n_envs": n_envs, "episodes": done, "env_steps": steps, "seconds": seconds,
+                     "env_steps_per_s": steps / seconds, "episodes_per_s": done / seconds,
+                     "forward_share": TimedNetwork.seconds / seconds})  # fmt: skip
+
+    online, target = QNetwork(len(names), cfg.hidden_size), QNetwork(len(names), cfg.hidden_size)
+    optimizer = torch.optim.Adam(online.parameters(), lr=cfg.lr)
+    rng, times = np.random.default_rng(1), []
+    for _ in range(updates):
+        start = time.perf_counter()
+        loss = td_loss(online, target, replay.sample(rng, cfg.batch_size), cfg.gamma, cfg.n_step)
+        optimizer.zero_grad()
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(online.parameters(), cfg.grad_clip)
+        optimizer.step()
+        times.append(time.perf_counter() - start)
+    return {
+        "recipe": "recipes/quickstart.yaml", "transfers": len(pool.transfers), "environments": rows,
+        "gradient_step_s": float(np.median(times)), "gradient_steps_per_s": 1.0 / float(np.median(times)),
+        "batch_episodes": cfg.batch_size, "hidden_size": cfg.hidden_size,
+    }  # fmt: skip
+
+
+def full_training(recipe_path: str, out: str | None) -> dict:
+    recipe = load_recipe(recipe_path)
+    start = time.perf_counter()
+    summary = train(recipe, Path(out) if out else None, progress=False)
+    wall = time.perf_counter() - start
+    peak_kib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss + resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
+    return {"recipe": recipe_path, "wall_time_s": wall, "peak_rss_mib": peak_kib / 1024.0, "summary": summary}
+
+
+def meander(run_dir: str, recipe_path: str) -> dict:
+    """The trained policy next to the baselines on the evaluation meander, per mass."""
+    recipe = load_recipe(recipe_path)
+    plant = load_plant(recipe.robot)
+    settings = execution_settings(recipe)
+    strut = PinocchioStrutPlant(plant, settings.dt)
+    transfer = meander_transfer(plant, recipe)
+    policy = LearnedPolicy.load(run_dir)
+    worst = Payload(plant.payload_config.mass_range_kg[1])
+    rows = []
+    for mass in MEANDER_MASSES:
+        controller = policy.controller(transfer)
+        episodes = {"proposed": execute(RetimedTiming(transfer.retimer()), strut, Payload(mass), transfer.q_start,
+                                        settings, controller, seed=1)}  # fmt: skip
+        for method in ("original", "speed-adjust", "oracle"):
+            episodes[method] = run_baseline(method, transfer, plant, strut, Payload(mass), settings, worst, seed=1)
+        row = {"mass_kg": mass, "actions": "".join(map(str, controller.actions))}
+        for method, episode in episodes.items():
+            row[method] = {"time_s": episode.executed_time_s, "peak_shear_n": float(episode.peak_shear.max()),
+                           "violations": episode.violations, "dropped": episode.dropped}  # fmt: skip
+        row["proposed_over_oracle"] = row["proposed"]["time_s"] / row["oracle"]["time_s"]
+        row["proposed_over_speed_adjust"] = row["proposed"]["time_s"] / row["speed-adjust"]["time_s"]
+        rows.append(row)
+    proposed = [r["proposed"] for r in rows]
+    return {
+        "run_dir": run_dir, "recipe": recipe_path, "per_mass": rows,
+        "proposed_violations": sum(p["violations"] for p in proposed),
+        "proposed_drops": sum(p["dropped"] for p in proposed),
+        "max_proposed_over_oracle": max(r["proposed_over_oracle"] for r in rows),
+    }  # fmt: skip
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--episodes", type=int, default=64)
+    parser.add_argument("--updates", type=int, default=50)
+    parser.add_argument("--train", default=None, help="Also train this recipe and report wall time and peak RSS.")
+    parser.add_argument("--out", default=None, help="Run folder for --train.")
+    parser.add_argument("--meander", default=None, help="Evaluate this run folder on the meander instead.")
+    parser.add_argument("--recipe", default="recipes/paper-ur5.yaml", help="Recipe of the meander (with --meander).")
+    args = parser.parse_args()
+    report: dict = {"machine": platform.processor() or platform.machine(), "torch_threads": 1}
+    if args.meander:
+        report["meander"] = meander(args.meander, args.recipe)
+    else:
+        report["throughput"] = throughput(args.episodes, args.updates)
+        if args.train:
+            report["training"] = full_training(args.train, args.out)
+    print(json.dumps(report, indent=2))
+
+
+if __name__ == "__main__":
+    main()
