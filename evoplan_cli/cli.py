@@ -152,13 +152,14 @@ def train_cmd(recipe: str, out: Path | None, resume: bool, overrides: tuple[str,
 @click.option("--json", "as_json", is_flag=True, help="Print summary.json.")
 def eval_cmd(recipe: str, model_dir: Path, out: Path | None, overrides: tuple[str, ...], as_json: bool) -> None:
     """Evaluate on the meander (paper IV): original, proposed, speed-adjust (per mass and worst case), oracle,
-    identify-oracle on the same trials; writes episodes.parquet, ticks.parquet and summary.json."""
-    from evoplan_cli.evaluation.runner import run_eval
-    from evoplan_cli.evaluation.summary import summary_text
+    identify-oracle on the same trials; writes episodes.parquet, ticks.parquet and summary.json. With
+    eval.weights in the recipe: the weights study on the training and evaluation plants (paper V),
+    transfer_study.json instead of summary.json."""
+    from evoplan_cli.evaluation.pipeline import evaluate
     from evoplan_cli.recipe import load_recipe
 
-    summary = run_eval(load_recipe(recipe, overrides), model_dir, out)
-    _emit(summary, as_json, f"{summary_text(summary)}\nwrote {summary['out']}")
+    result, text = evaluate(load_recipe(recipe, overrides), model_dir, out)
+    _emit(result, as_json, f"{text}\nwrote {result['out']}")
 
 
 @cli.command("report")

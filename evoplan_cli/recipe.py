@@ -160,26 +160,6 @@ class ExecutionSection(Section):
     servo: ServoSection | None = None
 
 
-class EvalSection(Section):
-    """The evaluation (paper IV-A) on the evaluation path: ``trials`` masses drawn uniformly from
-    ``mass_range_kg`` with ``seed`` (default the recipe's), plus the paper's ``case_mass_kg`` (Fig. 9);
-    tables per ``bin_width_kg`` of mass; ``workers`` processes (0: one per CPU core)."""
-
-    trials: int = Field(50, ge=1)
-    seed: int | None = Field(None, ge=0)
-    mass_range_kg: tuple[float, float] = (0.0, 5.0)
-    case_mass_kg: float = Field(4.89, ge=0)
-    bin_width_kg: float = Field(0.5, gt=0)
-    workers: int = Field(0, ge=0)
-
-    @field_validator("mass_range_kg")
-    @classmethod
-    def _mass_range(cls, v: tuple[float, float]) -> tuple[float, float]:
-        if not 0.0 <= v[0] < v[1]:
-            raise ValueError("must satisfy 0 <= low < high (kg)")
-        return v
-
-
 class TrainSection(Section):
     """Learning (paper III-B, III-D): a recurrent DQN trained on waypoint-level episodes.
 
@@ -325,6 +305,58 @@ class PlantSection(Section):
         if self.kind == "fmu" and self.fmu is None:
             raise ValueError("kind fmu needs fmu: the path of the .fmu file")
         return self
+
+
+EvalMethod = Literal["original", "proposed", "speed-adjust", "speed-adjust-worst-case", "oracle", "identify-oracle"]
+
+
+class WeightsSection(Section):
+    """Paper V-A: weights added to the tool by hand. The meander runs ``repeats`` times (different
+    sensor-noise seeds) at each mass of ``masses_kg`` with each of ``methods``; the number of weights
+    of a mass is (mass - lightest mass) / ``weight_kg`` (paper Fig. 11: 1.25 kg is 0, 5.0 kg is 7.5)."""
+
+    masses_kg: list[float] = Field(min_length=1)
+    repeats: int = Field(5, ge=1)
+    weight_kg: float = Field(0.5, gt=0)
+    methods: list[EvalMethod] = ["original", "proposed", "oracle"]
+
+    @field_validator("masses_kg")
+    @classmethod
+    def _masses(cls, v: list[float]) -> list[float]:
+        if min(v) < 0 or any(b <= a for a, b in zip(v, v[1:])):
+            raise ValueError("masses must be >= 0 kg and strictly increasing")
+        return v
+
+    @field_validator("methods")
+    @classmethod
+    def _compared(cls, v: list[str]) -> list[str]:
+        if not {"original", "proposed"} <= set(v) or len(set(v)) != len(v):
+            raise ValueError("must list 'original' and 'proposed' (the compared pair), each method once")
+        return v
+
+
+class EvalSection(Section):
+    """The evaluation on the evaluation path, on ``plant`` (default: the recipe's ``plant``, the one
+    training uses). Paper IV-A: ``trials`` masses drawn uniformly from ``mass_range_kg`` with
+    ``seed`` (default the recipe's), plus the paper's ``case_mass_kg`` (Fig. 9); tables per
+    ``bin_width_kg`` of mass. With ``weights`` instead the paper's V-A study (Fig. 11), run on this
+    plant and on the training plant (the sim-to-real gap). ``workers`` processes (0: one per CPU core)."""
+
+    trials: int = Field(50, ge=1)
+    seed: int | None = Field(None, ge=0)
+    mass_range_kg: tuple[float, float] = (0.0, 5.0)
+    case_mass_kg: float = Field(4.89, ge=0)
+    bin_width_kg: float = Field(0.5, gt=0)
+    workers: int = Field(0, ge=0)
+    plant: PlantSection | None = None
+    weights: WeightsSection | None = None
+
+    @field_validator("mass_range_kg")
+    @classmethod
+    def _mass_range(cls, v: tuple[float, float]) -> tuple[float, float]:
+        if not 0.0 <= v[0] < v[1]:
+            raise ValueError("must satisfy 0 <= low < high (kg)")
+        return v
 
 
 class Recipe(Section):

@@ -132,3 +132,73 @@ def transport_time_figure(episodes: pd.DataFrame, summary: dict, path: Path) -> 
     axis.grid(alpha=0.3)
     axis.legend(fontsize=8, bbox_to_anchor=(1.01, 1), loc="upper left")
     return _save(figure, path)
+
+
+def _panels_by_weights(figure_title: str) -> tuple[plt.Figure, np.ndarray]:
+    figure, axes = plt.subplots(3, 1, figsize=(9, 9.5), sharex=True)
+    figure.suptitle(figure_title)
+    return figure, axes
+
+
+def _weights_axes(axes: np.ndarray, study: dict) -> None:
+    """Labels, limit lines and a top axis in kg for the three panels of peak |F_x|, |F_y| and time."""
+    for axis, label in zip(axes, ("mean peak |F_x| (N)", "mean peak |F_y| (N)", "transport time (s)")):
+        axis.set(ylabel=label)
+        axis.grid(alpha=0.3)
+    for axis in axes[:2]:
+        _limit_lines(axis, study["violation_n"], study["drop_n"], symmetric=False)
+    axes[2].axhline(study["planned_time_s"], color="gray", ls="--", lw=1, label="original timing")
+    lightest, weight = study["masses_kg"][0], study["weight_kg"]
+    top = axes[0].secondary_xaxis("top", functions=(lambda n: lightest + weight * n, lambda m: (m - lightest) / weight))
+    top.set_xlabel("object mass (kg)")
+    axes[2].set(xlabel=f"number of {weight:g} kg weights added to {lightest:g} kg")
+
+
+def weights_figure(episodes: pd.DataFrame, study: dict, plant: str, path: Path) -> Path:
+    """Paper Fig. 11 on ``plant``: peak |F_x|, |F_y| (mean of the runs, bars min to max; a dropped run's
+    peak up to its drop) and transport time (completed runs; a drop hollow at the time it happened)
+    against the number of weights, for every method of the study."""
+    runs = episodes[episodes.plant == plant]
+    figure, axes = _panels_by_weights(f"Force and transport time by number of weights, {plant} (paper Fig. 11)")
+    for method in [m for m in METHODS if m in set(runs.method)]:
+        colour, marker = STYLE[method]
+        mine = runs[runs.method == method]
+        done, dropped = mine[~mine.dropped], mine[mine.dropped]
+        for axis, column in zip(axes[:2], ("peak_fx_n", "peak_fy_n")):
+            stats = mine.groupby("n_weights")[column].agg(["mean", "min", "max"])
+            spread = np.clip([stats["mean"] - stats["min"], stats["max"] - stats["mean"]], 0, None)  # rounding
+            axis.errorbar(stats.index, stats["mean"], yerr=spread, color=colour, marker=marker, ms=5, capsize=3,
+                          label=method)  # fmt: skip
+            if len(dropped):
+                axis.scatter(dropped.n_weights, dropped[column], facecolors="none", edgecolors=colour, s=40,
+                             label=f"{method}: dropped (peak up to the drop)")  # fmt: skip
+        time = done.groupby("n_weights").executed_time_s.mean()
+        axes[2].plot(time.index, time.to_numpy(), color=colour, marker=marker, ms=5, label=method)
+        if len(dropped):
+            axes[2].scatter(dropped.n_weights, dropped.executed_time_s, facecolors="none", edgecolors=colour, s=40,
+                            label=f"{method}: dropped (time of drop)")  # fmt: skip
+    _weights_axes(axes, study)
+    for axis in axes[::2]:  # F_y shares F_x's legend
+        axis.legend(fontsize=7, bbox_to_anchor=(1.01, 1), loc="upper left")
+    return _save(figure, path)
+
+
+def gap_figure(episodes: pd.DataFrame, study: dict, path: Path) -> Path:
+    """The sim-to-real gap: the panels of Fig. 11 (means of the runs), each method on every plant of the
+    study (solid: the last plant, the machine; dashed: the first, the simulator)."""
+    plants = list(study["plants"])
+    figure, axes = _panels_by_weights(f"Sim-to-real gap: {' vs '.join(plants)}")
+    for plant in plants:
+        style = "-" if plant == plants[-1] else "--"
+        runs = episodes[episodes.plant == plant]
+        for method in [m for m in METHODS if m in set(runs.method)]:
+            colour, marker = STYLE[method]
+            mine = runs[runs.method == method]
+            series = [mine.groupby("n_weights")[c].mean() for c in ("peak_fx_n", "peak_fy_n")]
+            series.append(mine[~mine.dropped].groupby("n_weights").executed_time_s.mean())
+            for axis, values in zip(axes, series):
+                axis.plot(values.index, values.to_numpy(), style, color=colour, marker=marker, ms=4, lw=1.2,
+                          label=f"{method}, {plant}")  # fmt: skip
+    _weights_axes(axes, study)
+    axes[0].legend(fontsize=7, bbox_to_anchor=(1.01, 1), loc="upper left")
+    return _save(figure, path)

@@ -2,6 +2,8 @@
 
 RUN_DIR is a training run folder with an ``eval/`` folder inside (what ``evoplan eval`` writes by
 default), or an evaluation folder itself. Figures go to ``<eval>/figures/``; ``report.md`` to RUN_DIR.
+An evaluation with ``summary.json`` gets the Section IV report; one with ``transfer_study.json`` (the
+weights study, :mod:`evoplan_cli.evaluation.transfer_study`) the Section V report.
 """
 
 from __future__ import annotations
@@ -19,11 +21,14 @@ from evoplan_cli.errors import InputError
 from evoplan_cli.evaluation.figures import (
     action_rates_figure,
     force_at_case_figure,
+    gap_figure,
     sensor_by_mass_figure,
     transport_time_figure,
+    weights_figure,
 )
 from evoplan_cli.evaluation.runner import METHODS, N_ACTIONS, action_label
 from evoplan_cli.evaluation.summary import Summary, summary_bins
+from evoplan_cli.evaluation.transfer_study import STUDY_FILE, TransferStudy
 
 FIGURES = {  # file name -> caption
     "fig7_action_rate_by_mass.png": "Selected action rate by mass (paper Fig. 7)",
@@ -36,17 +41,21 @@ FIGURES = {  # file name -> caption
 def eval_folder(run_dir: Path) -> Path:
     """The evaluation folder of ``run_dir`` (``run_dir/eval``, or ``run_dir`` itself)."""
     for folder in (run_dir / "eval", run_dir):
-        if (folder / "summary.json").is_file():
+        if (folder / "summary.json").is_file() or (folder / STUDY_FILE).is_file():
             return folder
-    raise InputError(f"{run_dir}: no summary.json in it or in {run_dir / 'eval'} (run `evoplan eval` first)")
+    raise InputError(f"{run_dir}: no summary.json or {STUDY_FILE} in it or in {run_dir / 'eval'} "
+                     "(run `evoplan eval` first)")  # fmt: skip
+
+
+def _read(path: Path, schema: type[Summary] | type[TransferStudy]) -> dict:
+    try:
+        return schema.model_validate(json.loads(path.read_text())).model_dump(mode="json")
+    except (json.JSONDecodeError, ValidationError) as e:
+        raise InputError(f"{path}: not an evoplan {path.stem.replace('_', ' ')} ({type(e).__name__})") from None
 
 
 def read_summary(folder: Path) -> dict:
-    path = folder / "summary.json"
-    try:
-        return Summary.model_validate(json.loads(path.read_text())).model_dump(mode="json")
-    except (json.JSONDecodeError, ValidationError) as e:
-        raise InputError(f"{path}: not an evoplan summary ({type(e).__name__})") from None
+    return _read(folder / "summary.json", Summary)
 
 
 def _value(x: object) -> str:
@@ -136,10 +145,117 @@ original timing takes {s['planned_time_s']:.3f} s. Times are transport times of 
 """
 
 
+def _arrow(a: float | None, b: float | None, digits: int = 1) -> str:
+    """``a → b`` with ``digits`` decimals (– for a missing value)."""
+    return " → ".join("–" if x is None else f"{x:.{digits}f}" for x in (a, b))
+
+
+def _pct(x: float | None) -> str:
+    return "–" if x is None else f"{x:+.1f} %"
+
+
+def weights_table(plant: dict) -> str:
+    """Paper Fig. 11's table on one plant: proposed against original per mass."""
+    original, proposed = (plant["by_mass"][m] for m in ("original", "proposed"))
+    return _table(
+        ["weights", "mass (kg)", "peak abs F_x (N), original → proposed", "F_x reduction",
+         "peak abs F_y (N), original → proposed", "F_y reduction", "T (s), original → proposed", "time increase",
+         "violating runs", "drops"],
+        [[f"{r['n_weights']:g}", f"{r['mass_kg']:.2f}", _arrow(o["mean_peak_fx_n"], p["mean_peak_fx_n"]),
+          _pct(r["force_reduction_x_pct"]),
+          _arrow(o["mean_peak_fy_n"], p["mean_peak_fy_n"]),
+          _pct(r["force_reduction_y_pct"]),
+          _arrow(r["original_time_s"], p["mean_time_s"], 3), _pct(r["time_increase_pct"]),
+          f"{o['violating_runs']} → {p['violating_runs']}", f"{o['drops']} → {p['drops']}"]
+         for r, o, p in zip(plant["table"], original, proposed)],
+    )  # fmt: skip
+
+
+def gap_tables(study: dict) -> tuple[str, str]:
+    """The sim-to-real gap: every method on every plant over all runs, and proposed per mass side by side."""
+    plants = study["plants"]
+    methods = [m for m in METHODS if m in next(iter(plants.values()))["methods"]]
+    overall = _table(
+        ["method", "plant", "completed", "mean T (s)", "max abs F_x (N)", "max abs F_y (N)", "violating waypoints",
+         "violating runs", "drops"],
+        [[m, role, f"{st['completed']}/{st['episodes']}", st["mean_time_s"], st["max_abs_fx_n"], st["max_abs_fy_n"],
+          st["violations"], st["violating_episodes"], st["drops"]]
+         for m in methods for role, st in ((role, plant["methods"][m]) for role, plant in plants.items())],
+    )  # fmt: skip
+    roles = list(plants)
+    per_mass = zip(*(plants[role]["by_mass"]["proposed"] for role in roles))
+    header = ["mass (kg)"] + [f"{q}, {' / '.join(roles)}" for q in
+                              ("mean T (s)", "mean peak abs F_x (N)", "mean peak abs F_y (N)", "violating runs", "drops")]
+    rows = [[f"{cells[0]['mass_kg']:.2f}", *(" / ".join(_value(c[key]) for c in cells) for key in
+             ("mean_time_s", "mean_peak_fx_n", "mean_peak_fy_n", "violating_runs", "drops"))] for cells in per_mass]
+    return overall, _table(header, rows)
+
+
+def study_report_text(study: dict, figures: dict[str, str]) -> str:
+    """The Section V report as Markdown; ``figures`` maps captions to paths relative to the report."""
+    s, roles = study, list(study["plants"])
+    plants = "; ".join(f"`{role}`: {p['plant']['kind']}" + (f" `{p['plant']['fmu']}`" if p["plant"]["fmu"] else "")
+                       + (f" with {p['plant']['parameters']}" if p["plant"]["parameters"] else "")
+                       for role, p in s["plants"].items())  # fmt: skip
+    paper = _table(["quantity", "paper (real RV-7FL)", *roles],
+                   [[c["quantity"], c["paper"], *(_pct(c["measured"][r]) for r in roles)] for c in s["comparisons"]])
+    tables = "\n\n".join(f"### On the {role}\n\n{weights_table(plant)}" for role, plant in s["plants"].items())
+    overall, per_mass = gap_tables(s)
+    pictures = "\n\n".join(f"![{caption}]({path})\n\n*{caption}.*" for caption, path in figures.items())
+    masses = ", ".join(f"{m:g}" for m in s["masses_kg"])
+    return f"""# Transfer study report (paper Section V)
+
+Recipe `{s['recipe']}`, model `{s['model']}`, robot `{s['robot']}`, path `{s['path']}` (never used in training).
+Masses {masses} kg ({s['weight_kg']:g} kg weights), {s['repeats']} runs each with different sensor-noise
+seeds, the same masses and seeds on every plant. Plants: {plants} (`simulator` is the plant of training).
+Limits: violation ±{s['violation_n']:g} N, drop ±{s['drop_n']:g} N on the strut shear F_x, F_y (sensor frame);
+peaks are means over the runs (a dropped run's up to its drop), times those of the completed runs; the
+original timing takes {s['planned_time_s']:.3f} s. A force reduction is 1 − proposed / original of the mean
+peaks; the time increase is against the original's mean time (its planned duration where every original
+run dropped).
+
+## Paper against measured
+
+{paper}
+
+## Proposed against original by number of weights (Fig. 11)
+
+{tables}
+
+## Sim-to-real gap
+
+Every method over all runs:
+
+{overall}
+
+The proposed method per mass:
+
+{per_mass}
+
+## Figures
+
+{pictures}
+"""
+
+
+def run_study_report(run_dir: Path, folder: Path) -> Path:
+    """Draw the weights study's figures into ``folder/figures`` and write ``run_dir/report.md``."""
+    study = _read(folder / STUDY_FILE, TransferStudy)
+    episodes = pd.read_parquet(folder / "episodes.parquet")
+    drawn = {f"Force and transport time by number of weights on the {role} (paper Fig. 11)":
+             weights_figure(episodes, study, role, folder / "figures" / f"fig11_{role}.png") for role in study["plants"]}
+    drawn["Sim-to-real gap: every method on every plant"] = gap_figure(episodes, study, folder / "figures" / "sim_to_real_gap.png")
+    figures = {caption: os.path.relpath(path, run_dir) for caption, path in drawn.items()}
+    text = study_report_text(study, figures).encode()
+    return atomic_write(run_dir / "report.md", lambda file: file.write(text))
+
+
 def run_report(run_dir: Path) -> Path:
     """The ``evoplan report`` command: draw the figures and write ``run_dir/report.md``; returns its path."""
     run_dir = Path(run_dir)
     folder = eval_folder(run_dir)
+    if (folder / STUDY_FILE).is_file():
+        return run_study_report(run_dir, folder)
     summary = read_summary(folder)
     episodes = pd.read_parquet(folder / "episodes.parquet")
     case_ids = episodes.episode_index[episodes.case].tolist()

@@ -3,7 +3,8 @@
 Trials: ``eval.trials`` object masses drawn uniformly from ``eval.mass_range_kg`` (seeded with
 ``eval.seed``, default the recipe's seed), then the paper's case ``eval.case_mass_kg`` (Fig. 9) as one
 more trial. Every method runs every trial with the same sensor-noise seed, so methods are compared on
-identical conditions. The centre of mass stays at its nominal place (paper: "fixed").
+identical conditions. The centre of mass stays at its nominal place (paper: "fixed"). The episodes
+run on the evaluation plant, ``eval.plant`` (default: the recipe's ``plant``, the training plant).
 
 Episodes are independent and seeded, so they run in a process pool and are gathered in task order:
 the output does not depend on the number of workers.
@@ -22,6 +23,7 @@ from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from pathlib import Path
+from typing import get_args
 
 import numpy as np
 import pandas as pd
@@ -30,17 +32,18 @@ import torch
 
 from evoplan_cli.data import atomic_write, write_meta, write_table
 from evoplan_cli.errors import InputError, RunFailure
-from evoplan_cli.fmu.plant import strut_plant_from_recipe
+from evoplan_cli.fmu.archive import open_fmu
+from evoplan_cli.fmu.plant import resolve_channels, strut_plant_from_recipe
 from evoplan_cli.learning.policy import LearnedPolicy
 from evoplan_cli.plant import FEATURE_NAMES, Payload, load_plant
-from evoplan_cli.recipe import Recipe
+from evoplan_cli.recipe import EvalMethod, PlantSection, Recipe
 from evoplan_cli.simulation.dataset import EPISODES_SCHEMA, EpisodeInfo, episode_row, ticks_table
 from evoplan_cli.simulation.executor import Controller, Episode, RetimedTiming, TimingSource, execute, full_speed
 from evoplan_cli.simulation.methods import baseline_timing
 from evoplan_cli.simulation.simulate import execution_settings, meander_transfer
 
 #: The methods of the evaluation, in table order: the paper's three, the worst-case override, the two oracles.
-METHODS: tuple[str, ...] = ("original", "proposed", "speed-adjust", "speed-adjust-worst-case", "oracle", "identify-oracle")
+METHODS: tuple[str, ...] = get_args(EvalMethod)
 #: Acceleration reduction per action step (DESIGN.md: action k reduces by 10 k %).
 ACTION_STEP = 0.1
 N_ACTIONS = 6
@@ -76,6 +79,22 @@ def eval_trials(recipe: Recipe) -> list[Trial]:
     return [*trials, Trial(ev.trials, ev.case_mass_kg, int(seeds[-1]), case=True)]
 
 
+def evaluation_plant(recipe: Recipe) -> PlantSection:
+    """The plant the evaluation runs on: ``eval.plant``, default the recipe's (training) ``plant``."""
+    return recipe.eval.plant or recipe.plant
+
+
+def check_eval_plant(recipe: Recipe) -> None:
+    """An FMU evaluation plant must open and map before any episode runs (:class:`InputError` naming ``eval.plant``)."""
+    section = recipe.eval.plant
+    if section is None or section.kind != "fmu":
+        return
+    try:
+        resolve_channels(open_fmu(section.fmu), section.mapping, section.parameters)
+    except InputError as e:
+        raise InputError(f"{recipe.source}: eval.plant: {e}") from None
+
+
 def action_label(k: int) -> str:
     """How action k changes the acceleration, e.g. "-20 %"."""
     return f"−{100 * ACTION_STEP * k:.0f} %" if k else "0 %"
@@ -103,7 +122,8 @@ class MeanderRunner:
         self.plant = load_plant(recipe.robot)
         self.transfer = meander_transfer(self.plant, recipe)
         self.settings = execution_settings(recipe)
-        self.strut_plant = strut_plant_from_recipe(recipe, self.plant, self.settings.dt)  # rigid strut or FMU
+        evaluated = recipe.model_copy(update={"plant": evaluation_plant(recipe)})
+        self.strut_plant = strut_plant_from_recipe(evaluated, self.plant, self.settings.dt)  # rigid strut or FMU
         self.worst_case = Payload(self.plant.payload_config.mass_range_kg[1])
         self.planned_time_s = self.transfer.original().duration
         self.policy = load_policy(model_dir) if model_dir is not None else None
@@ -202,6 +222,7 @@ def run_eval(recipe: Recipe, model_dir: Path, out: Path | None = None, methods: 
     if unknown:
         raise InputError(f"--method: unknown method '{unknown[0]}' (known: {', '.join(METHODS)})")
     model_dir = Path(model_dir)
+    check_eval_plant(recipe)
     if "proposed" in methods:
         check_model(recipe, model_dir)
     folder = Path(out) if out is not None else model_dir / "eval"

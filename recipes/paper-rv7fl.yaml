@@ -1,0 +1,65 @@
+# Paper Section V (real-machine study): the policy is learned in simulation on the Mitsubishi RV-7FL
+# (Pinocchio, rigid strut) with the accelerometer features masked, then run on "the real machine":
+# the vendor gripper FMU (fmus/suction_gripper: compliant suction cup, F/T sensor dynamics, seal
+# failure) with weights on the tool, 1.25 ... 5.0 kg, five runs each. The same runs on the training
+# plant give the sim-to-real gap. `evoplan run recipes/paper-rv7fl.yaml` builds the FMU if needed,
+# plans, trains, runs the study on both plants and writes runs/paper-rv7fl/report.md.
+robot: rv7fl
+seed: 0
+scene:
+  # The cell of Section IV (paper Fig. 5). It suits the RV-7FL: start and goal lie 0.60 m from the
+  # base axis, the wrist centre 0.60-0.61 m from the shoulder (reach 0.908 m), and with the obstacle
+  # anywhere in 0-1000 mm every one of 100 planning queries succeeds (median solve 0.04 s).
+  pallet: {center_m: [0.40, 0.45, 0.075], size_m: [0.40, 0.30, 0.15]}
+  conveyor: {center_m: [0.40, -0.45, 0.10], size_m: [0.80, 0.25, 0.20]}
+  obstacle_center_xy_m: [0.45, 0.0]
+  obstacle_size_xy_m: [0.30, 0.10]
+  obstacle_height_m: [0.0, 1.0]
+  start: {position_m: [0.40, 0.45, 0.30], yaw_rad: 0.0}   # sensor origin 15 cm above the pallet
+  goal: {position_m: [0.40, -0.45, 0.35], yaw_rad: 0.0}   # 15 cm above the conveyor belt
+planning:
+  planner: RRTConnect
+  time_limit_s: 2.0
+  queries: 100
+  n_waypoints: 40
+  max_motion_step_m: 0.005
+  verify_step_m: 0.001
+  ik_restarts: 20            # planning box: the RV-7FL's own joint ranges (plants/rv7fl.yaml)
+timing:
+  # training transfers at the RV-7FL's joint limits, as the UR5's are at its own (same settings)
+  velocity_scaling: 1.0
+  acceleration_scaling: 1.0
+  grid_per_segment: 20
+evaluation_path:
+  # The meander of Section IV (paper Fig. 6, "the same trajectory"), in reach of the RV-7FL around its
+  # home (0.5, 0, 0.3) m. Timed with the Section IV limits, pi rad/s and 8 rad/s^2 (the RV-7FL's own
+  # are 10-25 rad/s^2): 3.10 s, 5.3 N/kg peak shear on the rigid strut. On the FMU, whose compliant cup
+  # rings at 14-28 Hz, the original motion's peak shear crosses 15 N at 2.2 kg (13.5 N at 2.0 kg,
+  # 15.5 N at 2.25 kg) like the paper's real machine (forces part above 2.25 kg); on the rigid strut at
+  # 2.85 kg. 7.5 rad/s^2 would move the FMU crossing to 2.3 kg.
+  height_m: 0.3
+  points_xy_m: [[0.35, -0.30], [0.55, -0.30], [0.55, -0.15], [0.35, -0.15], [0.35, 0.00],
+                [0.55, 0.00], [0.55, 0.15], [0.35, 0.15], [0.35, 0.30], [0.55, 0.30]]
+  yaw_rad: 0.0
+  velocity_limit_rad_s: 3.14159
+  acceleration_limit_rad_s2: 8.0
+limits:
+  violation_n: 15.0
+  drop_n: 25.0
+execution:
+  rate_hz: 1000.0
+  settle_s: 0.1
+  feature_mask: [accel]      # the paper stopped feeding the slow real accelerometer (V-A)
+plant:
+  kind: pinocchio            # training: the rigid strut on the Pinocchio RV-7FL
+eval:
+  plant:
+    kind: fmu                # the "real machine": built from fmus/suction_gripper if missing or stale
+    fmu: fmus/suction_gripper.fmu
+  weights:
+    # 1.25 kg, then 0.5 kg weights: the paper's "number of weights" 0, 1, ..., 7 and 7.5 (5.0 kg)
+    masses_kg: [1.25, 1.75, 2.25, 2.75, 3.25, 3.75, 4.25, 4.75, 5.0]
+    repeats: 5               # five runs per mass, each with its own sensor-noise seed
+    weight_kg: 0.5
+    methods: [original, proposed, oracle]
+  workers: 0                 # processes; 0 = one per CPU core
