@@ -154,21 +154,25 @@ def _pct(x: float | None) -> str:
     return "–" if x is None else f"{x:+.1f} %"
 
 
+DROPPED_MARK = "†"  # a dropped original's peak stops at the drop: the reduction against it is understated
+
+
 def weights_table(plant: dict) -> str:
-    """Paper Fig. 11's table on one plant: proposed against original per mass."""
+    """Paper Fig. 11's table on one plant: proposed against original per mass (a reduction against an
+    original that dropped in some runs is marked with :data:`DROPPED_MARK`)."""
     original, proposed = (plant["by_mass"][m] for m in ("original", "proposed"))
-    return _table(
-        ["weights", "mass (kg)", "peak abs F_x (N), original → proposed", "F_x reduction",
-         "peak abs F_y (N), original → proposed", "F_y reduction", "T (s), original → proposed", "time increase",
-         "violating runs", "drops"],
-        [[f"{r['n_weights']:g}", f"{r['mass_kg']:.2f}", _arrow(o["mean_peak_fx_n"], p["mean_peak_fx_n"]),
-          _pct(r["force_reduction_x_pct"]),
-          _arrow(o["mean_peak_fy_n"], p["mean_peak_fy_n"]),
-          _pct(r["force_reduction_y_pct"]),
-          _arrow(r["original_time_s"], p["mean_time_s"], 3), _pct(r["time_increase_pct"]),
-          f"{o['violating_runs']} → {p['violating_runs']}", f"{o['drops']} → {p['drops']}"]
-         for r, o, p in zip(plant["table"], original, proposed)],
-    )  # fmt: skip
+    rows = []
+    for r, o, p in zip(plant["table"], original, proposed):
+        mark = DROPPED_MARK if o["drops"] else ""
+        rows.append([f"{r['n_weights']:g}", f"{r['mass_kg']:.2f}",
+                     _arrow(o["mean_peak_fx_n"], p["mean_peak_fx_n"]), _pct(r["force_reduction_x_pct"]) + mark,
+                     _arrow(o["mean_peak_fy_n"], p["mean_peak_fy_n"]), _pct(r["force_reduction_y_pct"]) + mark,
+                     _arrow(r["original_time_s"], p["mean_time_s"], 3), _pct(r["time_increase_pct"]),
+                     f"{o['violating_runs']} → {p['violating_runs']}", f"{o['drops']} → {p['drops']}"])  # fmt: skip
+    header = ["weights", "mass (kg)", "peak abs F_x (N), original → proposed", "F_x reduction",
+              "peak abs F_y (N), original → proposed", "F_y reduction", "T (s), original → proposed",
+              "time increase", "violating runs", "drops"]  # fmt: skip
+    return _table(header, rows)
 
 
 def gap_tables(study: dict) -> tuple[str, str]:
@@ -211,8 +215,9 @@ seeds, the same masses and seeds on every plant. Plants: {plants} (`simulator` i
 Limits: violation ±{s['violation_n']:g} N, drop ±{s['drop_n']:g} N on the strut shear F_x, F_y (sensor frame);
 peaks are means over the runs (a dropped run's up to its drop), times those of the completed runs; the
 original timing takes {s['planned_time_s']:.3f} s. A force reduction is 1 − proposed / original of the mean
-peaks; the time increase is against the original's mean time (its planned duration where every original
-run dropped).
+peaks ({DROPPED_MARK}: the original dropped in some runs; a dropped run's peak stops at the drop, so the reduction
+is understated); the time increase is against the original's mean time (its planned duration where every
+original run dropped).
 
 ## Paper against measured
 

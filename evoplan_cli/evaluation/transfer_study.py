@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -229,9 +230,10 @@ def plant_study(episodes: pd.DataFrame, section: PlantSection, planned_time_s: f
     )  # fmt: skip
 
 
-def _extreme(rows: list[WeightRow], column: str, pick: str) -> Number:
+def _over(rows: list[WeightRow], column: str, statistic: Callable[[list[float]], float]) -> Number:
+    """``statistic`` of ``column`` over the rows that have a value."""
     values = [getattr(r, column) for r in rows if getattr(r, column) is not None]
-    return _number(float(getattr(np, pick)(values))) if values else None
+    return _number(float(statistic(values))) if values else None
 
 
 def comparisons(plants: dict[str, PlantStudy]) -> list[Comparison]:
@@ -241,19 +243,19 @@ def comparisons(plants: dict[str, PlantStudy]) -> list[Comparison]:
     light = [r.mass_kg for r in any_table if r.mass_kg <= LIGHT_UP_TO_KG]
     figures = [  # id, quantity, paper, masses, column, statistic
         ("force-x-heavy", f"largest force reduction on X at >= {HEAVY_FROM_KG:g} kg (%)", "up to 30 %", heavy,
-         "force_reduction_x_pct", "max"),
+         "force_reduction_x_pct", max),
         ("force-y-heavy", f"largest force reduction on Y at >= {HEAVY_FROM_KG:g} kg (%)", "(not stated)", heavy,
-         "force_reduction_y_pct", "max"),
+         "force_reduction_y_pct", max),
         ("time-heavy", f"mean time increase at >= {HEAVY_FROM_KG:g} kg (%)", "about 15 %", heavy,
-         "time_increase_pct", "mean"),
+         "time_increase_pct", np.mean),
         ("time-light", f"largest time increase at <= {LIGHT_UP_TO_KG:g} kg (%)", "at most 5 %", light,
-         "time_increase_pct", "max"),
+         "time_increase_pct", max),
     ]  # fmt: skip
     return [
         Comparison(id=id_, quantity=quantity, paper=paper, masses_kg=masses,
-                   measured={role: _extreme([r for r in study.table if r.mass_kg in masses], column, pick)
+                   measured={role: _over([r for r in study.table if r.mass_kg in masses], column, statistic)
                              for role, study in plants.items()})
-        for id_, quantity, paper, masses, column, pick in figures
+        for id_, quantity, paper, masses, column, statistic in figures
     ]  # fmt: skip
 
 
