@@ -28,10 +28,10 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from evoplan_cli.learning import LearnedPolicy, feature_names, train
 from evoplan_cli.learning.agent import EpisodeReplay, QNetwork, td_loss
-from evoplan_cli.learning.env import EpisodeSampler, VecEnv, plant_factory
-from evoplan_cli.learning.train import run_round
+from evoplan_cli.learning.env import EpisodeSampler, VecEnv, feature_names, plant_factory
+from evoplan_cli.learning.policy import LearnedPolicy
+from evoplan_cli.learning.train import run_round, train
 from evoplan_cli.learning.transfers import load_pool
 from evoplan_cli.plant import Payload, load_plant
 from evoplan_cli.recipe import load_recipe
@@ -66,7 +66,7 @@ def throughput(episodes: int, updates: int) -> dict:
     torch.set_num_threads(1)
     rows, replay = [], EpisodeReplay(10_000)
     for n_envs in (1, 8, 32):
-        envs = VecEnv(n_envs, plant_factory(recipe.robot, settings.dt), settings, cfg, recipe.robot)
+        envs = VecEnv(n_envs, plant_factory(recipe, settings.dt), settings, cfg, recipe.robot)
         envs.load(pool)
         network = TimedNetwork(len(names), cfg.hidden_size)
         sampler, rng = EpisodeSampler(cfg, recipe.limits.violation_n, 0), np.random.default_rng(0)

@@ -33,3 +33,22 @@ eval:
   case_mass_kg: 4.89
   bin_width_kg: 0.5
   workers: 0               # processes; 0 = one per CPU core
+train:
+  # CI-sized learning run (about a minute on 2 cores): the pool above, each path also timed at half
+  # the joint velocity limit, a few hundred lock-step episodes with the plan preview.
+  episodes: 480
+  n_envs: 16
+  workers: 2
+  velocity_scalings: [1.0, 0.5]
+  plan_preview: true
+  time_reward: per_waypoint
+  violation_penalty: 0.1
+  drop_penalty: 1.0
+  gamma: 0.9
+  n_step: 3
+  learning_starts: 64
+  normalizer_episodes: 32
+  updates_per_episode: 1.0
+  target_update_every: 100
+  epsilon_decay_episodes: 320
+  checkpoint_every: 160

@@ -17,14 +17,23 @@ import torch
 import yaml
 
 from evoplan_cli.errors import InputError
-from evoplan_cli.learning import ACTION_SCALES, LearnedPolicy, feature_names, train
 from evoplan_cli.learning.agent import EpisodeReplay, QNetwork, td_loss
-from evoplan_cli.learning.env import EpisodeSampler, EpisodeSpec, PoolRuntime, TransferEnv, pinocchio_strut_plant
+from evoplan_cli.learning.env import (
+    ACTION_SCALES,
+    EpisodeSampler,
+    EpisodeSpec,
+    PoolRuntime,
+    TransferEnv,
+    feature_names,
+)
+from evoplan_cli.learning.policy import LearnedPolicy
 from evoplan_cli.learning.preview import PREVIEW_NAMES, PlanPreview
+from evoplan_cli.learning.train import train
 from evoplan_cli.learning.transfers import TransferPool, load_pool, shear_profile
 from evoplan_cli.plant import FEATURE_NAMES, Payload, Plant, load_plant
 from evoplan_cli.recipe import Recipe, load_recipe
 from evoplan_cli.simulation.executor import Execution, RetimedTiming, execute
+from evoplan_cli.simulation.plant_interface import PinocchioStrutPlant
 from evoplan_cli.simulation.simulate import execution_settings
 from evoplan_cli.timing.parameterize import time_parameterize
 
@@ -84,7 +93,7 @@ def _assert_same_weights(a: Path, b: Path) -> None:
 
 def _env(tiny: Recipe, pool: TransferPool) -> TransferEnv:
     runtime = PoolRuntime(pool, None)
-    return TransferEnv(runtime, pinocchio_strut_plant("ur5", 1e-3), execution_settings(tiny), tiny.train)
+    return TransferEnv(runtime, PinocchioStrutPlant(load_plant("ur5")), execution_settings(tiny), tiny.train)
 
 
 def _play(env: TransferEnv, spec: EpisodeSpec, choose) -> object:  # noqa: ANN001
@@ -141,7 +150,7 @@ def test_shear_profile_matches_the_executed_strut_force_per_segment(tiny: Recipe
                                                                     scale: float) -> None:  # fmt: skip
     """The linear force model on the grid against the executor's 1 kHz physical strut force at 2 kg."""
     transfer, mass = pool.transfers[1], 2.0
-    episode = execute(RetimedTiming(transfer.retimer()), pinocchio_strut_plant("ur5", 1e-3), Payload(mass),
+    episode = execute(RetimedTiming(transfer.retimer()), PinocchioStrutPlant(load_plant("ur5")), Payload(mass),
                       transfer.q_start, execution_settings(tiny), controller=lambda k, o: scale)  # fmt: skip
     executed = _executed_segment_peaks(episode, mass, ur5.payload_config.strut.mass_kg)
     assert shear_profile(load_plant("ur5"), transfer, scale) == pytest.approx(executed, rel=0.02, abs=0.02)
@@ -149,8 +158,8 @@ def test_shear_profile_matches_the_executed_strut_force_per_segment(tiny: Recipe
 
 def test_plan_preview_predicts_the_segments_the_executor_then_runs(tiny: Recipe, pool: TransferPool) -> None:
     """Following a policy of alternating 0.7 and 0.5, the preview's entries for those scales equal the
-    executed peak shear per kg of the segment, and its look at the next segment (at 0.5 after 0.7)
-    equals what was executed there."""
+    executed peak shear per kg of the segment, its look at the next segment (at 0.5 after 0.7) what
+    was executed there, and its time cost the executed segment duration against the original's."""
     transfer, mass, kinematics = pool.transfers[2], 2.0, load_plant("ur5")
     preview, sdot, previews = PlanPreview(kinematics, transfer.retimer()), 0.0, []
 
@@ -161,7 +170,7 @@ def test_plan_preview_predicts_the_segments_the_executor_then_runs(tiny: Recipe,
         sdot = preview.advance(k, sdot, scale)
         return scale
 
-    episode = execute(RetimedTiming(transfer.retimer()), pinocchio_strut_plant("ur5", 1e-3), Payload(mass),
+    episode = execute(RetimedTiming(transfer.retimer()), PinocchioStrutPlant(load_plant("ur5")), Payload(mass),
                       transfer.q_start, execution_settings(tiny), controller=controller)  # fmt: skip
     executed = _executed_segment_peaks(episode, mass, kinematics.payload_config.strut.mass_kg)
     previews = np.array(previews)
@@ -170,7 +179,14 @@ def test_plan_preview_predicts_the_segments_the_executor_then_runs(tiny: Recipe,
     assert now == pytest.approx(executed, rel=0.02, abs=0.02)
     after_70 = previews[0::2, PREVIEW_NAMES.index("plan_shear_next_after_70_n")][: len(executed[1::2])]
     assert after_70 == pytest.approx(executed[1::2], rel=0.02, abs=0.02)  # segment k+1 at 0.5 after k at 0.7
-    assert np.all(previews[-1, 3:] == 0.0)
+    next_block = [PREVIEW_NAMES.index(f"plan_shear_next_after_{c}_n") for c in (100, 90, 80, 70, 60, 50)]
+    assert np.all(previews[-1, next_block] == 0.0)
+    original = transfer.original()
+    planned = np.diff(original.t_grid[original.knot_index])
+    executed_times = np.diff(np.append(episode.waypoint_times, episode.executed_time_s))
+    cost = np.where(np.arange(len(executed)) % 2 == 0, previews[:, PREVIEW_NAMES.index("plan_time_cost_at_70")],
+                    previews[:, PREVIEW_NAMES.index("plan_time_cost_at_50")])  # fmt: skip
+    assert cost == pytest.approx((executed_times - planned) / original.duration, abs=1.5e-3 / original.duration)
 
 
 def test_sampler_draws_only_transfers_on_which_the_payload_can_avoid_violations(tiny: Recipe, pool: TransferPool) -> None:
@@ -235,25 +251,50 @@ def _mean_return(env: TransferEnv, specs: list[EpisodeSpec], choose_for_episode)
     return float(np.mean([_play(env, spec, choose_for_episode()).rewards.sum() for spec in specs]))
 
 
+def _greedy(network: torch.nn.Module):  # noqa: ANN202
+    """A fresh chooser of argmax actions on the environment's own observations (preview included)."""
+    state = None
+
+    def choose(k: int, observation: np.ndarray) -> int:
+        nonlocal state
+        with torch.no_grad():
+            q, state = network(torch.as_tensor(observation, dtype=torch.float32)[None, None], state)
+        return int(q[0, 0].argmax())
+
+    return choose
+
+
 def test_training_lowers_the_td_loss_and_beats_a_random_policy(tmp_path: Path, pool: TransferPool) -> None:
-    recipe = load_recipe(_recipe_file(tmp_path, episodes=480, epsilon_decay_episodes=300, checkpoint_every=480))
+    """With the plan preview: the loss falls, the greedy policy beats random actions on fresh
+    episodes, and the evaluation controller (its own preview) takes the environment's actions."""
+    recipe = load_recipe(_recipe_file(tmp_path, episodes=480, epsilon_decay_episodes=300, checkpoint_every=480,
+                                      plan_preview=True, time_reward="per_waypoint", violation_penalty=0.3,
+                                      drop_penalty=3.0, gamma=0.9, n_step=3))  # fmt: skip
     train(recipe, tmp_path / "run", progress=False)
     log = pd.read_parquet(tmp_path / "run" / "train_log.parquet")
     losses = log.loss.dropna().to_numpy()
     assert losses[-50:].mean() < 0.6 * losses[:50].mean()
 
-    env = _env(recipe, pool)
+    env = TransferEnv(PoolRuntime(pool, load_plant("ur5")), PinocchioStrutPlant(load_plant("ur5")),
+                      execution_settings(recipe), recipe.train)  # fmt: skip
     sampler = EpisodeSampler(recipe.train, recipe.limits.violation_n, seed=99)
     specs = [sampler.sample(pool) for _ in range(24)]
     policy = LearnedPolicy.load(tmp_path / "run")
     rng = np.random.default_rng(5)
-    def greedy():  # noqa: ANN202 (the controller's action index, for the environment)
-        controller = policy.controller()
-        return lambda k, o: (controller(k, o), controller.actions[-1])[1]
-
-    learned = _mean_return(env, specs, greedy)
+    learned = _mean_return(env, specs, lambda: _greedy(policy.network))
     random = _mean_return(env, specs, lambda: (lambda k, o: int(rng.integers(6))))
-    assert learned > random + 0.5, (learned, random)
+    assert learned > random + 0.3, (learned, random)
+
+    spec = specs[0]
+    played = _play(env, spec, _greedy(policy.network))
+    transfer = pool.transfers[spec.transfer]
+    controller = policy.controller(transfer)
+    episode = execute(RetimedTiming(transfer.retimer()), PinocchioStrutPlant(load_plant("ur5")), spec.payload,
+                      transfer.q_start, execution_settings(recipe), controller, spec.seed)  # fmt: skip
+    assert controller.actions == played.actions.tolist()
+    assert episode.executed_time_s == pytest.approx(played.executed_time_s)
+    with pytest.raises(InputError, match="plan_preview"):
+        policy.controller()
 
 
 def test_a_resumed_run_ends_with_the_weights_of_an_uninterrupted_one(tiny: Recipe, reference_run: Path,
@@ -308,7 +349,7 @@ def test_the_policy_controller_drives_execute_and_execution_alike(tiny: Recipe, 
     policy = LearnedPolicy.load(reference_run)
     assert policy.feature_mask == () and policy.feature_names == feature_names(False)
     transfer, settings = pool.transfers[2], execution_settings(tiny)
-    strut = pinocchio_strut_plant("ur5", settings.dt)
+    strut = PinocchioStrutPlant(load_plant("ur5"), settings.dt)
     controller = policy.controller()
     episode = execute(RetimedTiming(transfer.retimer()), strut, Payload(3.0), transfer.q_start, settings,
                       controller=controller, seed=4)  # fmt: skip

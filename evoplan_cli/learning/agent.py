@@ -24,26 +24,51 @@ from evoplan_cli.recipe import TrainSection
 
 
 class QNetwork(nn.Module):
-    """normalise -> Linear + ReLU -> LSTM -> Linear + ReLU -> one value per action."""
+    """normalise -> Linear + ReLU -> LSTM; head on [LSTM output, encoding] -> one value per action.
 
-    def __init__(self, n_features: int, hidden_size: int, n_actions: int = len(ACTION_SCALES)) -> None:
+    The encoding of the current observation also bypasses the LSTM to the head, so what is read now
+    (a force, a previewed shear) acts on the action values directly while the LSTM carries the history.
+
+    ``action_blocks`` > 0: the observation ends with that many blocks of one value per action (the
+    plan preview: the shear predicted for each action). The head is then shared by the actions: it
+    scores action a from the shared features, a's own preview values and a's scale, so whatever it
+    learns about one action's predicted shear holds for every action. Each block is normalised with
+    one mean and deviation for all its actions, to keep them comparable.
+    """
+
+    def __init__(self, n_features: int, hidden_size: int, n_actions: int = len(ACTION_SCALES),
+                 action_blocks: int = 0) -> None:  # fmt: skip
         super().__init__()
+        self.n_actions, self.action_blocks = n_actions, action_blocks
         self.register_buffer("obs_mean", torch.zeros(n_features))
         self.register_buffer("obs_std", torch.ones(n_features))
+        self.register_buffer("scales", torch.as_tensor(ACTION_SCALES[:n_actions], dtype=torch.float32))
         self.encoder = nn.Sequential(nn.Linear(n_features, hidden_size), nn.ReLU())
         self.lstm = nn.LSTM(hidden_size, hidden_size, batch_first=True)
-        self.head = nn.Sequential(nn.Linear(hidden_size, hidden_size), nn.ReLU(), nn.Linear(hidden_size, n_actions))
+        inputs, outputs = (2 * hidden_size + action_blocks + 1, 1) if action_blocks else (2 * hidden_size, n_actions)
+        self.head = nn.Sequential(nn.Linear(inputs, hidden_size), nn.ReLU(), nn.Linear(hidden_size, outputs))
 
     def forward(self, obs: torch.Tensor, state: tuple[torch.Tensor, torch.Tensor] | None = None):  # noqa: ANN201
         """obs (B, T, n_features) raw features -> action values (B, T, n_actions) and the LSTM state."""
-        x = self.encoder((obs - self.obs_mean) / self.obs_std)
-        x, state = self.lstm(x, state)
-        return self.head(x), state
+        x = (obs - self.obs_mean) / self.obs_std
+        encoded = self.encoder(x)
+        memory, state = self.lstm(encoded, state)
+        shared = torch.cat([memory, encoded], dim=-1)
+        if not self.action_blocks:
+            return self.head(shared), state
+        batch, steps, n = shared.shape[0], shared.shape[1], self.n_actions
+        own = x[..., x.shape[-1] - self.action_blocks * n :].reshape(batch, steps, self.action_blocks, n).transpose(2, 3)
+        per_action = torch.cat([shared.unsqueeze(2).expand(batch, steps, n, shared.shape[-1]), own,
+                                self.scales.view(1, 1, n, 1).expand(batch, steps, n, 1)], dim=-1)  # fmt: skip
+        return self.head(per_action).squeeze(-1), state
 
     def set_normalizer(self, observations: np.ndarray) -> None:
         """Fix the normaliser from (N, n_features) observations; constant (e.g. masked) features get std 1."""
-        mean = observations.mean(axis=0)
-        std = observations.std(axis=0)
+        mean, std = observations.mean(axis=0), observations.std(axis=0)
+        for b in range(self.action_blocks):
+            stop = observations.shape[1] - b * self.n_actions
+            block = observations[:, stop - self.n_actions : stop]
+            mean[stop - self.n_actions : stop], std[stop - self.n_actions : stop] = block.mean(), block.std()
         self.obs_mean.copy_(torch.as_tensor(mean, dtype=torch.float32))
         self.obs_std.copy_(torch.as_tensor(np.where(std > 1e-6, std, 1.0), dtype=torch.float32))
 

@@ -13,9 +13,9 @@ and a drop ends the episode with r_k -= drop_penalty (no time term: the transfer
 segment (tau: segment durations), the first-order expansion of eq. 1 spread over the waypoints.
 
 Observation: the paper's 24 features (DESIGN.md order, masked groups zeroed by the executor) and,
-with ``train.plan_preview``, the six values of :mod:`~evoplan_cli.learning.preview` appended: the
-shear the plan predicts for the next segments at three scales, for the load read at rest, from the
-current path velocity (the environment follows the path velocity the way the executor does, by
+with ``train.plan_preview``, the 18 values of :mod:`~evoplan_cli.learning.preview` appended: the
+shear the plan predicts for the next segments under each action, for the load read at rest, and each
+action's time cost, from the current path velocity (the environment follows the path velocity the way the executor does, by
 re-timing each segment at the chosen scale).
 
 Many environments run in lock-step (:class:`VecEnv`): in this process, or spread over worker
@@ -31,29 +31,32 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from evoplan_cli.fmu.plant import strut_plant_from_recipe
 from evoplan_cli.learning.preview import PREVIEW_NAMES, PlanPreview
 from evoplan_cli.learning.transfers import ACTION_SCALES, TransferPool
 from evoplan_cli.plant import FEATURE_NAMES, Payload, Plant, load_plant
-from evoplan_cli.recipe import TrainSection
+from evoplan_cli.recipe import Recipe, TrainSection
 from evoplan_cli.simulation.executor import Execution, ExecutionSettings, RetimedTiming
-from evoplan_cli.simulation.plant_interface import PinocchioStrutPlant, StrutPlant
+from evoplan_cli.simulation.plant_interface import StrutPlant
+
 
 def feature_names(plan_preview: bool) -> tuple[str, ...]:
     """Names of the observation vector: the paper's 24, then the preview if enabled."""
     return FEATURE_NAMES + (PREVIEW_NAMES if plan_preview else ())
 
 
-def pinocchio_strut_plant(robot: str, dt: float) -> StrutPlant:
-    """A fresh rigid-strut plant (its own Pinocchio model, so environments do not share a payload)."""
-    return PinocchioStrutPlant(load_plant(robot), dt)
-
-
 PlantFactory = Callable[[], StrutPlant]
 
 
-def plant_factory(robot: str, dt: float) -> PlantFactory:
+def recipe_strut_plant(recipe: Recipe, dt: float) -> StrutPlant:
+    """A fresh plant of the recipe's ``plant`` section (rigid strut or FMU) with its own Pinocchio
+    model, so that environments never share a payload."""
+    return strut_plant_from_recipe(recipe, load_plant(recipe.robot), dt)
+
+
+def plant_factory(recipe: Recipe, dt: float) -> PlantFactory:
     """The default plant factory (picklable, for worker processes)."""
-    return functools.partial(pinocchio_strut_plant, robot, dt)
+    return functools.partial(recipe_strut_plant, recipe, dt)
 
 
 @dataclass(frozen=True)

@@ -20,7 +20,7 @@ import torch
 from evoplan_cli.errors import InputError
 from evoplan_cli.learning.agent import QNetwork
 from evoplan_cli.learning.env import feature_names
-from evoplan_cli.learning.preview import PlanPreview
+from evoplan_cli.learning.preview import PREVIEW_BLOCKS, PlanPreview
 from evoplan_cli.plant import Plant, load_plant
 from evoplan_cli.simulation.methods import Transfer
 
@@ -87,7 +87,8 @@ class LearnedPolicy:
         if names != expected:
             raise InputError(f"{path}: the model observes {len(names)} features ({', '.join(names)}), this code "
                              f"gives {len(expected)} ({', '.join(expected)}): retrain it")  # fmt: skip
-        network = QNetwork(len(names), int(contents["hidden_size"]), len(contents["action_scales"]))
+        blocks = PREVIEW_BLOCKS if contents["plan_preview"] else 0
+        network = QNetwork(len(names), int(contents["hidden_size"]), len(contents["action_scales"]), blocks)
         try:
             network.load_state_dict(contents["state_dict"])
         except (RuntimeError, KeyError) as e:

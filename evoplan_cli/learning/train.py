@@ -46,6 +46,7 @@ from evoplan_cli.learning.env import (
     plant_factory,
 )
 from evoplan_cli.learning.policy import MODEL_FILE, MODEL_FORMAT
+from evoplan_cli.learning.preview import PREVIEW_BLOCKS
 from evoplan_cli.learning.transfers import TransferPool, load_pool
 from evoplan_cli.plant import load_plant
 from evoplan_cli.recipe import Recipe
@@ -265,7 +266,7 @@ def train(
     """Train the recipe's policy into ``out`` (default ``runs/<recipe stem>``); returns the summary.
 
     ``progress``: the status line (default: when stderr is a terminal); ``make_plant``: a factory of
-    strut plants (default the Pinocchio rigid strut); ``on_round(episodes_done)`` is called after
+    strut plants (default the recipe's ``plant``: rigid strut or FMU); ``on_round(episodes_done)`` is called after
     every round (after its checkpoint, if any).
     """
     cfg = recipe.train
@@ -292,12 +293,13 @@ def train(
     pool = load_pool(run_dir, recipe, plant, seed, pool_index)
 
     # 3. environments
-    make_plant = make_plant if make_plant is not None else plant_factory(recipe.robot, settings.dt)
+    make_plant = make_plant if make_plant is not None else plant_factory(recipe, settings.dt)
     envs = VecEnv(cfg.n_envs, make_plant, settings, cfg, recipe.robot, cfg.workers)
     envs.load(pool)
 
     # 4. networks, optimiser, replay: fresh or restored
-    online, target = QNetwork(len(names), cfg.hidden_size), QNetwork(len(names), cfg.hidden_size)
+    blocks = PREVIEW_BLOCKS if cfg.plan_preview else 0
+    online, target = (QNetwork(len(names), cfg.hidden_size, action_blocks=blocks) for _ in range(2))
     optimizer = torch.optim.Adam(online.parameters(), lr=cfg.lr)
     replay = EpisodeReplay(cfg.replay_episodes)
     episodes = updates = 0

@@ -24,10 +24,10 @@ from pathlib import Path
 import numpy as np
 import pyarrow.parquet as pq
 
+from evoplan_cli.baselines.force_model import shear_coefficients
 from evoplan_cli.data import read_meta
 from evoplan_cli.errors import InputError
 from evoplan_cli.planning.pool import TransferPlanner, write_plans
-from evoplan_cli.baselines.force_model import shear_coefficients
 from evoplan_cli.plant import Plant
 from evoplan_cli.recipe import Recipe
 from evoplan_cli.simulation.methods import Transfer
