@@ -42,8 +42,8 @@ train:
   velocity_scalings: [1.0, 0.5]
   plan_preview: true
   time_reward: per_waypoint
-  violation_penalty: 0.1
-  drop_penalty: 1.0
+  violation_penalty: 0.3
+  drop_penalty: 3.0
   gamma: 0.9
   n_step: 3
   learning_starts: 64
