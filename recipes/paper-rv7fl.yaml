@@ -52,6 +52,26 @@ execution:
   feature_mask: [accel]      # the paper stopped feeding the slow real accelerometer (V-A)
 plant:
   kind: pinocchio            # training: the rigid strut on the Pinocchio RV-7FL
+train:
+  # The learning stage's settings of recipes/quickstart.yaml (the paper: "the same settings as used
+  # for UR5"), at 2000 episodes: each RRT path also timed at half the joint velocity limits, the plan
+  # preview, the time reward charged per waypoint. About 4 minutes on 2 cores.
+  episodes: 2000
+  n_envs: 16
+  workers: 2
+  velocity_scalings: [1.0, 0.5]
+  plan_preview: true
+  time_reward: per_waypoint
+  violation_penalty: 0.3
+  drop_penalty: 3.0
+  gamma: 0.9
+  n_step: 3
+  learning_starts: 200
+  normalizer_episodes: 32
+  updates_per_episode: 1.0
+  target_update_every: 100
+  epsilon_decay_episodes: 1000
+  checkpoint_every: 500
 eval:
   plant:
     kind: fmu                # the "real machine": built from fmus/suction_gripper if missing or stale
