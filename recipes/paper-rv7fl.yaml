@@ -55,7 +55,7 @@ plant:
 train:
   # The learning stage's settings of recipes/quickstart.yaml (the paper: "the same settings as used
   # for UR5"), at 2000 episodes: each RRT path also timed at half the joint velocity limits, the plan
-  # preview, the time reward charged per waypoint. About 4 minutes on 2 cores.
+  # preview, the time reward charged per waypoint. 3.5-5 minutes on 2 cores.
   episodes: 2000
   n_envs: 16
   workers: 2
