@@ -323,6 +323,15 @@ def test_same_seed_gives_the_same_model_and_steps_with_or_without_workers(tiny: 
     pd.testing.assert_frame_equal(pd.read_parquet(reference_run / "steps.parquet"), pd.read_parquet(tmp_path / "steps.parquet"))
 
 
+def test_replanning_switches_to_a_new_cached_pool(tmp_path: Path) -> None:
+    recipe = load_recipe(_recipe_file(tmp_path, episodes=32, replan_every_episodes=16, checkpoint_every=32))
+    train(recipe, tmp_path / "run", progress=False)
+    log = pd.read_parquet(tmp_path / "run" / "train_log.parquet")
+    assert list(log.pool) == [0] * 16 + [1] * 16
+    first, second = (pd.read_parquet(tmp_path / "run" / "pools" / f"{i:03d}" / "plans.parquet") for i in (0, 1))
+    assert not np.allclose(first.obstacle_height_m, second.obstacle_height_m)  # drawn with another seed
+
+
 def test_datasets_load_in_pandas_and_agree_with_each_other(tiny: Recipe, reference_run: Path) -> None:
     steps = pd.read_parquet(reference_run / "steps.parquet")
     log = pd.read_parquet(reference_run / "train_log.parquet")
