@@ -49,24 +49,24 @@ eval:
   bin_width_kg: 0.5
   workers: 0               # processes; 0 = one per CPU core
 train:
-  # Section III-B/III-D, in minutes instead of 24 h: 10 000 lock-step episodes on the pool above
+  # Section III-B/III-D, in minutes instead of 24 h: 6000 lock-step episodes on the pool above
   # (each RRT path also timed at 70, 50 and 35 % of the joint velocity limit, so that heavy payloads
   # get transfers whose shear comes from acceleration, like the meander's), payload 0-5 kg.
   # Departures from the paper (see evoplan_cli/learning/preview.py and env.py): the plan preview
   # (the shear the planner predicts for each action, and its time cost) after the 24 sensor
-  # features, the time reward charged per waypoint, and violations weighted 0.3 against it.
-  episodes: 10000
+  # features, the time reward charged per waypoint, and violations weighted 0.2 against it.
+  episodes: 6000
   n_envs: 16
   workers: 2
   velocity_scalings: [1.0, 0.7, 0.5, 0.35]
   plan_preview: true
   time_reward: per_waypoint
-  violation_penalty: 0.3
-  drop_penalty: 3.0
+  violation_penalty: 0.2
+  drop_penalty: 2.0
   gamma: 0.9
   n_step: 3
   updates_per_episode: 1.0
   target_update_every: 200
-  epsilon_decay_episodes: 4000
+  epsilon_decay_episodes: 3000
   replay_episodes: 8000
   checkpoint_every: 2000
