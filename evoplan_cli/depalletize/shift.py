@@ -130,7 +130,7 @@ class ShiftRunner:
             trajectory = time_parameterize(tr.path, tr.velocity_limit, tr.acceleration_limit,
                                            acceleration_scaling=pick.override, grid_per_segment=tr.grid_per_segment)  # fmt: skip
             return FixedTiming(trajectory), "hand-tuned", None
-        return RetimedTiming(tr.retimer()), "proposed", self.policy.controller()
+        return RetimedTiming(tr.retimer()), "proposed", self.policy.controller(tr)
 
     def run(self, strategy: str, pick: Pick) -> tuple[dict, Episode]:
         timing, label, controller = self._timing(strategy, pick)
