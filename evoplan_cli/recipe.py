@@ -83,9 +83,15 @@ class SceneSection(Section):
 
 
 class PlanningSection(Section):
-    """OMPL geometric planning in joint space (paper III-C: RRT from start to goal)."""
+    """OMPL geometric planning in joint space (paper III-C: RRT from start to goal).
+
+    ``tool_orientation``: ``free`` searches all of joint space (the tool may tilt on the way);
+    ``level`` only the configurations that keep the tool pointing down (the plant's ``level_tool``),
+    so a suction-held object is carried level.
+    """
 
     planner: Planner = "RRTConnect"
+    tool_orientation: Literal["free", "level"] = "free"
     time_limit_s: float = Field(1.0, gt=0)
     queries: int = Field(100, ge=1)  # planning queries (obstacle heights) in the pool
     n_waypoints: int = Field(40, ge=2)  # waypoints of the interpolated path

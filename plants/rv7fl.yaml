@@ -24,3 +24,9 @@ payload: payload.yaml
 reach:
   from_frame: shoulder
   to_frame: wrist_center
+level_tool:
+  # Tool down with J4 = 0 and J5 = 180 deg - J2 - J3 (as at home); J1 and J6 (yaw) free.
+  free: [J1, J2, J3, J6]
+  dependent:
+    J4: {offset_rad: 0.0}
+    J5: {offset_rad: 3.141592653589793, coefficients: {J2: -1.0, J3: -1.0}}

@@ -21,3 +21,10 @@ payload: payload.yaml
 reach:
   from_frame: shoulder_lift_joint
   to_frame: tool0
+level_tool:
+  # Tool down (sensor z = world -z) with the wrist compensating shoulder and elbow:
+  # wrist_1 = -pi/2 - shoulder_lift - elbow, wrist_2 = -pi/2; pan and wrist_3 (yaw) free.
+  free: [shoulder_pan_joint, shoulder_lift_joint, elbow_joint, wrist_3_joint]
+  dependent:
+    wrist_1_joint: {offset_rad: -1.5707963267948966, coefficients: {shoulder_lift_joint: -1.0, elbow_joint: -1.0}}
+    wrist_2_joint: {offset_rad: -1.5707963267948966}

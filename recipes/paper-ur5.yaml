@@ -14,9 +14,10 @@ scene:
   goal: {position_m: [0.40, -0.45, 0.35], yaw_rad: 0.0}   # 15 cm above the conveyor belt
 planning:
   planner: RRTConnect
+  tool_orientation: level   # keep the suction-held object level (no gravity shear on the strut)
   time_limit_s: 2.0
   queries: 100
-  n_waypoints: 40
+  n_waypoints: 10           # decisions about as far apart as on the meander (10 points)
   max_motion_step_m: 0.005   # no point of arm or payload moves more than 5 mm between checks
   verify_step_m: 0.001       # dense re-check of the executed spline
   # planning box: +-pi on every joint (the UR "joint_limited" convention), inside the URDF's +-2 pi

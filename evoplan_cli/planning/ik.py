@@ -6,7 +6,8 @@ error is the SE(3) log of the sensor's pose relative to the target, in the senso
 
     e = log6(oMs^-1 oMt),   J_e = -Jlog6(e^-1) J_LOCAL,   dq = -J_e^T (J_e J_e^T + lambda^2 I)^-1 e,
 
-restarted from several seeds and kept inside the joint limits. Every answer is verified by forward
+restarted from several seeds and kept inside the joint limits; optionally on the coordinates of a
+joint subspace (the level-tool set, :mod:`~evoplan_cli.planning.level`). Every answer is verified by forward
 kinematics; when no seed converges the solver raises :class:`IKError` with the reason, never returns
 a wrong configuration.
 """
@@ -18,6 +19,7 @@ from collections.abc import Callable, Iterable
 import numpy as np
 import pinocchio as pin
 
+from evoplan_cli.planning.level import JointSubspace
 from evoplan_cli.plant.model import Plant
 
 #: Tool down: sensor x = world x, sensor z = world -z (a half turn about world x).
@@ -44,21 +46,24 @@ def pose_error(plant: Plant, data: pin.Data, q: np.ndarray, target: pin.SE3) -> 
     return position, rotation
 
 
-def _clik(plant: Plant, data: pin.Data, target: pin.SE3, q: np.ndarray, lower: np.ndarray, upper: np.ndarray,
-          iterations: int, damping: float, tolerance: float, max_step_rad: float = 0.5) -> np.ndarray:
-    """One damped-least-squares descent from q (steps capped at ``max_step_rad``); the last q, unverified."""  # fmt: skip
+def _clik(plant: Plant, data: pin.Data, target: pin.SE3, z: np.ndarray, space: JointSubspace, lower: np.ndarray,
+          upper: np.ndarray, iterations: int, damping: float, tolerance: float, max_step_rad: float = 0.5) -> np.ndarray:
+    """One damped-least-squares descent in the coordinates z of ``space`` (Jacobian J_e B), from z,
+    steps capped at ``max_step_rad``, z kept in [lower, upper]; the last q, unverified."""  # fmt: skip
     model, fid = plant.model, plant.sensor_frame_id
     for _ in range(iterations):
+        q = space.joints(z)
         pin.framesForwardKinematics(model, data, q)
         error_placement = data.oMf[fid].actInv(target)
         error = pin.log6(error_placement).vector
         if np.linalg.norm(error) < tolerance:
             break
         jacobian = -pin.Jlog6(error_placement.inverse()) @ pin.computeFrameJacobian(model, data, q, fid, pin.LOCAL)
+        jacobian = jacobian @ space.basis
         step = -jacobian.T @ np.linalg.solve(jacobian @ jacobian.T + damping**2 * np.eye(6), error)
         step *= min(1.0, max_step_rad / np.linalg.norm(step))
-        q = np.clip(pin.integrate(model, q, step), lower, upper)
-    return q
+        z = np.clip(z + step, lower, upper)
+    return space.joints(z)
 
 
 def solve_ik(
@@ -70,6 +75,7 @@ def solve_ik(
     lower: np.ndarray | None = None,
     upper: np.ndarray | None = None,
     accept: Callable[[np.ndarray], bool] | None = None,
+    space: JointSubspace | None = None,
     position_tolerance_m: float = 1e-5,
     rotation_tolerance_rad: float = 1e-4,
     iterations: int = 200,
@@ -80,20 +86,23 @@ def solve_ik(
     Tries the given ``seeds`` first (e.g. home, or the previous point of a path, for a continuous
     branch), then ``restarts`` uniform random seeds from ``rng``. A solution counts only if forward
     kinematics confirms it within the tolerances and ``accept`` (e.g. collision-free) agrees.
-    Raises :class:`IKError` otherwise.
+    With a ``space`` (:class:`~evoplan_cli.planning.level.JointSubspace`) the solution lies in it
+    (the search runs on its coordinates). Raises :class:`IKError` otherwise.
     """
     lower = plant.lower if lower is None else np.asarray(lower, float)
     upper = plant.upper if upper is None else np.asarray(upper, float)
+    space = space if space is not None else JointSubspace.full(plant.nq)
+    z_lower, z_upper = space.bounds(lower, upper)
     rng = rng if rng is not None else np.random.default_rng(0)
     data = plant.model.createData()
-    seeds = [np.clip(np.asarray(s, float), lower, upper) for s in seeds]
-    candidates = seeds + [rng.uniform(lower, upper) for _ in range(restarts)]
+    seeds = [np.clip(space.coordinates(np.asarray(s, float)), z_lower, z_upper) for s in seeds]
+    candidates = seeds + [rng.uniform(z_lower, z_upper) for _ in range(restarts)]
     best_position, rejected = np.inf, 0
     for seed in candidates:
-        q = _clik(plant, data, target, seed, lower, upper, iterations, damping, 0.1 * position_tolerance_m)
+        q = _clik(plant, data, target, seed, space, z_lower, z_upper, iterations, damping, 0.1 * position_tolerance_m)
         position, rotation = pose_error(plant, data, q, target)
         best_position = min(best_position, position)
-        if position > position_tolerance_m or rotation > rotation_tolerance_rad:
+        if position > position_tolerance_m or rotation > rotation_tolerance_rad or np.any((q < lower) | (q > upper)):
             continue
         if accept is not None and not accept(q):
             rejected += 1

@@ -1,7 +1,8 @@
 """The planning stage: a pool of transfers from the pallet to the conveyor, one per obstacle height.
 
 Each query (paper III-C, III-D): draw the obstacle height, solve IK for the tool-down start (over the
-pallet) and goal (over the conveyor), plan with OMPL, verify the spline, and time it under the
+pallet) and goal (over the conveyor), plan with OMPL (in all of joint space or, with
+``planning.tool_orientation: level``, among the level-tool configurations), verify the spline, and time it under the
 plant's joint limits. The result is the "original" trajectory that the retimer later slows down.
 Infeasible queries are kept as failed records with a reason, never raised.
 """
@@ -19,6 +20,7 @@ import pyarrow as pa
 from evoplan_cli.data import table_from_columns, write_meta, write_table
 from evoplan_cli.errors import InputError
 from evoplan_cli.planning.ik import IKError, solve_ik, tool_down_pose
+from evoplan_cli.planning.level import JointSubspace
 from evoplan_cli.planning.rrt import GeometricPlan, plan_joint_path
 from evoplan_cli.planning.scene import Workcell
 from evoplan_cli.plant.model import Plant, load_plant
@@ -78,6 +80,16 @@ def planning_box(plant: Plant, recipe: Recipe) -> tuple[np.ndarray, np.ndarray]:
     return lower, upper
 
 
+def planning_space(plant: Plant, recipe: Recipe) -> JointSubspace:
+    """The configurations the planner searches: all, or the level-tool set (``planning.tool_orientation``)."""
+    if recipe.planning.tool_orientation == "free":
+        return JointSubspace.full(plant.nq)
+    try:
+        return JointSubspace.level_tool(plant)
+    except InputError as e:
+        raise InputError(f"{recipe.source}: planning.tool_orientation: {e}") from None
+
+
 def query_seed(seed: int, plan_id: int) -> int:
     """A per-query seed (31 bits) derived from the recipe seed, independent of the other queries."""
     return int(np.random.SeedSequence([seed, plan_id]).generate_state(1)[0] % (2**31 - 2))
@@ -103,12 +115,14 @@ class TransferPlanner:
         self.recipe = recipe
         self.plant = plant if plant is not None else _recipe_plant(recipe)
         self.lower, self.upper = planning_box(self.plant, recipe)
+        self.space = planning_space(self.plant, recipe)
         self.workcell = Workcell(self.plant, recipe.scene, 0.5 * recipe.planning.max_motion_step_m)
 
     def _ik(self, pose: ToolPose, accept: Callable[[np.ndarray], bool], rng: np.random.Generator) -> np.ndarray:
         return solve_ik(
             self.plant, tool_down_pose(np.array(pose.position_m), pose.yaw_rad), seeds=[self.plant.home],
             restarts=self.recipe.planning.ik_restarts, rng=rng, lower=self.lower, upper=self.upper, accept=accept,
+            space=self.space,
         )  # fmt: skip
 
     def plan(self, plan_id: int, obstacle_height_m: float) -> PlannedTransfer:
@@ -123,7 +137,7 @@ class TransferPlanner:
                 ends.append(self._ik(pose, planning_scene.is_valid, rng))
             except IKError as e:
                 return PlannedTransfer(plan_id, obstacle_height_m, GeometricPlan("failed", f"{name}: {e}", planner, 0.0))
-        plan = plan_joint_path(scene, planning_scene, *ends, recipe.planning, self.lower, self.upper, seed)
+        plan = plan_joint_path(scene, planning_scene, *ends, recipe.planning, self.lower, self.upper, seed, self.space)
         if plan.path is None:
             return PlannedTransfer(plan_id, obstacle_height_m, plan)
         timing = recipe.timing

@@ -13,6 +13,10 @@ joint-space resolution (L2) of ``max_motion_step_m / ||arms||``, so no point mov
 links, see :class:`~evoplan_cli.planning.scene.Workcell`) is grown by half of that: the whole
 segment between two checked states is then collision-free for the exact meshes too.
 
+Level tool (``planning.tool_orientation: level``): the query runs on the coordinates z of the
+level-tool set q = offset + B z (:mod:`~evoplan_cli.planning.level`), with the lever arms |B|^T arms
+per coordinate; every polyline and spline it gives keeps the tool level.
+
 Simplification: ``reduceVertices`` then ``ropeShortcutPath`` (both deterministic given OMPL's seed);
 on this cell they give paths as short as ``SimpleSetup.simplifySolution`` at about a third of its
 collision checks.
@@ -33,6 +37,7 @@ from ompl import base as ob
 from ompl import geometric as og
 from ompl import util as ou
 
+from evoplan_cli.planning.level import JointSubspace
 from evoplan_cli.planning.scene import Scene
 from evoplan_cli.recipe import PlanningSection
 from evoplan_cli.timing.path import JointPath
@@ -123,20 +128,25 @@ def _state(space: ob.RealVectorStateSpace, q: np.ndarray) -> ob.State:
 
 def solve_polyline(
     planning_scene: Scene, start: np.ndarray, goal: np.ndarray, config: PlanningSection,
-    lower: np.ndarray, upper: np.ndarray, seed: int,
+    lower: np.ndarray, upper: np.ndarray, seed: int, space: JointSubspace,
 ) -> tuple[np.ndarray | None, float, str]:  # fmt: skip
-    """OMPL query in the planning scene: the simplified, interpolated polyline (K, nq) or None,
-    the solve time (s) and OMPL's status text."""
+    """OMPL query in the planning scene, on the coordinates of ``space``: the simplified,
+    interpolated polyline (K, nq) or None, the solve time (s) and OMPL's status text."""
     ou.RNG.setSeed(int(seed) + 1)  # OMPL seeds must be > 0
-    nq = len(start)
-    arms = planning_scene.geometry_lever_arms()
-    space = _space(lower, upper)
-    setup = og.SimpleSetup(space)
-    setup.setStateValidityChecker(lambda state: planning_scene.is_valid(np.array(state[0:nq])))
+    m = space.dimension
+    arms = space.lever_arms(planning_scene.geometry_lever_arms())
+    ompl_space = _space(*space.bounds(lower, upper))
+    setup = og.SimpleSetup(ompl_space)
+
+    def valid(state: ob.State) -> bool:
+        q = space.joints(np.array(state[0:m]))
+        return bool(np.all((q >= lower) & (q <= upper))) and planning_scene.is_valid(q)
+
+    setup.setStateValidityChecker(valid)
     info = setup.getSpaceInformation()
-    resolution_rad = config.max_motion_step_m / np.linalg.norm(arms)  # joint step (L2) per check
-    info.setStateValidityCheckingResolution(resolution_rad / space.getMaximumExtent())  # OMPL: fraction of the extent
-    setup.setStartAndGoalStates(_state(space, start), _state(space, goal))
+    resolution = config.max_motion_step_m / np.linalg.norm(arms)  # coordinate step (L2) per check
+    info.setStateValidityCheckingResolution(resolution / ompl_space.getMaximumExtent())  # OMPL: fraction of the extent
+    setup.setStartAndGoalStates(_state(ompl_space, space.coordinates(start)), _state(ompl_space, space.coordinates(goal)))
     setup.setPlanner(getattr(og, config.planner)(info))
     status = setup.solve(config.time_limit_s)
     solve_time = setup.getLastPlanComputationTime()
@@ -147,23 +157,25 @@ def solve_polyline(
     simplifier.reduceVertices(path)
     simplifier.ropeShortcutPath(path)
     path.interpolate(config.n_waypoints)
-    polyline = np.array([path.getState(i)[0:nq] for i in range(path.getStateCount())])
-    return polyline, solve_time, status.asString()
+    polyline = np.array([path.getState(i)[0:m] for i in range(path.getStateCount())])
+    return space.joints(polyline), solve_time, status.asString()
 
 
 def plan_joint_path(
     scene: Scene, planning_scene: Scene, start: np.ndarray, goal: np.ndarray, config: PlanningSection,
-    lower: np.ndarray, upper: np.ndarray, seed: int,
+    lower: np.ndarray, upper: np.ndarray, seed: int, space: JointSubspace | None = None,
 ) -> GeometricPlan:  # fmt: skip
     """Plan from ``start`` to ``goal`` (rad) inside [lower, upper] in ``planning_scene`` (conservative,
-    grown by half of ``config.max_motion_step_m``); the spline is verified densely in ``scene``."""
+    grown by half of ``config.max_motion_step_m``), among the configurations of ``space`` (default
+    all; start and goal must lie in it); the spline is verified densely in ``scene``."""
     for name, q in (("start", start), ("goal", goal)):
         if np.any(q < lower) or np.any(q > upper):
             return GeometricPlan("failed", f"{name} configuration outside the planning box", config.planner, 0.0)
         if not planning_scene.is_valid(q):
             pairs = ", ".join(f"{a} / {b}" for a, b in planning_scene.colliding_pairs(q)[:3])
             return GeometricPlan("failed", f"{name} configuration in collision ({pairs})", config.planner, 0.0)
-    polyline, solve_time, status = solve_polyline(planning_scene, start, goal, config, lower, upper, seed)
+    space = space if space is not None else JointSubspace.full(len(start))
+    polyline, solve_time, status = solve_polyline(planning_scene, start, goal, config, lower, upper, seed, space)
     if polyline is None:
         reason = f"no path within {config.time_limit_s:g} s ({status.lower()})"
         return GeometricPlan("failed", reason, config.planner, solve_time)

@@ -62,6 +62,22 @@ class ReachSpec(_Strict):
     to_frame: str
 
 
+class DependentJoint(_Strict):
+    """A joint that follows the free ones: q_j = offset_rad + sum of coefficient * q_free (rad)."""
+
+    offset_rad: float = 0.0
+    coefficients: dict[str, float] = {}
+
+
+class LevelTool(_Strict):
+    """The joint configurations that keep the sensor's z axis pointing down (world -z), an affine set
+    for arms whose wrist can compensate the shoulder and elbow: the ``free`` joints are planned, each
+    ``dependent`` joint follows them (``planning.tool_orientation: level``)."""
+
+    free: list[str] = Field(min_length=1)
+    dependent: dict[str, DependentJoint]
+
+
 class PlantConfig(_Strict):
     name: str
     urdf: UrdfSource
@@ -72,6 +88,7 @@ class PlantConfig(_Strict):
     sensor: SensorModel = SensorModel()
     payload: str = "payload.yaml"  # relative to the plant YAML
     reach: ReachSpec | None = None
+    level_tool: LevelTool | None = None
     source: Path = Field(default=Path("."), exclude=True)
 
     @model_validator(mode="after")
@@ -86,6 +103,14 @@ class PlantConfig(_Strict):
                 raise ValueError(f"limits.{name}: expected {n} values, got {len(values)}")
             if values is not None and name in ("velocity", "acceleration", "effort") and min(values) <= 0:
                 raise ValueError(f"limits.{name}: values must be > 0")
+        if self.level_tool is not None:
+            level = self.level_tool
+            named = list(level.free) + list(level.dependent)
+            if sorted(named) != sorted(self.joints):
+                raise ValueError(f"level_tool: free and dependent must name every joint once ({', '.join(self.joints)})")
+            for joint, rule in level.dependent.items():
+                if not set(rule.coefficients) <= set(level.free):
+                    raise ValueError(f"level_tool.dependent.{joint}.coefficients: only free joints may appear")
         return self
 
     def urdf_path(self) -> Path:
