@@ -7,7 +7,8 @@ batched forward pass. Then the time of one gradient step (double-DQN loss, backw
 on a replay of those episodes. Optional:
 
     python benchmarks/bench_training.py [--episodes 64] [--updates 50]
-    python benchmarks/bench_training.py --train recipes/paper-ur5.yaml [--out DIR]   # + wall time, peak RSS
+    python benchmarks/bench_training.py --train recipes/paper-ur5.yaml [--out DIR]
+        # + wall time, peak RSS, decisions and gradient steps per second of that run, and its meander
     python benchmarks/bench_training.py --meander RUN_DIR [--recipe recipes/paper-ur5.yaml]
 
 ``--meander`` evaluates a trained policy on the evaluation meander (never seen in training) at
@@ -26,6 +27,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import pyarrow.parquet as pq
 import torch
 
 from evoplan_cli.learning.agent import EpisodeReplay, QNetwork, td_loss
@@ -102,12 +104,17 @@ def throughput(episodes: int, updates: int) -> dict:
 
 
 def full_training(recipe_path: str, out: str | None) -> dict:
+    """Train the recipe from scratch: wall time, peak RSS (this process and its workers) and the run's
+    rates (decisions and gradient steps per second of wall time, simulation and learning together)."""
     recipe = load_recipe(recipe_path)
     start = time.perf_counter()
     summary = train(recipe, Path(out) if out else None, progress=False)
     wall = time.perf_counter() - start
     peak_kib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss + resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
-    return {"recipe": recipe_path, "wall_time_s": wall, "peak_rss_mib": peak_kib / 1024.0, "summary": summary}
+    env_steps = pq.read_metadata(Path(summary["run_dir"]) / "steps.parquet").num_rows
+    return {"recipe": recipe_path, "wall_time_s": wall, "peak_rss_mib": peak_kib / 1024.0, "env_steps": env_steps,
+            "env_steps_per_s": env_steps / wall, "gradient_steps_per_s": summary["updates"] / wall,
+            "summary": summary}  # fmt: skip
 
 
 def meander(run_dir: str, recipe_path: str) -> dict:
@@ -158,6 +165,7 @@ def main() -> None:
         report["throughput"] = throughput(args.episodes, args.updates)
         if args.train:
             report["training"] = full_training(args.train, args.out)
+            report["meander"] = meander(report["training"]["summary"]["run_dir"], args.train)
     print(json.dumps(report, indent=2))
 
 

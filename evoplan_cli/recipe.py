@@ -48,10 +48,20 @@ class Box(Section):
 
 
 class ToolPose(Section):
-    """A tool-down target: sensor origin at ``position_m`` (world), sensor z = world -z, turned by ``yaw_rad``."""
+    """A tool-down target: sensor origin at ``position_m`` (world), sensor z = world -z, turned by
+    ``yaw_rad``. Each planning query draws the point uniformly within +-``spread_m`` (per world axis)
+    of ``position_m``: a pick anywhere on the pallet, a place anywhere along the belt."""
 
     position_m: Vector3
     yaw_rad: float = 0.0
+    spread_m: Vector3 = (0.0, 0.0, 0.0)
+
+    @field_validator("spread_m")
+    @classmethod
+    def _spread(cls, v: Vector3) -> Vector3:
+        if min(v) < 0:
+            raise ValueError("each half-width must be >= 0 m")
+        return v
 
 
 class SceneSection(Section):

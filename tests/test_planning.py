@@ -292,3 +292,19 @@ def test_write_table_is_atomic_and_keeps_list_columns(tmp_path, monkeypatch):
         write_table(path, [{"plan_id": 2, "q": q[0]}])
     assert np.array_equal(np.stack(pd.read_parquet(path).q), q)  # the old file is intact
     assert os.listdir(tmp_path) == ["t.parquet"]  # no temporary file left behind
+
+
+def test_start_and_goal_points_are_drawn_within_the_spread():
+    """Each query draws its own points; the planned path starts and ends there (by FK)."""
+    recipe = load_recipe(QUICKSTART, ["scene.start={position_m: [0.40, 0.45, 0.30], spread_m: [0.15, 0.1, 0.0]}",
+                                      "scene.goal={position_m: [0.40, -0.45, 0.35], spread_m: [0.3, 0.05, 0.02]}"])
+    planner = TransferPlanner(recipe)
+    transfers = [planner.plan(i, 0.2) for i in range(3)]
+    assert all(tr.ok for tr in transfers), [tr.plan.reason for tr in transfers]
+    for name, pose in (("start_m", recipe.scene.start), ("goal_m", recipe.scene.goal)):
+        points = np.array([tr.row()[name] for tr in transfers])
+        assert np.all(np.abs(points - np.array(pose.position_m)) <= np.array(pose.spread_m) + 1e-12)
+        assert len({tuple(p) for p in points}) == 3  # a new point per query
+    for tr in transfers:
+        ends = sensor_positions(planner.plant, tr.plan.path.waypoints[[0, -1]])
+        np.testing.assert_allclose(ends, [tr.start_m, tr.goal_m], atol=1e-5)

@@ -1,6 +1,7 @@
 """The planning stage: a pool of transfers from the pallet to the conveyor, one per obstacle height.
 
-Each query (paper III-C, III-D): draw the obstacle height, solve IK for the tool-down start (over the
+Each query (paper III-C, III-D): draw the obstacle height and the start and goal points (within the
+recipe's ``spread_m`` of each), solve IK for the tool-down start (over the
 pallet) and goal (over the conveyor), plan with OMPL (in all of joint space or, with
 ``planning.tool_orientation: level``, among the level-tool configurations), verify the spline, and time it under the
 plant's joint limits. The result is the "original" trajectory that the retimer later slows down.
@@ -31,6 +32,7 @@ PLANS_SCHEMA = pa.schema([
     ("plan_id", pa.int64()), ("obstacle_height_m", pa.float64()), ("planner", pa.string()),
     ("status", pa.string()), ("reason", pa.string()), ("solve_time_s", pa.float64()),
     ("path_length_rad", pa.float64()), ("duration_s", pa.float64()), ("n_waypoints", pa.int64()),
+    ("start_m", pa.list_(pa.float64())), ("goal_m", pa.list_(pa.float64())),
 ])  # fmt: skip
 TRAJECTORIES_SCHEMA = pa.schema([
     ("plan_id", pa.int64()), ("waypoint_index", pa.int64()), ("t", pa.float64()),
@@ -44,6 +46,8 @@ class PlannedTransfer:
 
     plan_id: int
     obstacle_height_m: float
+    start_m: tuple[float, ...]  # the drawn start and goal points of the sensor origin (world), m
+    goal_m: tuple[float, ...]
     plan: GeometricPlan
     trajectory: Trajectory | None = None
 
@@ -64,6 +68,8 @@ class PlannedTransfer:
             "path_length_rad": path.length if path is not None else float("nan"),
             "duration_s": self.trajectory.duration if self.trajectory is not None else float("nan"),
             "n_waypoints": len(path.waypoints) if path is not None else 0,
+            "start_m": list(self.start_m),
+            "goal_m": list(self.goal_m),
         }
 
 
@@ -118,34 +124,39 @@ class TransferPlanner:
         self.space = planning_space(self.plant, recipe)
         self.workcell = Workcell(self.plant, recipe.scene, 0.5 * recipe.planning.max_motion_step_m)
 
-    def _ik(self, pose: ToolPose, accept: Callable[[np.ndarray], bool], rng: np.random.Generator) -> np.ndarray:
+    def _ik(self, pose: ToolPose, position_m: np.ndarray, accept: Callable[[np.ndarray], bool],
+            rng: np.random.Generator) -> np.ndarray:  # fmt: skip
         return solve_ik(
-            self.plant, tool_down_pose(np.array(pose.position_m), pose.yaw_rad), seeds=[self.plant.home],
+            self.plant, tool_down_pose(position_m, pose.yaw_rad), seeds=[self.plant.home],
             restarts=self.recipe.planning.ik_restarts, rng=rng, lower=self.lower, upper=self.upper, accept=accept,
             space=self.space,
         )  # fmt: skip
 
     def plan(self, plan_id: int, obstacle_height_m: float) -> PlannedTransfer:
-        """One query: IK for start and goal, RRT, dense check, time parameterization."""
+        """One query: start and goal points, IK for both, RRT, dense check, time parameterization."""
         recipe, planner = self.recipe, self.recipe.planning.planner
         seed = query_seed(recipe.seed, plan_id)
         scene, planning_scene = self.workcell.scene(obstacle_height_m), self.workcell.planning_scene(obstacle_height_m)
-        rng = np.random.default_rng(seed)
+        rng, points = np.random.default_rng(seed), np.random.default_rng([seed, 1])  # IK restarts; start and goal
+        poses = {"start": recipe.scene.start, "goal": recipe.scene.goal}
+        positions = {name: np.array(pose.position_m) + points.uniform(-1.0, 1.0, 3) * np.array(pose.spread_m)
+                     for name, pose in poses.items()}  # fmt: skip
+        query = (plan_id, obstacle_height_m, tuple(positions["start"]), tuple(positions["goal"]))
         ends = []
-        for name, pose in (("start", recipe.scene.start), ("goal", recipe.scene.goal)):
+        for name, pose in poses.items():
             try:
-                ends.append(self._ik(pose, planning_scene.is_valid, rng))
+                ends.append(self._ik(pose, positions[name], planning_scene.is_valid, rng))
             except IKError as e:
-                return PlannedTransfer(plan_id, obstacle_height_m, GeometricPlan("failed", f"{name}: {e}", planner, 0.0))
+                return PlannedTransfer(*query, GeometricPlan("failed", f"{name}: {e}", planner, 0.0))
         plan = plan_joint_path(scene, planning_scene, *ends, recipe.planning, self.lower, self.upper, seed, self.space)
         if plan.path is None:
-            return PlannedTransfer(plan_id, obstacle_height_m, plan)
+            return PlannedTransfer(*query, plan)
         timing = recipe.timing
         trajectory = time_parameterize(
             plan.path, self.plant.velocity_limit, self.plant.acceleration_limit,
             timing.velocity_scaling, timing.acceleration_scaling, timing.grid_per_segment,
         )  # fmt: skip
-        return PlannedTransfer(plan_id, obstacle_height_m, plan, trajectory)
+        return PlannedTransfer(*query, plan, trajectory)
 
     def pool(self) -> list[PlannedTransfer]:
         """Every query of the recipe, in plan_id order."""
