@@ -5,7 +5,7 @@ and p95 RRT solve time, median time-parameterization time, median total time per
 checks per second (exact meshes and the planner's convex hulls); and the evaluation meander's peak
 horizontal payload acceleration and duration.
 
-    python benchmarks/bench_planning.py [--recipe paper-ur5] [--queries 100]
+    python benchmarks/bench_planning.py [--recipe paper-ur5] [--queries 100] [--set planning.tool_orientation=free]
 """
 
 from __future__ import annotations
@@ -34,8 +34,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--recipe", default="paper-ur5")
     parser.add_argument("--queries", type=int, default=100)
+    parser.add_argument("--set", action="append", default=[], help="Recipe override KEY=VALUE (repeatable).")
     args = parser.parse_args()
-    recipe = load_recipe(args.recipe, [f"planning.queries={args.queries}"])
+    recipe = load_recipe(args.recipe, [*args.set, f"planning.queries={args.queries}"])
     planner = TransferPlanner(recipe)
     plant, timing = planner.plant, recipe.timing
 
@@ -60,6 +61,7 @@ def main() -> None:
     report = {
         "recipe": str(recipe.source),
         "planner": recipe.planning.planner,
+        "tool_orientation": recipe.planning.tool_orientation,
         "queries": args.queries,
         "success_rate": len(solve) / args.queries,
         "failure_reasons": sorted(set(reasons)),

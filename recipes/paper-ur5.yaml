@@ -10,8 +10,9 @@ scene:
   obstacle_center_xy_m: [0.45, 0.0]
   obstacle_size_xy_m: [0.30, 0.10]
   obstacle_height_m: [0.0, 1.0]
-  start: {position_m: [0.40, 0.45, 0.30], yaw_rad: 0.0}   # sensor origin 15 cm above the pallet
-  goal: {position_m: [0.40, -0.45, 0.35], yaw_rad: 0.0}   # 15 cm above the conveyor belt
+  # start and goal drawn per query: a pick anywhere over the pallet, a place anywhere along the belt
+  start: {position_m: [0.40, 0.45, 0.30], yaw_rad: 0.0, spread_m: [0.15, 0.10, 0.0]}  # 15 cm above the pallet
+  goal: {position_m: [0.40, -0.45, 0.35], yaw_rad: 0.0, spread_m: [0.12, 0.08, 0.0]}  # 15 cm above the belt
 planning:
   planner: RRTConnect
   tool_orientation: level   # keep the suction-held object level (no gravity shear on the strut)
@@ -38,6 +39,10 @@ evaluation_path:
   # |F_x|, |F_y| up to 14.6 N at 2.5 kg and 28.5 N at 4.89 kg (the paper's limit crossing and fall).
   velocity_limit_rad_s: 3.14159
   acceleration_limit_rad_s2: 8.0
+execution:
+  # Departure from the paper's inputs: joint angles and velocities are masked (zeroed). They tie the
+  # policy to where in the cell the training transfers ran; the meander runs elsewhere.
+  feature_mask: [q, qd]
 limits:
   violation_n: 15.0
   drop_n: 25.0

@@ -4,11 +4,14 @@ robot: ur5
 seed: 0
 scene:
   obstacle_height_m: [0.0, 1.0]
+  start: {position_m: [0.40, 0.45, 0.30], spread_m: [0.15, 0.10, 0.0]}   # a pick anywhere over the pallet
+  goal: {position_m: [0.40, -0.45, 0.35], spread_m: [0.12, 0.08, 0.0]}   # a place anywhere along the belt
 planning:
   planner: RRTConnect
+  tool_orientation: level  # the payload is carried level, as in paper-ur5.yaml
   time_limit_s: 1.0
-  queries: 4
-  n_waypoints: 30
+  queries: 8
+  n_waypoints: 10
   # planning box: +-pi on every joint (the UR "joint_limited" convention), inside the URDF's +-2 pi
   joint_lower_rad: [-3.14159, -3.14159, -3.14159, -3.14159, -3.14159, -3.14159]
   joint_upper_rad: [3.14159, 3.14159, 3.14159, 3.14159, 3.14159, 3.14159]
@@ -22,6 +25,8 @@ evaluation_path:
                 [0.55, 0.00], [0.55, 0.15], [0.35, 0.15], [0.35, 0.30], [0.55, 0.30]]
   velocity_limit_rad_s: 3.14159
   acceleration_limit_rad_s2: 8.0
+execution:
+  feature_mask: [q, qd]    # as in paper-ur5.yaml: no joint angles or velocities in the observation
 limits:
   violation_n: 15.0
   drop_n: 25.0
@@ -34,21 +39,22 @@ eval:
   bin_width_kg: 0.5
   workers: 0               # processes; 0 = one per CPU core
 train:
-  # CI-sized learning run (about a minute on 2 cores): the pool above, each path also timed at half
-  # the joint velocity limit, a few hundred lock-step episodes with the plan preview.
-  episodes: 480
+  # CI-sized learning run (about a minute on 2 cores): the pool above, each path also timed at 70, 50
+  # and 35 % of the joint velocity limit, 1500 lock-step episodes with the plan preview (the settings
+  # of paper-ur5.yaml, on a smaller pool and a shorter schedule).
+  episodes: 1500
   n_envs: 16
   workers: 2
-  velocity_scalings: [1.0, 0.5]
+  velocity_scalings: [1.0, 0.7, 0.5, 0.35]
   plan_preview: true
   time_reward: per_waypoint
-  violation_penalty: 0.3
-  drop_penalty: 3.0
+  violation_penalty: 0.2
+  drop_penalty: 2.0
   gamma: 0.9
   n_step: 3
   learning_starts: 64
   normalizer_episodes: 32
   updates_per_episode: 1.0
-  target_update_every: 100
-  epsilon_decay_episodes: 320
-  checkpoint_every: 160
+  target_update_every: 200
+  epsilon_decay_episodes: 1000
+  checkpoint_every: 500

@@ -198,8 +198,7 @@ def test_trajectory_respects_limits_and_is_continuous(planner, transfers):
         assert np.allclose(wq, transfer.plan.path.waypoints)
         assert np.allclose(wqd[[0, -1]], 0.0) and times[0] == 0.0
         start, goal = sensor_positions(plant, wq[[0, -1]])
-        assert np.allclose(start, planner.recipe.scene.start.position_m, atol=1e-5)
-        assert np.allclose(goal, planner.recipe.scene.goal.position_m, atol=1e-5)
+        assert np.allclose(start, transfer.start_m, atol=1e-5) and np.allclose(goal, transfer.goal_m, atol=1e-5)
 
 
 def test_same_seed_same_waypoints(planner, recipe):

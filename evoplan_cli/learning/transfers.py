@@ -6,9 +6,10 @@ back instead of planning again (the spline through the stored waypoints is the p
 bit). Pool 0 is planned with the recipe's seed, i.e. it is the pool ``evoplan plan`` gives; pool
 ``i > 0`` (``train.replan_every_episodes``) with a seed derived from the training seed and ``i``.
 
-Feasible payloads. RRT plans in joint space: over a high obstacle it tilts the tool (by up to 90
-degrees), so part of the shear is gravity, and at the plant's joint velocities the payload's
-centripetal acceleration is large; neither shrinks with the acceleration scale. For every transfer
+Feasible payloads. With ``planning.tool_orientation: free`` RRT plans in all of joint space: over a
+high obstacle it tilts the tool (by up to 90 degrees), so part of the shear is gravity (``level``
+keeps the tool down, see :mod:`~evoplan_cli.planning.level`); and at the plant's joint velocities
+the payload's centripetal acceleration is large. Neither shrinks with the acceleration scale. For every transfer
 :func:`shear_profile` gives the peak shear per kg of payload in each segment at a constant scale;
 an episode draws only transfers on which its payload stays under ``train.feasible_shear_fraction``
 of the violation limit at the largest reduction (so some action sequence avoids every violation).
