@@ -188,8 +188,9 @@ class TrainSection(Section):
     reduction). Reward (eq. 1): -``violation_penalty`` per
     violating waypoint, ``T_original / T_executed - 1`` at the end (``time_reward: per_waypoint``:
     the same slowdown charged per segment), -``drop_penalty`` on a drop. ``plan_preview`` appends the
-    planned shear per kg of the next two segments (at full and at the largest reduction) to the
-    paper's 24 features. ``checkpoint_every`` and
+    plan preview to the paper's 24 features (per action: the shear the plan predicts for the next
+    segment and for the one after it, the time cost, and both shears' excess over the limit; see
+    :mod:`~evoplan_cli.learning.preview`). ``checkpoint_every`` and
     the epsilon schedule count episodes; ``updates_per_episode`` gradient steps per collected episode.
     """
 

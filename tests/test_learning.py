@@ -92,7 +92,7 @@ def _assert_same_weights(a: Path, b: Path) -> None:
 
 
 def _env(tiny: Recipe, pool: TransferPool) -> TransferEnv:
-    runtime = PoolRuntime(pool, None)
+    runtime = PoolRuntime(pool, None, tiny.limits.violation_n)
     return TransferEnv(runtime, PinocchioStrutPlant(load_plant("ur5")), execution_settings(tiny), tiny.train)
 
 
@@ -158,10 +158,12 @@ def test_shear_profile_matches_the_executed_strut_force_per_segment(tiny: Recipe
 
 def test_plan_preview_predicts_the_segments_the_executor_then_runs(tiny: Recipe, pool: TransferPool) -> None:
     """Following a policy of alternating 0.7 and 0.5, the preview's entries for those scales equal the
-    executed peak shear per kg of the segment, its look at the next segment (at 0.5 after 0.7) what
-    was executed there, and its time cost the executed segment duration against the original's."""
+    executed peak shear per kg of the segment, its least shear of the next segment (after 0.7) no more
+    than what was executed there at 0.5, its time cost the executed segment duration against the original's, and its
+    excess what the executed peak exceeded the limit by (a limit low enough for some segments to exceed it)."""
     transfer, mass, kinematics = pool.transfers[2], 2.0, load_plant("ur5")
-    preview, sdot, previews = PlanPreview(kinematics, transfer.retimer()), 0.0, []
+    limit_n = 3.0  # N for the 1 kg load below
+    preview, sdot, previews = PlanPreview(kinematics, transfer.retimer(), limit_n), 0.0, []
 
     def controller(k: int, observation: np.ndarray) -> float:
         nonlocal sdot
@@ -177,9 +179,13 @@ def test_plan_preview_predicts_the_segments_the_executor_then_runs(tiny: Recipe,
     now = np.where(np.arange(len(executed)) % 2 == 0, previews[:, PREVIEW_NAMES.index("plan_shear_at_70_n")],
                    previews[:, PREVIEW_NAMES.index("plan_shear_at_50_n")])  # fmt: skip
     assert now == pytest.approx(executed, rel=0.02, abs=0.02)
-    after_70 = previews[0::2, PREVIEW_NAMES.index("plan_shear_next_after_70_n")][: len(executed[1::2])]
-    assert after_70 == pytest.approx(executed[1::2], rel=0.02, abs=0.02)  # segment k+1 at 0.5 after k at 0.7
-    next_block = [PREVIEW_NAMES.index(f"plan_shear_next_after_{c}_n") for c in (100, 90, 80, 70, 60, 50)]
+    excess = np.where(np.arange(len(executed)) % 2 == 0, previews[:, PREVIEW_NAMES.index("plan_excess_at_70_n")],
+                      previews[:, PREVIEW_NAMES.index("plan_excess_at_50_n")])  # fmt: skip
+    assert 0 < np.count_nonzero(excess) < len(excess)
+    assert excess == pytest.approx(np.maximum(0.0, executed - limit_n), rel=0.02, abs=0.02)
+    least_after_70 = previews[0::2, PREVIEW_NAMES.index("plan_shear_next_least_after_70_n")][: len(executed[1::2])]
+    assert np.all(least_after_70 <= executed[1::2] * 1.02 + 0.02)  # segment k+1 ran at 0.5 after k at 0.7
+    next_block = [PREVIEW_NAMES.index(f"plan_shear_next_least_after_{c}_n") for c in (100, 90, 80, 70, 60, 50)]
     assert np.all(previews[-1, next_block] == 0.0)
     original = transfer.original()
     planned = np.diff(original.t_grid[original.knot_index])
@@ -275,7 +281,7 @@ def test_training_lowers_the_td_loss_and_beats_a_random_policy(tmp_path: Path, p
     losses = log.loss.dropna().to_numpy()
     assert losses[-50:].mean() < 0.6 * losses[:50].mean()
 
-    env = TransferEnv(PoolRuntime(pool, load_plant("ur5")), PinocchioStrutPlant(load_plant("ur5")),
+    env = TransferEnv(PoolRuntime(pool, load_plant("ur5"), recipe.limits.violation_n), PinocchioStrutPlant(load_plant("ur5")),
                       execution_settings(recipe), recipe.train)  # fmt: skip
     sampler = EpisodeSampler(recipe.train, recipe.limits.violation_n, seed=99)
     specs = [sampler.sample(pool) for _ in range(24)]

@@ -13,7 +13,7 @@ and a drop ends the episode with r_k -= drop_penalty (no time term: the transfer
 segment (tau: segment durations), the first-order expansion of eq. 1 spread over the waypoints.
 
 Observation: the paper's 24 features (DESIGN.md order, masked groups zeroed by the executor) and,
-with ``train.plan_preview``, the 18 values of :mod:`~evoplan_cli.learning.preview` appended: the
+with ``train.plan_preview``, the 30 values of :mod:`~evoplan_cli.learning.preview` appended: the
 shear the plan predicts for the next segments under each action, for the load read at rest, and each
 action's time cost, from the current path velocity (the environment follows the path velocity the way the executor does, by
 re-timing each segment at the chosen scale).
@@ -131,11 +131,11 @@ class PoolRuntime:
     """What every environment of one process shares about the pool: retimers, planned segment
     durations and, with the preview, one :class:`PlanPreview` per transfer."""
 
-    def __init__(self, pool: TransferPool, kinematics: Plant | None) -> None:
+    def __init__(self, pool: TransferPool, kinematics: Plant | None, limit_n: float) -> None:
         self.transfers = pool.transfers
         self.retimers = [tr.retimer() for tr in pool.transfers]
         self.planned_segment_times = [np.diff(r.original.t_grid[r.original.knot_index]) for r in self.retimers]
-        self.previews = [PlanPreview(kinematics, r) for r in self.retimers] if kinematics is not None else None
+        self.previews = [PlanPreview(kinematics, r, limit_n) for r in self.retimers] if kinematics is not None else None
 
 
 class TransferEnv:
@@ -208,7 +208,7 @@ class EnvGroup:
         self.envs: dict[int, TransferEnv] = {}
 
     def load(self, pool: TransferPool) -> None:
-        runtime = PoolRuntime(pool, self.kinematics)
+        runtime = PoolRuntime(pool, self.kinematics, self.settings.violation_n)
         self.envs = {slot: TransferEnv(runtime, plant, self.settings, self.train) for slot, plant in self.plants.items()}
 
     def reset(self, specs: dict[int, EpisodeSpec]) -> dict[int, np.ndarray]:

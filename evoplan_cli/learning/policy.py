@@ -26,6 +26,8 @@ from evoplan_cli.simulation.methods import Transfer
 
 MODEL_FILE = "model.pt"
 MODEL_FORMAT = "evoplan-lstm-dqn/1"
+MODEL_KEYS = ("state_dict", "feature_names", "feature_mask", "plan_preview", "hidden_size", "action_scales", "robot",
+              "code_version", "violation_n")  # fmt: skip
 
 
 class GreedyController:
@@ -68,6 +70,7 @@ class LearnedPolicy:
         self.robot: str = contents["robot"]
         self.code_version: str = contents["code_version"]
         self.action_scales = np.array(contents["action_scales"], dtype=float)
+        self.violation_n: float = float(contents["violation_n"])  # the limit the preview measures excess against, N
         self._kinematics: Plant | None = None
         self._preview: tuple[Transfer, PlanPreview] | None = None  # the last transfer and its preview
 
@@ -81,6 +84,9 @@ class LearnedPolicy:
             contents = torch.load(path, weights_only=True)
             if contents.get("format") != MODEL_FORMAT:
                 raise ValueError(f"format {contents.get('format')!r}")
+            missing = sorted(set(MODEL_KEYS) - set(contents))
+            if missing:
+                raise KeyError(f"no {missing[0]!r}")
         except Exception as e:  # noqa: BLE001 (any unreadable file is bad input)
             raise InputError(f"{path}: not an evoplan model file ({type(e).__name__}: {str(e).splitlines()[0] if str(e) else ''})") from None
         names, expected = tuple(contents["feature_names"]), feature_names(bool(contents["plan_preview"]))
@@ -104,5 +110,5 @@ class LearnedPolicy:
             raise InputError(f"{self.path}: the model was trained with train.plan_preview: pass the transfer to controller()")
         if self._preview is None or self._preview[0] is not transfer:
             self._kinematics = self._kinematics or load_plant(self.robot)
-            self._preview = (transfer, PlanPreview(self._kinematics, transfer.retimer()))
+            self._preview = (transfer, PlanPreview(self._kinematics, transfer.retimer(), self.violation_n))
         return GreedyController(self.network, self.action_scales, self._preview[1])

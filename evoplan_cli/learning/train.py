@@ -224,6 +224,7 @@ def model_contents(online: QNetwork, recipe: Recipe, names: tuple[str, ...]) -> 
         "feature_names": list(names), "feature_mask": list(recipe.execution.feature_mask),
         "plan_preview": recipe.train.plan_preview, "hidden_size": recipe.train.hidden_size,
         "action_scales": ACTION_SCALES.tolist(), "robot": recipe.robot, "recipe": _recipe_json(recipe),
+        "violation_n": recipe.limits.violation_n,
     }  # fmt: skip
 
 
