@@ -13,7 +13,8 @@ on a replay of those episodes. Optional:
 
 ``--meander`` evaluates a trained policy on the evaluation meander (never seen in training) at
 masses 0.5..5 kg next to ``original``, ``speed-adjust`` and ``oracle``: executed time, peak shear,
-violations and drops per mass.
+violations and drops per mass; and the best action sequence for the known mass (beam search on the
+plan), the bound of any policy over the six reductions.
 """
 
 from __future__ import annotations
@@ -34,7 +35,7 @@ from evoplan_cli.learning.agent import EpisodeReplay, QNetwork, td_loss
 from evoplan_cli.learning.env import EpisodeSampler, VecEnv, feature_names, plant_factory
 from evoplan_cli.learning.policy import LearnedPolicy
 from evoplan_cli.learning.train import run_round, train
-from evoplan_cli.learning.transfers import load_pool
+from evoplan_cli.learning.transfers import ACTION_SCALES, PathShear, load_pool
 from evoplan_cli.plant import Payload, load_plant
 from evoplan_cli.recipe import load_recipe
 from evoplan_cli.simulation.executor import RetimedTiming, execute
@@ -117,6 +118,35 @@ def full_training(recipe_path: str, out: str | None) -> dict:
             "summary": summary}  # fmt: skip
 
 
+def best_action_sequence(kinematics, transfer, load_kg: float, limit_n: float, width: int = 60) -> tuple[float, str]:  # noqa: ANN001
+    """The fastest per-waypoint action sequence the plan expects to stay within ``limit_n`` for a
+    known ``load_kg`` (kg at the sensor), by beam search: after each segment, the ``width`` fastest
+    partial sequences in each of 20 bands of path velocity are kept (a fast arrival that is too fast
+    for the next corner must not crowd out a slower one). A bound on what any policy over the six
+    reductions can reach on this path, with the mass known; (time s, actions)."""
+    retimer = transfer.retimer()
+    shear = PathShear(kinematics, retimer)
+    beams = [(0.0, 0.0, "")]  # (elapsed s, path velocity at the knot rad/s, actions so far)
+    for k in range(retimer.n_segments):
+        children = []
+        for elapsed, sdot, actions in beams:
+            for a, scale in enumerate(ACTION_SCALES):
+                segment = retimer.segment(k, sdot, float(scale))
+                if load_kg * shear.segment_peak(segment) <= limit_n:
+                    children.append((elapsed + segment.duration, segment.sdot_end, actions + str(a)))
+        if not children:
+            return float("nan"), ""
+        top = max(c[1] for c in children) + 1e-9
+        bands: dict[int, list] = {}
+        for child in sorted(children):
+            band = bands.setdefault(int(20 * child[1] / top), [])
+            if len(band) < width:
+                band.append(child)
+        beams = [child for band in bands.values() for child in band]
+    elapsed, _, actions = min(beams)
+    return elapsed, actions
+
+
 def meander(run_dir: str, recipe_path: str) -> dict:
     """The trained policy next to the baselines on the evaluation meander, per mass."""
     recipe = load_recipe(recipe_path)
@@ -133,12 +163,16 @@ def meander(run_dir: str, recipe_path: str) -> dict:
                                         settings, controller, seed=1)}  # fmt: skip
         for method in ("original", "speed-adjust", "oracle"):
             episodes[method] = run_baseline(method, transfer, plant, strut, Payload(mass), settings, worst, seed=1)
-        row = {"mass_kg": mass, "actions": "".join(map(str, controller.actions))}
+        load = mass + plant.payload_config.strut.mass_kg
+        bound_s, bound_actions = best_action_sequence(plant, transfer, load, recipe.limits.violation_n)
+        row = {"mass_kg": mass, "actions": "".join(map(str, controller.actions)),
+               "best_sequence": {"time_s": bound_s, "actions": bound_actions}}  # fmt: skip
         for method, episode in episodes.items():
             row[method] = {"time_s": episode.executed_time_s, "peak_shear_n": float(episode.peak_shear.max()),
                            "violations": episode.violations, "dropped": episode.dropped}  # fmt: skip
         row["proposed_over_oracle"] = row["proposed"]["time_s"] / row["oracle"]["time_s"]
         row["proposed_over_speed_adjust"] = row["proposed"]["time_s"] / row["speed-adjust"]["time_s"]
+        row["best_sequence_over_oracle"] = bound_s / row["oracle"]["time_s"]
         rows.append(row)
     proposed = [r["proposed"] for r in rows]
     return {

@@ -15,13 +15,15 @@ scene:
   obstacle_center_xy_m: [0.45, 0.0]
   obstacle_size_xy_m: [0.30, 0.10]
   obstacle_height_m: [0.0, 1.0]
-  start: {position_m: [0.40, 0.45, 0.30], yaw_rad: 0.0}   # sensor origin 15 cm above the pallet
-  goal: {position_m: [0.40, -0.45, 0.35], yaw_rad: 0.0}   # 15 cm above the conveyor belt
+  # start and goal drawn per query, as in paper-ur5.yaml: a pick over the pallet, a place along the belt
+  start: {position_m: [0.40, 0.45, 0.30], yaw_rad: 0.0, spread_m: [0.15, 0.10, 0.0]}  # 15 cm above the pallet
+  goal: {position_m: [0.40, -0.45, 0.35], yaw_rad: 0.0, spread_m: [0.12, 0.08, 0.0]}  # 15 cm above the belt
 planning:
   planner: RRTConnect
+  tool_orientation: level    # the object is carried level (plants/rv7fl.yaml level_tool: J4 = 0, J5 = pi - J2 - J3)
   time_limit_s: 2.0
   queries: 100
-  n_waypoints: 40
+  n_waypoints: 10           # decisions about as far apart as on the meander, as in paper-ur5.yaml
   max_motion_step_m: 0.005
   verify_step_m: 0.001
   ik_restarts: 20            # planning box: the RV-7FL's own joint ranges (plants/rv7fl.yaml)
@@ -49,29 +51,29 @@ limits:
 execution:
   rate_hz: 1000.0
   settle_s: 0.1
-  feature_mask: [accel]      # the paper stopped feeding the slow real accelerometer (V-A)
+  # the paper stopped feeding the slow real accelerometer (V-A); q and qd masked as in paper-ur5.yaml
+  feature_mask: [accel, q, qd]
 plant:
   kind: pinocchio            # training: the rigid strut on the Pinocchio RV-7FL
 train:
-  # The learning stage's settings of recipes/quickstart.yaml (the paper: "the same settings as used
-  # for UR5"), at 2000 episodes: each RRT path also timed at half the joint velocity limits, the plan
-  # preview, the time reward charged per waypoint. 3.5-5 minutes on 2 cores.
-  episodes: 2000
+  # The learning stage's settings of recipes/paper-ur5.yaml (the paper: "the same settings as used
+  # for UR5"): 6000 lock-step episodes, each RRT path also timed at 70, 50 and 35 % of the joint
+  # velocity limits, the plan preview, the time reward charged per waypoint, violations weighted 0.2.
+  episodes: 6000
   n_envs: 16
   workers: 2
-  velocity_scalings: [1.0, 0.5]
+  velocity_scalings: [1.0, 0.7, 0.5, 0.35]
   plan_preview: true
   time_reward: per_waypoint
-  violation_penalty: 0.3
-  drop_penalty: 3.0
+  violation_penalty: 0.2
+  drop_penalty: 2.0
   gamma: 0.9
   n_step: 3
-  learning_starts: 200
-  normalizer_episodes: 32
   updates_per_episode: 1.0
-  target_update_every: 100
-  epsilon_decay_episodes: 1000
-  checkpoint_every: 500
+  target_update_every: 200
+  epsilon_decay_episodes: 3000
+  replay_episodes: 8000
+  checkpoint_every: 2000
 eval:
   plant:
     kind: fmu                # the "real machine": built from fmus/suction_gripper if missing or stale

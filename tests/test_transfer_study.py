@@ -71,7 +71,7 @@ def one_line_error(result: subprocess.CompletedProcess, *named: str) -> None:
 def test_paper_recipe_is_the_section_v_study() -> None:
     recipe = load_recipe(RECIPES_DIR / "paper-rv7fl.yaml")
     weights = recipe.eval.weights
-    assert recipe.robot == "rv7fl" and recipe.plant.kind == "pinocchio" and recipe.execution.feature_mask == ["accel"]
+    assert recipe.robot == "rv7fl" and recipe.plant.kind == "pinocchio" and "accel" in recipe.execution.feature_mask
     assert recipe.eval.plant.kind == "fmu" and recipe.eval.plant.fmu == Path("fmus/suction_gripper.fmu")
     assert weights.masses_kg == [1.25, 1.75, 2.25, 2.75, 3.25, 3.75, 4.25, 4.75, 5.0] and weights.repeats == 5
     assert n_weights(np.array(weights.masses_kg), weights).tolist() == [0, 1, 2, 3, 4, 5, 6, 7, 7.5]  # paper: 0 ... 7.5
