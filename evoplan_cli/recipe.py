@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Literal
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import BaseModel, ConfigDict, Field, NonNegativeFloat, ValidationError, field_validator, model_validator
 
 from evoplan_cli.errors import InputError, validation_error
 from evoplan_cli.paths import RECIPES_DIR
@@ -24,6 +24,7 @@ from evoplan_cli.plant.config import read_yaml
 from evoplan_cli.timing.parameterize import GRID_PER_SEGMENT
 
 Vector3 = tuple[float, float, float]
+HalfWidths = tuple[NonNegativeFloat, NonNegativeFloat, NonNegativeFloat]  # +- bounds per axis, >= 0
 Planner = Literal["RRTConnect", "RRT", "RRTstar", "InformedRRTstar", "PRM", "PRMstar"]
 
 
@@ -54,14 +55,7 @@ class ToolPose(Section):
 
     position_m: Vector3
     yaw_rad: float = 0.0
-    spread_m: Vector3 = (0.0, 0.0, 0.0)
-
-    @field_validator("spread_m")
-    @classmethod
-    def _spread(cls, v: Vector3) -> Vector3:
-        if min(v) < 0:
-            raise ValueError("each half-width must be >= 0 m")
-        return v
+    spread_m: HalfWidths = (0.0, 0.0, 0.0)
 
 
 class SceneSection(Section):
@@ -200,7 +194,7 @@ class TrainSection(Section):
     workers: int = Field(0, ge=0)  # simulation processes (0: in-process)
     threads: int = Field(1, ge=1)  # torch CPU threads
     mass_range_kg: tuple[float, float] = (0.0, 5.0)
-    com_offset_max_m: Vector3 = (0.0, 0.0, 0.0)
+    com_offset_max_m: HalfWidths = (0.0, 0.0, 0.0)
     feasible_shear_fraction: float = Field(1.0, gt=0, le=1)
     velocity_scalings: list[float] = Field([1.0], min_length=1)
     replan_every_episodes: int = Field(0, ge=0)
@@ -236,13 +230,6 @@ class TrainSection(Section):
     def _scalings(cls, v: list[float]) -> list[float]:
         if not all(0.0 < s <= 1.0 for s in v):
             raise ValueError("every factor must be in (0, 1]")
-        return v
-
-    @field_validator("com_offset_max_m")
-    @classmethod
-    def _offsets(cls, v: Vector3) -> Vector3:
-        if min(v) < 0:
-            raise ValueError("each bound must be >= 0 m")
         return v
 
     @model_validator(mode="after")
