@@ -9,7 +9,7 @@ seed: 0
 scene:
   # The cell of Section IV (paper Fig. 5). It suits the RV-7FL: at start and goal the wrist centre is
   # 0.60 m from the shoulder (reach 0.908 m), and with the obstacle anywhere in 0-1000 mm all 100
-  # planning queries succeed (median solve 0.04 s, `evoplan plan recipes/paper-rv7fl.yaml`).
+  # planning queries succeed (level tool, drawn points: median solve 0.11 s, `evoplan plan recipes/paper-rv7fl.yaml`).
   pallet: {center_m: [0.40, 0.45, 0.075], size_m: [0.40, 0.30, 0.15]}
   conveyor: {center_m: [0.40, -0.45, 0.10], size_m: [0.80, 0.25, 0.20]}
   obstacle_center_xy_m: [0.45, 0.0]

@@ -59,8 +59,9 @@ train:
   # (each RRT path also timed at 70, 50 and 35 % of the joint velocity limit, so that heavy payloads
   # get transfers whose shear comes from acceleration, like the meander's), payload 0-5 kg.
   # Departures from the paper (see evoplan_cli/learning/preview.py and env.py): the plan preview
-  # (the shear the planner predicts for each action, and its time cost) after the 24 sensor
-  # features, the time reward charged per waypoint, and violations weighted 0.2 against it.
+  # after the 24 sensor features (per action: the shear the planner predicts for this segment and
+  # the least for the next, their excess over the limit, the time cost), the time reward charged
+  # per waypoint, and violations weighted 0.2 against it.
   episodes: 6000
   n_envs: 16
   workers: 2
