@@ -36,10 +36,10 @@ from evoplan_cli.learning.env import EpisodeSampler, VecEnv, feature_names, plan
 from evoplan_cli.learning.policy import LearnedPolicy
 from evoplan_cli.learning.train import run_round, train
 from evoplan_cli.learning.transfers import ACTION_SCALES, PathShear, load_pool
-from evoplan_cli.plant import Payload, load_plant
+from evoplan_cli.plant import Payload, Plant, load_plant
 from evoplan_cli.recipe import load_recipe
 from evoplan_cli.simulation.executor import RetimedTiming, execute
-from evoplan_cli.simulation.methods import run_baseline
+from evoplan_cli.simulation.methods import Transfer, run_baseline
 from evoplan_cli.simulation.plant_interface import PinocchioStrutPlant
 from evoplan_cli.simulation.simulate import execution_settings, meander_transfer
 
@@ -118,7 +118,8 @@ def full_training(recipe_path: str, out: str | None) -> dict:
             "summary": summary}  # fmt: skip
 
 
-def best_action_sequence(kinematics, transfer, load_kg: float, limit_n: float, width: int = 60) -> tuple[float, str]:  # noqa: ANN001
+def best_action_sequence(kinematics: Plant, transfer: Transfer, load_kg: float, limit_n: float,
+                         width: int = 60) -> tuple[float, str]:  # fmt: skip
     """The fastest per-waypoint action sequence the plan expects to stay within ``limit_n`` for a
     known ``load_kg`` (kg at the sensor), by beam search: after each segment, the ``width`` fastest
     partial sequences in each of 20 bands of path velocity are kept (a fast arrival that is too fast
@@ -137,7 +138,7 @@ def best_action_sequence(kinematics, transfer, load_kg: float, limit_n: float, w
         if not children:
             return float("nan"), ""
         top = max(c[1] for c in children) + 1e-9
-        bands: dict[int, list] = {}
+        bands: dict[int, list[tuple[float, float, str]]] = {}
         for child in sorted(children):
             band = bands.setdefault(int(20 * child[1] / top), [])
             if len(band) < width:

@@ -434,6 +434,9 @@ def test_missing_corrupt_or_mismatched_models_raise_one_line(reference_run: Path
         LearnedPolicy.load(tmp_path)
     assert "\n" not in str(error.value)
     contents = torch.load(reference_run / "model.pt", weights_only=True)
+    torch.save(contents | {"format": "evoplan-lstm-dqn/1"}, tmp_path / "model.pt")  # an older model file
+    with pytest.raises(InputError, match="retrain it"):
+        LearnedPolicy.load(tmp_path)
     contents["feature_names"] = contents["feature_names"][:23]
     torch.save(contents, tmp_path / "model.pt")
     with pytest.raises(InputError, match="23 features"):

@@ -14,8 +14,8 @@ segment (tau: segment durations), the first-order expansion of eq. 1 spread over
 
 Observation: the paper's 24 features (DESIGN.md order, masked groups zeroed by the executor) and,
 with ``train.plan_preview``, the 30 values of :mod:`~evoplan_cli.learning.preview` appended: the
-shear the plan predicts for the next segments under each action, for the load read at rest, and each
-action's time cost, from the current path velocity (the environment follows the path velocity the way the executor does, by
+shear the plan predicts for the next segments under each action, for the load read at rest, its
+excess over the limit, and each action's time cost, from the current path velocity (the environment follows the path velocity the way the executor does, by
 re-timing each segment at the chosen scale).
 
 Many environments run in lock-step (:class:`VecEnv`): in this process, or spread over worker

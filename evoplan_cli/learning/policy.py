@@ -25,7 +25,7 @@ from evoplan_cli.plant import Plant, load_plant
 from evoplan_cli.simulation.methods import Transfer
 
 MODEL_FILE = "model.pt"
-MODEL_FORMAT = "evoplan-lstm-dqn/1"
+MODEL_FORMAT = "evoplan-lstm-dqn/2"  # 2: the preview's 30 values and the limit they measure excess against
 MODEL_KEYS = ("state_dict", "feature_names", "feature_mask", "plan_preview", "hidden_size", "action_scales", "robot",
               "code_version", "violation_n")  # fmt: skip
 
@@ -83,7 +83,7 @@ class LearnedPolicy:
         try:
             contents = torch.load(path, weights_only=True)
             if contents.get("format") != MODEL_FORMAT:
-                raise ValueError(f"format {contents.get('format')!r}")
+                raise ValueError(f"format {contents.get('format')!r}, this code reads {MODEL_FORMAT!r}: retrain it")
             missing = sorted(set(MODEL_KEYS) - set(contents))
             if missing:
                 raise KeyError(f"no {missing[0]!r}")
