@@ -3,12 +3,11 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import pandas as pd
 import pytest
+from evoplan_run import evoplan
 
 from evoplan_cli.depalletize.registry import load_registry
 from evoplan_cli.depalletize.shift import STRATEGIES, shift_picks
@@ -16,16 +15,12 @@ from evoplan_cli.errors import InputError
 from evoplan_cli.recipe import load_recipe
 
 
-def _evoplan(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "evoplan_cli.cli", *args], capture_output=True, text=True)
-
-
 @pytest.fixture(scope="module")
 def shift(tiny_recipe: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
     root = tmp_path_factory.mktemp("shift")
-    train = _evoplan("train", str(tiny_recipe), "--out", str(root / "run"))
+    train = evoplan("train", str(tiny_recipe), "--out", str(root / "run"))
     assert train.returncode == 0, train.stderr
-    proc = _evoplan("depalletize", str(tiny_recipe), "--registry", "recipes/registry.yaml",
+    proc = evoplan("depalletize", str(tiny_recipe), "--registry", "recipes/registry.yaml",
                     "--model", str(root / "run"), "--out", str(root / "shift"), "--json")  # fmt: skip
     assert proc.returncode == 0, proc.stderr
     return root / "shift"
@@ -81,5 +76,5 @@ def test_bad_registry_is_one_line(tmp_path: Path, text: str, fragment: str) -> N
     path.write_text(text)
     with pytest.raises(InputError, match=fragment):
         load_registry(path)
-    proc = _evoplan("depalletize", "recipes/quickstart.yaml", "--registry", str(path), "--model", str(tmp_path))
+    proc = evoplan("depalletize", "recipes/quickstart.yaml", "--registry", str(path), "--model", str(tmp_path))
     assert proc.returncode == 2 and len(proc.stderr.strip().splitlines()) == 1 and "registry.yaml" in proc.stderr

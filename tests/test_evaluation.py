@@ -8,8 +8,6 @@ the summary recomputed here from episodes.parquet with plain pandas.
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import matplotlib
@@ -19,6 +17,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 import pytest  # noqa: E402
+from evoplan_run import evoplan
 
 from evoplan_cli.evaluation.runner import METHODS, eval_trials  # noqa: E402
 from evoplan_cli.evaluation.summary import Summary, rank_correlation, summarize  # noqa: E402
@@ -57,10 +56,6 @@ EPISODE_COLUMNS = ["episode_index", "robot", "method", "mass_kg", "com_offset_m"
                    "planned_time_s", "executed_time_s", "peak_fx_n", "peak_fy_n", "violations", "dropped"]  # fmt: skip
 TICK_COLUMNS = {"episode_index": None, "timestamp": None, "q": 6, "qd": 6, "qdd": 6, "force": 3, "torque": 3, "accel": 3}
 FIGURES = ["fig7_action_rate_by_mass.png", "fig8_sensor_by_mass.png", "fig9_force_at_case.png", "transport_time_by_mass.png"]
-
-
-def evoplan(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "evoplan_cli.cli", *args], capture_output=True, text=True, timeout=600)
 
 
 def write_recipe(folder: Path, text: str) -> Path:

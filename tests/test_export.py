@@ -2,25 +2,20 @@
 
 from __future__ import annotations
 
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
+from evoplan_run import evoplan
 
 from evoplan_cli.export.ros import read_joint_trajectory
-
-
-def _evoplan(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "evoplan_cli.cli", *args], capture_output=True, text=True)
 
 
 @pytest.fixture(scope="module")
 def simulated(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("sim")
-    proc = _evoplan("simulate", "recipes/paper-ur5.yaml", "--method", "speed-adjust", "--mass", "1.5", "--mass", "4.0",
+    proc = evoplan("simulate", "recipes/paper-ur5.yaml", "--method", "speed-adjust", "--mass", "1.5", "--mass", "4.0",
                     "--out", str(out))  # fmt: skip
     assert proc.returncode == 0, proc.stderr
     return out
@@ -28,7 +23,7 @@ def simulated(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 @pytest.mark.parametrize("encoding", ["yaml", "json"])
 def test_export_round_trips_positions_and_times(simulated: Path, tmp_path: Path, encoding: str) -> None:
-    proc = _evoplan("export", str(simulated), "--format", "ros", "--encoding", encoding, "--rate", "1000",
+    proc = evoplan("export", str(simulated), "--format", "ros", "--encoding", encoding, "--rate", "1000",
                     "--out", str(tmp_path))  # fmt: skip
     assert proc.returncode == 0, proc.stderr
     ticks = pd.read_parquet(simulated / "ticks.parquet")
@@ -43,7 +38,7 @@ def test_export_round_trips_positions_and_times(simulated: Path, tmp_path: Path,
 
 
 def test_export_decimates_but_keeps_the_goal(simulated: Path, tmp_path: Path) -> None:
-    assert _evoplan("export", str(simulated), "--rate", "50", "--out", str(tmp_path)).returncode == 0
+    assert evoplan("export", str(simulated), "--rate", "50", "--out", str(tmp_path)).returncode == 0
     message = read_joint_trajectory(tmp_path / "episode_0000.yaml")
     mine = pd.read_parquet(simulated / "ticks.parquet").query("episode_index == 0")
     assert len(message["points"]) == pytest.approx(len(mine) / 20, abs=2)
@@ -52,5 +47,5 @@ def test_export_decimates_but_keeps_the_goal(simulated: Path, tmp_path: Path) ->
 
 
 def test_export_of_a_folder_without_episodes_exits_2(tmp_path: Path) -> None:
-    proc = _evoplan("export", str(tmp_path))
+    proc = evoplan("export", str(tmp_path))
     assert proc.returncode == 2 and len(proc.stderr.strip().splitlines()) == 1 and "episodes.parquet" in proc.stderr

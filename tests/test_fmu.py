@@ -11,13 +11,12 @@ from __future__ import annotations
 import json
 import re
 import shutil
-import subprocess
-import sys
 import zipfile
 from pathlib import Path
 
 import numpy as np
 import pytest
+from evoplan_run import evoplan
 from fmpy.validation import validate_fmu
 
 from evoplan_cli.errors import InputError
@@ -38,10 +37,6 @@ NO_NOISE = {"force_noise_std": 0.0, "torque_noise_std": 0.0, "accelerometer_nois
 NO_DROP = ExecutionSettings(drop_n=1e9)  # drops come from the FMU's seal only
 # The defaults of modelDescription.xml, for the analytic references
 K_LAT, C_LAT, F_SUCTION, MU, F_CUTOFF, STRUT_MASS = 4.0e4, 100.0, 100.0, 0.5, 100.0, 0.0106
-
-
-def evoplan(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "evoplan_cli.cli", *args], capture_output=True, text=True)
 
 
 @pytest.fixture(scope="session")

@@ -6,8 +6,6 @@ hundred episodes at most.
 
 from __future__ import annotations
 
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -15,6 +13,7 @@ import pandas as pd
 import pytest
 import torch
 import yaml
+from evoplan_run import evoplan
 
 from evoplan_cli.errors import InputError
 from evoplan_cli.learning.agent import EpisodeReplay, QNetwork, td_loss
@@ -381,11 +380,6 @@ def test_the_policy_controller_drives_execute_and_execution_alike(tiny: Recipe, 
 # --- bad input -----------------------------------------------------------------------------------
 
 
-def _cli(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "evoplan_cli.cli", "train", *args], capture_output=True, text=True,
-                          timeout=120)  # fmt: skip
-
-
 @pytest.mark.parametrize(
     ("override", "key"),
     [("train.lr=-1", "train.lr"), ("train.n_envs=many", "train.n_envs"), ("train.lrate=0.1", "train.lrate"),
@@ -399,7 +393,7 @@ def test_bad_recipe_values_are_one_line_naming_the_key(tmp_path: Path, override:
 
 
 def test_the_cli_exits_2_on_a_bad_recipe_value(tmp_path: Path) -> None:
-    done = _cli(str(_recipe_file(tmp_path)), "--out", str(tmp_path / "run"), "--set", "train.gamma=2")
+    done = evoplan("train", str(_recipe_file(tmp_path)), "--out", str(tmp_path / "run"), "--set", "train.gamma=2")
     assert done.returncode == 2 and done.stderr.count("\n") == 1 and "train.gamma" in done.stderr, done.stderr
     assert not (tmp_path / "run").exists()
 
@@ -409,7 +403,7 @@ def test_corrupt_or_mismatched_checkpoints_exit_2_naming_the_file(tiny: Recipe, 
     corrupt = tmp_path / "corrupt"
     (corrupt / "checkpoints").mkdir(parents=True)
     (corrupt / "checkpoints" / "episode-0000064.pt").write_bytes(b"not a checkpoint")
-    done = _cli(str(recipe_file), "--out", str(corrupt), "--resume")
+    done = evoplan("train", str(recipe_file), "--out", str(corrupt), "--resume")
     assert done.returncode == 2 and "episode-0000064.pt" in done.stderr and done.stderr.count("\n") == 1, done.stderr
 
     latest = sorted((reference_run / "checkpoints").glob("*.pt"))[-1]
@@ -419,7 +413,7 @@ def test_corrupt_or_mismatched_checkpoints_exit_2_naming_the_file(tiny: Recipe, 
     narrow = tmp_path / "narrow"
     (narrow / "checkpoints").mkdir(parents=True)
     torch.save(contents, narrow / "checkpoints" / latest.name)
-    done = _cli(str(recipe_file), "--out", str(narrow), "--resume")
+    done = evoplan("train", str(recipe_file), "--out", str(narrow), "--resume")
     assert done.returncode == 2 and "23 features" in done.stderr and done.stderr.count("\n") == 1, done.stderr
 
     with pytest.raises(InputError, match="train.lr: differs from the run being resumed"):

@@ -6,13 +6,11 @@ solutions in it, and a planned RRT path re-sampled densely along its spline.
 
 from __future__ import annotations
 
-import subprocess
-import sys
-
 import numpy as np
 import pinocchio as pin
 import pytest
 import yaml
+from evoplan_run import evoplan
 
 from evoplan_cli.paths import PLANTS_DIR
 from evoplan_cli.planning.ik import solve_ik, tool_down_pose
@@ -83,10 +81,6 @@ def test_rrt_over_the_obstacle_keeps_the_payload_level():
     assert np.max(tool_tilt_rad(planner.plant, q_free)) > 0.1
 
 
-def _evoplan(*args: str, cwd) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "evoplan_cli.cli", *args], cwd=cwd, capture_output=True, text=True)
-
-
 def test_a_plant_without_level_tool_or_with_a_broken_one_exits_2(tmp_path):
     config = yaml.safe_load((PLANTS_DIR / "ur5.yaml").read_text())
     config["payload"] = str(PLANTS_DIR / "payload.yaml")
@@ -94,10 +88,10 @@ def test_a_plant_without_level_tool_or_with_a_broken_one_exits_2(tmp_path):
     recipe.write_text(f"robot: {tmp_path / 'arm.yaml'}\nplanning: {{tool_orientation: level, queries: 1}}\n")
     del config["level_tool"]
     (tmp_path / "arm.yaml").write_text(yaml.safe_dump(config))
-    result = _evoplan("plan", str(recipe), "--out", str(tmp_path / "out"), cwd=tmp_path)
+    result = evoplan("plan", str(recipe), "--out", str(tmp_path / "out"), cwd=tmp_path)
     assert result.returncode == 2 and len(result.stderr.strip().splitlines()) == 1
     assert "planning.tool_orientation" in result.stderr and "level_tool" in result.stderr
     config["level_tool"] = {"free": ["shoulder_pan_joint"], "dependent": {}}
     (tmp_path / "arm.yaml").write_text(yaml.safe_dump(config))
-    result = _evoplan("plan", str(recipe), "--out", str(tmp_path / "out"), cwd=tmp_path)
+    result = evoplan("plan", str(recipe), "--out", str(tmp_path / "out"), cwd=tmp_path)
     assert result.returncode == 2 and "level_tool" in result.stderr and "Traceback" not in result.stderr

@@ -8,8 +8,6 @@ trajectory for the limits and for the meander's payload acceleration.
 from __future__ import annotations
 
 import os
-import subprocess
-import sys
 from pathlib import Path
 
 import coal
@@ -19,6 +17,7 @@ import pinocchio as pin
 import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
+from evoplan_run import evoplan
 
 from evoplan_cli.data import io as data_io
 from evoplan_cli.data import read_meta, write_table
@@ -214,10 +213,8 @@ def test_blocked_goal_is_a_failed_row_and_the_cli_exits_0(tmp_path):
         "planning.queries=1", "scene.obstacle_height_m=[2.0,2.0]",
         "scene.obstacle_center_xy_m=[0.40,-0.45]", "scene.obstacle_size_xy_m=[0.4,0.4]",
     ]  # fmt: skip
-    args = [sys.executable, "-m", "evoplan_cli.cli", "plan", str(QUICKSTART), "--out", str(tmp_path)]
-    for override in overrides:
-        args += ["--set", override]
-    result = subprocess.run(args, capture_output=True, text=True, timeout=120)
+    sets = [arg for override in overrides for arg in ("--set", override)]
+    result = evoplan("plan", str(QUICKSTART), "--out", str(tmp_path), *sets, timeout=120)
     assert result.returncode == 0, result.stderr
     assert "1 failed" in result.stdout
     assert "leaked" not in result.stderr  # nanobind reports OMPL objects alive at exit

@@ -8,6 +8,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 from click.testing import CliRunner
+from evoplan_run import evoplan
 
 from evoplan_cli.cli import cli
 from evoplan_cli.plant import (
@@ -171,10 +172,7 @@ def test_cli_plant_info_and_wrench() -> None:
     ],
 )
 def test_cli_bad_input_exits_2_with_one_line(args: list[str], fragment: str) -> None:
-    import subprocess
-    import sys
-
-    proc = subprocess.run([sys.executable, "-m", "evoplan_cli.cli", *args], capture_output=True, text=True)
+    proc = evoplan(*args)
     assert proc.returncode == 2, proc.stderr
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and fragment in lines[0], proc.stderr
@@ -192,12 +190,9 @@ def test_cli_bad_input_exits_2_with_one_line(args: list[str], fragment: str) -> 
     ],
 )
 def test_bad_plant_yaml_exits_2(tmp_path, text: str, fragment: str) -> None:
-    import subprocess
-    import sys
-
     path = tmp_path / "robot.yaml"
     path.write_text(text)
-    proc = subprocess.run([sys.executable, "-m", "evoplan_cli.cli", "plant", "info", str(path)], capture_output=True, text=True)
+    proc = evoplan("plant", "info", str(path))
     assert proc.returncode == 2 and "Traceback" not in proc.stderr
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and fragment in lines[0] and "robot.yaml" in lines[0], proc.stderr

@@ -3,13 +3,12 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
+from evoplan_run import evoplan
 
 EPISODE_COLUMNS = {
     "episode_index", "robot", "method", "mass_kg", "com_offset_m", "obstacle_height_m", "seed", "planned_time_s",
@@ -18,13 +17,9 @@ EPISODE_COLUMNS = {
 TICK_COLUMNS = {"episode_index", "timestamp", "q", "qd", "qdd", "force", "torque", "accel"}
 
 
-def _evoplan(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "evoplan_cli.cli", *args], capture_output=True, text=True)
-
-
 def test_simulate_writes_episodes_and_ticks(tmp_path: Path) -> None:
     out = tmp_path / "sim"
-    proc = _evoplan("simulate", "recipes/paper-ur5.yaml", "--method", "original", "--mass", "1.0", "--mass", "4.89",
+    proc = evoplan("simulate", "recipes/paper-ur5.yaml", "--method", "original", "--mass", "1.0", "--mass", "4.89",
                     "--out", str(out), "--json")  # fmt: skip
     assert proc.returncode == 0, proc.stderr
     report = json.loads(proc.stdout)
@@ -44,7 +39,7 @@ def test_simulate_writes_episodes_and_ticks(tmp_path: Path) -> None:
 
 def test_simulate_rrt_path_with_a_seed(tmp_path: Path) -> None:
     out = tmp_path / "rrt"
-    proc = _evoplan("simulate", "recipes/quickstart.yaml", "--method", "speed-adjust", "--path", "rrt", "--seed", "3",
+    proc = evoplan("simulate", "recipes/quickstart.yaml", "--method", "speed-adjust", "--path", "rrt", "--seed", "3",
                     "--mass", "4.0", "--out", str(out))  # fmt: skip
     assert proc.returncode == 0, proc.stderr
     row = pd.read_parquet(out / "episodes.parquet").iloc[0]
@@ -64,7 +59,7 @@ def test_simulate_rrt_path_with_a_seed(tmp_path: Path) -> None:
     ],
 )
 def test_simulate_bad_input_exits_2(tmp_path: Path, args: list[str], fragment: str) -> None:
-    proc = _evoplan("simulate", "recipes/paper-ur5.yaml", *args, "--out", str(tmp_path / "x"))
+    proc = evoplan("simulate", "recipes/paper-ur5.yaml", *args, "--out", str(tmp_path / "x"))
     assert proc.returncode == 2, proc.stderr
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and fragment in lines[0] and "Traceback" not in proc.stderr

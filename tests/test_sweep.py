@@ -3,17 +3,15 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import pandas as pd
 import pytest
+from evoplan_run import evoplan
 
 
 def _sweep(recipe: Path, out: Path, *args: str) -> dict:
-    proc = subprocess.run([sys.executable, "-m", "evoplan_cli.cli", "sweep", str(recipe), "--out", str(out), "--json", *args],
-                          capture_output=True, text=True)  # fmt: skip
+    proc = evoplan("sweep", str(recipe), "--out", str(out), "--json", *args)
     assert proc.returncode == 0, proc.stderr
     return json.loads(proc.stdout)
 
@@ -79,6 +77,5 @@ def test_a_failed_run_is_reported_and_the_others_finish(recipe: Path, tmp_path: 
 
 @pytest.mark.parametrize("args, fragment", [(["--seeds", "a-b"], "--seeds"), (["--seeds", "0", "--set", "train.lr"], "--set")])
 def test_bad_sweep_arguments_exit_2(recipe: Path, tmp_path: Path, args: list[str], fragment: str) -> None:
-    proc = subprocess.run([sys.executable, "-m", "evoplan_cli.cli", "sweep", str(recipe), "--out", str(tmp_path), *args],
-                          capture_output=True, text=True)  # fmt: skip
+    proc = evoplan("sweep", str(recipe), "--out", str(tmp_path), *args)
     assert proc.returncode == 2 and fragment in proc.stderr and len(proc.stderr.strip().splitlines()) == 1

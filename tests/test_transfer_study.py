@@ -11,7 +11,6 @@ from __future__ import annotations
 import json
 import shutil
 import subprocess
-import sys
 from pathlib import Path
 
 import matplotlib
@@ -21,6 +20,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 import pytest  # noqa: E402
+from evoplan_run import evoplan
 
 from evoplan_cli.evaluation.transfer_study import TransferStudy, n_weights, weight_trials  # noqa: E402
 from evoplan_cli.learning.policy import LearnedPolicy  # noqa: E402
@@ -53,10 +53,6 @@ eval:
   weights: {{masses_kg: {MASSES}, repeats: {REPEATS}, methods: {METHODS}}}
   workers: 1
 """
-
-
-def evoplan(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "evoplan_cli.cli", *args], capture_output=True, text=True, timeout=600)
 
 
 def one_line_error(result: subprocess.CompletedProcess, *named: str) -> None:

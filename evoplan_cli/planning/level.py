@@ -41,7 +41,7 @@ class JointSubspace:
         """The plant's ``level_tool`` set; :class:`InputError` if its YAML defines none."""
         level = plant.config.level_tool
         if level is None:
-            raise InputError(f"{plant.config.source}: level_tool: not defined, so planning.tool_orientation: level is unavailable")
+            raise InputError(f"{plant.config.source}: level_tool: not defined")
         joints = list(plant.config.joints)
         free = np.array([joints.index(name) for name in level.free])
         offset, basis = np.zeros(len(joints)), np.zeros((len(joints), len(free)))

@@ -93,7 +93,7 @@ def planning_space(plant: Plant, recipe: Recipe) -> JointSubspace:
     try:
         return JointSubspace.level_tool(plant)
     except InputError as e:
-        raise InputError(f"{recipe.source}: planning.tool_orientation: {e}") from None
+        raise InputError(f"{recipe.source}: planning.tool_orientation: level needs {e}") from None
 
 
 def query_seed(seed: int, plan_id: int) -> int:
