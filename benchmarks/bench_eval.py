@@ -44,7 +44,12 @@ def whole_eval(recipe_path: str, model: Path, workers: int) -> dict[str, float]:
         run_eval(recipe, model, Path(out))
         wall = time.perf_counter() - start
     episodes = len(METHODS) * (recipe.eval.trials + 1)
-    return {"workers": workers or os.cpu_count(), "episodes": episodes, "wall_time_s": wall, "episodes_per_s": episodes / wall}
+    return {
+        "workers": workers or os.cpu_count(),
+        "episodes": episodes,
+        "wall_time_s": wall,
+        "episodes_per_s": episodes / wall,
+    }
 
 
 def main() -> None:
@@ -58,11 +63,18 @@ def main() -> None:
         if model is None:
             model = Path(scratch)
             train(load_recipe(args.recipe, STAND_IN), model, progress=False)
-        print(json.dumps({
-            "recipe": args.recipe, "cpu_count": os.cpu_count(), "model": str(args.model or "stand-in (64 episodes)"),
-            "seconds_per_episode": per_episode(args.recipe, model, args.trials),
-            "eval": [whole_eval(args.recipe, model, 1), whole_eval(args.recipe, model, 0)],
-        }, indent=2))  # fmt: skip
+        print(
+            json.dumps(
+                {
+                    "recipe": args.recipe,
+                    "cpu_count": os.cpu_count(),
+                    "model": str(args.model or "stand-in (64 episodes)"),
+                    "seconds_per_episode": per_episode(args.recipe, model, args.trials),
+                    "eval": [whole_eval(args.recipe, model, 1), whole_eval(args.recipe, model, 0)],
+                },
+                indent=2,
+            )
+        )
 
 
 if __name__ == "__main__":

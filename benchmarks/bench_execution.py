@@ -24,7 +24,7 @@ from evoplan_cli.simulation.simulate import execution_settings, meander_transfer
 METHODS = ("original", "speed-adjust", "oracle", "identify-oracle")
 
 
-def _best_time(fn, repeats: int = 5) -> float:  # noqa: ANN001
+def _best_time(fn, repeats: int = 5) -> float:
     best = float("inf")
     for _ in range(repeats):
         start = time.perf_counter()
@@ -56,31 +56,41 @@ def main() -> None:
     for k in range(retimer.n_segments - 1):
         sdots.append(retimer.segment(k, sdots[-1], 0.7).sdot_end)
     calls = 200
-    retime_s = _best_time(lambda: [retimer.segment(k % retimer.n_segments, sdots[k % retimer.n_segments], 0.7)
-                                   for k in range(calls)])  # fmt: skip
+    retime_s = _best_time(
+        lambda: [retimer.segment(k % retimer.n_segments, sdots[k % retimer.n_segments], 0.7) for k in range(calls)]
+    )
 
     table, solve_times = [], []
     for mass in (0.0, 1.0, 2.0, 3.0, 4.0, 4.89, 5.0):
         row: dict = {"mass_kg": mass}
         for method in METHODS:
             ep = run_baseline(method, transfer, plant, strut, Payload(mass), settings, Payload(5.0))
-            row[method] = {"time_s": round(ep.executed_time_s, 3), "peak_shear_n": round(float(ep.peak_shear.max()), 2),
-                           "violations": ep.violations, "dropped": ep.dropped}  # fmt: skip
+            row[method] = {
+                "time_s": round(ep.executed_time_s, 3),
+                "peak_shear_n": round(float(ep.peak_shear.max()), 2),
+                "violations": ep.violations,
+                "dropped": ep.dropped,
+            }
             if "oracle_solve_time_s" in ep.extra:
                 solve_times.append(ep.extra["oracle_solve_time_s"])
         table.append(row)
 
-    print(json.dumps({
-        "path": transfer.name,
-        "ticks_per_episode": n_ticks,
-        "execution_ticks_per_s": round(n_ticks / exec_s),
-        "bare_rnea_per_s": round(n_ticks / rnea_s),
-        "ratio_execution_to_rnea": round(rnea_s / exec_s, 3),
-        "retimer_segment_calls_per_s": round(calls / retime_s),
-        "oracle_solve_time_median_s": round(statistics.median(solve_times), 4),
-        "oracle_grid_points": transfer.grid_per_segment * retimer.n_segments + 1,
-        "meander": table,
-    }, indent=1))  # fmt: skip
+    print(
+        json.dumps(
+            {
+                "path": transfer.name,
+                "ticks_per_episode": n_ticks,
+                "execution_ticks_per_s": round(n_ticks / exec_s),
+                "bare_rnea_per_s": round(n_ticks / rnea_s),
+                "ratio_execution_to_rnea": round(rnea_s / exec_s, 3),
+                "retimer_segment_calls_per_s": round(calls / retime_s),
+                "oracle_solve_time_median_s": round(statistics.median(solve_times), 4),
+                "oracle_grid_points": transfer.grid_per_segment * retimer.n_segments + 1,
+                "meander": table,
+            },
+            indent=1,
+        )
+    )
 
 
 if __name__ == "__main__":

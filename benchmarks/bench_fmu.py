@@ -24,7 +24,7 @@ from evoplan_cli.simulation.plant_interface import PinocchioStrutPlant
 from evoplan_cli.simulation.simulate import meander_transfer
 
 
-def best_rate(run, n: int, repeats: int) -> float:  # noqa: ANN001
+def best_rate(run, n: int, repeats: int) -> float:
     """Best-of-``repeats`` ticks per second of ``run()``, which handles ``n`` ticks."""
     best = float("inf")
     for _ in range(repeats):
@@ -50,7 +50,7 @@ def main() -> None:
     q, qd, qdd = trajectory.sample(np.arange(0.0, trajectory.duration, dt))
     n, payload = len(q), Payload(2.5)
 
-    def plant_rate(strut) -> float:  # noqa: ANN001
+    def plant_rate(strut) -> float:
         def run() -> None:
             strut.reset(payload, q[0], seed=0)
             strut.step(q, qd, qdd)
@@ -90,13 +90,24 @@ def main() -> None:
         "fmu_cosim_stiff_ticks_per_s": cosim_rate(1e-5),
         "fmpy_list_api_ticks_per_s": best_rate(fmpy_lists, n, args.repeats),
     }
-    print(json.dumps({
-        "ticks": n, "dt_s": dt, "fmu": args.fmu, "internal_step_s": 1e-4, "stiff_internal_step_s": 1e-5,
-        **{k: round(v) for k, v in rates.items()},
-        "fmu_over_pinocchio": round(rates["fmu_plant_ticks_per_s"] / rates["pinocchio_plant_ticks_per_s"], 3),
-        "buffers_over_fmpy_lists": round(rates["fmu_cosim_ticks_per_s"] / rates["fmpy_list_api_ticks_per_s"], 2),
-        "real_time_factor_fmu_plant": round(rates["fmu_plant_ticks_per_s"] * dt, 1),
-    }, indent=2))  # fmt: skip
+    print(
+        json.dumps(
+            {
+                "ticks": n,
+                "dt_s": dt,
+                "fmu": args.fmu,
+                "internal_step_s": 1e-4,
+                "stiff_internal_step_s": 1e-5,
+                **{k: round(v) for k, v in rates.items()},
+                "fmu_over_pinocchio": round(rates["fmu_plant_ticks_per_s"] / rates["pinocchio_plant_ticks_per_s"], 3),
+                "buffers_over_fmpy_lists": round(
+                    rates["fmu_cosim_ticks_per_s"] / rates["fmpy_list_api_ticks_per_s"], 2
+                ),
+                "real_time_factor_fmu_plant": round(rates["fmu_plant_ticks_per_s"] * dt, 1),
+            },
+            indent=2,
+        )
+    )
 
 
 if __name__ == "__main__":

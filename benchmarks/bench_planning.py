@@ -52,8 +52,14 @@ def main() -> None:
         lengths.append(transfer.plan.path.length)
         durations.append(transfer.trajectory.duration)
         start = time.perf_counter()
-        time_parameterize(transfer.plan.path, plant.velocity_limit, plant.acceleration_limit,
-                          timing.velocity_scaling, timing.acceleration_scaling, timing.grid_per_segment)  # fmt: skip
+        time_parameterize(
+            transfer.plan.path,
+            plant.velocity_limit,
+            plant.acceleration_limit,
+            timing.velocity_scaling,
+            timing.acceleration_scaling,
+            timing.grid_per_segment,
+        )
         parameterize.append(time.perf_counter() - start)
 
     height = float(np.mean(recipe.scene.obstacle_height_m))

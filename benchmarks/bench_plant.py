@@ -51,15 +51,20 @@ def main() -> None:
     rnea = _rate(bare_rnea, args.n)
     batched = _rate(lambda: strut_wrench(plant, q, v, a), args.n)
     one = _rate(single, single_n)
-    print(json.dumps({
-        "robot": args.robot,
-        "samples": args.n,
-        "rnea_calls_per_s": round(rnea),
-        "strut_wrench_batched_per_s": round(batched),
-        "strut_wrench_single_per_s": round(one),
-        "ratio_batched_to_rnea": round(batched / rnea, 3),
-        "ratio_single_to_rnea": round(one / rnea, 3),
-    }, indent=2))  # fmt: skip
+    print(
+        json.dumps(
+            {
+                "robot": args.robot,
+                "samples": args.n,
+                "rnea_calls_per_s": round(rnea),
+                "strut_wrench_batched_per_s": round(batched),
+                "strut_wrench_single_per_s": round(one),
+                "ratio_batched_to_rnea": round(batched / rnea, 3),
+                "ratio_single_to_rnea": round(one / rnea, 3),
+            },
+            indent=2,
+        )
+    )
 
 
 if __name__ == "__main__":

@@ -60,22 +60,27 @@ def main() -> None:
     ticks = np.arange(0.0, trajectory.duration, 1e-3)
     sample_s = _median_seconds(lambda: trajectory.sample(ticks), max(args.repeats // 4, 1))
 
-    print(json.dumps({
-        "machine": platform.processor() or platform.machine(),
-        "numpy": np.__version__,
-        "waypoints": args.waypoints,
-        "grid_points": retimer.grid.n_intervals + 1,
-        "trajectory_duration_s": trajectory.duration,
-        "time_parameterize_median_ms": 1e3 * parameterize_s,
-        "joint_path_spline_median_ms": 1e3 * spline_s,
-        "retimer_construction_median_ms": 1e3 * retimer_s,
-        "retimer_new_scale_median_ms": 1e3 * new_scale_s,
-        "retimer_segment_median_us": 1e6 * segment_s,
-        "retimer_segments_per_s": 1.0 / segment_s,
-        "sample_ticks": len(ticks),
-        "sample_call_median_ms": 1e3 * sample_s,
-        "samples_per_s": len(ticks) / sample_s,
-    }, indent=2))  # fmt: skip
+    print(
+        json.dumps(
+            {
+                "machine": platform.processor() or platform.machine(),
+                "numpy": np.__version__,
+                "waypoints": args.waypoints,
+                "grid_points": retimer.grid.n_intervals + 1,
+                "trajectory_duration_s": trajectory.duration,
+                "time_parameterize_median_ms": 1e3 * parameterize_s,
+                "joint_path_spline_median_ms": 1e3 * spline_s,
+                "retimer_construction_median_ms": 1e3 * retimer_s,
+                "retimer_new_scale_median_ms": 1e3 * new_scale_s,
+                "retimer_segment_median_us": 1e6 * segment_s,
+                "retimer_segments_per_s": 1.0 / segment_s,
+                "sample_ticks": len(ticks),
+                "sample_call_median_ms": 1e3 * sample_s,
+                "samples_per_s": len(ticks) / sample_s,
+            },
+            indent=2,
+        )
+    )
 
 
 if __name__ == "__main__":

@@ -51,7 +51,7 @@ class TimedNetwork(QNetwork):
 
     seconds = 0.0
 
-    def forward(self, obs, state=None):  # noqa: ANN001, ANN201
+    def forward(self, obs, state=None):
         start = time.perf_counter()
         out = super().forward(obs, state)
         TimedNetwork.seconds += time.perf_counter() - start
@@ -82,9 +82,17 @@ def throughput(episodes: int, updates: int) -> dict:
             for r in results:
                 replay.add(r.observations, r.actions, r.rewards)
         seconds = time.perf_counter() - start
-        rows.append({"n_envs": n_envs, "episodes": done, "env_steps": steps, "seconds": seconds,
-                     "env_steps_per_s": steps / seconds, "episodes_per_s": done / seconds,
-                     "forward_share": TimedNetwork.seconds / seconds})  # fmt: skip
+        rows.append(
+            {
+                "n_envs": n_envs,
+                "episodes": done,
+                "env_steps": steps,
+                "seconds": seconds,
+                "env_steps_per_s": steps / seconds,
+                "episodes_per_s": done / seconds,
+                "forward_share": TimedNetwork.seconds / seconds,
+            }
+        )
 
     online, target = QNetwork(len(names), cfg.hidden_size), QNetwork(len(names), cfg.hidden_size)
     optimizer = torch.optim.Adam(online.parameters(), lr=cfg.lr)
@@ -98,10 +106,14 @@ def throughput(episodes: int, updates: int) -> dict:
         optimizer.step()
         times.append(time.perf_counter() - start)
     return {
-        "recipe": "recipes/quickstart.yaml", "transfers": len(pool.transfers), "environments": rows,
-        "gradient_step_s": float(np.median(times)), "gradient_steps_per_s": 1.0 / float(np.median(times)),
-        "batch_episodes": cfg.batch_size, "hidden_size": cfg.hidden_size,
-    }  # fmt: skip
+        "recipe": "recipes/quickstart.yaml",
+        "transfers": len(pool.transfers),
+        "environments": rows,
+        "gradient_step_s": float(np.median(times)),
+        "gradient_steps_per_s": 1.0 / float(np.median(times)),
+        "batch_episodes": cfg.batch_size,
+        "hidden_size": cfg.hidden_size,
+    }
 
 
 def full_training(recipe_path: str, out: str | None) -> dict:
@@ -111,15 +123,24 @@ def full_training(recipe_path: str, out: str | None) -> dict:
     start = time.perf_counter()
     summary = train(recipe, Path(out) if out else None, progress=False)
     wall = time.perf_counter() - start
-    peak_kib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss + resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
+    peak_kib = (
+        resource.getrusage(resource.RUSAGE_SELF).ru_maxrss + resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
+    )
     env_steps = pq.read_metadata(Path(summary["run_dir"]) / "steps.parquet").num_rows
-    return {"recipe": recipe_path, "wall_time_s": wall, "peak_rss_mib": peak_kib / 1024.0, "env_steps": env_steps,
-            "env_steps_per_s": env_steps / wall, "gradient_steps_per_s": summary["updates"] / wall,
-            "summary": summary}  # fmt: skip
+    return {
+        "recipe": recipe_path,
+        "wall_time_s": wall,
+        "peak_rss_mib": peak_kib / 1024.0,
+        "env_steps": env_steps,
+        "env_steps_per_s": env_steps / wall,
+        "gradient_steps_per_s": summary["updates"] / wall,
+        "summary": summary,
+    }
 
 
-def best_action_sequence(kinematics: Plant, transfer: Transfer, load_kg: float, limit_n: float,
-                         width: int = 60) -> tuple[float, str]:  # fmt: skip
+def best_action_sequence(
+    kinematics: Plant, transfer: Transfer, load_kg: float, limit_n: float, width: int = 60
+) -> tuple[float, str]:
     """The fastest per-waypoint action sequence the plan expects to stay within ``limit_n`` for a
     known ``load_kg`` (kg at the sensor), by beam search: after each segment, the ``width`` fastest
     partial sequences in each of 20 bands of path velocity are kept (a fast arrival that is too fast
@@ -160,28 +181,40 @@ def meander(run_dir: str, recipe_path: str) -> dict:
     rows = []
     for mass in MEANDER_MASSES:
         controller = policy.controller(transfer)
-        episodes = {"proposed": execute(RetimedTiming(transfer.retimer()), strut, Payload(mass), transfer.q_start,
-                                        settings, controller, seed=1)}  # fmt: skip
+        episodes = {
+            "proposed": execute(
+                RetimedTiming(transfer.retimer()), strut, Payload(mass), transfer.q_start, settings, controller, seed=1
+            )
+        }
         for method in ("original", "speed-adjust", "oracle"):
             episodes[method] = run_baseline(method, transfer, plant, strut, Payload(mass), settings, worst, seed=1)
         load = mass + plant.payload_config.strut.mass_kg
         bound_s, bound_actions = best_action_sequence(plant, transfer, load, recipe.limits.violation_n)
-        row = {"mass_kg": mass, "actions": "".join(map(str, controller.actions)),
-               "best_sequence": {"time_s": bound_s, "actions": bound_actions}}  # fmt: skip
+        row = {
+            "mass_kg": mass,
+            "actions": "".join(map(str, controller.actions)),
+            "best_sequence": {"time_s": bound_s, "actions": bound_actions},
+        }
         for method, episode in episodes.items():
-            row[method] = {"time_s": episode.executed_time_s, "peak_shear_n": float(episode.peak_shear.max()),
-                           "violations": episode.violations, "dropped": episode.dropped}  # fmt: skip
+            row[method] = {
+                "time_s": episode.executed_time_s,
+                "peak_shear_n": float(episode.peak_shear.max()),
+                "violations": episode.violations,
+                "dropped": episode.dropped,
+            }
         row["proposed_over_oracle"] = row["proposed"]["time_s"] / row["oracle"]["time_s"]
         row["proposed_over_speed_adjust"] = row["proposed"]["time_s"] / row["speed-adjust"]["time_s"]
         row["best_sequence_over_oracle"] = bound_s / row["oracle"]["time_s"]
         rows.append(row)
     proposed = [r["proposed"] for r in rows]
     return {
-        "run_dir": run_dir, "recipe": recipe_path, "per_mass": rows,
+        "run_dir": run_dir,
+        "recipe": recipe_path,
+        "per_mass": rows,
         "proposed_violations": sum(p["violations"] for p in proposed),
         "proposed_drops": sum(p["dropped"] for p in proposed),
         "max_proposed_over_oracle": max(r["proposed_over_oracle"] for r in rows),
-    }  # fmt: skip
+    }
 
 
 def main() -> None:

@@ -36,9 +36,14 @@ def _first_paragraph(script: Path) -> str:
 
 
 def summarize() -> str:
-    lines = ["# Benchmarks", "", "Latest results of every benchmark script on this project's machine (2 cores). Rerun with",
-             "`python benchmarks/run_all.py`; each figure comes from `results/<name>.json`. Rates vary with machine",
-             "load; ratios are measured side by side in one run.", ""]  # fmt: skip
+    lines = [
+        "# Benchmarks",
+        "",
+        "Latest results of every benchmark script on this project's machine (2 cores). Rerun with",
+        "`python benchmarks/run_all.py`; each figure comes from `results/<name>.json`. Rates vary with machine",
+        "load; ratios are measured side by side in one run.",
+        "",
+    ]
     for script in sorted(HERE.glob("bench_*.py")):
         name = script.stem.removeprefix("bench_")
         result = RESULTS / f"{name}.json"
@@ -71,7 +76,7 @@ def main() -> None:
             if proc.returncode != 0:
                 print(f"{script.name} failed:\n{proc.stderr[-2000:]}", file=sys.stderr)
                 continue
-            data = json.loads(proc.stdout[proc.stdout.index("{"):])
+            data = json.loads(proc.stdout[proc.stdout.index("{") :])
             data.setdefault("measured_at", datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC"))
             (RESULTS / f"{name}.json").write_text(json.dumps(data, indent=1) + "\n")
     (HERE / "README.md").write_text(summarize())

@@ -62,7 +62,9 @@ def plant_info_cmd(robot: str, as_json: bool) -> None:
 @click.option("--v", "v_text", default=None, help="Joint velocities, rad/s (default 0).")
 @click.option("--a", "a_text", default=None, help="Joint accelerations, rad/s^2 (default 0).")
 @click.option("--json", "as_json", is_flag=True, help="Machine-readable output.")
-def plant_wrench_cmd(robot: str, mass: float, com: str, q_text: str, v_text: str | None, a_text: str | None, as_json: bool) -> None:
+def plant_wrench_cmd(
+    robot: str, mass: float, com: str, q_text: str, v_text: str | None, a_text: str | None, as_json: bool
+) -> None:
     """Strut wrench (sensor frame), sensor features and joint torques at one joint state."""
     from evoplan_cli.plant.info import wrench_report, wrench_text
     from evoplan_cli.plant.model import load_plant
@@ -80,11 +82,20 @@ def plant_wrench_cmd(robot: str, mass: float, com: str, q_text: str, v_text: str
 
 @cli.command("plan")
 @click.argument("recipe")
-@click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None,
-              help="Output folder (default datasets/plan-<recipe stem>).")
+@click.option(
+    "--out",
+    type=click.Path(file_okay=False, path_type=Path),
+    default=None,
+    help="Output folder (default datasets/plan-<recipe stem>).",
+)
 @click.option("--seed", type=click.IntRange(min=0), default=None, help="Override the recipe's seed.")
-@click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE",
-              help="Override a recipe value, e.g. --set planning.queries=8 (value parsed as YAML); repeatable.")
+@click.option(
+    "--set",
+    "overrides",
+    multiple=True,
+    metavar="KEY=VALUE",
+    help="Override a recipe value, e.g. --set planning.queries=8 (value parsed as YAML); repeatable.",
+)
 @click.option("--json", "as_json", is_flag=True, help="Machine-readable summary.")
 def plan_cmd(recipe: str, out: Path | None, seed: int | None, overrides: tuple[str, ...], as_json: bool) -> None:
     """Plan RECIPE's pool of pallet -> conveyor transfers (RRT, dense check, time parameterization).
@@ -102,16 +113,34 @@ def plan_cmd(recipe: str, out: Path | None, seed: int | None, overrides: tuple[s
 
 @cli.command("simulate")
 @click.argument("recipe")
-@click.option("--method", required=True, help="original, speed-adjust, speed-adjust-worst-case, oracle, identify-oracle.")
+@click.option(
+    "--method", required=True, help="original, speed-adjust, speed-adjust-worst-case, oracle, identify-oracle."
+)
 @click.option("--mass", "masses", type=float, multiple=True, help="Object mass, kg (repeatable; default 4.89).")
-@click.option("--path", "path_kind", type=click.Choice(["meander", "rrt"]), default="meander", show_default=True,
-              help="The recipe's evaluation meander, or one RRT transfer planned with --seed.")
+@click.option(
+    "--path",
+    "path_kind",
+    type=click.Choice(["meander", "rrt"]),
+    default="meander",
+    show_default=True,
+    help="The recipe's evaluation meander, or one RRT transfer planned with --seed.",
+)
 @click.option("--seed", type=int, default=0, show_default=True, help="RRT query and sensor-noise seed.")
-@click.option("--out", type=click.Path(path_type=Path), default=None, help="Output folder (default datasets/simulate-<method>).")
+@click.option(
+    "--out", type=click.Path(path_type=Path), default=None, help="Output folder (default datasets/simulate-<method>)."
+)
 @click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE", help="Override a recipe value (repeatable).")
 @click.option("--json", "as_json", is_flag=True, help="Machine-readable output.")
-def simulate_cmd(recipe: str, method: str, masses: tuple[float, ...], path_kind: str, seed: int, out: Path | None,
-                 overrides: tuple[str, ...], as_json: bool) -> None:  # fmt: skip
+def simulate_cmd(
+    recipe: str,
+    method: str,
+    masses: tuple[float, ...],
+    path_kind: str,
+    seed: int,
+    out: Path | None,
+    overrides: tuple[str, ...],
+    as_json: bool,
+) -> None:
     """Execute one method at 1 kHz on the evaluation path; writes episodes.parquet and ticks.parquet."""
     from evoplan_cli.recipe import load_recipe
     from evoplan_cli.simulation.simulate import episode_line, run_simulate
@@ -124,14 +153,25 @@ def simulate_cmd(recipe: str, method: str, masses: tuple[float, ...], path_kind:
 
 @cli.command("train")
 @click.argument("recipe")
-@click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None,
-              help="Run folder (default runs/<recipe stem>).")
+@click.option(
+    "--out",
+    type=click.Path(file_okay=False, path_type=Path),
+    default=None,
+    help="Run folder (default runs/<recipe stem>).",
+)
 @click.option("--resume", is_flag=True, help="Continue from the run folder's last checkpoint.")
-@click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE",
-              help="Override a recipe value, e.g. --set train.lr=3e-4 (value parsed as YAML); repeatable.")
+@click.option(
+    "--set",
+    "overrides",
+    multiple=True,
+    metavar="KEY=VALUE",
+    help="Override a recipe value, e.g. --set train.lr=3e-4 (value parsed as YAML); repeatable.",
+)
 @click.option("--quiet", is_flag=True, help="No progress line (it is shown only on a terminal anyway).")
 @click.option("--json", "as_json", is_flag=True, help="Machine-readable summary.")
-def train_cmd(recipe: str, out: Path | None, resume: bool, overrides: tuple[str, ...], quiet: bool, as_json: bool) -> None:
+def train_cmd(
+    recipe: str, out: Path | None, resume: bool, overrides: tuple[str, ...], quiet: bool, as_json: bool
+) -> None:
     """Train RECIPE's LSTM-Q policy on simulated RRT transfers (paper III-B, III-D).
 
     Writes model.pt, checkpoints/, train_log.parquet, steps.parquet, meta/info.json and the cached
@@ -146,8 +186,12 @@ def train_cmd(recipe: str, out: Path | None, resume: bool, overrides: tuple[str,
 
 @cli.command("eval")
 @click.argument("recipe")
-@click.option("--model", "model_dir", required=True, type=click.Path(path_type=Path), help="Run folder of `evoplan train`.")
-@click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None, help="Output folder (default MODEL/eval).")
+@click.option(
+    "--model", "model_dir", required=True, type=click.Path(path_type=Path), help="Run folder of `evoplan train`."
+)
+@click.option(
+    "--out", type=click.Path(file_okay=False, path_type=Path), default=None, help="Output folder (default MODEL/eval)."
+)
 @click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE", help="Override a recipe value (repeatable).")
 @click.option("--json", "as_json", is_flag=True, help="Print summary.json.")
 def eval_cmd(recipe: str, model_dir: Path, out: Path | None, overrides: tuple[str, ...], as_json: bool) -> None:
@@ -173,8 +217,12 @@ def report_cmd(run_dir: Path) -> None:
 
 @cli.command("run")
 @click.argument("recipe")
-@click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None,
-              help="Run folder (default runs/<recipe stem>).")
+@click.option(
+    "--out",
+    type=click.Path(file_okay=False, path_type=Path),
+    default=None,
+    help="Run folder (default runs/<recipe stem>).",
+)
 @click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE", help="Override a recipe value (repeatable).")
 def run_cmd(recipe: str, out: Path | None, overrides: tuple[str, ...]) -> None:
     """Plan, train, evaluate and report RECIPE in one run folder: the main job."""
@@ -186,11 +234,19 @@ def run_cmd(recipe: str, out: Path | None, overrides: tuple[str, ...]) -> None:
 
 @cli.command("export")
 @click.argument("run_dir", type=click.Path(path_type=Path))
-@click.option("--format", "fmt", type=click.Choice(["ros"]), default="ros", show_default=True,
-              help="ros: trajectory_msgs/JointTrajectory, one message per episode.")
+@click.option(
+    "--format",
+    "fmt",
+    type=click.Choice(["ros"]),
+    default="ros",
+    show_default=True,
+    help="ros: trajectory_msgs/JointTrajectory, one message per episode.",
+)
 @click.option("--encoding", type=click.Choice(["yaml", "json"]), default="yaml", show_default=True)
 @click.option("--rate", "rate_hz", type=float, default=100.0, show_default=True, help="Points per second of motion.")
-@click.option("--out", type=click.Path(path_type=Path), default=None, help="Output folder (default RUN_DIR/export-ros).")
+@click.option(
+    "--out", type=click.Path(path_type=Path), default=None, help="Output folder (default RUN_DIR/export-ros)."
+)
 def export_cmd(run_dir: Path, fmt: str, encoding: str, rate_hz: float, out: Path | None) -> None:
     """Write the executed trajectories of RUN_DIR (a simulate or eval output) for ROS / MoveIt replay."""
     from evoplan_cli.export.ros import export_ros
@@ -202,14 +258,22 @@ def export_cmd(run_dir: Path, fmt: str, encoding: str, rate_hz: float, out: Path
 
 @cli.command("depalletize")
 @click.argument("recipe")
-@click.option("--registry", "registry_file", required=True, type=click.Path(path_type=Path),
-              help="Registered objects with their hand-tuned acceleration overrides (YAML).")
-@click.option("--model", "model_dir", required=True, type=click.Path(path_type=Path), help="Run folder of `evoplan train`.")
+@click.option(
+    "--registry",
+    "registry_file",
+    required=True,
+    type=click.Path(path_type=Path),
+    help="Registered objects with their hand-tuned acceleration overrides (YAML).",
+)
+@click.option(
+    "--model", "model_dir", required=True, type=click.Path(path_type=Path), help="Run folder of `evoplan train`."
+)
 @click.option("--out", type=click.Path(path_type=Path), default=None, help="Output folder (default MODEL/depalletize).")
 @click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE", help="Override a recipe value (repeatable).")
 @click.option("--json", "as_json", is_flag=True, help="Machine-readable output.")
-def depalletize_cmd(recipe: str, registry_file: Path, model_dir: Path, out: Path | None, overrides: tuple[str, ...],
-                    as_json: bool) -> None:  # fmt: skip
+def depalletize_cmd(
+    recipe: str, registry_file: Path, model_dir: Path, out: Path | None, overrides: tuple[str, ...], as_json: bool
+) -> None:
     """A shift of picks from a mixed pallet: registered objects at their hand-tuned speed, unknown ones with
     the learned policy; compared with every object at the worst-case manual speed and with the oracle."""
     from evoplan_cli.depalletize.registry import load_registry
@@ -229,10 +293,20 @@ def depalletize_cmd(recipe: str, registry_file: Path, model_dir: Path, out: Path
 @click.option("--executor", type=click.Choice(["local", "ray"]), default="local", show_default=True)
 @click.option("--address", default=None, help="Ray cluster to join (default: start a local one).")
 @click.option("--workers", type=click.IntRange(min=0), default=0, help="Parallel runs (0: one per CPU core).")
-@click.option("--out", type=click.Path(path_type=Path), default=None, help="Sweep folder (default runs/sweep-<recipe stem>).")
+@click.option(
+    "--out", type=click.Path(path_type=Path), default=None, help="Sweep folder (default runs/sweep-<recipe stem>)."
+)
 @click.option("--json", "as_json", is_flag=True, help="Machine-readable output.")
-def sweep_cmd(recipe: str, seeds: str, grid: tuple[str, ...], executor: str, address: str | None, workers: int,
-              out: Path | None, as_json: bool) -> None:  # fmt: skip
+def sweep_cmd(
+    recipe: str,
+    seeds: str,
+    grid: tuple[str, ...],
+    executor: str,
+    address: str | None,
+    workers: int,
+    out: Path | None,
+    as_json: bool,
+) -> None:
     """Train and evaluate every combination of seeds and settings; merge the results into one dataset."""
     from evoplan_cli.recipe import resolve_recipe_path
     from evoplan_cli.sweep.grid import expand, parse_grid, parse_seeds
@@ -251,8 +325,12 @@ def fmu() -> None:
 
 @fmu.command("build")
 @click.argument("source", type=click.Path(path_type=Path))
-@click.option("--out", type=click.Path(dir_okay=False, path_type=Path), default=None,
-              help="The .fmu to write (default SOURCE.fmu, e.g. fmus/suction_gripper.fmu).")
+@click.option(
+    "--out",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=None,
+    help="The .fmu to write (default SOURCE.fmu, e.g. fmus/suction_gripper.fmu).",
+)
 @click.option("--json", "as_json", is_flag=True, help="Machine-readable output.")
 def fmu_build_cmd(source: Path, out: Path | None, as_json: bool) -> None:
     """Compile the FMU source folder SOURCE (modelDescription.xml + sources/) with fmpy's CMake build."""
@@ -275,7 +353,11 @@ def fmu_info_cmd(path: Path, as_json: bool) -> None:
 
 @fmu.command("check")
 @click.argument("path", type=click.Path(path_type=Path))
-@click.option("--recipe", default=None, help="Robot, plant.mapping and plant.parameters from this recipe (default: UR5, default mapping).")
+@click.option(
+    "--recipe",
+    default=None,
+    help="Robot, plant.mapping and plant.parameters from this recipe (default: UR5, default mapping).",
+)
 @click.option("--mass", type=float, default=2.5, show_default=True, help="Object mass for the short simulation, kg.")
 @click.option("--json", "as_json", is_flag=True, help="Machine-readable output.")
 def fmu_check_cmd(path: Path, recipe: str | None, mass: float, as_json: bool) -> None:

@@ -18,4 +18,6 @@ def cmeel_share() -> Path:
         share = Path(sysconfig.get_paths()[key]) / "cmeel.prefix" / "share"
         if (share / "example-robot-data").is_dir():
             return share
-    raise FileNotFoundError("example-robot-data is not installed: no cmeel.prefix/share/example-robot-data in site-packages")
+    raise FileNotFoundError(
+        "example-robot-data is not installed: no cmeel.prefix/share/example-robot-data in site-packages"
+    )

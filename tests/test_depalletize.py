@@ -20,8 +20,17 @@ def shift(tiny_recipe: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
     root = tmp_path_factory.mktemp("shift")
     train = evoplan("train", str(tiny_recipe), "--out", str(root / "run"))
     assert train.returncode == 0, train.stderr
-    proc = evoplan("depalletize", str(tiny_recipe), "--registry", "recipes/registry.yaml",
-                    "--model", str(root / "run"), "--out", str(root / "shift"), "--json")  # fmt: skip
+    proc = evoplan(
+        "depalletize",
+        str(tiny_recipe),
+        "--registry",
+        "recipes/registry.yaml",
+        "--model",
+        str(root / "run"),
+        "--out",
+        str(root / "shift"),
+        "--json",
+    )
     assert proc.returncode == 0, proc.stderr
     return root / "shift"
 
@@ -40,7 +49,9 @@ def test_totals_equal_the_sum_over_picks(shift: Path) -> None:
         assert totals["cycle_time_s"] == pytest.approx(cycle)
         assert totals["picks_per_hour"] == pytest.approx(3600 * totals["completed"] / cycle)
     mixed = picks[picks.strategy == "registry+proposed"]
-    assert set(mixed[mixed.registered].timing) == {"hand-tuned"} and set(mixed[~mixed.registered].timing) == {"proposed"}
+    assert set(mixed[mixed.registered].timing) == {"hand-tuned"} and set(mixed[~mixed.registered].timing) == {
+        "proposed"
+    }
     # every strategy moves the same objects along the same transfers
     for column in ("object", "mass_kg", "transfer", "return_time_s"):
         assert (picks[picks.strategy == "oracle"][column].to_numpy() == mixed[column].to_numpy()).all()

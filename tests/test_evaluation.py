@@ -13,15 +13,15 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-import pandas as pd  # noqa: E402
-import pytest  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
+import pandas as pd
+import pytest
 from evoplan_run import evoplan
 
-from evoplan_cli.evaluation.runner import METHODS, eval_trials  # noqa: E402
-from evoplan_cli.evaluation.summary import Summary, rank_correlation, summarize  # noqa: E402
-from evoplan_cli.recipe import load_recipe  # noqa: E402
+from evoplan_cli.evaluation.runner import METHODS, eval_trials
+from evoplan_cli.evaluation.summary import Summary, rank_correlation, summarize
+from evoplan_cli.recipe import load_recipe
 
 MEANDER = """
 evaluation_path:
@@ -52,10 +52,37 @@ eval:
   workers: 2
 """
 # DESIGN.md dataset columns ("at least")
-EPISODE_COLUMNS = ["episode_index", "robot", "method", "mass_kg", "com_offset_m", "obstacle_height_m", "seed",
-                   "planned_time_s", "executed_time_s", "peak_fx_n", "peak_fy_n", "violations", "dropped"]  # fmt: skip
-TICK_COLUMNS = {"episode_index": None, "timestamp": None, "q": 6, "qd": 6, "qdd": 6, "force": 3, "torque": 3, "accel": 3}
-FIGURES = ["fig7_action_rate_by_mass.png", "fig8_sensor_by_mass.png", "fig9_force_at_case.png", "transport_time_by_mass.png"]
+EPISODE_COLUMNS = [
+    "episode_index",
+    "robot",
+    "method",
+    "mass_kg",
+    "com_offset_m",
+    "obstacle_height_m",
+    "seed",
+    "planned_time_s",
+    "executed_time_s",
+    "peak_fx_n",
+    "peak_fy_n",
+    "violations",
+    "dropped",
+]
+TICK_COLUMNS = {
+    "episode_index": None,
+    "timestamp": None,
+    "q": 6,
+    "qd": 6,
+    "qdd": 6,
+    "force": 3,
+    "torque": 3,
+    "accel": 3,
+}
+FIGURES = [
+    "fig7_action_rate_by_mass.png",
+    "fig8_sensor_by_mass.png",
+    "fig9_force_at_case.png",
+    "transport_time_by_mass.png",
+]
 
 
 def write_recipe(folder: Path, text: str) -> Path:
@@ -94,12 +121,23 @@ def _episodes() -> pd.DataFrame:
     rows = []
     for method, (time, fx, fy, violations, dropped) in table.items():
         for trial in range(5):
-            rows.append({
-                "robot": "ur5", "path": "meander", "planned_time_s": 3.0, "method": method, "trial": trial,
-                "case": trial == 4, "mass_kg": masses[trial], "executed_time_s": float(time[trial]),
-                "peak_fx_n": float(fx[trial]), "peak_fy_n": float(fy[trial]), "violations": violations[trial],
-                "dropped": bool(dropped[trial]), "actions": actions[trial] if method == "proposed" else [],
-            })  # fmt: skip
+            rows.append(
+                {
+                    "robot": "ur5",
+                    "path": "meander",
+                    "planned_time_s": 3.0,
+                    "method": method,
+                    "trial": trial,
+                    "case": trial == 4,
+                    "mass_kg": masses[trial],
+                    "executed_time_s": float(time[trial]),
+                    "peak_fx_n": float(fx[trial]),
+                    "peak_fy_n": float(fy[trial]),
+                    "violations": violations[trial],
+                    "dropped": bool(dropped[trial]),
+                    "actions": actions[trial] if method == "proposed" else [],
+                }
+            )
     return pd.DataFrame(rows)
 
 
@@ -110,8 +148,17 @@ def test_summary_matches_hand_computation(tmp_path: Path) -> None:
     json.dumps(summary, allow_nan=False)  # valid JSON: no NaN anywhere
 
     original = summary["methods"]["original"]
-    assert original == {"episodes": 4, "completed": 3, "mean_time_s": 3.0, "max_time_s": 3.0, "max_abs_fx_n": 20.0,
-                        "max_abs_fy_n": 26.0, "violations": 6, "violating_episodes": 2, "drops": 1}  # fmt: skip
+    assert original == {
+        "episodes": 4,
+        "completed": 3,
+        "mean_time_s": 3.0,
+        "max_time_s": 3.0,
+        "max_abs_fx_n": 20.0,
+        "max_abs_fy_n": 26.0,
+        "violations": 6,
+        "violating_episodes": 2,
+        "drops": 1,
+    }
     assert summary["methods"]["proposed"]["mean_time_s"] == pytest.approx((3 + 3.1 + 3.6 + 3.9) / 4)
     assert summary["case_4_89kg"]["speed-adjust"]["time_s"] == 4.3 and summary["case_4_89kg"]["original"]["dropped"]
 
@@ -138,7 +185,9 @@ def test_summary_matches_hand_computation(tmp_path: Path) -> None:
     light_claim = claims["proposed-light-matches-original"]  # 3.1 s vs 3.0 s: 3.3 % slower
     assert light_claim["passed"] is True and light_claim["measured"]["max_slowdown_pct"] == pytest.approx(100 / 30)
     near = claims["proposed-near-oracle"]  # the heavy bin is 10.3 % slower than the oracle
-    assert near["passed"] is False and near["measured"]["worst_bin_ratio"] == pytest.approx(high["proposed_over_oracle"])
+    assert near["passed"] is False and near["measured"]["worst_bin_ratio"] == pytest.approx(
+        high["proposed_over_oracle"]
+    )
 
 
 def test_claims_fail_when_the_policy_misbehaves(tmp_path: Path) -> None:
@@ -174,8 +223,16 @@ def run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
 @pytest.mark.slow
 def test_run_writes_every_output(run: tuple[Path, Path]) -> None:
     _, run_dir = run
-    for name in ["pools/000/plans.parquet", "model.pt", "train_log.parquet", "eval/episodes.parquet",
-                 "eval/ticks.parquet", "eval/summary.json", "eval/meta/info.json", "report.md"]:  # fmt: skip
+    for name in [
+        "pools/000/plans.parquet",
+        "model.pt",
+        "train_log.parquet",
+        "eval/episodes.parquet",
+        "eval/ticks.parquet",
+        "eval/summary.json",
+        "eval/meta/info.json",
+        "report.md",
+    ]:
         assert (run_dir / name).is_file(), name
     for name in FIGURES:
         data = (run_dir / "eval" / "figures" / name).read_bytes()

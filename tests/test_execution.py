@@ -52,7 +52,9 @@ def _recheck_shear(plant: Plant, episode: Episode, mass: float) -> float:
 
 @pytest.mark.parametrize("method", ["speed-adjust", "oracle"])
 @pytest.mark.parametrize("mass", [3.0, 4.89])
-def test_force_limited_methods_stay_under_the_limit_at_1khz(plant: Plant, meander: Transfer, method: str, mass: float) -> None:
+def test_force_limited_methods_stay_under_the_limit_at_1khz(
+    plant: Plant, meander: Transfer, method: str, mass: float
+) -> None:
     episode = _run(method, plant, meander, mass)
     assert not episode.dropped and episode.violations == 0
     assert _recheck_shear(plant, episode, mass) <= SETTINGS.violation_n
@@ -103,9 +105,13 @@ def test_retimed_execution_has_continuous_velocity_and_stays_in_limits(plant: Pl
     rng = np.random.default_rng(3)
     scales = rng.choice([0.5, 0.6, 0.7, 0.8, 0.9, 1.0], size=meander.retimer().n_segments)
     episode = execute(
-        RetimedTiming(meander.retimer()), PinocchioStrutPlant(plant), Payload(3.0), meander.q_start, SETTINGS,
+        RetimedTiming(meander.retimer()),
+        PinocchioStrutPlant(plant),
+        Payload(3.0),
+        meander.q_start,
+        SETTINGS,
         controller=lambda k, observation: scales[k],
-    )  # fmt: skip
+    )
     step = np.abs(np.diff(episode.qd, axis=0)).max(axis=0)
     assert np.all(step <= meander.acceleration_limit * SETTINGS.dt * (1 + LIMIT_TOLERANCE) + 1e-12)
     assert np.all(np.abs(episode.qd) <= meander.velocity_limit * (1 + LIMIT_TOLERANCE))
@@ -132,7 +138,9 @@ def test_identification_with_the_plants_sensor_noise(plant: Plant) -> None:
     strut = PinocchioStrutPlant(plant)
     zero = np.zeros(plant.nq)
     rotation = mount_motion(plant, plant.home, zero, zero).rotation
-    for seed, truth in enumerate([Payload(0.8, (0.01, 0.0, 0.0)), Payload(2.5, (0.0, 0.02, 0.0)), Payload(4.9, (-0.02, 0.01, 0.0))]):
+    for seed, truth in enumerate(
+        [Payload(0.8, (0.01, 0.0, 0.0)), Payload(2.5, (0.0, 0.02, 0.0)), Payload(4.9, (-0.02, 0.01, 0.0))]
+    ):
         rest = rest_readings(strut, truth, plant.home, SETTINGS, seed)
         rotations = np.repeat(rotation, len(rest.force), axis=0)
         estimate = identify_payload(plant, rotations, rest.measured_force, rest.measured_torque)

@@ -15,16 +15,27 @@ from evoplan_cli.export.ros import read_joint_trajectory
 @pytest.fixture(scope="module")
 def simulated(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("sim")
-    proc = evoplan("simulate", "recipes/paper-ur5.yaml", "--method", "speed-adjust", "--mass", "1.5", "--mass", "4.0",
-                    "--out", str(out))  # fmt: skip
+    proc = evoplan(
+        "simulate",
+        "recipes/paper-ur5.yaml",
+        "--method",
+        "speed-adjust",
+        "--mass",
+        "1.5",
+        "--mass",
+        "4.0",
+        "--out",
+        str(out),
+    )
     assert proc.returncode == 0, proc.stderr
     return out
 
 
 @pytest.mark.parametrize("encoding", ["yaml", "json"])
 def test_export_round_trips_positions_and_times(simulated: Path, tmp_path: Path, encoding: str) -> None:
-    proc = evoplan("export", str(simulated), "--format", "ros", "--encoding", encoding, "--rate", "1000",
-                    "--out", str(tmp_path))  # fmt: skip
+    proc = evoplan(
+        "export", str(simulated), "--format", "ros", "--encoding", encoding, "--rate", "1000", "--out", str(tmp_path)
+    )
     assert proc.returncode == 0, proc.stderr
     ticks = pd.read_parquet(simulated / "ticks.parquet")
     for index in (0, 1):
@@ -34,7 +45,9 @@ def test_export_round_trips_positions_and_times(simulated: Path, tmp_path: Path,
         times = [p["time_from_start"]["sec"] + p["time_from_start"]["nanosec"] * 1e-9 for p in message["points"]]
         np.testing.assert_allclose(times, mine.timestamp.to_numpy(), atol=1e-9)
         np.testing.assert_allclose([p["positions"] for p in message["points"]], np.stack(mine.q.to_numpy()), atol=1e-12)
-        np.testing.assert_allclose([p["velocities"] for p in message["points"]], np.stack(mine.qd.to_numpy()), atol=1e-12)
+        np.testing.assert_allclose(
+            [p["velocities"] for p in message["points"]], np.stack(mine.qd.to_numpy()), atol=1e-12
+        )
 
 
 def test_export_decimates_but_keeps_the_goal(simulated: Path, tmp_path: Path) -> None:
@@ -43,7 +56,9 @@ def test_export_decimates_but_keeps_the_goal(simulated: Path, tmp_path: Path) ->
     mine = pd.read_parquet(simulated / "ticks.parquet").query("episode_index == 0")
     assert len(message["points"]) == pytest.approx(len(mine) / 20, abs=2)
     np.testing.assert_allclose(message["points"][-1]["positions"], mine.q.iloc[-1], atol=1e-12)
-    assert np.all(np.diff([p["time_from_start"]["sec"] + 1e-9 * p["time_from_start"]["nanosec"] for p in message["points"]]) > 0)
+    assert np.all(
+        np.diff([p["time_from_start"]["sec"] + 1e-9 * p["time_from_start"]["nanosec"] for p in message["points"]]) > 0
+    )
 
 
 def test_export_of_a_folder_without_episodes_exits_2(tmp_path: Path) -> None:

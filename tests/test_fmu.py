@@ -53,7 +53,7 @@ def meander(ur5: Plant) -> Transfer:
     return meander_transfer(ur5, load_recipe("recipes/paper-ur5.yaml"))
 
 
-def run_meander(plant, meander: Transfer, mass: float, com=(0.0, 0.0, 0.0)) -> Episode:  # noqa: ANN001
+def run_meander(plant, meander: Transfer, mass: float, com=(0.0, 0.0, 0.0)) -> Episode:
     return execute(FixedTiming(meander.original()), plant, Payload(mass, com), meander.q_start, NO_DROP)
 
 
@@ -118,7 +118,11 @@ def test_failed_build_keeps_the_previous_fmu(fmu_file: Path, tmp_path: Path) -> 
     with pytest.raises(BuildError, match="build failed"):
         build_fmu(broken, target)
     assert target.read_bytes() == before
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["suction_gripper", "suction_gripper.fmu", "suction_gripper.fmu.build.log"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == [
+        "suction_gripper",
+        "suction_gripper.fmu",
+        "suction_gripper.fmu.build.log",
+    ]
 
 
 # ---- stiff limit: the rigid strut ------------------------------------------------------------------
@@ -128,15 +132,21 @@ STIFF_TOLERANCE_NM = 1e-4  # torque
 
 
 @pytest.mark.parametrize(("mass", "com"), [(2.5, (0.0, 0.0, 0.0)), (4.0, (0.01, -0.02, 0.005))])
-def test_stiff_limit_agrees_with_the_rigid_strut_on_the_meander(fmu_file, ur5, meander, mass, com) -> None:  # noqa: ANN001
+def test_stiff_limit_agrees_with_the_rigid_strut_on_the_meander(fmu_file, ur5, meander, mass, com) -> None:
     stiffness, tilt_stiffness = 1e9, 1e7
     tilt_inertia = mass * (3 * 0.05**2 + 0.05**2) / 12  # the 100 mm x 50 mm cylinder about its centre
     stiff = NO_NOISE | {
-        "stiffness_lateral": stiffness, "stiffness_axial": stiffness, "stiffness_tilt": tilt_stiffness,
-        "damping_lateral": 2 * np.sqrt(stiffness * mass), "damping_axial": 2 * np.sqrt(stiffness * mass),
+        "stiffness_lateral": stiffness,
+        "stiffness_axial": stiffness,
+        "stiffness_tilt": tilt_stiffness,
+        "damping_lateral": 2 * np.sqrt(stiffness * mass),
+        "damping_axial": 2 * np.sqrt(stiffness * mass),
         "damping_tilt": 2 * np.sqrt(tilt_stiffness * tilt_inertia),  # critically damped
-        "sensor_cutoff": 0.0, "accelerometer_cutoff": 0.0, "suction_force": 1e6, "internal_step": 1e-5,
-    }  # fmt: skip
+        "sensor_cutoff": 0.0,
+        "accelerometer_cutoff": 0.0,
+        "suction_force": 1e6,
+        "internal_step": 1e-5,
+    }
     episode = run_meander(FmuStrutPlant(ur5, open_fmu(fmu_file), parameters=stiff), meander, mass, com)
     assert not episode.dropped and len(episode.t) > 3000
     ur5.set_payload(mass, com)
@@ -219,7 +229,7 @@ def lag_ticks(reference: np.ndarray, delayed: np.ndarray, max_lag: int = 30) -> 
     return float(lags[i] + 0.5 * (y0 - y2) / (y0 - 2 * y1 + y2))
 
 
-def test_on_the_meander_the_compliant_strut_rings_overshoots_and_lags(fmu_file, ur5, meander) -> None:  # noqa: ANN001
+def test_on_the_meander_the_compliant_strut_rings_overshoots_and_lags(fmu_file, ur5, meander) -> None:
     mass = 2.5
     episode = run_meander(FmuStrutPlant(ur5, open_fmu(fmu_file), parameters=NO_NOISE), meander, mass)
     assert not episode.dropped
@@ -277,7 +287,7 @@ def test_the_seal_fails_at_the_quasi_static_friction_and_suction_limits(fmu_file
     assert outputs["strut_force"][off:] == pytest.approx(-STRUT_MASS * specific_force, abs=1e-12)  # the strut alone
 
 
-def test_the_executor_reports_the_drop_of_a_heavy_object(fmu_file, ur5, meander) -> None:  # noqa: ANN001
+def test_the_executor_reports_the_drop_of_a_heavy_object(fmu_file, ur5, meander) -> None:
     mass = 4.89  # rigid peak shear about 30 N; the seal holds 0.5 (100 - 48) = 26 N of shear
     episode = run_meander(FmuStrutPlant(ur5, open_fmu(fmu_file)), meander, mass)
     assert episode.dropped and episode.executed_time_s < meander.original().duration
@@ -291,11 +301,16 @@ def test_the_executor_reports_the_drop_of_a_heavy_object(fmu_file, ur5, meander)
 
 # ---- mapping, plant swap, bad inputs ---------------------------------------------------------------
 
-RENAMED = {"sensor_force": ("Fx", "Fy", "Fz"), "sensor_torque": ("Tx", "Ty", "Tz"), "accelerometer": ("Ax", "Ay", "Az"),
-           "linear_acceleration": ("ax", "ay", "az"), "mass": "m_payload"}  # fmt: skip
+RENAMED = {
+    "sensor_force": ("Fx", "Fy", "Fz"),
+    "sensor_torque": ("Tx", "Ty", "Tz"),
+    "accelerometer": ("Ax", "Ay", "Az"),
+    "linear_acceleration": ("ax", "ay", "az"),
+    "mass": "m_payload",
+}
 
 
-def test_a_third_party_fmu_with_other_names_plugs_in_through_the_mapping(fmu_file, ur5, tmp_path) -> None:  # noqa: ANN001
+def test_a_third_party_fmu_with_other_names_plugs_in_through_the_mapping(fmu_file, ur5, tmp_path) -> None:
     vendor = tmp_path / "vendor"
     shutil.copytree(SOURCE, vendor)
     xml = (vendor / "modelDescription.xml").read_text()
@@ -313,7 +328,9 @@ def test_a_third_party_fmu_with_other_names_plugs_in_through_the_mapping(fmu_fil
     a, b = renamed.step(q, qd, qdd), original.step(q, qd, qdd)
     assert np.array_equal(a.measured_force, b.measured_force) and np.array_equal(a.measured_accel, b.measured_accel)
     assert np.array_equal(a.force, a.measured_force) and a.attached.all()  # unmapped roles: sensor as physical
-    with pytest.raises(InputError, match=r"vendor.fmu: plant.mapping.linear_acceleration: no variable 'acceleration_x'"):
+    with pytest.raises(
+        InputError, match=r"vendor.fmu: plant.mapping.linear_acceleration: no variable 'acceleration_x'"
+    ):
         FmuStrutPlant(ur5, open_fmu(vendor.with_suffix(".fmu")))
 
 
@@ -333,7 +350,7 @@ def test_the_recipe_picks_the_plant(fmu_file: Path, ur5: Plant, tmp_path: Path) 
         strut_plant_from_recipe(load_recipe(recipe), ur5, DT)
 
 
-def copy_fmu(fmu_file: Path, target: Path, edit=lambda xml: xml, binaries: bool = True) -> Path:  # noqa: ANN001
+def copy_fmu(fmu_file: Path, target: Path, edit=lambda xml: xml, binaries: bool = True) -> Path:
     """Copy the FMU with its modelDescription.xml passed through ``edit``, optionally without binaries."""
     with zipfile.ZipFile(fmu_file) as source, zipfile.ZipFile(target, "w") as copy:
         for name in source.namelist():
@@ -353,6 +370,7 @@ def bad_fmu(case: str, fmu_file: Path, folder: Path) -> Path:
     if case == "FMI 3.0":
         return copy_fmu(fmu_file, folder / "v3.fmu", lambda xml: xml.replace('fmiVersion="2.0"', 'fmiVersion="3.0"'))
     if case == "Model Exchange only":
+
         def model_exchange(xml: str) -> str:
             xml = re.sub(r"<CoSimulation[^>]*>", '<ModelExchange modelIdentifier="suction_gripper">', xml)
             return xml.replace("</CoSimulation>", "</ModelExchange>")
@@ -361,8 +379,13 @@ def bad_fmu(case: str, fmu_file: Path, folder: Path) -> Path:
     return copy_fmu(fmu_file, folder / "sources-only.fmu", binaries=False)
 
 
-BAD_FMUS = {"missing": "no such file", "not a zip": "not an FMU", "FMI 3.0": "fmiVersion 3.0",
-            "Model Exchange only": "Model Exchange only", "no binary": "no binary for linux64"}  # fmt: skip
+BAD_FMUS = {
+    "missing": "no such file",
+    "not a zip": "not an FMU",
+    "FMI 3.0": "fmiVersion 3.0",
+    "Model Exchange only": "Model Exchange only",
+    "no binary": "no binary for linux64",
+}
 
 
 @pytest.mark.parametrize("case", BAD_FMUS)

@@ -42,11 +42,27 @@ TINY = {
     "scene": {"obstacle_height_m": [0.0, 0.3]},
     "planning": {"queries": 3, "n_waypoints": 10, "joint_lower_rad": [-3.14159] * 6, "joint_upper_rad": [3.14159] * 6},
     "train": {
-        "episodes": 96, "n_envs": 8, "learning_starts": 16, "normalizer_episodes": 8, "checkpoint_every": 32,
-        "updates_per_episode": 0.5, "batch_size": 16, "epsilon_decay_episodes": 64, "hidden_size": 32,
+        "episodes": 96,
+        "n_envs": 8,
+        "learning_starts": 16,
+        "normalizer_episodes": 8,
+        "checkpoint_every": 32,
+        "updates_per_episode": 0.5,
+        "batch_size": 16,
+        "epsilon_decay_episodes": 64,
+        "hidden_size": 32,
     },
-}  # fmt: skip
-STEPS_COLUMNS = ["index", "episode_index", "frame_index", "timestamp", "observation.state", "action", "next.reward", "next.done"]
+}
+STEPS_COLUMNS = [
+    "index",
+    "episode_index",
+    "frame_index",
+    "timestamp",
+    "observation.state",
+    "action",
+    "next.reward",
+    "next.done",
+]
 LOG_COLUMNS = ["episode_index", "return", "violations", "dropped", "time_ratio", "epsilon", "loss", "wall_time_s"]
 
 
@@ -95,7 +111,7 @@ def _env(tiny: Recipe, pool: TransferPool) -> TransferEnv:
     return TransferEnv(runtime, PinocchioStrutPlant(load_plant("ur5")), execution_settings(tiny), tiny.train)
 
 
-def _play(env: TransferEnv, spec: EpisodeSpec, choose) -> object:  # noqa: ANN001
+def _play(env: TransferEnv, spec: EpisodeSpec, choose) -> object:
     observation, result = env.reset(spec), None
     k = 0
     while result is None:
@@ -112,9 +128,13 @@ def test_constant_action_reward_matches_an_independent_time_parameterization(tin
     t_original = transfer.original().duration
     for action in (0, 3, 5):
         result = _play(env, EpisodeSpec(0, Payload(0.2), seed=1), lambda k, o, a=action: a)
-        t_scaled = time_parameterize(transfer.path, transfer.velocity_limit, transfer.acceleration_limit,
-                                     acceleration_scaling=ACTION_SCALES[action],
-                                     grid_per_segment=transfer.grid_per_segment).duration  # fmt: skip
+        t_scaled = time_parameterize(
+            transfer.path,
+            transfer.velocity_limit,
+            transfer.acceleration_limit,
+            acceleration_scaling=ACTION_SCALES[action],
+            grid_per_segment=transfer.grid_per_segment,
+        ).duration
         assert not result.violated.any() and not result.dropped
         assert result.executed_time_s == pytest.approx(t_scaled, abs=1.5e-3)  # ticks of 1 ms
         assert result.rewards[:-1] == pytest.approx(0.0)
@@ -136,7 +156,7 @@ def test_violations_and_drop_are_penalised_per_waypoint(tiny: Recipe, pool: Tran
     assert result.peak_shear_n.max() > tiny.limits.violation_n
 
 
-def _executed_segment_peaks(episode, mass: float, strut_kg: float) -> np.ndarray:  # noqa: ANN001
+def _executed_segment_peaks(episode, mass: float, strut_kg: float) -> np.ndarray:
     """Peak physical |F_x|, |F_y| of each executed segment, per kg of a 1 kg payload (N/kg)."""
     segment = np.searchsorted(episode.waypoint_times, episode.t, side="right") - 1
     shear = np.abs(episode.readings.force[:, :2]).max(axis=1)
@@ -145,12 +165,19 @@ def _executed_segment_peaks(episode, mass: float, strut_kg: float) -> np.ndarray
 
 
 @pytest.mark.parametrize("scale", [1.0, 0.5])
-def test_shear_profile_matches_the_executed_strut_force_per_segment(tiny: Recipe, ur5: Plant, pool: TransferPool,
-                                                                    scale: float) -> None:  # fmt: skip
+def test_shear_profile_matches_the_executed_strut_force_per_segment(
+    tiny: Recipe, ur5: Plant, pool: TransferPool, scale: float
+) -> None:
     """The linear force model on the grid against the executor's 1 kHz physical strut force at 2 kg."""
     transfer, mass = pool.transfers[1], 2.0
-    episode = execute(RetimedTiming(transfer.retimer()), PinocchioStrutPlant(load_plant("ur5")), Payload(mass),
-                      transfer.q_start, execution_settings(tiny), controller=lambda k, o: scale)  # fmt: skip
+    episode = execute(
+        RetimedTiming(transfer.retimer()),
+        PinocchioStrutPlant(load_plant("ur5")),
+        Payload(mass),
+        transfer.q_start,
+        execution_settings(tiny),
+        controller=lambda k, o: scale,
+    )
     executed = _executed_segment_peaks(episode, mass, ur5.payload_config.strut.mass_kg)
     assert shear_profile(load_plant("ur5"), transfer, scale) == pytest.approx(executed, rel=0.02, abs=0.02)
 
@@ -171,15 +198,27 @@ def test_plan_preview_predicts_the_segments_the_executor_then_runs(tiny: Recipe,
         sdot = preview.advance(k, sdot, scale)
         return scale
 
-    episode = execute(RetimedTiming(transfer.retimer()), PinocchioStrutPlant(load_plant("ur5")), Payload(mass),
-                      transfer.q_start, execution_settings(tiny), controller=controller)  # fmt: skip
+    episode = execute(
+        RetimedTiming(transfer.retimer()),
+        PinocchioStrutPlant(load_plant("ur5")),
+        Payload(mass),
+        transfer.q_start,
+        execution_settings(tiny),
+        controller=controller,
+    )
     executed = _executed_segment_peaks(episode, mass, kinematics.payload_config.strut.mass_kg)
     previews = np.array(previews)
-    now = np.where(np.arange(len(executed)) % 2 == 0, previews[:, PREVIEW_NAMES.index("plan_shear_at_70_n")],
-                   previews[:, PREVIEW_NAMES.index("plan_shear_at_50_n")])  # fmt: skip
+    now = np.where(
+        np.arange(len(executed)) % 2 == 0,
+        previews[:, PREVIEW_NAMES.index("plan_shear_at_70_n")],
+        previews[:, PREVIEW_NAMES.index("plan_shear_at_50_n")],
+    )
     assert now == pytest.approx(executed, rel=0.02, abs=0.02)
-    excess = np.where(np.arange(len(executed)) % 2 == 0, previews[:, PREVIEW_NAMES.index("plan_excess_at_70_n")],
-                      previews[:, PREVIEW_NAMES.index("plan_excess_at_50_n")])  # fmt: skip
+    excess = np.where(
+        np.arange(len(executed)) % 2 == 0,
+        previews[:, PREVIEW_NAMES.index("plan_excess_at_70_n")],
+        previews[:, PREVIEW_NAMES.index("plan_excess_at_50_n")],
+    )
     assert 0 < np.count_nonzero(excess) < len(excess)
     assert excess == pytest.approx(np.maximum(0.0, executed - limit_n), rel=0.02, abs=0.02)
     least_after_70 = previews[0::2, PREVIEW_NAMES.index("plan_shear_next_least_after_70_n")][: len(executed[1::2])]
@@ -189,12 +228,17 @@ def test_plan_preview_predicts_the_segments_the_executor_then_runs(tiny: Recipe,
     original = transfer.original()
     planned = np.diff(original.t_grid[original.knot_index])
     executed_times = np.diff(np.append(episode.waypoint_times, episode.executed_time_s))
-    cost = np.where(np.arange(len(executed)) % 2 == 0, previews[:, PREVIEW_NAMES.index("plan_time_cost_at_70")],
-                    previews[:, PREVIEW_NAMES.index("plan_time_cost_at_50")])  # fmt: skip
+    cost = np.where(
+        np.arange(len(executed)) % 2 == 0,
+        previews[:, PREVIEW_NAMES.index("plan_time_cost_at_70")],
+        previews[:, PREVIEW_NAMES.index("plan_time_cost_at_50")],
+    )
     assert cost == pytest.approx((executed_times - planned) / original.duration, abs=1.5e-3 / original.duration)
 
 
-def test_sampler_draws_only_transfers_on_which_the_payload_can_avoid_violations(tiny: Recipe, pool: TransferPool) -> None:
+def test_sampler_draws_only_transfers_on_which_the_payload_can_avoid_violations(
+    tiny: Recipe, pool: TransferPool
+) -> None:
     slowest = [np.full(3, level) for level in (1.0, 5.0, 30.0)]  # N/kg at the largest reduction
     harsh = TransferPool(pool.transfers, slowest)
     sampler = EpisodeSampler(tiny.train, tiny.limits.violation_n, seed=0)
@@ -216,8 +260,11 @@ def test_td_targets_match_a_loop_over_the_double_dqn_n_step_definition() -> None
     replay = EpisodeReplay(10)
     rng = np.random.default_rng(0)
     for length in (5, 2, 7):
-        replay.add(rng.normal(size=(length, 3)).astype(np.float32), rng.integers(6, size=length),
-                   rng.normal(size=length).astype(np.float32))  # fmt: skip
+        replay.add(
+            rng.normal(size=(length, 3)).astype(np.float32),
+            rng.integers(6, size=length),
+            rng.normal(size=length).astype(np.float32),
+        )
     batch = replay.sample(np.random.default_rng(1), 4)
     gamma, n_step = 0.9, 3
     loss = td_loss(online, target, batch, gamma, n_step)
@@ -252,11 +299,11 @@ def test_replay_state_round_trips_exactly() -> None:
 # --- training ------------------------------------------------------------------------------------
 
 
-def _mean_return(env: TransferEnv, specs: list[EpisodeSpec], choose_for_episode) -> float:  # noqa: ANN001
+def _mean_return(env: TransferEnv, specs: list[EpisodeSpec], choose_for_episode) -> float:
     return float(np.mean([_play(env, spec, choose_for_episode()).rewards.sum() for spec in specs]))
 
 
-def _greedy(network: torch.nn.Module):  # noqa: ANN202
+def _greedy(network: torch.nn.Module):
     """A fresh chooser of argmax actions on the environment's own observations (preview included)."""
     state = None
 
@@ -272,38 +319,61 @@ def _greedy(network: torch.nn.Module):  # noqa: ANN202
 def test_training_lowers_the_td_loss_and_beats_a_random_policy(tmp_path: Path, pool: TransferPool) -> None:
     """With the plan preview: the loss falls, the greedy policy beats random actions on fresh
     episodes, and the evaluation controller (its own preview) takes the environment's actions."""
-    recipe = load_recipe(_recipe_file(tmp_path, episodes=480, epsilon_decay_episodes=300, checkpoint_every=480,
-                                      plan_preview=True, time_reward="per_waypoint", violation_penalty=0.3,
-                                      drop_penalty=3.0, gamma=0.9, n_step=3))  # fmt: skip
+    recipe = load_recipe(
+        _recipe_file(
+            tmp_path,
+            episodes=480,
+            epsilon_decay_episodes=300,
+            checkpoint_every=480,
+            plan_preview=True,
+            time_reward="per_waypoint",
+            violation_penalty=0.3,
+            drop_penalty=3.0,
+            gamma=0.9,
+            n_step=3,
+        )
+    )
     train(recipe, tmp_path / "run", progress=False)
     log = pd.read_parquet(tmp_path / "run" / "train_log.parquet")
     losses = log.loss.dropna().to_numpy()
     assert losses[-50:].mean() < 0.6 * losses[:50].mean()
 
-    env = TransferEnv(PoolRuntime(pool, load_plant("ur5"), recipe.limits.violation_n), PinocchioStrutPlant(load_plant("ur5")),
-                      execution_settings(recipe), recipe.train)  # fmt: skip
+    env = TransferEnv(
+        PoolRuntime(pool, load_plant("ur5"), recipe.limits.violation_n),
+        PinocchioStrutPlant(load_plant("ur5")),
+        execution_settings(recipe),
+        recipe.train,
+    )
     sampler = EpisodeSampler(recipe.train, recipe.limits.violation_n, seed=99)
     specs = [sampler.sample(pool) for _ in range(24)]
     policy = LearnedPolicy.load(tmp_path / "run")
     rng = np.random.default_rng(5)
     learned = _mean_return(env, specs, lambda: _greedy(policy.network))
-    random = _mean_return(env, specs, lambda: (lambda k, o: int(rng.integers(6))))
+    random = _mean_return(env, specs, lambda: lambda k, o: int(rng.integers(6)))
     assert learned > random + 0.3, (learned, random)
 
     spec = specs[0]
     played = _play(env, spec, _greedy(policy.network))
     transfer = pool.transfers[spec.transfer]
     controller = policy.controller(transfer)
-    episode = execute(RetimedTiming(transfer.retimer()), PinocchioStrutPlant(load_plant("ur5")), spec.payload,
-                      transfer.q_start, execution_settings(recipe), controller, spec.seed)  # fmt: skip
+    episode = execute(
+        RetimedTiming(transfer.retimer()),
+        PinocchioStrutPlant(load_plant("ur5")),
+        spec.payload,
+        transfer.q_start,
+        execution_settings(recipe),
+        controller,
+        spec.seed,
+    )
     assert controller.actions == played.actions.tolist()
     assert episode.executed_time_s == pytest.approx(played.executed_time_s)
     with pytest.raises(InputError, match="plan_preview"):
         policy.controller()
 
 
-def test_a_resumed_run_ends_with_the_weights_of_an_uninterrupted_one(tiny: Recipe, reference_run: Path,
-                                                                    tmp_path: Path) -> None:  # fmt: skip
+def test_a_resumed_run_ends_with_the_weights_of_an_uninterrupted_one(
+    tiny: Recipe, reference_run: Path, tmp_path: Path
+) -> None:
     class Killed(Exception):
         pass
 
@@ -317,15 +387,20 @@ def test_a_resumed_run_ends_with_the_weights_of_an_uninterrupted_one(tiny: Recip
     summary = train(tiny, tmp_path, resume=True, progress=False)
     assert summary["resumed"] and summary["episodes"] == tiny.train.episodes
     _assert_same_weights(reference_run, tmp_path)
-    pd.testing.assert_frame_equal(pd.read_parquet(reference_run / "steps.parquet"), pd.read_parquet(tmp_path / "steps.parquet"))
+    pd.testing.assert_frame_equal(
+        pd.read_parquet(reference_run / "steps.parquet"), pd.read_parquet(tmp_path / "steps.parquet")
+    )
 
 
-def test_same_seed_gives_the_same_model_and_steps_with_or_without_workers(tiny: Recipe, reference_run: Path,
-                                                                         tmp_path: Path) -> None:  # fmt: skip
+def test_same_seed_gives_the_same_model_and_steps_with_or_without_workers(
+    tiny: Recipe, reference_run: Path, tmp_path: Path
+) -> None:
     workers = tiny.model_copy(update={"train": tiny.train.model_copy(update={"workers": 2})})
     train(workers, tmp_path, progress=False)
     _assert_same_weights(reference_run, tmp_path)
-    pd.testing.assert_frame_equal(pd.read_parquet(reference_run / "steps.parquet"), pd.read_parquet(tmp_path / "steps.parquet"))
+    pd.testing.assert_frame_equal(
+        pd.read_parquet(reference_run / "steps.parquet"), pd.read_parquet(tmp_path / "steps.parquet")
+    )
 
 
 def test_replanning_switches_to_a_new_cached_pool(tmp_path: Path) -> None:
@@ -351,13 +426,16 @@ def test_datasets_load_in_pandas_and_agree_with_each_other(tiny: Recipe, referen
     assert (by_episode["frame_index"].max() + 1 == by_episode.size()).all()
     assert steps.action.between(0, 5).all()
     finished = log[~log.dropped]
-    assert finished.time_ratio.to_numpy() == pytest.approx((finished.planned_time_s / finished.executed_time_s).to_numpy())
+    assert finished.time_ratio.to_numpy() == pytest.approx(
+        (finished.planned_time_s / finished.executed_time_s).to_numpy()
+    )
     meta = __import__("json").loads((reference_run / "meta" / "info.json").read_text())
     assert meta["feature_names"] == list(FEATURE_NAMES) and meta["code_version"]
 
 
-def test_the_policy_controller_drives_execute_and_execution_alike(tiny: Recipe, reference_run: Path,
-                                                                 pool: TransferPool) -> None:  # fmt: skip
+def test_the_policy_controller_drives_execute_and_execution_alike(
+    tiny: Recipe, reference_run: Path, pool: TransferPool
+) -> None:
     """A fresh controller per episode; its stepwise LSTM choices equal the argmax of the network run
     over the whole observation sequence at once."""
     policy = LearnedPolicy.load(reference_run)
@@ -365,13 +443,23 @@ def test_the_policy_controller_drives_execute_and_execution_alike(tiny: Recipe, 
     transfer, settings = pool.transfers[2], execution_settings(tiny)
     strut = PinocchioStrutPlant(load_plant("ur5"), settings.dt)
     controller = policy.controller()
-    episode = execute(RetimedTiming(transfer.retimer()), strut, Payload(3.0), transfer.q_start, settings,
-                      controller=controller, seed=4)  # fmt: skip
+    episode = execute(
+        RetimedTiming(transfer.retimer()),
+        strut,
+        Payload(3.0),
+        transfer.q_start,
+        settings,
+        controller=controller,
+        seed=4,
+    )
     q, _ = policy.network(torch.as_tensor(episode.observations, dtype=torch.float32)[None])
     assert controller.actions == q[0].argmax(dim=1).tolist()
     assert episode.scales == pytest.approx(ACTION_SCALES[controller.actions])
 
-    stepped, again = Execution(RetimedTiming(transfer.retimer()), strut, Payload(3.0), transfer.q_start, settings, 4), policy.controller()
+    stepped, again = (
+        Execution(RetimedTiming(transfer.retimer()), strut, Payload(3.0), transfer.q_start, settings, 4),
+        policy.controller(),
+    )
     while not stepped.done:
         stepped.step(again(stepped.k, stepped.observation))
     assert again.actions == controller.actions
@@ -382,10 +470,15 @@ def test_the_policy_controller_drives_execute_and_execution_alike(tiny: Recipe, 
 
 @pytest.mark.parametrize(
     ("override", "key"),
-    [("train.lr=-1", "train.lr"), ("train.n_envs=many", "train.n_envs"), ("train.lrate=0.1", "train.lrate"),
-     ("train.time_reward=sometimes", "train.time_reward"), ("train.mass_range_kg=[3,1]", "train.mass_range_kg"),
-     ("train.velocity_scalings=[0.5,1.5]", "train.velocity_scalings")],
-)  # fmt: skip
+    [
+        ("train.lr=-1", "train.lr"),
+        ("train.n_envs=many", "train.n_envs"),
+        ("train.lrate=0.1", "train.lrate"),
+        ("train.time_reward=sometimes", "train.time_reward"),
+        ("train.mass_range_kg=[3,1]", "train.mass_range_kg"),
+        ("train.velocity_scalings=[0.5,1.5]", "train.velocity_scalings"),
+    ],
+)
 def test_bad_recipe_values_are_one_line_naming_the_key(tmp_path: Path, override: str, key: str) -> None:
     with pytest.raises(InputError) as error:
         load_recipe(_recipe_file(tmp_path), [override])
@@ -398,7 +491,9 @@ def test_the_cli_exits_2_on_a_bad_recipe_value(tmp_path: Path) -> None:
     assert not (tmp_path / "run").exists()
 
 
-def test_corrupt_or_mismatched_checkpoints_exit_2_naming_the_file(tiny: Recipe, reference_run: Path, tmp_path: Path) -> None:
+def test_corrupt_or_mismatched_checkpoints_exit_2_naming_the_file(
+    tiny: Recipe, reference_run: Path, tmp_path: Path
+) -> None:
     recipe_file = _recipe_file(tmp_path)
     corrupt = tmp_path / "corrupt"
     (corrupt / "checkpoints").mkdir(parents=True)

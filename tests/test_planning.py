@@ -85,7 +85,9 @@ def obstacle_threshold(planner) -> float:
     """The obstacle height from which it touches the arm at home: the lowest mesh vertex above the
     obstacle's footprint (world coordinates from the geometry placements)."""
     plant, scene = planner.plant, planner.workcell.scene(0.0)
-    pin.updateGeometryPlacements(plant.model, plant.model.createData(), scene.geometry_model, scene.geometry_data, plant.home)
+    pin.updateGeometryPlacements(
+        plant.model, plant.model.createData(), scene.geometry_model, scene.geometry_data, plant.home
+    )
     (x0, y0), (sx, sy) = planner.recipe.scene.obstacle_center_xy_m, planner.recipe.scene.obstacle_size_xy_m
     lowest = np.inf
     for obj, placement in zip(scene.geometry_model.geometryObjects, scene.geometry_data.oMg):
@@ -108,7 +110,9 @@ def test_obstacle_height_decides_a_collision(planner):
 # --- IK ----------------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("position, yaw", [((0.40, 0.45, 0.30), 0.0), ((0.55, -0.2, 0.2), 0.7), ((0.3, 0.1, 0.6), -2.0)])
+@pytest.mark.parametrize(
+    "position, yaw", [((0.40, 0.45, 0.30), 0.0), ((0.55, -0.2, 0.2), 0.7), ((0.3, 0.1, 0.6), -2.0)]
+)
 def test_ik_is_verified_by_forward_kinematics(position, yaw):
     plant = load_plant("ur5")
     q = solve_ik(plant, tool_down_pose(np.array(position), yaw), seeds=[plant.home])
@@ -210,9 +214,11 @@ def test_blocked_goal_is_a_failed_row_and_the_cli_exits_0(tmp_path):
     """An obstacle over the conveyor, taller than the arm can reach: the goal has no collision-free
     IK, so the query is a failed row with a reason; the command still succeeds and writes it."""
     overrides = [
-        "planning.queries=1", "scene.obstacle_height_m=[2.0,2.0]",
-        "scene.obstacle_center_xy_m=[0.40,-0.45]", "scene.obstacle_size_xy_m=[0.4,0.4]",
-    ]  # fmt: skip
+        "planning.queries=1",
+        "scene.obstacle_height_m=[2.0,2.0]",
+        "scene.obstacle_center_xy_m=[0.40,-0.45]",
+        "scene.obstacle_size_xy_m=[0.4,0.4]",
+    ]
     sets = [arg for override in overrides for arg in ("--set", override)]
     result = evoplan("plan", str(QUICKSTART), "--out", str(tmp_path), *sets, timeout=120)
     assert result.returncode == 0, result.stderr
@@ -292,8 +298,13 @@ def test_write_table_is_atomic_and_keeps_list_columns(tmp_path, monkeypatch):
 
 def test_start_and_goal_points_are_drawn_within_the_spread():
     """Each query draws its own points; the planned path starts and ends there (by FK)."""
-    recipe = load_recipe(QUICKSTART, ["scene.start={position_m: [0.40, 0.45, 0.30], spread_m: [0.15, 0.1, 0.0]}",
-                                      "scene.goal={position_m: [0.40, -0.45, 0.35], spread_m: [0.3, 0.05, 0.02]}"])
+    recipe = load_recipe(
+        QUICKSTART,
+        [
+            "scene.start={position_m: [0.40, 0.45, 0.30], spread_m: [0.15, 0.1, 0.0]}",
+            "scene.goal={position_m: [0.40, -0.45, 0.35], spread_m: [0.3, 0.05, 0.02]}",
+        ],
+    )
     planner = TransferPlanner(recipe)
     transfers = [planner.plan(i, 0.2) for i in range(3)]
     assert all(tr.ok for tr in transfers), [tr.plan.reason for tr in transfers]

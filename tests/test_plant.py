@@ -184,8 +184,14 @@ def test_cli_bad_input_exits_2_with_one_line(args: list[str], fragment: str) -> 
     [
         ("name: x\nurdf: {file: nope.urdf\n", "malformed YAML"),
         ("- just\n- a list\n", "mapping"),
-        ("name: x\nurdf: {file: nope.urdf}\njoints: [a]\nflange_frame: f\nlimits: {velocity: [1], acceleration: [1]}\nhome: [0]\n", "no such file"),
-        ("name: x\nurdf: {file: nope.urdf}\njoints: [a]\nflange_frame: f\nlimits: {velocity: [1, 2], acceleration: [1]}\nhome: [0]\n", "limits.velocity"),
+        (
+            "name: x\nurdf: {file: nope.urdf}\njoints: [a]\nflange_frame: f\nlimits: {velocity: [1], acceleration: [1]}\nhome: [0]\n",
+            "no such file",
+        ),
+        (
+            "name: x\nurdf: {file: nope.urdf}\njoints: [a]\nflange_frame: f\nlimits: {velocity: [1, 2], acceleration: [1]}\nhome: [0]\n",
+            "limits.velocity",
+        ),
         ("name: x\nurdf: {file: nope.urdf}\nbogus: 1\n", "bogus"),
     ],
 )

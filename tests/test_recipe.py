@@ -24,7 +24,7 @@ def run_cli(monkeypatch, capsys, *args: str) -> tuple[int, str, str]:
     return exit_info.value.code, out, err
 
 
-def recipe_file(tmp_path: Path, edit) -> Path:  # noqa: ANN001
+def recipe_file(tmp_path: Path, edit) -> Path:
     """A copy of quickstart.yaml with ``edit(data)`` applied."""
     data = yaml.safe_load((RECIPES / "quickstart.yaml").read_text())
     edit(data)
@@ -61,7 +61,10 @@ def test_overrides_are_parsed_as_yaml():
         (lambda d: d["planning"].update(queries="many"), "planning.queries"),  # wrong type
         (lambda d: d["scene"].update(obstacle_height_m=[0.8, 0.2]), "scene.obstacle_height_m"),  # out of range
         (lambda d: d["timing"].update(velocity_scaling=1.5), "timing.velocity_scaling"),  # out of range
-        (lambda d: d["scene"].update(pallet={"center_m": [0.4, 0.4, 0.1], "size_m": [0.4, 0.0, 0.1]}), "scene.pallet.size_m"),
+        (
+            lambda d: d["scene"].update(pallet={"center_m": [0.4, 0.4, 0.1], "size_m": [0.4, 0.0, 0.1]}),
+            "scene.pallet.size_m",
+        ),
         (lambda d: d["planning"].update(planner="A*"), "planning.planner"),
         (lambda d: d["limits"].update(drop_n=10.0), "limits"),  # drop below violation
     ],
@@ -78,9 +81,13 @@ def test_bad_values_name_the_key(tmp_path, monkeypatch, capsys, edit, key):
 
 @pytest.mark.parametrize(
     "override, key",
-    [("planning.bogus=1", "planning.bogus"), ("planning.queries=0", "planning.queries"), ("seed.x=1", "seed"),
-     ("planning", "--set planning")],
-)  # fmt: skip
+    [
+        ("planning.bogus=1", "planning.bogus"),
+        ("planning.queries=0", "planning.queries"),
+        ("seed.x=1", "seed"),
+        ("planning", "--set planning"),
+    ],
+)
 def test_bad_overrides_name_the_key(monkeypatch, capsys, override, key):
     code, _, err = run_cli(monkeypatch, capsys, "plan", "quickstart", "--set", override)
     assert code == 2 and err.count("\n") == 1 and key in err
@@ -100,9 +107,19 @@ def test_missing_recipe_is_a_usage_error(tmp_path, monkeypatch, capsys):
 
 def test_seed_option_reaches_the_recipe_in_meta(tmp_path, monkeypatch, capsys):
     code, out, _ = run_cli(
-        monkeypatch, capsys, "plan", "quickstart", "--out", str(tmp_path), "--seed", "7",
-        "--set", "planning.queries=1", "--set", "scene.obstacle_height_m=[0.0, 0.0]",
-    )  # fmt: skip
+        monkeypatch,
+        capsys,
+        "plan",
+        "quickstart",
+        "--out",
+        str(tmp_path),
+        "--seed",
+        "7",
+        "--set",
+        "planning.queries=1",
+        "--set",
+        "scene.obstacle_height_m=[0.0, 0.0]",
+    )
     assert code == 0 and "1 succeeded" in out
     meta = read_meta(tmp_path)
     assert meta["recipe"]["seed"] == 7 and meta["recipe"]["planning"]["queries"] == 1

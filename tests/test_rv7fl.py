@@ -156,7 +156,9 @@ def test_gravity_torques_with_rated_payload_are_moments_of_the_weights(rv7fl: Pl
         tau = pin.rnea(rv7fl.model, data, q, np.zeros(6), np.zeros(6))
         axes = _joint_axes(arm_model, arm_data, q)
         pin.framesForwardKinematics(rv7fl.model, data, q)
-        bodies = [(arm_model.inertias[i].mass, arm_data.oMi[i].act(arm_model.inertias[i].lever), i) for i in range(1, 7)]
+        bodies = [
+            (arm_model.inertias[i].mass, arm_data.oMi[i].act(arm_model.inertias[i].lever), i) for i in range(1, 7)
+        ]
         bodies.append((payload.mass, data.oMf[rv7fl.sensor_frame_id].act(payload.lever), flange_joint))
         for j in range(1, 7):
             beyond = [(mass, com) for mass, com, body in bodies if body >= j]  # a serial chain: bodies j..6

@@ -11,16 +11,38 @@ import pytest
 from evoplan_run import evoplan
 
 EPISODE_COLUMNS = {
-    "episode_index", "robot", "method", "mass_kg", "com_offset_m", "obstacle_height_m", "seed", "planned_time_s",
-    "executed_time_s", "peak_fx_n", "peak_fy_n", "violations", "dropped",
-}  # fmt: skip
+    "episode_index",
+    "robot",
+    "method",
+    "mass_kg",
+    "com_offset_m",
+    "obstacle_height_m",
+    "seed",
+    "planned_time_s",
+    "executed_time_s",
+    "peak_fx_n",
+    "peak_fy_n",
+    "violations",
+    "dropped",
+}
 TICK_COLUMNS = {"episode_index", "timestamp", "q", "qd", "qdd", "force", "torque", "accel"}
 
 
 def test_simulate_writes_episodes_and_ticks(tmp_path: Path) -> None:
     out = tmp_path / "sim"
-    proc = evoplan("simulate", "recipes/paper-ur5.yaml", "--method", "original", "--mass", "1.0", "--mass", "4.89",
-                    "--out", str(out), "--json")  # fmt: skip
+    proc = evoplan(
+        "simulate",
+        "recipes/paper-ur5.yaml",
+        "--method",
+        "original",
+        "--mass",
+        "1.0",
+        "--mass",
+        "4.89",
+        "--out",
+        str(out),
+        "--json",
+    )
     assert proc.returncode == 0, proc.stderr
     report = json.loads(proc.stdout)
     assert [row["dropped"] for row in report["episodes"]] == [False, True]
@@ -39,8 +61,20 @@ def test_simulate_writes_episodes_and_ticks(tmp_path: Path) -> None:
 
 def test_simulate_rrt_path_with_a_seed(tmp_path: Path) -> None:
     out = tmp_path / "rrt"
-    proc = evoplan("simulate", "recipes/quickstart.yaml", "--method", "speed-adjust", "--path", "rrt", "--seed", "3",
-                    "--mass", "4.0", "--out", str(out))  # fmt: skip
+    proc = evoplan(
+        "simulate",
+        "recipes/quickstart.yaml",
+        "--method",
+        "speed-adjust",
+        "--path",
+        "rrt",
+        "--seed",
+        "3",
+        "--mass",
+        "4.0",
+        "--out",
+        str(out),
+    )
     assert proc.returncode == 0, proc.stderr
     row = pd.read_parquet(out / "episodes.parquet").iloc[0]
     assert row.path == "rrt-3" and 0.0 <= row.obstacle_height_m <= 1.0

@@ -54,7 +54,9 @@ def test_ray_local_mode_gives_the_same_dataset(recipe: Path, local_sweep: tuple[
     pd.testing.assert_frame_equal(_dataset(tmp_path), _dataset(local_sweep[0]))
 
 
-def test_rerun_after_a_kill_completes_only_the_missing_run(recipe: Path, local_sweep: tuple[Path, dict], tmp_path: Path) -> None:
+def test_rerun_after_a_kill_completes_only_the_missing_run(
+    recipe: Path, local_sweep: tuple[Path, dict], tmp_path: Path
+) -> None:
     import shutil
 
     shutil.copytree(local_sweep[0], tmp_path, dirs_exist_ok=True)
@@ -75,7 +77,9 @@ def test_a_failed_run_is_reported_and_the_others_finish(recipe: Path, tmp_path: 
     assert set(_dataset(tmp_path)["run"]) == {"seed=0,train.episodes=24"}
 
 
-@pytest.mark.parametrize("args, fragment", [(["--seeds", "a-b"], "--seeds"), (["--seeds", "0", "--set", "train.lr"], "--set")])
+@pytest.mark.parametrize(
+    "args, fragment", [(["--seeds", "a-b"], "--seeds"), (["--seeds", "0", "--set", "train.lr"], "--set")]
+)
 def test_bad_sweep_arguments_exit_2(recipe: Path, tmp_path: Path, args: list[str], fragment: str) -> None:
     proc = evoplan("sweep", str(recipe), "--out", str(tmp_path), *args)
     assert proc.returncode == 2 and fragment in proc.stderr and len(proc.stderr.strip().splitlines()) == 1

@@ -16,17 +16,17 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-import pandas as pd  # noqa: E402
-import pytest  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
+import pandas as pd
+import pytest
 from evoplan_run import evoplan
 
-from evoplan_cli.evaluation.transfer_study import TransferStudy, n_weights, weight_trials  # noqa: E402
-from evoplan_cli.learning.policy import LearnedPolicy  # noqa: E402
-from evoplan_cli.paths import PROJECT_ROOT, RECIPES_DIR  # noqa: E402
-from evoplan_cli.plant import FEATURE_GROUPS  # noqa: E402
-from evoplan_cli.recipe import load_recipe  # noqa: E402
+from evoplan_cli.evaluation.transfer_study import TransferStudy, n_weights, weight_trials
+from evoplan_cli.learning.policy import LearnedPolicy
+from evoplan_cli.paths import PROJECT_ROOT, RECIPES_DIR
+from evoplan_cli.plant import FEATURE_GROUPS
+from evoplan_cli.recipe import load_recipe
 
 MASSES = [1.25, 3.25, 5.0]
 REPEATS = 2
@@ -85,13 +85,16 @@ def test_trials_are_the_mass_grid_with_a_seed_per_run(tmp_path: Path) -> None:
     assert trials != weight_trials(load_recipe(path, ["eval.seed=7"]))
 
 
-@pytest.mark.parametrize(("override", "named"), [
-    ("eval.weights.masses_kg=[2.0, 1.0]", "eval.weights.masses_kg"),
-    ("eval.weights.methods=[original, oracle]", "eval.weights.methods"),
-    ("eval.weights.repeats=0", "eval.weights.repeats"),
-    ("eval.plant.kind=gazebo", "eval.plant.kind"),
-    ("eval.plant={kind: fmu}", "eval.plant"),
-])  # fmt: skip
+@pytest.mark.parametrize(
+    ("override", "named"),
+    [
+        ("eval.weights.masses_kg=[2.0, 1.0]", "eval.weights.masses_kg"),
+        ("eval.weights.methods=[original, oracle]", "eval.weights.methods"),
+        ("eval.weights.repeats=0", "eval.weights.repeats"),
+        ("eval.plant.kind=gazebo", "eval.plant.kind"),
+        ("eval.plant={kind: fmu}", "eval.plant"),
+    ],
+)
 def test_bad_study_sections_exit_2(tmp_path: Path, override: str, named: str) -> None:
     path = tmp_path / "r.yaml"
     path.write_text(tiny_recipe(tmp_path / "x.fmu"))
@@ -114,7 +117,7 @@ def study(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path, subproc
 
 
 @pytest.mark.slow
-def test_run_builds_the_fmu_and_trains_on_pinocchio_with_accel_masked(study) -> None:  # noqa: ANN001
+def test_run_builds_the_fmu_and_trains_on_pinocchio_with_accel_masked(study) -> None:
     recipe, run_dir, result = study
     assert (recipe.parent / "suction_gripper.fmu").is_file() and "fmu build" in result.stdout
     policy = LearnedPolicy.load(run_dir)
@@ -127,7 +130,7 @@ def test_run_builds_the_fmu_and_trains_on_pinocchio_with_accel_masked(study) -> 
 
 
 @pytest.mark.slow
-def test_episodes_cover_both_plants_the_grid_and_the_repeats(study) -> None:  # noqa: ANN001
+def test_episodes_cover_both_plants_the_grid_and_the_repeats(study) -> None:
     _, run_dir, _ = study
     episodes = pd.read_parquet(run_dir / "eval" / "episodes.parquet")
     assert len(episodes) == 2 * len(METHODS) * len(MASSES) * REPEATS and episodes.episode_index.is_unique
@@ -153,12 +156,15 @@ def test_episodes_cover_both_plants_the_grid_and_the_repeats(study) -> None:  # 
 
 
 @pytest.mark.slow
-def test_table_is_the_episodes_recomputed(study) -> None:  # noqa: ANN001
+def test_table_is_the_episodes_recomputed(study) -> None:
     _, run_dir, _ = study
     data = json.loads((run_dir / "eval" / "transfer_study.json").read_text())
     TransferStudy.model_validate(data)
     assert set(data["plants"]) == {"simulator", "machine"}
-    assert data["plants"]["simulator"]["plant"]["kind"] == "pinocchio" and data["plants"]["machine"]["plant"]["kind"] == "fmu"
+    assert (
+        data["plants"]["simulator"]["plant"]["kind"] == "pinocchio"
+        and data["plants"]["machine"]["plant"]["kind"] == "fmu"
+    )
     assert data["masses_kg"] == MASSES and data["repeats"] == REPEATS
     episodes = pd.read_parquet(run_dir / "eval" / "episodes.parquet")
     for role, plant in data["plants"].items():
@@ -188,11 +194,18 @@ def test_table_is_the_episodes_recomputed(study) -> None:  # noqa: ANN001
 
 
 @pytest.mark.slow
-def test_report_has_the_table_the_gap_and_the_figures(study) -> None:  # noqa: ANN001
+def test_report_has_the_table_the_gap_and_the_figures(study) -> None:
     _, run_dir, _ = study
     report = (run_dir / "report.md").read_text()
-    for text in ("paper (real RV-7FL)", "up to 30 %", "about 15 %", "at most 5 %", "### On the machine",
-                 "### On the simulator", "Sim-to-real gap"):  # fmt: skip
+    for text in (
+        "paper (real RV-7FL)",
+        "up to 30 %",
+        "about 15 %",
+        "at most 5 %",
+        "### On the machine",
+        "### On the simulator",
+        "Sim-to-real gap",
+    ):
         assert text in report, text
     for name in ("fig11_machine.png", "fig11_simulator.png", "sim_to_real_gap.png"):
         path = run_dir / "eval" / "figures" / name
@@ -203,12 +216,20 @@ def test_report_has_the_table_the_gap_and_the_figures(study) -> None:  # noqa: A
 
 
 @pytest.mark.slow
-def test_bad_evaluation_plant_exits_2_before_training(study, tmp_path: Path) -> None:  # noqa: ANN001
+def test_bad_evaluation_plant_exits_2_before_training(study, tmp_path: Path) -> None:
     recipe, run_dir, _ = study
     missing = tmp_path / "recipe.yaml"
     missing.write_text(tiny_recipe(tmp_path / "nowhere.fmu"))
     one_line_error(evoplan("run", str(missing), "--out", str(tmp_path / "run")), "eval.plant", "nowhere.fmu")
     assert not (tmp_path / "run" / "model.pt").exists()
-    renamed = evoplan("eval", str(recipe), "--model", str(run_dir), "--out", str(tmp_path / "eval"),
-                      "--set", "eval.plant.mapping.mass=payload_mass")  # fmt: skip
+    renamed = evoplan(
+        "eval",
+        str(recipe),
+        "--model",
+        str(run_dir),
+        "--out",
+        str(tmp_path / "eval"),
+        "--set",
+        "eval.plant.mapping.mass=payload_mass",
+    )
     one_line_error(renamed, "eval.plant", "payload_mass")

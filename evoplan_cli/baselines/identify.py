@@ -23,9 +23,13 @@ def _skew(v: np.ndarray) -> np.ndarray:
     """(n,3) -> (n,3,3) cross-product matrices: skew(a) b = a x b."""
     zero = np.zeros(len(v))
     return np.stack(
-        [np.stack([zero, -v[:, 2], v[:, 1]], -1), np.stack([v[:, 2], zero, -v[:, 0]], -1),
-         np.stack([-v[:, 1], v[:, 0], zero], -1)], axis=1
-    )  # fmt: skip
+        [
+            np.stack([zero, -v[:, 2], v[:, 1]], -1),
+            np.stack([v[:, 2], zero, -v[:, 0]], -1),
+            np.stack([-v[:, 1], v[:, 0], zero], -1),
+        ],
+        axis=1,
+    )
 
 
 def identify_payload(plant: Plant, rotation: np.ndarray, force: np.ndarray, torque: np.ndarray) -> Payload:

@@ -66,8 +66,17 @@ def _solver(n: int, nq: int) -> ca.Function:
         "f": duration,
         "g": ca.vertcat(at_ends(dq, ddq, nq), at_ends(fu, fx, 2)),
     }
-    options = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.tol": 1e-8,
-               "ipopt.mu_strategy": "adaptive", "ipopt.max_iter": 500, "ipopt.bound_relax_factor": 0.0, "ipopt.jac_c_constant": "yes", "ipopt.jac_d_constant": "yes"}  # fmt: skip
+    options = {
+        "ipopt.print_level": 0,
+        "print_time": False,
+        "ipopt.sb": "yes",
+        "ipopt.tol": 1e-8,
+        "ipopt.mu_strategy": "adaptive",
+        "ipopt.max_iter": 500,
+        "ipopt.bound_relax_factor": 0.0,
+        "ipopt.jac_c_constant": "yes",
+        "ipopt.jac_d_constant": "yes",
+    }
     return ca.nlpsol("oracle", "ipopt", nlp, options)
 
 
@@ -136,8 +145,15 @@ def oracle_trajectory(
     grid = path_grid(path, grid_per_segment)
     shear = shear_coefficients(plant, path, grid.s)
     unconstrained = time_parameterize(path, velocity_limit, acceleration_limit, grid_per_segment=grid_per_segment)
-    solution = solve_oracle(path, grid.s, velocity_limit, acceleration_limit, shear, (1.0 - margin) * force_limit_n,
-                            x_guess=0.5 * unconstrained.x_grid)  # fmt: skip
+    solution = solve_oracle(
+        path,
+        grid.s,
+        velocity_limit,
+        acceleration_limit,
+        shear,
+        (1.0 - margin) * force_limit_n,
+        x_guess=0.5 * unconstrained.x_grid,
+    )
     if solution.status != "Solve_Succeeded":
         raise OracleError(f"oracle: IPOPT returned {solution.status} (is the force limit below the static shear?)")
     x = solution.x

@@ -42,8 +42,9 @@ def speed_adjust(
     """The largest override (to 2^-iterations) whose executed peak |F_x|, |F_y| is <= settings.violation_n."""
 
     def timed(c: float) -> tuple[Trajectory, float]:
-        trajectory = time_parameterize(path, velocity_limit, acceleration_limit, acceleration_scaling=c,
-                                       grid_per_segment=grid_per_segment)  # fmt: skip
+        trajectory = time_parameterize(
+            path, velocity_limit, acceleration_limit, acceleration_scaling=c, grid_per_segment=grid_per_segment
+        )
         episode = execute(FixedTiming(trajectory), plant, payload, path.waypoints[0], settings)
         return trajectory, float(episode.peak_shear.max())
 

@@ -13,6 +13,13 @@ from evoplan_cli.data.io import (
 )
 
 __all__ = [
-    "META_FILE", "SCHEMA_VERSION", "atomic_write", "list_column", "read_meta",
-    "table_from_columns", "table_from_rows", "write_meta", "write_table",
-]  # fmt: skip
+    "META_FILE",
+    "SCHEMA_VERSION",
+    "atomic_write",
+    "list_column",
+    "read_meta",
+    "table_from_columns",
+    "table_from_rows",
+    "write_meta",
+    "write_table",
+]

@@ -64,7 +64,10 @@ def list_column(values: np.ndarray) -> pa.ListArray:
 
 def table_from_columns(columns: Mapping[str, Any], schema: pa.Schema | None = None) -> pa.Table:
     """Build a table from column arrays: 2-D arrays become list columns, everything else plain."""
-    arrays = {name: list_column(v) if isinstance(v, np.ndarray) and v.ndim == 2 else pa.array(v) for name, v in columns.items()}
+    arrays = {
+        name: list_column(v) if isinstance(v, np.ndarray) and v.ndim == 2 else pa.array(v)
+        for name, v in columns.items()
+    }
     table = pa.table(arrays)
     return table.cast(schema) if schema is not None else table
 
@@ -75,7 +78,9 @@ def table_from_rows(rows: Iterable[Mapping[str, Any]], schema: pa.Schema | None 
     return pa.Table.from_pylist(plain, schema=schema)
 
 
-def write_table(path: str | Path, data: pa.Table | Iterable[Mapping[str, Any]], schema: pa.Schema | None = None) -> Path:
+def write_table(
+    path: str | Path, data: pa.Table | Iterable[Mapping[str, Any]], schema: pa.Schema | None = None
+) -> Path:
     """Write a Parquet file atomically from a pyarrow table or from row dicts (``schema`` fixes the
     column types, and is needed for a table with no rows)."""
     table = data if isinstance(data, pa.Table) else table_from_rows(data, schema)

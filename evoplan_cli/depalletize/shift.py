@@ -40,12 +40,25 @@ from evoplan_cli.simulation.simulate import execution_settings
 from evoplan_cli.timing.parameterize import time_parameterize
 
 STRATEGIES: tuple[str, ...] = ("registry+proposed", "worst-case", "oracle")
-SHIFT_SCHEMA = pa.schema([
-    ("strategy", pa.string()), ("pick_index", pa.int64()), ("object", pa.string()), ("registered", pa.bool_()),
-    ("mass_kg", pa.float64()), ("transfer", pa.int64()), ("timing", pa.string()), ("executed_time_s", pa.float64()),
-    ("return_time_s", pa.float64()), ("handling_time_s", pa.float64()), ("cycle_time_s", pa.float64()),
-    ("peak_fx_n", pa.float64()), ("peak_fy_n", pa.float64()), ("violations", pa.int64()), ("dropped", pa.bool_()),
-])  # fmt: skip
+SHIFT_SCHEMA = pa.schema(
+    [
+        ("strategy", pa.string()),
+        ("pick_index", pa.int64()),
+        ("object", pa.string()),
+        ("registered", pa.bool_()),
+        ("mass_kg", pa.float64()),
+        ("transfer", pa.int64()),
+        ("timing", pa.string()),
+        ("executed_time_s", pa.float64()),
+        ("return_time_s", pa.float64()),
+        ("handling_time_s", pa.float64()),
+        ("cycle_time_s", pa.float64()),
+        ("peak_fx_n", pa.float64()),
+        ("peak_fy_n", pa.float64()),
+        ("violations", pa.int64()),
+        ("dropped", pa.bool_()),
+    ]
+)
 
 
 @dataclass(frozen=True)
@@ -82,8 +95,9 @@ class CellTransfer:
     worst_case: TimingSource
 
 
-def shift_transfers(plant: Plant, strut: StrutPlant, recipe: Recipe, settings: ExecutionSettings,
-                    heaviest: Payload) -> list[CellTransfer]:  # fmt: skip
+def shift_transfers(
+    plant: Plant, strut: StrutPlant, recipe: Recipe, settings: ExecutionSettings, heaviest: Payload
+) -> list[CellTransfer]:
     """The shift's ``depalletize.transfers`` RRT transfers (obstacle heights seeded by the recipe).
 
     A transfer is kept only if one acceleration override keeps the heaviest object under the shear
@@ -97,23 +111,39 @@ def shift_transfers(plant: Plant, strut: StrutPlant, recipe: Recipe, settings: E
         planned = planner.plan(plan_id, float(rng.uniform(low, high)))
         if not planned.ok:
             continue
-        tr = Transfer(f"rrt-{plan_id}", planned.plan.path, plant.velocity_limit, plant.acceleration_limit,
-                      recipe.timing.grid_per_segment, planned.obstacle_height_m)  # fmt: skip
-        worst = speed_adjust(tr.path, tr.velocity_limit, tr.acceleration_limit, strut, heaviest, settings,
-                             tr.grid_per_segment)  # fmt: skip
+        tr = Transfer(
+            f"rrt-{plan_id}",
+            planned.plan.path,
+            plant.velocity_limit,
+            plant.acceleration_limit,
+            recipe.timing.grid_per_segment,
+            planned.obstacle_height_m,
+        )
+        worst = speed_adjust(
+            tr.path, tr.velocity_limit, tr.acceleration_limit, strut, heaviest, settings, tr.grid_per_segment
+        )
         if worst.feasible:
             cell.append(CellTransfer(tr, FixedTiming(worst.trajectory)))
         if len(cell) == recipe.depalletize.transfers:
             return cell
-    raise InputError(f"{recipe.source}: depalletize.transfers: only {len(cell)} RRT transfers keep the heaviest "
-                     f"object ({heaviest.mass_kg} kg) under {settings.violation_n} N")  # fmt: skip
+    raise InputError(
+        f"{recipe.source}: depalletize.transfers: only {len(cell)} RRT transfers keep the heaviest "
+        f"object ({heaviest.mass_kg} kg) under {settings.violation_n} N"
+    )
 
 
 class ShiftRunner:
     """Times and executes the picks of a shift under each strategy."""
 
-    def __init__(self, recipe: Recipe, policy, plant: Plant, strut: StrutPlant,  # noqa: ANN001
-                 settings: ExecutionSettings, cell: list[CellTransfer]) -> None:  # fmt: skip
+    def __init__(
+        self,
+        recipe: Recipe,
+        policy,
+        plant: Plant,
+        strut: StrutPlant,
+        settings: ExecutionSettings,
+        cell: list[CellTransfer],
+    ) -> None:
         self.recipe, self.policy = recipe, policy
         self.plant, self.strut, self.settings, self.cell = plant, strut, settings, cell
 
@@ -123,12 +153,23 @@ class ShiftRunner:
             return self.cell[pick.transfer].worst_case, "worst-case override", None
         if strategy == "oracle":
             self.plant.set_payload(pick.payload.mass_kg, pick.payload.com_offset_m)
-            trajectory, _ = oracle_trajectory(self.plant, tr.path, tr.velocity_limit, tr.acceleration_limit,
-                                              self.settings.violation_n, tr.grid_per_segment)  # fmt: skip
+            trajectory, _ = oracle_trajectory(
+                self.plant,
+                tr.path,
+                tr.velocity_limit,
+                tr.acceleration_limit,
+                self.settings.violation_n,
+                tr.grid_per_segment,
+            )
             return FixedTiming(trajectory), "oracle", None
         if pick.registered:
-            trajectory = time_parameterize(tr.path, tr.velocity_limit, tr.acceleration_limit,
-                                           acceleration_scaling=pick.override, grid_per_segment=tr.grid_per_segment)  # fmt: skip
+            trajectory = time_parameterize(
+                tr.path,
+                tr.velocity_limit,
+                tr.acceleration_limit,
+                acceleration_scaling=pick.override,
+                grid_per_segment=tr.grid_per_segment,
+            )
             return FixedTiming(trajectory), "hand-tuned", None
         return RetimedTiming(tr.retimer()), "proposed", self.policy.controller(tr)
 
@@ -140,12 +181,22 @@ class ShiftRunner:
         back, handling = tr.original().duration, self.recipe.depalletize.handling_time_s
         peak = episode.peak_shear
         row = {
-            "strategy": strategy, "pick_index": pick.index, "object": pick.name, "registered": pick.registered,
-            "mass_kg": pick.payload.mass_kg, "transfer": pick.transfer, "timing": label,
-            "executed_time_s": episode.executed_time_s, "return_time_s": back, "handling_time_s": handling,
-            "cycle_time_s": episode.executed_time_s + back + handling, "peak_fx_n": float(peak[0]),
-            "peak_fy_n": float(peak[1]), "violations": episode.violations, "dropped": episode.dropped,
-        }  # fmt: skip
+            "strategy": strategy,
+            "pick_index": pick.index,
+            "object": pick.name,
+            "registered": pick.registered,
+            "mass_kg": pick.payload.mass_kg,
+            "transfer": pick.transfer,
+            "timing": label,
+            "executed_time_s": episode.executed_time_s,
+            "return_time_s": back,
+            "handling_time_s": handling,
+            "cycle_time_s": episode.executed_time_s + back + handling,
+            "peak_fx_n": float(peak[0]),
+            "peak_fy_n": float(peak[1]),
+            "violations": episode.violations,
+            "dropped": episode.dropped,
+        }
         return row, episode
 
 
@@ -154,11 +205,14 @@ def totals(rows: list[dict]) -> dict:
     cycle = float(sum(r["cycle_time_s"] for r in rows))
     completed = sum(not r["dropped"] for r in rows)
     return {
-        "picks": len(rows), "completed": completed, "drops": sum(r["dropped"] for r in rows),
+        "picks": len(rows),
+        "completed": completed,
+        "drops": sum(r["dropped"] for r in rows),
         "violations": int(sum(r["violations"] for r in rows)),
-        "transfer_time_s": float(sum(r["executed_time_s"] for r in rows)), "cycle_time_s": cycle,
+        "transfer_time_s": float(sum(r["executed_time_s"] for r in rows)),
+        "cycle_time_s": cycle,
         "picks_per_hour": 3600.0 * completed / cycle if cycle > 0 else 0.0,
-    }  # fmt: skip
+    }
 
 
 def run_depalletize(recipe: Recipe, registry: Registry, model_dir: Path, out: Path) -> dict:
@@ -179,8 +233,9 @@ def run_depalletize(recipe: Recipe, registry: Registry, model_dir: Path, out: Pa
     report["comparison"] = {
         "throughput_gain_vs_worst_case": mixed / worst - 1.0 if worst > 0 else None,
         "throughput_share_of_oracle": mixed / oracle if oracle > 0 else None,
-        "registered_picks": sum(p.registered for p in picks), "unknown_picks": sum(not p.registered for p in picks),
-    }  # fmt: skip
+        "registered_picks": sum(p.registered for p in picks),
+        "unknown_picks": sum(not p.registered for p in picks),
+    }
     write_table(out / "shift.parquet", rows, SHIFT_SCHEMA)
     text = json.dumps(report, indent=2).encode()
     atomic_write(out / "depalletize.json", lambda f: f.write(text))
@@ -192,8 +247,10 @@ def report_text(report: dict, folder: Path) -> str:
     lines = [f"{'strategy':<20}{'picks/h':>9}{'done':>6}{'drops':>7}{'viol.':>7}{'transfer s':>12}{'cycle s':>10}"]
     for s in STRATEGIES:
         t = report[s]
-        lines.append(f"{s:<20}{t['picks_per_hour']:>9.1f}{t['completed']:>6}{t['drops']:>7}{t['violations']:>7}"
-                     f"{t['transfer_time_s']:>12.2f}{t['cycle_time_s']:>10.2f}")  # fmt: skip
+        lines.append(
+            f"{s:<20}{t['picks_per_hour']:>9.1f}{t['completed']:>6}{t['drops']:>7}{t['violations']:>7}"
+            f"{t['transfer_time_s']:>12.2f}{t['cycle_time_s']:>10.2f}"
+        )
     gain = report["comparison"]["throughput_gain_vs_worst_case"]
     if gain is not None:
         lines.append(f"registry + learned policy: {100 * gain:+.1f} % picks/h against the worst-case manual speed")

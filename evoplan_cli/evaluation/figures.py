@@ -12,12 +12,12 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-import pandas as pd  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
+import pandas as pd
 
-from evoplan_cli.evaluation.runner import METHODS, N_ACTIONS, action_label  # noqa: E402
-from evoplan_cli.evaluation.summary import bin_index  # noqa: E402
+from evoplan_cli.evaluation.runner import METHODS, N_ACTIONS, action_label
+from evoplan_cli.evaluation.summary import bin_index
 
 STYLE = {  # colour and marker per method, the same in every figure
     "original": ("tab:red", "o"),
@@ -40,8 +40,13 @@ def _save(figure: plt.Figure, path: Path) -> Path:
 def _limit_lines(axis: plt.Axes, violation_n: float, drop_n: float, symmetric: bool) -> None:
     """Dashed violation limit and dotted drop threshold (both signs when ``symmetric``)."""
     for sign in (1, -1) if symmetric else (1,):
-        axis.axhline(sign * violation_n, color="tab:orange", ls="--", lw=1,
-                     label=f"limit ±{violation_n:g} N" if sign == 1 else None)  # fmt: skip
+        axis.axhline(
+            sign * violation_n,
+            color="tab:orange",
+            ls="--",
+            lw=1,
+            label=f"limit ±{violation_n:g} N" if sign == 1 else None,
+        )
         axis.axhline(sign * drop_n, color="tab:red", ls=":", lw=1, label=f"drop ±{drop_n:g} N" if sign == 1 else None)
 
 
@@ -57,8 +62,12 @@ def action_rates_figure(summary: dict, path: Path) -> Path:
     for k in range(N_ACTIONS):
         axis.bar(labels, 100 * rates[:, k], bottom=bottom, color=colours[k], label=action_label(k))
         bottom += 100 * rates[:, k]
-    axis.set(xlabel="object mass (kg), n = episodes", ylabel="share of waypoints (%)", ylim=(0, 100),
-             title="Selected action rate by mass, proposed (paper Fig. 7)")  # fmt: skip
+    axis.set(
+        xlabel="object mass (kg), n = episodes",
+        ylabel="share of waypoints (%)",
+        ylim=(0, 100),
+        title="Selected action rate by mass, proposed (paper Fig. 7)",
+    )
     axis.legend(title="acceleration", bbox_to_anchor=(1.01, 1), loc="upper left", fontsize=9)
     axis.tick_params(axis="x", labelsize=8)
     return _save(figure, path)
@@ -68,8 +77,12 @@ def sensor_by_mass_figure(episodes: pd.DataFrame, summary: dict, edges: np.ndarr
     """Paper Fig. 8: mean peak |A_x|, |A_y| (accelerometer) and |F_x|, |F_y| per mass bin, original vs proposed."""
     trials = episodes[~episodes.case].assign(bin=lambda d: bin_index(d.mass_kg, edges))
     centre = 0.5 * (edges[:-1] + edges[1:])
-    panels = [("peak_ax_mps2", "mean peak |A_x| (m/s²)"), ("peak_ay_mps2", "mean peak |A_y| (m/s²)"),
-              ("peak_fx_n", "mean peak |F_x| (N)"), ("peak_fy_n", "mean peak |F_y| (N)")]  # fmt: skip
+    panels = [
+        ("peak_ax_mps2", "mean peak |A_x| (m/s²)"),
+        ("peak_ay_mps2", "mean peak |A_y| (m/s²)"),
+        ("peak_fx_n", "mean peak |F_x| (N)"),
+        ("peak_fy_n", "mean peak |F_y| (N)"),
+    ]
     figure, axes = plt.subplots(2, 2, figsize=(10, 6.5), sharex=True)
     for axis, (column, label) in zip(axes.flat, panels):
         for method in ("original", "proposed"):
@@ -124,11 +137,19 @@ def transport_time_figure(episodes: pd.DataFrame, summary: dict, path: Path) -> 
         done, dropped = runs[~runs.dropped], runs[runs.dropped]
         axis.plot(done.mass_kg, done.executed_time_s, color=colour, marker=marker, ms=5, lw=0.8, label=method)
         if len(dropped):
-            axis.scatter(dropped.mass_kg, dropped.executed_time_s, facecolors="none", edgecolors=colour, marker="o",
-                         s=40, label=f"{method}: dropped (time of drop)")  # fmt: skip
+            axis.scatter(
+                dropped.mass_kg,
+                dropped.executed_time_s,
+                facecolors="none",
+                edgecolors=colour,
+                marker="o",
+                s=40,
+                label=f"{method}: dropped (time of drop)",
+            )
     axis.axhline(summary["planned_time_s"], color="gray", ls="--", lw=1, label="planned (original timing)")
-    axis.set(xlabel="object mass (kg)", ylabel="transport time (s)",
-             title="Transport time by mass on the evaluation meander")  # fmt: skip
+    axis.set(
+        xlabel="object mass (kg)", ylabel="transport time (s)", title="Transport time by mass on the evaluation meander"
+    )
     axis.grid(alpha=0.3)
     axis.legend(fontsize=8, bbox_to_anchor=(1.01, 1), loc="upper left")
     return _save(figure, path)
@@ -167,16 +188,29 @@ def weights_figure(episodes: pd.DataFrame, study: dict, plant: str, path: Path) 
         for axis, column in zip(axes[:2], ("peak_fx_n", "peak_fy_n")):
             stats = mine.groupby("n_weights")[column].agg(["mean", "min", "max"])
             spread = np.clip([stats["mean"] - stats["min"], stats["max"] - stats["mean"]], 0, None)  # rounding
-            axis.errorbar(stats.index, stats["mean"], yerr=spread, color=colour, marker=marker, ms=5, capsize=3,
-                          label=method)  # fmt: skip
+            axis.errorbar(
+                stats.index, stats["mean"], yerr=spread, color=colour, marker=marker, ms=5, capsize=3, label=method
+            )
             if len(dropped):
-                axis.scatter(dropped.n_weights, dropped[column], facecolors="none", edgecolors=colour, s=40,
-                             label=f"{method}: dropped (peak up to the drop)")  # fmt: skip
+                axis.scatter(
+                    dropped.n_weights,
+                    dropped[column],
+                    facecolors="none",
+                    edgecolors=colour,
+                    s=40,
+                    label=f"{method}: dropped (peak up to the drop)",
+                )
         time = done.groupby("n_weights").executed_time_s.mean()
         axes[2].plot(time.index, time.to_numpy(), color=colour, marker=marker, ms=5, label=method)
         if len(dropped):
-            axes[2].scatter(dropped.n_weights, dropped.executed_time_s, facecolors="none", edgecolors=colour, s=40,
-                            label=f"{method}: dropped (time of drop)")  # fmt: skip
+            axes[2].scatter(
+                dropped.n_weights,
+                dropped.executed_time_s,
+                facecolors="none",
+                edgecolors=colour,
+                s=40,
+                label=f"{method}: dropped (time of drop)",
+            )
     _weights_axes(axes, study)
     for axis in axes[::2]:  # F_y shares F_x's legend
         axis.legend(fontsize=7, bbox_to_anchor=(1.01, 1), loc="upper left")
@@ -197,8 +231,16 @@ def gap_figure(episodes: pd.DataFrame, study: dict, path: Path) -> Path:
             series = [mine.groupby("n_weights")[c].mean() for c in ("peak_fx_n", "peak_fy_n")]
             series.append(mine[~mine.dropped].groupby("n_weights").executed_time_s.mean())
             for axis, values in zip(axes, series):
-                axis.plot(values.index, values.to_numpy(), style, color=colour, marker=marker, ms=4, lw=1.2,
-                          label=f"{method}, {plant}")  # fmt: skip
+                axis.plot(
+                    values.index,
+                    values.to_numpy(),
+                    style,
+                    color=colour,
+                    marker=marker,
+                    ms=4,
+                    lw=1.2,
+                    label=f"{method}, {plant}",
+                )
     _weights_axes(axes, study)
     axes[0].legend(fontsize=7, bbox_to_anchor=(1.01, 1), loc="upper left")
     return _save(figure, path)

@@ -43,8 +43,9 @@ def eval_folder(run_dir: Path) -> Path:
     for folder in (run_dir / "eval", run_dir):
         if (folder / "summary.json").is_file() or (folder / STUDY_FILE).is_file():
             return folder
-    raise InputError(f"{run_dir}: no summary.json or {STUDY_FILE} in it or in {run_dir / 'eval'} "
-                     "(run `evoplan eval` first)")  # fmt: skip
+    raise InputError(
+        f"{run_dir}: no summary.json or {STUDY_FILE} in it or in {run_dir / 'eval'} (run `evoplan eval` first)"
+    )
 
 
 def _read(path: Path, schema: type[Summary] | type[TransferStudy]) -> dict:
@@ -87,25 +88,57 @@ def report_text(summary: dict, figures: dict[str, str]) -> str:
     s = summary
     case_mass = next(iter(s["case_4_89kg"].values()))["mass_kg"]
     methods = [m for m in METHODS if m in s["methods"]]
-    claims = _table(["claim", "paper", "measured", "result"], [
-        [c["statement"], c["paper"], ", ".join(f"{k} = {_value(v)}" for k, v in c["measured"].items()), _verdict(c["passed"])]
-        for c in s["claims"]
-    ])  # fmt: skip
+    claims = _table(
+        ["claim", "paper", "measured", "result"],
+        [
+            [
+                c["statement"],
+                c["paper"],
+                ", ".join(f"{k} = {_value(v)}" for k, v in c["measured"].items()),
+                _verdict(c["passed"]),
+            ]
+            for c in s["claims"]
+        ],
+    )
     stats = _table(
-        ["method", "completed", "mean T (s)", "max T (s)", "max abs F_x (N)", "max abs F_y (N)", "violating waypoints", "drops"],
-        [[m, f"{st['completed']}/{st['episodes']}", st["mean_time_s"], st["max_time_s"], st["max_abs_fx_n"],
-          st["max_abs_fy_n"], st["violations"], st["drops"]] for m, st in ((m, s["methods"][m]) for m in methods)],
-    )  # fmt: skip
+        [
+            "method",
+            "completed",
+            "mean T (s)",
+            "max T (s)",
+            "max abs F_x (N)",
+            "max abs F_y (N)",
+            "violating waypoints",
+            "drops",
+        ],
+        [
+            [
+                m,
+                f"{st['completed']}/{st['episodes']}",
+                st["mean_time_s"],
+                st["max_time_s"],
+                st["max_abs_fx_n"],
+                st["max_abs_fy_n"],
+                st["violations"],
+                st["drops"],
+            ]
+            for m, st in ((m, s["methods"][m]) for m in methods)
+        ],
+    )
     case = _table(
         ["method", "T (s)", "peak abs F_x (N)", "peak abs F_y (N)", "violating waypoints", "dropped"],
-        [[m, c["time_s"], c["peak_fx_n"], c["peak_fy_n"], c["violations"], c["dropped"]]
-         for m, c in ((m, s["case_4_89kg"][m]) for m in methods)],
-    )  # fmt: skip
+        [
+            [m, c["time_s"], c["peak_fx_n"], c["peak_fy_n"], c["violations"], c["dropped"]]
+            for m, c in ((m, s["case_4_89kg"][m]) for m in methods)
+        ],
+    )
     actions = _table(
         ["mass (kg)", "episodes", *map(action_label, range(N_ACTIONS))],
-        [[_bin(b), b["episodes"], *([f"{100 * r:.0f} %" for r in b["rates"]] if b["rates"] else [None] * N_ACTIONS)]
-         for b in s["action_rate_by_mass"]],
-    )  # fmt: skip
+        [
+            [_bin(b), b["episodes"], *([f"{100 * r:.0f} %" for r in b["rates"]] if b["rates"] else [None] * N_ACTIONS)]
+            for b in s["action_rate_by_mass"]
+        ],
+    )
     ratios = _table(
         ["mass (kg)", "episodes", "proposed / oracle", "proposed / speed-adjust"],
         [[_bin(b), b["episodes"], b["proposed_over_oracle"], b["proposed_over_speed_adjust"]] for b in s["ratios"]],
@@ -114,16 +147,16 @@ def report_text(summary: dict, figures: dict[str, str]) -> str:
     pictures = "\n\n".join(f"![{caption}]({path})\n\n*{caption}.*" for caption, path in figures.items())
     return f"""# Evaluation report
 
-Recipe `{s['recipe']}`, model `{s['model']}`, robot `{s['robot']}`, path `{s['path']}` (never used in training).
-{s['trials']} trials with random masses, plus the paper's {case_mass:g} kg case; limits: violation
-±{s['violation_n']:g} N, drop ±{s['drop_n']:g} N on the strut shear F_x, F_y (sensor frame). The
-original timing takes {s['planned_time_s']:.3f} s. Times are transport times of completed runs.
+Recipe `{s["recipe"]}`, model `{s["model"]}`, robot `{s["robot"]}`, path `{s["path"]}` (never used in training).
+{s["trials"]} trials with random masses, plus the paper's {case_mass:g} kg case; limits: violation
+±{s["violation_n"]:g} N, drop ±{s["drop_n"]:g} N on the strut shear F_x, F_y (sensor frame). The
+original timing takes {s["planned_time_s"]:.3f} s. Times are transport times of completed runs.
 
-## Claims ({passed} of {len(s['claims'])} pass)
+## Claims ({passed} of {len(s["claims"])} pass)
 
 {claims}
 
-## Methods over the {s['trials']} trials
+## Methods over the {s["trials"]} trials
 
 {stats}
 
@@ -164,14 +197,32 @@ def weights_table(plant: dict) -> str:
     rows = []
     for r, o, p in zip(plant["table"], original, proposed):
         mark = DROPPED_MARK if o["drops"] else ""
-        rows.append([f"{r['n_weights']:g}", f"{r['mass_kg']:.2f}",
-                     _arrow(o["mean_peak_fx_n"], p["mean_peak_fx_n"]), _pct(r["force_reduction_x_pct"]) + mark,
-                     _arrow(o["mean_peak_fy_n"], p["mean_peak_fy_n"]), _pct(r["force_reduction_y_pct"]) + mark,
-                     _arrow(r["original_time_s"], p["mean_time_s"], 3), _pct(r["time_increase_pct"]),
-                     f"{o['violating_runs']} → {p['violating_runs']}", f"{o['drops']} → {p['drops']}"])  # fmt: skip
-    header = ["weights", "mass (kg)", "peak abs F_x (N), original → proposed", "F_x reduction",
-              "peak abs F_y (N), original → proposed", "F_y reduction", "T (s), original → proposed",
-              "time increase", "violating runs", "drops"]  # fmt: skip
+        rows.append(
+            [
+                f"{r['n_weights']:g}",
+                f"{r['mass_kg']:.2f}",
+                _arrow(o["mean_peak_fx_n"], p["mean_peak_fx_n"]),
+                _pct(r["force_reduction_x_pct"]) + mark,
+                _arrow(o["mean_peak_fy_n"], p["mean_peak_fy_n"]),
+                _pct(r["force_reduction_y_pct"]) + mark,
+                _arrow(r["original_time_s"], p["mean_time_s"], 3),
+                _pct(r["time_increase_pct"]),
+                f"{o['violating_runs']} → {p['violating_runs']}",
+                f"{o['drops']} → {p['drops']}",
+            ]
+        )
+    header = [
+        "weights",
+        "mass (kg)",
+        "peak abs F_x (N), original → proposed",
+        "F_x reduction",
+        "peak abs F_y (N), original → proposed",
+        "F_y reduction",
+        "T (s), original → proposed",
+        "time increase",
+        "violating runs",
+        "drops",
+    ]
     return _table(header, rows)
 
 
@@ -180,41 +231,77 @@ def gap_tables(study: dict) -> tuple[str, str]:
     plants = study["plants"]
     methods = [m for m in METHODS if m in next(iter(plants.values()))["methods"]]
     overall = _table(
-        ["method", "plant", "completed", "mean T (s)", "max abs F_x (N)", "max abs F_y (N)", "violating waypoints",
-         "violating runs", "drops"],
-        [[m, role, f"{st['completed']}/{st['episodes']}", st["mean_time_s"], st["max_abs_fx_n"], st["max_abs_fy_n"],
-          st["violations"], st["violating_episodes"], st["drops"]]
-         for m in methods for role, st in ((role, plant["methods"][m]) for role, plant in plants.items())],
-    )  # fmt: skip
+        [
+            "method",
+            "plant",
+            "completed",
+            "mean T (s)",
+            "max abs F_x (N)",
+            "max abs F_y (N)",
+            "violating waypoints",
+            "violating runs",
+            "drops",
+        ],
+        [
+            [
+                m,
+                role,
+                f"{st['completed']}/{st['episodes']}",
+                st["mean_time_s"],
+                st["max_abs_fx_n"],
+                st["max_abs_fy_n"],
+                st["violations"],
+                st["violating_episodes"],
+                st["drops"],
+            ]
+            for m in methods
+            for role, st in ((role, plant["methods"][m]) for role, plant in plants.items())
+        ],
+    )
     roles = list(plants)
     per_mass = zip(*(plants[role]["by_mass"]["proposed"] for role in roles))
-    header = ["mass (kg)"] + [f"{q}, {' / '.join(roles)}" for q in
-                              ("mean T (s)", "mean peak abs F_x (N)", "mean peak abs F_y (N)", "violating runs", "drops")]
-    rows = [[f"{cells[0]['mass_kg']:.2f}", *(" / ".join(_value(c[key]) for c in cells) for key in
-             ("mean_time_s", "mean_peak_fx_n", "mean_peak_fy_n", "violating_runs", "drops"))] for cells in per_mass]
+    header = ["mass (kg)"] + [
+        f"{q}, {' / '.join(roles)}"
+        for q in ("mean T (s)", "mean peak abs F_x (N)", "mean peak abs F_y (N)", "violating runs", "drops")
+    ]
+    rows = [
+        [
+            f"{cells[0]['mass_kg']:.2f}",
+            *(
+                " / ".join(_value(c[key]) for c in cells)
+                for key in ("mean_time_s", "mean_peak_fx_n", "mean_peak_fy_n", "violating_runs", "drops")
+            ),
+        ]
+        for cells in per_mass
+    ]
     return overall, _table(header, rows)
 
 
 def study_report_text(study: dict, figures: dict[str, str]) -> str:
     """The Section V report as Markdown; ``figures`` maps captions to paths relative to the report."""
     s, roles = study, list(study["plants"])
-    plants = "; ".join(f"`{role}`: {p['plant']['kind']}" + (f" `{p['plant']['fmu']}`" if p["plant"]["fmu"] else "")
-                       + (f" with {p['plant']['parameters']}" if p["plant"]["parameters"] else "")
-                       for role, p in s["plants"].items())  # fmt: skip
-    paper = _table(["quantity", "paper (real RV-7FL)", *roles],
-                   [[c["quantity"], c["paper"], *(_pct(c["measured"][r]) for r in roles)] for c in s["comparisons"]])
+    plants = "; ".join(
+        f"`{role}`: {p['plant']['kind']}"
+        + (f" `{p['plant']['fmu']}`" if p["plant"]["fmu"] else "")
+        + (f" with {p['plant']['parameters']}" if p["plant"]["parameters"] else "")
+        for role, p in s["plants"].items()
+    )
+    paper = _table(
+        ["quantity", "paper (real RV-7FL)", *roles],
+        [[c["quantity"], c["paper"], *(_pct(c["measured"][r]) for r in roles)] for c in s["comparisons"]],
+    )
     tables = "\n\n".join(f"### On the {role}\n\n{weights_table(plant)}" for role, plant in s["plants"].items())
     overall, per_mass = gap_tables(s)
     pictures = "\n\n".join(f"![{caption}]({path})\n\n*{caption}.*" for caption, path in figures.items())
     masses = ", ".join(f"{m:g}" for m in s["masses_kg"])
     return f"""# Transfer study report (paper Section V)
 
-Recipe `{s['recipe']}`, model `{s['model']}`, robot `{s['robot']}`, path `{s['path']}` (never used in training).
-Masses {masses} kg ({s['weight_kg']:g} kg weights), {s['repeats']} runs each with different sensor-noise
+Recipe `{s["recipe"]}`, model `{s["model"]}`, robot `{s["robot"]}`, path `{s["path"]}` (never used in training).
+Masses {masses} kg ({s["weight_kg"]:g} kg weights), {s["repeats"]} runs each with different sensor-noise
 seeds, the same masses and seeds on every plant. Plants: {plants} (`simulator` is the plant of training).
-Limits: violation ±{s['violation_n']:g} N, drop ±{s['drop_n']:g} N on the strut shear F_x, F_y (sensor frame);
+Limits: violation ±{s["violation_n"]:g} N, drop ±{s["drop_n"]:g} N on the strut shear F_x, F_y (sensor frame);
 peaks are means over the runs (a dropped run's up to its drop), times those of the completed runs; the
-original timing takes {s['planned_time_s']:.3f} s. A force reduction is 1 − proposed / original of the mean
+original timing takes {s["planned_time_s"]:.3f} s. A force reduction is 1 − proposed / original of the mean
 peaks ({DROPPED_MARK}: the original dropped in some runs; a dropped run's peak stops at the drop, so the reduction
 is understated); the time increase is against the original's mean time (its planned duration where every
 original run dropped).
@@ -247,9 +334,15 @@ def run_study_report(run_dir: Path, folder: Path) -> Path:
     """Draw the weights study's figures into ``folder/figures`` and write ``run_dir/report.md``."""
     study = _read(folder / STUDY_FILE, TransferStudy)
     episodes = pd.read_parquet(folder / "episodes.parquet")
-    drawn = {f"Force and transport time by number of weights on the {role} (paper Fig. 11)":
-             weights_figure(episodes, study, role, folder / "figures" / f"fig11_{role}.png") for role in study["plants"]}
-    drawn["Sim-to-real gap: every method on every plant"] = gap_figure(episodes, study, folder / "figures" / "sim_to_real_gap.png")
+    drawn = {
+        f"Force and transport time by number of weights on the {role} (paper Fig. 11)": weights_figure(
+            episodes, study, role, folder / "figures" / f"fig11_{role}.png"
+        )
+        for role in study["plants"]
+    }
+    drawn["Sim-to-real gap: every method on every plant"] = gap_figure(
+        episodes, study, folder / "figures" / "sim_to_real_gap.png"
+    )
     figures = {caption: os.path.relpath(path, run_dir) for caption, path in drawn.items()}
     text = study_report_text(study, figures).encode()
     return atomic_write(run_dir / "report.md", lambda file: file.write(text))
@@ -264,8 +357,11 @@ def run_report(run_dir: Path) -> Path:
     summary = read_summary(folder)
     episodes = pd.read_parquet(folder / "episodes.parquet")
     case_ids = episodes.episode_index[episodes.case].tolist()
-    ticks = pq.read_table(folder / "ticks.parquet", columns=["episode_index", "timestamp", "force"],
-                          filters=[("episode_index", "in", case_ids)]).to_pandas()  # fmt: skip
+    ticks = pq.read_table(
+        folder / "ticks.parquet",
+        columns=["episode_index", "timestamp", "force"],
+        filters=[("episode_index", "in", case_ids)],
+    ).to_pandas()
     paths = list(FIGURES)
     figure_dir = folder / "figures"
     drawn = [

@@ -48,15 +48,18 @@ METHODS: tuple[str, ...] = get_args(EvalMethod)
 ACTION_STEP = 0.1
 N_ACTIONS = 6
 
-EVAL_EPISODES_SCHEMA = pa.schema([
-    *EPISODES_SCHEMA,
-    ("trial", pa.int64()),  # trial number; the same trial (mass, noise seed) for every method
-    ("case", pa.bool_()),  # the paper's 4.89 kg case (Fig. 9), not one of the random trials
-    ("peak_ax_mps2", pa.float64()), ("peak_ay_mps2", pa.float64()),  # peak |A_x|, |A_y| of the accelerometer
-    ("actions", pa.list_(pa.int64())),  # the policy's action at each waypoint (proposed; empty for fixed timings)
-    ("override", pa.float64()),  # speed-adjust acceleration override (NaN for other methods)
-    ("identified_mass_kg", pa.float64()),  # identify-oracle's mass estimate (NaN for other methods)
-])  # fmt: skip
+EVAL_EPISODES_SCHEMA = pa.schema(
+    [
+        *EPISODES_SCHEMA,
+        ("trial", pa.int64()),  # trial number; the same trial (mass, noise seed) for every method
+        ("case", pa.bool_()),  # the paper's 4.89 kg case (Fig. 9), not one of the random trials
+        ("peak_ax_mps2", pa.float64()),
+        ("peak_ay_mps2", pa.float64()),  # peak |A_x|, |A_y| of the accelerometer
+        ("actions", pa.list_(pa.int64())),  # the policy's action at each waypoint (proposed; empty for fixed timings)
+        ("override", pa.float64()),  # speed-adjust acceleration override (NaN for other methods)
+        ("identified_mass_kg", pa.float64()),  # identify-oracle's mass estimate (NaN for other methods)
+    ]
+)
 
 
 @dataclass(frozen=True)
@@ -145,26 +148,40 @@ class MeanderRunner:
         return timing, full_speed, found
 
     def _baseline(self, method: str, payload: Payload, seed: int) -> tuple[TimingSource, dict]:
-        return baseline_timing(method, self.transfer, self.plant, self.strut_plant, payload, self.settings,
-                               self.worst_case, seed)  # fmt: skip
+        return baseline_timing(
+            method, self.transfer, self.plant, self.strut_plant, payload, self.settings, self.worst_case, seed
+        )
 
     def run(self, method: str, trial: Trial, episode_index: int) -> tuple[dict, pa.Table]:
         """Execute one episode; its row of ``episodes.parquet`` and its ticks."""
         payload = Payload(trial.mass_kg)
         timing, controller, found = self.timing(method, payload, trial.seed)
-        episode = execute(timing, self.strut_plant, payload, self.transfer.q_start, self.settings, controller, trial.seed)
+        episode = execute(
+            timing, self.strut_plant, payload, self.transfer.q_start, self.settings, controller, trial.seed
+        )
         return self.row(method, trial, episode_index, episode, found), ticks_table([(episode_index, episode)])
 
     def row(self, method: str, trial: Trial, episode_index: int, episode: Episode, found: dict) -> dict:
-        info = EpisodeInfo(episode_index, self.plant.name, method, self.transfer.name, Payload(trial.mass_kg),
-                           self.transfer.obstacle_height_m, trial.seed, self.planned_time_s)  # fmt: skip
+        info = EpisodeInfo(
+            episode_index,
+            self.plant.name,
+            method,
+            self.transfer.name,
+            Payload(trial.mass_kg),
+            self.transfer.obstacle_height_m,
+            trial.seed,
+            self.planned_time_s,
+        )
         accel = np.abs(episode.readings.measured_accel[:, :2]).max(axis=0) if len(episode.t) else np.zeros(2)
         return episode_row(info, episode) | {
-            "trial": trial.index, "case": trial.case, "peak_ax_mps2": float(accel[0]), "peak_ay_mps2": float(accel[1]),
+            "trial": trial.index,
+            "case": trial.case,
+            "peak_ax_mps2": float(accel[0]),
+            "peak_ay_mps2": float(accel[1]),
             "actions": actions_from_scales(episode.scales).tolist() if method == "proposed" else [],
             "override": found.get("override", float("nan")),
             "identified_mass_kg": found.get("identified_mass_kg", float("nan")),
-        }  # fmt: skip
+        }
 
 
 _runner: MeanderRunner | None = None  # one per worker process
@@ -195,8 +212,10 @@ def run_episodes(
             with ProcessPoolExecutor(workers, context, initializer=_start_worker, initargs=(recipe, model_dir)) as pool:
                 results = list(pool.map(_run_task, tasks))
         except BrokenProcessPool:
-            raise RunFailure("an evaluation worker process died (killed, or out of memory); rerun, or with "
-                             "--set eval.workers=1 (one process)") from None  # fmt: skip
+            raise RunFailure(
+                "an evaluation worker process died (killed, or out of memory); rerun, or with "
+                "--set eval.workers=1 (one process)"
+            ) from None
     rows, ticks = zip(*results)
     return list(rows), pa.concat_tables(ticks)
 
@@ -205,7 +224,9 @@ def check_model(recipe: Recipe, model_dir: Path) -> None:
     """The model must exist and observe what the recipe's executor gives it (same feature mask)."""
     policy = load_policy(model_dir)
     if policy.robot != recipe.robot:
-        raise InputError(f"--model {model_dir}: trained on robot '{policy.robot}', but {recipe.source}: robot is '{recipe.robot}'")
+        raise InputError(
+            f"--model {model_dir}: trained on robot '{policy.robot}', but {recipe.source}: robot is '{recipe.robot}'"
+        )
     if set(policy.feature_mask) != set(recipe.execution.feature_mask):
         raise InputError(
             f"--model {model_dir}: trained with feature mask {sorted(policy.feature_mask)}, but "
@@ -232,6 +253,12 @@ def run_eval(recipe: Recipe, model_dir: Path, out: Path | None = None, methods: 
     summary = summarize(pd.DataFrame(rows), recipe, model_dir)
     text = json.dumps(summary, indent=2).encode()
     atomic_write(folder / "summary.json", lambda file: file.write(text))
-    write_meta(folder, recipe, FEATURE_NAMES, tables=["episodes.parquet", "ticks.parquet"], model=str(model_dir),
-               methods=list(methods))  # fmt: skip
+    write_meta(
+        folder,
+        recipe,
+        FEATURE_NAMES,
+        tables=["episodes.parquet", "ticks.parquet"],
+        model=str(model_dir),
+        methods=list(methods),
+    )
     return {**summary, "out": str(folder)}

@@ -138,18 +138,28 @@ def bin_index(mass_kg: np.ndarray | pd.Series, edges: np.ndarray) -> np.ndarray:
 def method_stats(episodes: pd.DataFrame) -> MethodStats:
     done = episodes[~episodes.dropped]
     return MethodStats(
-        episodes=len(episodes), completed=len(done),
-        mean_time_s=_number(done.executed_time_s.mean()), max_time_s=_number(done.executed_time_s.max()),
-        max_abs_fx_n=float(episodes.peak_fx_n.max()), max_abs_fy_n=float(episodes.peak_fy_n.max()),
-        violations=int(episodes.violations.sum()), violating_episodes=int((episodes.violations > 0).sum()),
+        episodes=len(episodes),
+        completed=len(done),
+        mean_time_s=_number(done.executed_time_s.mean()),
+        max_time_s=_number(done.executed_time_s.max()),
+        max_abs_fx_n=float(episodes.peak_fx_n.max()),
+        max_abs_fy_n=float(episodes.peak_fy_n.max()),
+        violations=int(episodes.violations.sum()),
+        violating_episodes=int((episodes.violations > 0).sum()),
         drops=int(episodes.dropped.sum()),
-    )  # fmt: skip
+    )
 
 
 def case_result(row: tuple) -> CaseResult:
     """The paper's case for one method, from an ``itertuples`` row of the episodes."""
-    return CaseResult(mass_kg=row.mass_kg, time_s=row.executed_time_s, peak_fx_n=row.peak_fx_n, peak_fy_n=row.peak_fy_n,
-                      violations=row.violations, dropped=row.dropped)  # fmt: skip
+    return CaseResult(
+        mass_kg=row.mass_kg,
+        time_s=row.executed_time_s,
+        peak_fx_n=row.peak_fx_n,
+        peak_fy_n=row.peak_fy_n,
+        violations=row.violations,
+        dropped=row.dropped,
+    )
 
 
 def action_rates(proposed: pd.DataFrame, edges: np.ndarray) -> list[ActionRates]:
@@ -160,8 +170,15 @@ def action_rates(proposed: pd.DataFrame, edges: np.ndarray) -> list[ActionRates]
         actions = np.concatenate([np.asarray(a, dtype=int) for a in proposed.actions[bins == b]] or [np.zeros(0, int)])
         counts = np.bincount(actions, minlength=N_ACTIONS)
         rates = (counts / counts.sum()).tolist() if counts.sum() else None
-        table.append(ActionRates(mass_lo_kg=edges[b], mass_hi_kg=edges[b + 1], episodes=int((bins == b).sum()),
-                                 decisions=int(counts.sum()), rates=rates))  # fmt: skip
+        table.append(
+            ActionRates(
+                mass_lo_kg=edges[b],
+                mass_hi_kg=edges[b + 1],
+                episodes=int((bins == b).sum()),
+                decisions=int(counts.sum()),
+                rates=rates,
+            )
+        )
     return table
 
 
@@ -173,18 +190,24 @@ def paired(trials: pd.DataFrame, column: str) -> pd.DataFrame:
 def time_ratios(trials: pd.DataFrame, edges: np.ndarray) -> list[TimeRatios]:
     """Per-trial proposed/oracle and proposed/speed-adjust time ratios (completed proposed runs), per bin."""
     time, dropped, mass = paired(trials, "executed_time_s"), paired(trials, "dropped"), paired(trials, "mass_kg")
-    ratio = pd.DataFrame({
-        "mass_kg": mass["proposed"],
-        "oracle": time["proposed"] / time["oracle"],
-        "speed_adjust": time["proposed"] / time["speed-adjust"],
-    })[~dropped["proposed"].astype(bool)]  # fmt: skip
+    ratio = pd.DataFrame(
+        {
+            "mass_kg": mass["proposed"],
+            "oracle": time["proposed"] / time["oracle"],
+            "speed_adjust": time["proposed"] / time["speed-adjust"],
+        }
+    )[~dropped["proposed"].astype(bool)]
     bins = bin_index(ratio.mass_kg, edges)
     return [
-        TimeRatios(mass_lo_kg=edges[b], mass_hi_kg=edges[b + 1], episodes=int((bins == b).sum()),
-                   proposed_over_oracle=_number(ratio.oracle[bins == b].mean()),
-                   proposed_over_speed_adjust=_number(ratio.speed_adjust[bins == b].mean()))
+        TimeRatios(
+            mass_lo_kg=edges[b],
+            mass_hi_kg=edges[b + 1],
+            episodes=int((bins == b).sum()),
+            proposed_over_oracle=_number(ratio.oracle[bins == b].mean()),
+            proposed_over_speed_adjust=_number(ratio.speed_adjust[bins == b].mean()),
+        )
         for b in range(len(edges) - 1)
-    ]  # fmt: skip
+    ]
 
 
 def rank_correlation(x: pd.Series, y: pd.Series) -> Number:
@@ -203,22 +226,32 @@ def case_claims(case: dict[str, CaseResult], violation_n: float, drop_n: float) 
     shorter = 1.0 - proposed.time_s / adjusted.time_s
     mass = f"at {original.mass_kg:g} kg"
     return [
-        Claim(id="original-drops-at-case", statement=f"{mass} 'original' exceeds {drop_n:g} N and drops",
-              paper="-25 N crossed at 0.4 s, the object falls",
-              measured={"peak_shear_n": peak["original"], "dropped": original.dropped, "time_s": original.time_s},
-              passed=peak["original"] > drop_n and original.dropped),
-        Claim(id="proposed-within-limit-at-case",
-              statement=f"{mass} 'proposed' stays within +-{violation_n:g} N and does not drop",
-              paper="within +-15 N, no fall",
-              measured={"peak_fx_n": proposed.peak_fx_n, "peak_fy_n": proposed.peak_fy_n, "dropped": proposed.dropped},
-              passed=stable),
-        Claim(id="proposed-faster-than-speed-adjust-at-case",
-              statement=f"{mass} 'proposed' completes within the limit and faster than 'speed-adjust'",
-              paper="1.7 s vs 2.6 s, 35 % shorter",
-              measured={"proposed_time_s": proposed.time_s, "speed_adjust_time_s": adjusted.time_s,
-                        "shorter_pct": 100.0 * shorter},
-              passed=stable and shorter > 0),
-    ]  # fmt: skip
+        Claim(
+            id="original-drops-at-case",
+            statement=f"{mass} 'original' exceeds {drop_n:g} N and drops",
+            paper="-25 N crossed at 0.4 s, the object falls",
+            measured={"peak_shear_n": peak["original"], "dropped": original.dropped, "time_s": original.time_s},
+            passed=peak["original"] > drop_n and original.dropped,
+        ),
+        Claim(
+            id="proposed-within-limit-at-case",
+            statement=f"{mass} 'proposed' stays within +-{violation_n:g} N and does not drop",
+            paper="within +-15 N, no fall",
+            measured={"peak_fx_n": proposed.peak_fx_n, "peak_fy_n": proposed.peak_fy_n, "dropped": proposed.dropped},
+            passed=stable,
+        ),
+        Claim(
+            id="proposed-faster-than-speed-adjust-at-case",
+            statement=f"{mass} 'proposed' completes within the limit and faster than 'speed-adjust'",
+            paper="1.7 s vs 2.6 s, 35 % shorter",
+            measured={
+                "proposed_time_s": proposed.time_s,
+                "speed_adjust_time_s": adjusted.time_s,
+                "shorter_pct": 100.0 * shorter,
+            },
+            passed=stable and shorter > 0,
+        ),
+    ]
 
 
 def reducing_share_claim(policy: pd.DataFrame) -> Claim:
@@ -230,12 +263,15 @@ def reducing_share_claim(policy: pd.DataFrame) -> Claim:
     return Claim(
         id="reducing-actions-rise-with-mass",
         statement="the share of reducing actions rises with mass (rank correlation > 0, "
-                  f"share at >= {HEAVY_KG:g} kg above share below {LIGHT_KG:g} kg)",
+        f"share at >= {HEAVY_KG:g} kg above share below {LIGHT_KG:g} kg)",
         paper="more reducing actions as the weight increases (Fig. 7)",
-        measured={"spearman_rho": rho, "share_below_light": _number(light.mean()),
-                  "share_above_heavy": _number(heavy.mean())},
+        measured={
+            "spearman_rho": rho,
+            "share_below_light": _number(light.mean()),
+            "share_above_heavy": _number(heavy.mean()),
+        },
         passed=None if light.empty or heavy.empty else bool(rises),
-    )  # fmt: skip
+    )
 
 
 def light_claim(trials: pd.DataFrame) -> Claim:
@@ -262,22 +298,34 @@ def oracle_claim(bins: list[TimeRatios], proposed: MethodStats) -> Claim:
     return Claim(
         id="proposed-near-oracle",
         statement=f"'proposed' within {100 * ORACLE_TOLERANCE:g} % of the time of 'oracle' in every mass bin, "
-                  "with no violations and no drops",
+        "with no violations and no drops",
         paper="(beyond the paper)",
-        measured={"worst_bin_ratio": worst.proposed_over_oracle if worst else None,
-                  "worst_bin_lo_kg": worst.mass_lo_kg if worst else None,
-                  "violations": proposed.violations, "drops": proposed.drops},
+        measured={
+            "worst_bin_ratio": worst.proposed_over_oracle if worst else None,
+            "worst_bin_lo_kg": worst.mass_lo_kg if worst else None,
+            "violations": proposed.violations,
+            "drops": proposed.drops,
+        },
         passed=bool(worst.proposed_over_oracle <= 1 + ORACLE_TOLERANCE and safe) if worst else None,
-    )  # fmt: skip
+    )
 
 
-def claims(trials: pd.DataFrame, case: dict[str, CaseResult], stats: dict[str, MethodStats], bins: list[TimeRatios],
-           limits: LimitsSection) -> list[Claim]:  # fmt: skip
+def claims(
+    trials: pd.DataFrame,
+    case: dict[str, CaseResult],
+    stats: dict[str, MethodStats],
+    bins: list[TimeRatios],
+    limits: LimitsSection,
+) -> list[Claim]:
     """The paper's claims of Section IV-B and one beyond it, each with its measured values."""
     proposed = stats["proposed"]
-    no_drops = Claim(id="proposed-no-drops", statement="over the trials 'proposed' never drops the object",
-                     paper="no fall over 50 trials", measured={"drops": proposed.drops, "trials": proposed.episodes},
-                     passed=proposed.drops == 0)  # fmt: skip
+    no_drops = Claim(
+        id="proposed-no-drops",
+        statement="over the trials 'proposed' never drops the object",
+        paper="no fall over 50 trials",
+        measured={"drops": proposed.drops, "trials": proposed.episodes},
+        passed=proposed.drops == 0,
+    )
     return [
         *case_claims(case, limits.violation_n, limits.drop_n),
         no_drops,
@@ -295,13 +343,22 @@ def summarize(episodes: pd.DataFrame, recipe: Recipe, model_dir: Path) -> dict:
     case = {row.method: case_result(row) for row in cases.itertuples()}
     bins = time_ratios(trials, edges)
     summary = Summary(
-        schema_version=SCHEMA_VERSION, robot=str(episodes.robot.iloc[0]), path=str(episodes.path.iloc[0]),
-        recipe=str(recipe.source), model=str(model_dir), trials=recipe.eval.trials,
-        planned_time_s=float(episodes.planned_time_s.iloc[0]), violation_n=recipe.limits.violation_n,
-        drop_n=recipe.limits.drop_n, mass_bin_kg=recipe.eval.bin_width_kg, methods=stats, case_4_89kg=case,
-        action_rate_by_mass=action_rates(trials[trials.method == "proposed"], edges), ratios=bins,
+        schema_version=SCHEMA_VERSION,
+        robot=str(episodes.robot.iloc[0]),
+        path=str(episodes.path.iloc[0]),
+        recipe=str(recipe.source),
+        model=str(model_dir),
+        trials=recipe.eval.trials,
+        planned_time_s=float(episodes.planned_time_s.iloc[0]),
+        violation_n=recipe.limits.violation_n,
+        drop_n=recipe.limits.drop_n,
+        mass_bin_kg=recipe.eval.bin_width_kg,
+        methods=stats,
+        case_4_89kg=case,
+        action_rate_by_mass=action_rates(trials[trials.method == "proposed"], edges),
+        ratios=bins,
         claims=claims(trials, case, stats, bins, recipe.limits),
-    )  # fmt: skip
+    )
     return summary.model_dump(mode="json")
 
 
@@ -310,8 +367,10 @@ def summary_text(summary: dict) -> str:
     lines = [f"{summary['trials']} trials on the {summary['path']} (planned {summary['planned_time_s']:.3f} s):"]
     for method, st in summary["methods"].items():
         mean = "–" if st["mean_time_s"] is None else f"{st['mean_time_s']:.3f} s"
-        lines.append(f"  {method:<24} mean T {mean:>8}  max |Fx| {st['max_abs_fx_n']:5.1f} N |Fy| {st['max_abs_fy_n']:5.1f} N  "
-                     f"violating waypoints {st['violations']:3d}  drops {st['drops']}")  # fmt: skip
+        lines.append(
+            f"  {method:<24} mean T {mean:>8}  max |Fx| {st['max_abs_fx_n']:5.1f} N |Fy| {st['max_abs_fy_n']:5.1f} N  "
+            f"violating waypoints {st['violations']:3d}  drops {st['drops']}"
+        )
     lines.append("claims:")
     for claim in summary["claims"]:
         verdict = {True: "pass", False: "FAIL", None: "n/a "}[claim["passed"]]

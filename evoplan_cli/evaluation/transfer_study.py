@@ -51,12 +51,14 @@ STUDY_FILE = "transfer_study.json"
 HEAVY_FROM_KG = 2.25  # paper V-B: the two methods differ "when the weight ... is 2.25 kg or more"
 LIGHT_UP_TO_KG = 2.0  # paper V-B: "2.0 kg or less", time increase "5 % or less"
 
-STUDY_EPISODES_SCHEMA = pa.schema([
-    *EVAL_EPISODES_SCHEMA,
-    ("plant", pa.string()),  # "simulator" (the training plant) or "machine" (eval.plant)
-    ("repeat", pa.int64()),  # run number at this mass, 0 .. repeats - 1
-    ("n_weights", pa.float64()),  # (mass - lightest mass) / weight_kg: the paper's "number of weights"
-])  # fmt: skip
+STUDY_EPISODES_SCHEMA = pa.schema(
+    [
+        *EVAL_EPISODES_SCHEMA,
+        ("plant", pa.string()),  # "simulator" (the training plant) or "machine" (eval.plant)
+        ("repeat", pa.int64()),  # run number at this mass, 0 .. repeats - 1
+        ("n_weights", pa.float64()),  # (mass - lightest mass) / weight_kg: the paper's "number of weights"
+    ]
+)
 
 Number = float | None
 
@@ -180,9 +182,16 @@ def run_plants(recipe: Recipe, model_dir: Path) -> tuple[list[dict], pa.Table]:
     for p, (role, section) in enumerate(study_plants(recipe).items()):
         offset = p * len(methods) * len(trials)
         plant_rows, plant_ticks = run_episodes(on_plant(recipe, section), model_dir, methods, trials)
-        rows += [row | {"episode_index": row["episode_index"] + offset, "plant": role,
-                        "repeat": row["trial"] % weights.repeats,
-                        "n_weights": float(n_weights(row["mass_kg"], weights))} for row in plant_rows]  # fmt: skip
+        rows += [
+            row
+            | {
+                "episode_index": row["episode_index"] + offset,
+                "plant": role,
+                "repeat": row["trial"] % weights.repeats,
+                "n_weights": float(n_weights(row["mass_kg"], weights)),
+            }
+            for row in plant_rows
+        ]
         index = plant_ticks.schema.get_field_index("episode_index")
         ticks.append(plant_ticks.set_column(index, "episode_index", pc.add(plant_ticks["episode_index"], offset)))
     return rows, pa.concat_tables(ticks)
@@ -191,13 +200,19 @@ def run_plants(recipe: Recipe, model_dir: Path) -> tuple[list[dict], pa.Table]:
 def mass_stats(runs: pd.DataFrame) -> MassStats:
     done = runs[~runs.dropped]
     return MassStats(
-        mass_kg=float(runs.mass_kg.iloc[0]), n_weights=float(runs.n_weights.iloc[0]), runs=len(runs),
-        completed=len(done), mean_time_s=_number(done.executed_time_s.mean()),
-        mean_peak_fx_n=float(runs.peak_fx_n.mean()), mean_peak_fy_n=float(runs.peak_fy_n.mean()),
-        max_peak_fx_n=float(runs.peak_fx_n.max()), max_peak_fy_n=float(runs.peak_fy_n.max()),
-        violations=int(runs.violations.sum()), violating_runs=int((runs.violations > 0).sum()),
+        mass_kg=float(runs.mass_kg.iloc[0]),
+        n_weights=float(runs.n_weights.iloc[0]),
+        runs=len(runs),
+        completed=len(done),
+        mean_time_s=_number(done.executed_time_s.mean()),
+        mean_peak_fx_n=float(runs.peak_fx_n.mean()),
+        mean_peak_fy_n=float(runs.peak_fy_n.mean()),
+        max_peak_fx_n=float(runs.peak_fx_n.max()),
+        max_peak_fy_n=float(runs.peak_fy_n.max()),
+        violations=int(runs.violations.sum()),
+        violating_runs=int((runs.violations > 0).sum()),
         drops=int(runs.dropped.sum()),
-    )  # fmt: skip
+    )
 
 
 def reduction_pct(proposed: float, original: float) -> Number:
@@ -209,25 +224,32 @@ def weight_row(original: MassStats, proposed: MassStats, planned_time_s: float) 
     reference = original.mean_time_s if original.mean_time_s is not None else planned_time_s
     increase = None if proposed.mean_time_s is None else 100.0 * (proposed.mean_time_s / reference - 1.0)
     return WeightRow(
-        mass_kg=original.mass_kg, n_weights=original.n_weights,
+        mass_kg=original.mass_kg,
+        n_weights=original.n_weights,
         force_reduction_x_pct=reduction_pct(proposed.mean_peak_fx_n, original.mean_peak_fx_n),
         force_reduction_y_pct=reduction_pct(proposed.mean_peak_fy_n, original.mean_peak_fy_n),
-        time_increase_pct=_number(increase), original_time_s=reference,
-        original_drops=original.drops, proposed_drops=proposed.drops,
-    )  # fmt: skip
+        time_increase_pct=_number(increase),
+        original_time_s=reference,
+        original_drops=original.drops,
+        proposed_drops=proposed.drops,
+    )
 
 
 def plant_study(episodes: pd.DataFrame, section: PlantSection, planned_time_s: float) -> PlantStudy:
     """The figures of one plant's episodes."""
-    by_mass = {method: [mass_stats(runs) for _, runs in group.groupby("mass_kg")]
-               for method, group in episodes.groupby("method", sort=False)}  # fmt: skip
-    info = PlantInfo(kind=section.kind, fmu=None if section.fmu is None else str(section.fmu),
-                     parameters=dict(section.parameters))  # fmt: skip
+    by_mass = {
+        method: [mass_stats(runs) for _, runs in group.groupby("mass_kg")]
+        for method, group in episodes.groupby("method", sort=False)
+    }
+    info = PlantInfo(
+        kind=section.kind, fmu=None if section.fmu is None else str(section.fmu), parameters=dict(section.parameters)
+    )
     return PlantStudy(
-        plant=info, methods={m: method_stats(group) for m, group in episodes.groupby("method", sort=False)},
+        plant=info,
+        methods={m: method_stats(group) for m, group in episodes.groupby("method", sort=False)},
         by_mass=by_mass,
         table=[weight_row(o, p, planned_time_s) for o, p in zip(by_mass["original"], by_mass["proposed"])],
-    )  # fmt: skip
+    )
 
 
 def _over(rows: list[WeightRow], column: str, statistic: Callable[[list[float]], float]) -> Number:
@@ -242,36 +264,78 @@ def comparisons(plants: dict[str, PlantStudy]) -> list[Comparison]:
     heavy = [r.mass_kg for r in any_table if r.mass_kg >= HEAVY_FROM_KG]
     light = [r.mass_kg for r in any_table if r.mass_kg <= LIGHT_UP_TO_KG]
     figures = [  # id, quantity, paper, masses, column, statistic
-        ("force-x-heavy", f"largest force reduction on X at >= {HEAVY_FROM_KG:g} kg (%)", "up to 30 %", heavy,
-         "force_reduction_x_pct", max),
-        ("force-y-heavy", f"largest force reduction on Y at >= {HEAVY_FROM_KG:g} kg (%)", "(not stated)", heavy,
-         "force_reduction_y_pct", max),
-        ("time-heavy", f"mean time increase at >= {HEAVY_FROM_KG:g} kg (%)", "about 15 %", heavy,
-         "time_increase_pct", np.mean),
-        ("time-light", f"largest time increase at <= {LIGHT_UP_TO_KG:g} kg (%)", "at most 5 %", light,
-         "time_increase_pct", max),
-    ]  # fmt: skip
+        (
+            "force-x-heavy",
+            f"largest force reduction on X at >= {HEAVY_FROM_KG:g} kg (%)",
+            "up to 30 %",
+            heavy,
+            "force_reduction_x_pct",
+            max,
+        ),
+        (
+            "force-y-heavy",
+            f"largest force reduction on Y at >= {HEAVY_FROM_KG:g} kg (%)",
+            "(not stated)",
+            heavy,
+            "force_reduction_y_pct",
+            max,
+        ),
+        (
+            "time-heavy",
+            f"mean time increase at >= {HEAVY_FROM_KG:g} kg (%)",
+            "about 15 %",
+            heavy,
+            "time_increase_pct",
+            np.mean,
+        ),
+        (
+            "time-light",
+            f"largest time increase at <= {LIGHT_UP_TO_KG:g} kg (%)",
+            "at most 5 %",
+            light,
+            "time_increase_pct",
+            max,
+        ),
+    ]
     return [
-        Comparison(id=id_, quantity=quantity, paper=paper, masses_kg=masses,
-                   measured={role: _over([r for r in study.table if r.mass_kg in masses], column, statistic)
-                             for role, study in plants.items()})
+        Comparison(
+            id=id_,
+            quantity=quantity,
+            paper=paper,
+            masses_kg=masses,
+            measured={
+                role: _over([r for r in study.table if r.mass_kg in masses], column, statistic)
+                for role, study in plants.items()
+            },
+        )
         for id_, quantity, paper, masses, column, statistic in figures
-    ]  # fmt: skip
+    ]
 
 
 def summarize_study(episodes: pd.DataFrame, recipe: Recipe, model_dir: Path) -> dict:
     """``transfer_study.json`` from the rows of ``episodes.parquet``."""
     weights = weights_section(recipe)
     planned = float(episodes.planned_time_s.iloc[0])
-    plants = {role: plant_study(episodes[episodes.plant == role], section, planned)
-              for role, section in study_plants(recipe).items()}  # fmt: skip
+    plants = {
+        role: plant_study(episodes[episodes.plant == role], section, planned)
+        for role, section in study_plants(recipe).items()
+    }
     study = TransferStudy(
-        schema_version=SCHEMA_VERSION, robot=str(episodes.robot.iloc[0]), path=str(episodes.path.iloc[0]),
-        recipe=str(recipe.source), model=str(model_dir), planned_time_s=planned,
-        violation_n=recipe.limits.violation_n, drop_n=recipe.limits.drop_n, masses_kg=list(weights.masses_kg),
-        repeats=weights.repeats, weight_kg=weights.weight_kg, methods=list(plants.values())[-1].methods,
-        plants=plants, comparisons=comparisons(plants),
-    )  # fmt: skip
+        schema_version=SCHEMA_VERSION,
+        robot=str(episodes.robot.iloc[0]),
+        path=str(episodes.path.iloc[0]),
+        recipe=str(recipe.source),
+        model=str(model_dir),
+        planned_time_s=planned,
+        violation_n=recipe.limits.violation_n,
+        drop_n=recipe.limits.drop_n,
+        masses_kg=list(weights.masses_kg),
+        repeats=weights.repeats,
+        weight_kg=weights.weight_kg,
+        methods=list(plants.values())[-1].methods,
+        plants=plants,
+        comparisons=comparisons(plants),
+    )
     return study.model_dump(mode="json")
 
 
@@ -289,8 +353,15 @@ def run_transfer_study(recipe: Recipe, model_dir: Path, out: Path | None = None)
     study = summarize_study(pd.DataFrame(rows), recipe, model_dir)
     text = json.dumps(study, indent=2).encode()
     atomic_write(folder / STUDY_FILE, lambda file: file.write(text))
-    write_meta(folder, recipe, FEATURE_NAMES, tables=["episodes.parquet", "ticks.parquet"], model=str(model_dir),
-               methods=list(weights.methods), plants=list(study["plants"]))  # fmt: skip
+    write_meta(
+        folder,
+        recipe,
+        FEATURE_NAMES,
+        tables=["episodes.parquet", "ticks.parquet"],
+        model=str(model_dir),
+        methods=list(weights.methods),
+        plants=list(study["plants"]),
+    )
     return {**study, "out": str(folder)}
 
 
@@ -300,13 +371,19 @@ def _pct(x: Number) -> str:
 
 def study_text(study: dict) -> str:
     """Terminal lines: per plant the Fig. 11 table, then the paper's figures beside the measured ones."""
-    lines = [f"{study['robot']} on the {study['path']}, {len(study['masses_kg'])} masses x {study['repeats']} runs "
-             f"(original timing {study['planned_time_s']:.3f} s):"]  # fmt: skip
+    lines = [
+        f"{study['robot']} on the {study['path']}, {len(study['masses_kg'])} masses x {study['repeats']} runs "
+        f"(original timing {study['planned_time_s']:.3f} s):"
+    ]
     for role, plant in study["plants"].items():
-        lines.append(f"  {role} ({plant['plant']['kind']}): mass, force reduction X / Y, time increase, drops orig/prop")
+        lines.append(
+            f"  {role} ({plant['plant']['kind']}): mass, force reduction X / Y, time increase, drops orig/prop"
+        )
         for r in plant["table"]:
-            lines.append(f"    {r['mass_kg']:5.2f} kg  {_pct(r['force_reduction_x_pct']):>9} {_pct(r['force_reduction_y_pct']):>9}"
-                         f"  {_pct(r['time_increase_pct']):>9}  {r['original_drops']}/{r['proposed_drops']}")  # fmt: skip
+            lines.append(
+                f"    {r['mass_kg']:5.2f} kg  {_pct(r['force_reduction_x_pct']):>9} {_pct(r['force_reduction_y_pct']):>9}"
+                f"  {_pct(r['time_increase_pct']):>9}  {r['original_drops']}/{r['proposed_drops']}"
+            )
     for c in study["comparisons"]:
         measured = ", ".join(f"{role} {_pct(v)}" for role, v in c["measured"].items())
         lines.append(f"  {c['quantity']}: paper {c['paper']}; {measured}")

@@ -37,10 +37,14 @@ def joint_trajectory(joint_names: list[str], ticks: pd.DataFrame, rate_hz: float
     keep = np.unique(np.append(np.arange(0, len(t), step), len(t) - 1))
     q, qd, qdd = (np.stack(ticks[c].to_numpy())[keep] for c in ("q", "qd", "qdd"))
     points = [
-        {"positions": q[i].tolist(), "velocities": qd[i].tolist(), "accelerations": qdd[i].tolist(),
-         "time_from_start": _duration(float(t[keep[i]]))}
+        {
+            "positions": q[i].tolist(),
+            "velocities": qd[i].tolist(),
+            "accelerations": qdd[i].tolist(),
+            "time_from_start": _duration(float(t[keep[i]])),
+        }
         for i in range(len(keep))
-    ]  # fmt: skip
+    ]
     return {"joint_names": list(joint_names), "points": points}
 
 
@@ -73,5 +77,7 @@ def export_ros(run_dir: Path, out: Path, encoding: str = "yaml", rate_hz: float 
     for index in episodes["episode_index"]:
         message = joint_trajectory(joint_names, ticks[ticks["episode_index"] == index], rate_hz)
         text = json.dumps(message) if encoding == "json" else yaml.safe_dump(message, sort_keys=False)
-        written.append(atomic_write(Path(out) / f"episode_{index:04d}.{encoding}", lambda f, b=text.encode(): f.write(b)))
+        written.append(
+            atomic_write(Path(out) / f"episode_{index:04d}.{encoding}", lambda f, b=text.encode(): f.write(b))
+        )
     return written

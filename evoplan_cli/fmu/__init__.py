@@ -4,5 +4,13 @@ from evoplan_cli.fmu.archive import Fmu, open_fmu
 from evoplan_cli.fmu.build import BuildError, build_fmu
 from evoplan_cli.fmu.plant import FmuStrutPlant, fmu_inputs, resolve_channels, strut_plant_from_recipe
 
-__all__ = ["BuildError", "Fmu", "FmuStrutPlant", "build_fmu", "fmu_inputs", "open_fmu", "resolve_channels",
-           "strut_plant_from_recipe"]  # fmt: skip
+__all__ = [
+    "BuildError",
+    "Fmu",
+    "FmuStrutPlant",
+    "build_fmu",
+    "fmu_inputs",
+    "open_fmu",
+    "resolve_channels",
+    "strut_plant_from_recipe",
+]

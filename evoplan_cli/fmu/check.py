@@ -21,8 +21,9 @@ from evoplan_cli.plant import Payload, Plant, load_plant, strut_wrench
 from evoplan_cli.recipe import PlantSection, Recipe
 
 
-def swing(plant: Plant, dt: float, amplitude_rad: float = 0.5, duration_s: float = 0.5,
-          rest_s: float = 0.2) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def swing(
+    plant: Plant, dt: float, amplitude_rad: float = 0.5, duration_s: float = 0.5, rest_s: float = 0.2
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Joint states (q, qd, qdd), each (n, nq): rest, a cosine move of joint 1 by ``amplitude_rad``, rest."""
     t = np.arange(int(round((duration_s + 2 * rest_s) / dt))) * dt
     phase = np.clip((t - rest_s) / duration_s, 0.0, 1.0)
@@ -51,28 +52,42 @@ def check_fmu(path: str | Path, recipe: Recipe | None = None, mass_kg: float = 2
     strut.reset(Payload(mass_kg), q[0], seed=0)
     readings = strut.step(q, qd, qdd)
     elapsed = time.perf_counter() - start
-    arrays = (readings.force, readings.torque, readings.measured_force, readings.measured_torque, readings.measured_accel)
+    arrays = (
+        readings.force,
+        readings.torque,
+        readings.measured_force,
+        readings.measured_torque,
+        readings.measured_accel,
+    )
     if not all(np.isfinite(a).all() for a in arrays):
         raise InputError(f"{path}: the short simulation gave non-finite outputs")
     rigid = strut_wrench(plant, q, qd, qdd)  # set_payload was done by the FMU plant's reset
     return {
-        "file": str(path), "robot": plant.name, "mass_kg": mass_kg, "ticks": len(q), "validation_problems": 0,
-        "static_force_n": readings.force[0].tolist(), "rigid_static_force_n": rigid.force[0].tolist(),
+        "file": str(path),
+        "robot": plant.name,
+        "mass_kg": mass_kg,
+        "ticks": len(q),
+        "validation_problems": 0,
+        "static_force_n": readings.force[0].tolist(),
+        "rigid_static_force_n": rigid.force[0].tolist(),
         "peak_shear_n": float(np.abs(readings.force[:, :2]).max()),
         "rigid_peak_shear_n": float(np.abs(rigid.force[:, :2]).max()),
         "max_force_deviation_n": float(np.abs(readings.force - rigid.force).max()),
-        "attached_at_end": bool(readings.attached[-1]), "ticks_per_s": len(q) / elapsed,
-    }  # fmt: skip
+        "attached_at_end": bool(readings.attached[-1]),
+        "ticks_per_s": len(q) / elapsed,
+    }
 
 
 def check_text(report: dict) -> str:
     static = ", ".join(f"{f:.3f}" for f in report["static_force_n"])
     rigid = ", ".join(f"{f:.3f}" for f in report["rigid_static_force_n"])
-    return "\n".join([
-        f"{report['file']}: valid FMI 2.0 Co-Simulation FMU; {report['ticks']} ticks on {report['robot']} "
-        f"with {report['mass_kg']:.2f} kg ({report['ticks_per_s']:.0f} ticks/s)",
-        f"  static force at rest  FMU ({static}) N   rigid ({rigid}) N",
-        f"  peak shear in the swing  FMU {report['peak_shear_n']:.3f} N   rigid {report['rigid_peak_shear_n']:.3f} N"
-        f"   (largest deviation {report['max_force_deviation_n']:.3f} N)",
-        f"  object {'still attached' if report['attached_at_end'] else 'DETACHED'} at the end",
-    ])  # fmt: skip
+    return "\n".join(
+        [
+            f"{report['file']}: valid FMI 2.0 Co-Simulation FMU; {report['ticks']} ticks on {report['robot']} "
+            f"with {report['mass_kg']:.2f} kg ({report['ticks_per_s']:.0f} ticks/s)",
+            f"  static force at rest  FMU ({static}) N   rigid ({rigid}) N",
+            f"  peak shear in the swing  FMU {report['peak_shear_n']:.3f} N   rigid {report['rigid_peak_shear_n']:.3f} N"
+            f"   (largest deviation {report['max_force_deviation_n']:.3f} N)",
+            f"  object {'still attached' if report['attached_at_end'] else 'DETACHED'} at the end",
+        ]
+    )

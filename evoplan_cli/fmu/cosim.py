@@ -45,14 +45,24 @@ class CoSimulation:
     communication step ``dt`` (s) per row of inputs.
     """
 
-    def __init__(self, fmu: Fmu, dt: float, inputs: list[ScalarVariable], outputs: list[ScalarVariable],
-                 flag: ScalarVariable | None = None) -> None:  # fmt: skip
+    def __init__(
+        self,
+        fmu: Fmu,
+        dt: float,
+        inputs: list[ScalarVariable],
+        outputs: list[ScalarVariable],
+        flag: ScalarVariable | None = None,
+    ) -> None:
         self.fmu, self.dt = fmu, dt
         folder = tempfile.TemporaryDirectory(prefix="evoplan-fmu-")
         try:
             unzipdir = extract(fmu, Path(folder.name))
-            self.slave = FMU2Slave(guid=fmu.description.guid, unzipDirectory=str(unzipdir),
-                                   modelIdentifier=fmu.model_identifier, instanceName="evoplan")  # fmt: skip
+            self.slave = FMU2Slave(
+                guid=fmu.description.guid,
+                unzipDirectory=str(unzipdir),
+                modelIdentifier=fmu.model_identifier,
+                instanceName="evoplan",
+            )
             self.slave.instantiate()
         except Exception as e:  # not unpackable; the binary does not load, lacks functions, refuses to instantiate
             folder.cleanup()

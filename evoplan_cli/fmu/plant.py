@@ -80,12 +80,18 @@ class FmuChannels:
         """The recipe's parameters, then the episode's payload on the plant's strut, and the noise seed."""
         config = plant.payload_config
         centre = np.array([0.0, 0.0, config.object_centre_m]) + np.asarray(payload.com_offset_m, dtype=float)
-        inertia = np.diag(solid_cylinder_inertia(payload.mass_kg, 0.5 * config.object.diameter_m, config.object.height_m))
+        inertia = np.diag(
+            solid_cylinder_inertia(payload.mass_kg, 0.5 * config.object.diameter_m, config.object.height_m)
+        )
         values = {
-            "mass": [payload.mass_kg], "center_of_mass": centre, "inertia": inertia,
-            "strut_mass": [config.strut.mass_kg], "strut_length": [config.strut.length_m],
-            "strut_diameter": [config.strut.diameter_m], "seed": [seed],
-        }  # fmt: skip
+            "mass": [payload.mass_kg],
+            "center_of_mass": centre,
+            "inertia": inertia,
+            "strut_mass": [config.strut.mass_kg],
+            "strut_length": [config.strut.length_m],
+            "strut_diameter": [config.strut.diameter_m],
+            "seed": [seed],
+        }
         mapped = [pair for role in RESET_ROLES if role in self.roles for pair in zip(self.roles[role], values[role])]
         return [*self.parameters, *mapped]
 
@@ -101,7 +107,9 @@ def _variable(fmu: Fmu, where: str, name: str, causality: str, types: tuple[str,
     return variable
 
 
-def resolve_channels(fmu: Fmu, mapping: FmuMapping = FmuMapping(), parameters: dict[str, float] | None = None) -> FmuChannels:
+def resolve_channels(
+    fmu: Fmu, mapping: FmuMapping = FmuMapping(), parameters: dict[str, float] | None = None
+) -> FmuChannels:
     """Check every mapped name against the FMU (exists, causality, type); :class:`InputError` names the role."""
     roles = {}
     for role, (causality, types) in ROLE_KINDS.items():
@@ -112,8 +120,12 @@ def resolve_channels(fmu: Fmu, mapping: FmuMapping = FmuMapping(), parameters: d
     fixed = []
     for name, value in (parameters or {}).items():
         if name in reset_names:
-            raise InputError(f"{fmu.path}: plant.parameters.{name}: set by evoplan at every reset from the payload and seed (plant.mapping)")
-        fixed.append((_variable(fmu, f"plant.parameters.{name}", name, "parameter", ("Real", "Integer", "Boolean")), value))
+            raise InputError(
+                f"{fmu.path}: plant.parameters.{name}: set by evoplan at every reset from the payload and seed (plant.mapping)"
+            )
+        fixed.append(
+            (_variable(fmu, f"plant.parameters.{name}", name, "parameter", ("Real", "Integer", "Boolean")), value)
+        )
     return FmuChannels(fmu, roles, tuple(fixed))
 
 
@@ -132,8 +144,14 @@ class FmuStrutPlant:
     outputs, ``attached`` its seal state; ``velocity`` comes from the arm's kinematics.
     """
 
-    def __init__(self, plant: Plant, fmu: Fmu, mapping: FmuMapping = FmuMapping(),
-                 parameters: dict[str, float] | None = None, dt: float = 1e-3) -> None:  # fmt: skip
+    def __init__(
+        self,
+        plant: Plant,
+        fmu: Fmu,
+        mapping: FmuMapping = FmuMapping(),
+        parameters: dict[str, float] | None = None,
+        dt: float = 1e-3,
+    ) -> None:
         self.plant, self.dt = plant, dt
         self.channels = resolve_channels(fmu, mapping, parameters)
         self.cosim = CoSimulation(fmu, dt, self.channels.inputs, self.channels.outputs, self.channels.attached)

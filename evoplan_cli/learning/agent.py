@@ -36,8 +36,9 @@ class QNetwork(nn.Module):
     one mean and deviation for all its actions, to keep them comparable.
     """
 
-    def __init__(self, n_features: int, hidden_size: int, n_actions: int = len(ACTION_SCALES),
-                 action_blocks: int = 0) -> None:  # fmt: skip
+    def __init__(
+        self, n_features: int, hidden_size: int, n_actions: int = len(ACTION_SCALES), action_blocks: int = 0
+    ) -> None:
         super().__init__()
         self.n_actions, self.action_blocks = n_actions, action_blocks
         self.register_buffer("obs_mean", torch.zeros(n_features))
@@ -48,7 +49,7 @@ class QNetwork(nn.Module):
         inputs, outputs = (2 * hidden_size + action_blocks + 1, 1) if action_blocks else (2 * hidden_size, n_actions)
         self.head = nn.Sequential(nn.Linear(inputs, hidden_size), nn.ReLU(), nn.Linear(hidden_size, outputs))
 
-    def forward(self, obs: torch.Tensor, state: tuple[torch.Tensor, torch.Tensor] | None = None):  # noqa: ANN201
+    def forward(self, obs: torch.Tensor, state: tuple[torch.Tensor, torch.Tensor] | None = None):
         """obs (B, T, n_features) raw features -> action values (B, T, n_actions) and the LSTM state."""
         x = (obs - self.obs_mean) / self.obs_std
         encoded = self.encoder(x)
@@ -57,9 +58,17 @@ class QNetwork(nn.Module):
         if not self.action_blocks:
             return self.head(shared), state
         batch, steps, n = shared.shape[0], shared.shape[1], self.n_actions
-        own = x[..., x.shape[-1] - self.action_blocks * n :].reshape(batch, steps, self.action_blocks, n).transpose(2, 3)
-        per_action = torch.cat([shared.unsqueeze(2).expand(batch, steps, n, shared.shape[-1]), own,
-                                self.scales.view(1, 1, n, 1).expand(batch, steps, n, 1)], dim=-1)  # fmt: skip
+        own = (
+            x[..., x.shape[-1] - self.action_blocks * n :].reshape(batch, steps, self.action_blocks, n).transpose(2, 3)
+        )
+        per_action = torch.cat(
+            [
+                shared.unsqueeze(2).expand(batch, steps, n, shared.shape[-1]),
+                own,
+                self.scales.view(1, 1, n, 1).expand(batch, steps, n, 1),
+            ],
+            dim=-1,
+        )
         return self.head(per_action).squeeze(-1), state
 
     def set_normalizer(self, observations: np.ndarray) -> None:
@@ -102,15 +111,24 @@ class EpisodeReplay:
         rewards = np.zeros((batch_size, horizon), dtype=np.float32)
         for b, (o, a, r) in enumerate(chosen):
             obs[b, : len(a)], actions[b, : len(a)], rewards[b, : len(a)] = o, a, r
-        return {"obs": torch.from_numpy(obs), "actions": torch.from_numpy(actions),
-                "rewards": torch.from_numpy(rewards), "lengths": torch.from_numpy(lengths)}  # fmt: skip
+        return {
+            "obs": torch.from_numpy(obs),
+            "actions": torch.from_numpy(actions),
+            "rewards": torch.from_numpy(rewards),
+            "lengths": torch.from_numpy(lengths),
+        }
 
     def state_dict(self) -> dict:
         """Flat arrays (tensors) that restore a non-empty buffer exactly."""
         obs, actions, rewards = (np.concatenate(part) for part in zip(*self.episodes))
         lengths = np.array([len(a) for _, a, _ in self.episodes], dtype=np.int64)
-        return {"lengths": torch.from_numpy(lengths), "next": self.next, "obs": torch.from_numpy(obs),
-                "actions": torch.from_numpy(actions), "rewards": torch.from_numpy(rewards)}  # fmt: skip
+        return {
+            "lengths": torch.from_numpy(lengths),
+            "next": self.next,
+            "obs": torch.from_numpy(obs),
+            "actions": torch.from_numpy(actions),
+            "rewards": torch.from_numpy(rewards),
+        }
 
     def load_state_dict(self, state: dict) -> None:
         bounds = np.concatenate(([0], np.cumsum(state["lengths"].numpy())))
@@ -119,7 +137,9 @@ class EpisodeReplay:
         self.next = int(state["next"])
 
 
-def td_loss(online: QNetwork, target: QNetwork, batch: dict[str, torch.Tensor], gamma: float, n_step: int) -> torch.Tensor:
+def td_loss(
+    online: QNetwork, target: QNetwork, batch: dict[str, torch.Tensor], gamma: float, n_step: int
+) -> torch.Tensor:
     """Huber loss of Q_online(o_t, a_t) against the double-DQN n-step targets (module docstring)."""
     q, _ = online(batch["obs"])
     taken = q.gather(2, batch["actions"].unsqueeze(2)).squeeze(2)

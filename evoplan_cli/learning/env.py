@@ -141,7 +141,9 @@ class PoolRuntime:
 class TransferEnv:
     """One environment: a strut plant executing the pool's transfers one waypoint at a time."""
 
-    def __init__(self, runtime: PoolRuntime, plant: StrutPlant, settings: ExecutionSettings, train: TrainSection) -> None:
+    def __init__(
+        self, runtime: PoolRuntime, plant: StrutPlant, settings: ExecutionSettings, train: TrainSection
+    ) -> None:
         self.runtime, self.plant, self.settings, self.train = runtime, plant, settings, train
         self.run: Execution | None = None
         self.spec: EpisodeSpec | None = None
@@ -186,22 +188,29 @@ class TransferEnv:
         planned = self.runtime.planned_segment_times[self.spec.transfer]
         times = np.append(episode.waypoint_times, episode.executed_time_s)
         segment_times = np.diff(times)
-        rewards = episode_rewards(episode.segment_violated, episode.dropped, segment_times,
-                                  planned[: len(segment_times)], self.train)  # fmt: skip
+        rewards = episode_rewards(
+            episode.segment_violated, episode.dropped, segment_times, planned[: len(segment_times)], self.train
+        )
         return EpisodeResult(
-            spec=self.spec, observations=np.array(self.observations, dtype=np.float32),
-            actions=np.array(self.actions, dtype=np.int64), rewards=rewards.astype(np.float32),
-            violated=episode.segment_violated.copy(), waypoint_times=episode.waypoint_times.copy(),
-            dropped=episode.dropped, executed_time_s=episode.executed_time_s, planned_time_s=float(planned.sum()),
+            spec=self.spec,
+            observations=np.array(self.observations, dtype=np.float32),
+            actions=np.array(self.actions, dtype=np.int64),
+            rewards=rewards.astype(np.float32),
+            violated=episode.segment_violated.copy(),
+            waypoint_times=episode.waypoint_times.copy(),
+            dropped=episode.dropped,
+            executed_time_s=episode.executed_time_s,
+            planned_time_s=float(planned.sum()),
             peak_shear_n=episode.peak_shear,
-        )  # fmt: skip
+        )
 
 
 class EnvGroup:
     """Some environment slots, all in one process, sharing one :class:`PoolRuntime`."""
 
-    def __init__(self, slots: list[int], make_plant: PlantFactory, settings: ExecutionSettings, train: TrainSection,
-                 robot: str) -> None:  # fmt: skip
+    def __init__(
+        self, slots: list[int], make_plant: PlantFactory, settings: ExecutionSettings, train: TrainSection, robot: str
+    ) -> None:
         self.settings, self.train = settings, train
         self.kinematics = load_plant(robot) if train.plan_preview else None
         self.plants = {slot: make_plant() for slot in slots}
@@ -209,7 +218,9 @@ class EnvGroup:
 
     def load(self, pool: TransferPool) -> None:
         runtime = PoolRuntime(pool, self.kinematics, self.settings.violation_n)
-        self.envs = {slot: TransferEnv(runtime, plant, self.settings, self.train) for slot, plant in self.plants.items()}
+        self.envs = {
+            slot: TransferEnv(runtime, plant, self.settings, self.train) for slot, plant in self.plants.items()
+        }
 
     def reset(self, specs: dict[int, EpisodeSpec]) -> dict[int, np.ndarray]:
         return {slot: self.envs[slot].reset(spec) for slot, spec in specs.items()}
@@ -218,7 +229,7 @@ class EnvGroup:
         return {slot: self.envs[slot].step(action) for slot, action in actions.items()}
 
 
-def _worker(connection, slots, make_plant, settings, train, robot) -> None:  # noqa: ANN001
+def _worker(connection, slots, make_plant, settings, train, robot) -> None:
     """A simulation process: runs commands on its :class:`EnvGroup` until told to close."""
     group = EnvGroup(slots, make_plant, settings, train, robot)
     while True:
@@ -232,8 +243,15 @@ class VecEnv:
     """``n_envs`` environments stepped in lock-step, in this process (``workers`` = 0) or in worker
     processes (slot i in worker i mod workers). Every call takes and returns dicts keyed by slot."""
 
-    def __init__(self, n_envs: int, make_plant: PlantFactory, settings: ExecutionSettings, train: TrainSection,
-                 robot: str, workers: int = 0) -> None:  # fmt: skip
+    def __init__(
+        self,
+        n_envs: int,
+        make_plant: PlantFactory,
+        settings: ExecutionSettings,
+        train: TrainSection,
+        robot: str,
+        workers: int = 0,
+    ) -> None:
         self.n_envs = n_envs
         self.workers = min(workers, n_envs)
         if self.workers == 0:
@@ -244,7 +262,9 @@ class VecEnv:
         for w in range(self.workers):
             ours, theirs = context.Pipe()
             slots = list(range(w, n_envs, self.workers))
-            process = context.Process(target=_worker, args=(theirs, slots, make_plant, settings, train, robot), daemon=True)
+            process = context.Process(
+                target=_worker, args=(theirs, slots, make_plant, settings, train, robot), daemon=True
+            )
             process.start()
             self.connections.append(ours)
             self.processes.append(process)

@@ -26,8 +26,17 @@ from evoplan_cli.simulation.methods import Transfer
 
 MODEL_FILE = "model.pt"
 MODEL_FORMAT = "evoplan-lstm-dqn/2"  # 2: the preview's 30 values and the limit they measure excess against
-MODEL_KEYS = ("state_dict", "feature_names", "feature_mask", "plan_preview", "hidden_size", "action_scales", "robot",
-              "code_version", "violation_n")  # fmt: skip
+MODEL_KEYS = (
+    "state_dict",
+    "feature_names",
+    "feature_mask",
+    "plan_preview",
+    "hidden_size",
+    "action_scales",
+    "robot",
+    "code_version",
+    "violation_n",
+)
 
 
 class GreedyController:
@@ -87,12 +96,16 @@ class LearnedPolicy:
             missing = sorted(set(MODEL_KEYS) - set(contents))
             if missing:
                 raise KeyError(f"no {missing[0]!r}")
-        except Exception as e:  # noqa: BLE001 (any unreadable file is bad input)
-            raise InputError(f"{path}: not an evoplan model file ({type(e).__name__}: {str(e).splitlines()[0] if str(e) else ''})") from None
+        except Exception as e:
+            raise InputError(
+                f"{path}: not an evoplan model file ({type(e).__name__}: {str(e).splitlines()[0] if str(e) else ''})"
+            ) from None
         names, expected = tuple(contents["feature_names"]), feature_names(bool(contents["plan_preview"]))
         if names != expected:
-            raise InputError(f"{path}: the model observes {len(names)} features ({', '.join(names)}), this code "
-                             f"gives {len(expected)} ({', '.join(expected)}): retrain it")  # fmt: skip
+            raise InputError(
+                f"{path}: the model observes {len(names)} features ({', '.join(names)}), this code "
+                f"gives {len(expected)} ({', '.join(expected)}): retrain it"
+            )
         blocks = PREVIEW_BLOCKS if contents["plan_preview"] else 0
         network = QNetwork(len(names), int(contents["hidden_size"]), len(contents["action_scales"]), blocks)
         try:
@@ -107,7 +120,9 @@ class LearnedPolicy:
         if not self.plan_preview:
             return GreedyController(self.network, self.action_scales, None)
         if transfer is None:
-            raise InputError(f"{self.path}: the model was trained with train.plan_preview: pass the transfer to controller()")
+            raise InputError(
+                f"{self.path}: the model was trained with train.plan_preview: pass the transfer to controller()"
+            )
         if self._preview is None or self._preview[0] is not transfer:
             self._kinematics = self._kinematics or load_plant(self.robot)
             self._preview = (transfer, PlanPreview(self._kinematics, transfer.retimer(), self.violation_n))

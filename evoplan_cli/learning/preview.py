@@ -41,7 +41,7 @@ PREVIEW_NAMES: tuple[str, ...] = (
     *(f"plan_time_cost_at_{round(100 * c)}" for c in PREVIEW_SCALES),
     *(f"plan_excess_at_{round(100 * c)}_n" for c in PREVIEW_SCALES),
     *(f"plan_excess_next_least_after_{round(100 * c)}_n" for c in PREVIEW_SCALES),
-)  # fmt: skip
+)
 PREVIEW_BLOCKS = 5  # blocks of one value per action: shear now, least of the next segment, time cost, both excesses
 
 
@@ -61,8 +61,10 @@ class PlanPreview:
         for the load of the measured force at rest ``rest_force`` (3,) N."""
         now = [self.retimer.segment(k, sdot, c) for c in PREVIEW_SCALES]
         if k + 1 < self.retimer.n_segments:
-            after = [min(self.shear.segment_peak(self.retimer.segment(k + 1, s.sdot_end, c)) for c in PREVIEW_SCALES)
-                     for s in now]  # fmt: skip
+            after = [
+                min(self.shear.segment_peak(self.retimer.segment(k + 1, s.sdot_end, c)) for c in PREVIEW_SCALES)
+                for s in now
+            ]
         else:
             after = [0.0] * len(now)
         load_kg = float(np.linalg.norm(rest_force)) / G

@@ -54,20 +54,56 @@ from evoplan_cli.simulation.simulate import execution_settings
 
 CHECKPOINTS = "checkpoints"
 KEEP_CHECKPOINTS = 2
-CHECKPOINT_KEYS = ("episodes", "updates", "pool_index", "wall_time_s", "online", "target", "optimizer", "replay",
-                   "sampler_rng", "rng", "torch_rng", "recipe", "feature_names", "code_version")  # fmt: skip
-TRAIN_LOG_SCHEMA = pa.schema([
-    ("episode_index", pa.int64()), ("pool", pa.int64()), ("transfer", pa.string()), ("obstacle_height_m", pa.float64()),
-    ("mass_kg", pa.float64()), ("com_offset_m", pa.list_(pa.float64())), ("return", pa.float64()),
-    ("violations", pa.int64()), ("dropped", pa.bool_()), ("time_ratio", pa.float64()), ("executed_time_s", pa.float64()),
-    ("planned_time_s", pa.float64()), ("peak_fx_n", pa.float64()), ("peak_fy_n", pa.float64()),
-    ("mean_scale", pa.float64()), ("epsilon", pa.float64()), ("loss", pa.float64()), ("wall_time_s", pa.float64()),
-])  # fmt: skip
-STEPS_SCHEMA = pa.schema([
-    ("index", pa.int64()), ("episode_index", pa.int64()), ("frame_index", pa.int64()), ("timestamp", pa.float32()),
-    ("observation.state", pa.list_(pa.float32())), ("action", pa.int64()), ("next.reward", pa.float32()),
-    ("next.done", pa.bool_()),
-])  # fmt: skip
+CHECKPOINT_KEYS = (
+    "episodes",
+    "updates",
+    "pool_index",
+    "wall_time_s",
+    "online",
+    "target",
+    "optimizer",
+    "replay",
+    "sampler_rng",
+    "rng",
+    "torch_rng",
+    "recipe",
+    "feature_names",
+    "code_version",
+)
+TRAIN_LOG_SCHEMA = pa.schema(
+    [
+        ("episode_index", pa.int64()),
+        ("pool", pa.int64()),
+        ("transfer", pa.string()),
+        ("obstacle_height_m", pa.float64()),
+        ("mass_kg", pa.float64()),
+        ("com_offset_m", pa.list_(pa.float64())),
+        ("return", pa.float64()),
+        ("violations", pa.int64()),
+        ("dropped", pa.bool_()),
+        ("time_ratio", pa.float64()),
+        ("executed_time_s", pa.float64()),
+        ("planned_time_s", pa.float64()),
+        ("peak_fx_n", pa.float64()),
+        ("peak_fy_n", pa.float64()),
+        ("mean_scale", pa.float64()),
+        ("epsilon", pa.float64()),
+        ("loss", pa.float64()),
+        ("wall_time_s", pa.float64()),
+    ]
+)
+STEPS_SCHEMA = pa.schema(
+    [
+        ("index", pa.int64()),
+        ("episode_index", pa.int64()),
+        ("frame_index", pa.int64()),
+        ("timestamp", pa.float32()),
+        ("observation.state", pa.list_(pa.float32())),
+        ("action", pa.int64()),
+        ("next.reward", pa.float32()),
+        ("next.done", pa.bool_()),
+    ]
+)
 
 RoundCallback = Callable[[int], None]
 
@@ -84,8 +120,15 @@ def training_seed(recipe: Recipe) -> int:
 # --- one round of lock-step episodes -------------------------------------------------------------
 
 
-def run_round(envs: VecEnv, online: QNetwork, sampler: EpisodeSampler, pool: TransferPool, n: int, epsilon: float,
-              rng: np.random.Generator) -> list[EpisodeResult]:  # fmt: skip
+def run_round(
+    envs: VecEnv,
+    online: QNetwork,
+    sampler: EpisodeSampler,
+    pool: TransferPool,
+    n: int,
+    epsilon: float,
+    rng: np.random.Generator,
+) -> list[EpisodeResult]:
     """One episode in each of the first ``n`` environments, one batched forward pass per waypoint.
 
     Environments that are done keep their slot (their actions are ignored), so every step draws the
@@ -111,19 +154,36 @@ def run_round(envs: VecEnv, online: QNetwork, sampler: EpisodeSampler, pool: Tra
 # --- datasets ------------------------------------------------------------------------------------
 
 
-def log_row(index: int, result: EpisodeResult, pool_index: int, pool: TransferPool, epsilon: float, loss: float,
-            wall_time_s: float) -> dict:  # fmt: skip
+def log_row(
+    index: int,
+    result: EpisodeResult,
+    pool_index: int,
+    pool: TransferPool,
+    epsilon: float,
+    loss: float,
+    wall_time_s: float,
+) -> dict:
     transfer = pool.transfers[result.spec.transfer]
     return {
-        "episode_index": index, "pool": pool_index, "transfer": transfer.name,
-        "obstacle_height_m": transfer.obstacle_height_m, "mass_kg": result.spec.payload.mass_kg,
-        "com_offset_m": list(result.spec.payload.com_offset_m), "return": float(result.rewards.sum()),
-        "violations": int(result.violated.sum()), "dropped": result.dropped, "time_ratio": result.time_ratio,
-        "executed_time_s": result.executed_time_s, "planned_time_s": result.planned_time_s,
-        "peak_fx_n": float(result.peak_shear_n[0]), "peak_fy_n": float(result.peak_shear_n[1]),
-        "mean_scale": float(ACTION_SCALES[result.actions].mean()), "epsilon": epsilon, "loss": loss,
+        "episode_index": index,
+        "pool": pool_index,
+        "transfer": transfer.name,
+        "obstacle_height_m": transfer.obstacle_height_m,
+        "mass_kg": result.spec.payload.mass_kg,
+        "com_offset_m": list(result.spec.payload.com_offset_m),
+        "return": float(result.rewards.sum()),
+        "violations": int(result.violated.sum()),
+        "dropped": result.dropped,
+        "time_ratio": result.time_ratio,
+        "executed_time_s": result.executed_time_s,
+        "planned_time_s": result.planned_time_s,
+        "peak_fx_n": float(result.peak_shear_n[0]),
+        "peak_fy_n": float(result.peak_shear_n[1]),
+        "mean_scale": float(ACTION_SCALES[result.actions].mean()),
+        "epsilon": epsilon,
+        "loss": loss,
         "wall_time_s": wall_time_s,
-    }  # fmt: skip
+    }
 
 
 def steps_table(first_index: int, first_episode: int, results: list[EpisodeResult]) -> pa.Table:
@@ -195,8 +255,10 @@ def read_checkpoint(path: Path, recipe: Recipe, names: tuple[str, ...]) -> dict:
         if missing:
             raise KeyError(sorted(missing)[0])
         stored = json.loads(checkpoint["recipe"])
-    except Exception as e:  # noqa: BLE001 (any unreadable file is bad input)
-        raise InputError(f"{path}: corrupt checkpoint ({type(e).__name__}); delete it or train without --resume") from None
+    except Exception as e:
+        raise InputError(
+            f"{path}: corrupt checkpoint ({type(e).__name__}); delete it or train without --resume"
+        ) from None
     current = json.loads(_recipe_json(recipe))
     for dump in (stored, current):
         dump["train"].pop("episodes")
@@ -204,8 +266,10 @@ def read_checkpoint(path: Path, recipe: Recipe, names: tuple[str, ...]) -> dict:
     if key is not None:
         raise InputError(f"{recipe.source}: {key}: differs from the run being resumed ({path})")
     if tuple(checkpoint["feature_names"]) != names:
-        raise InputError(f"{path}: the checkpoint observes {len(checkpoint['feature_names'])} features, this code "
-                         f"gives {len(names)}: train without --resume")  # fmt: skip
+        raise InputError(
+            f"{path}: the checkpoint observes {len(checkpoint['feature_names'])} features, this code "
+            f"gives {len(names)}: train without --resume"
+        )
     return checkpoint
 
 
@@ -220,12 +284,18 @@ def save_checkpoint(run_dir: Path, contents: dict) -> Path:
 def model_contents(online: QNetwork, recipe: Recipe, names: tuple[str, ...]) -> dict:
     """What ``model.pt`` holds (read back by :class:`~evoplan_cli.learning.policy.LearnedPolicy`)."""
     return {
-        "format": MODEL_FORMAT, "code_version": __version__, "state_dict": online.state_dict(),
-        "feature_names": list(names), "feature_mask": list(recipe.execution.feature_mask),
-        "plan_preview": recipe.train.plan_preview, "hidden_size": recipe.train.hidden_size,
-        "action_scales": ACTION_SCALES.tolist(), "robot": recipe.robot, "recipe": _recipe_json(recipe),
+        "format": MODEL_FORMAT,
+        "code_version": __version__,
+        "state_dict": online.state_dict(),
+        "feature_names": list(names),
+        "feature_mask": list(recipe.execution.feature_mask),
+        "plan_preview": recipe.train.plan_preview,
+        "hidden_size": recipe.train.hidden_size,
+        "action_scales": ACTION_SCALES.tolist(),
+        "robot": recipe.robot,
+        "recipe": _recipe_json(recipe),
         "violation_n": recipe.limits.violation_n,
-    }  # fmt: skip
+    }
 
 
 # --- progress ------------------------------------------------------------------------------------
@@ -248,8 +318,10 @@ class Progress:
         rate = (episodes - self.first) / max(now - self.start, 1e-9)
         returns = np.mean([r["return"] for r in recent])
         violating = np.mean([r["violations"] > 0 for r in recent])
-        line = (f"episode {episodes}/{self.total}  {rate:.1f} episodes/s  return {returns:+.3f}  "
-                f"violating {100 * violating:.0f} %  epsilon {recent[-1]['epsilon']:.2f}")  # fmt: skip
+        line = (
+            f"episode {episodes}/{self.total}  {rate:.1f} episodes/s  return {returns:+.3f}  "
+            f"violating {100 * violating:.0f} %  epsilon {recent[-1]['epsilon']:.2f}"
+        )
         print(f"\r{line}", end="\n" if episodes >= self.total else "", file=sys.stderr, flush=True)
 
 
@@ -315,7 +387,11 @@ def train(
             replay.load_state_dict(checkpoint["replay"])
         except (RuntimeError, ValueError, KeyError) as e:
             raise InputError(f"{checkpoint_path}: does not fit this network ({str(e).splitlines()[0]})") from None
-        episodes, updates, wall_before = int(checkpoint["episodes"]), int(checkpoint["updates"]), float(checkpoint["wall_time_s"])
+        episodes, updates, wall_before = (
+            int(checkpoint["episodes"]),
+            int(checkpoint["updates"]),
+            float(checkpoint["wall_time_s"]),
+        )
         _set_rng_state(sampler.rng, checkpoint["sampler_rng"])
         _set_rng_state(rng, checkpoint["rng"])
         torch.set_rng_state(checkpoint["torch_rng"])
@@ -370,13 +446,25 @@ def train(
             steps_parts = [pa.concat_tables(steps_parts)]
             write_table(run_dir / "train_log.parquet", logs, TRAIN_LOG_SCHEMA)
             write_table(run_dir / "steps.parquet", steps_parts[0])
-            save_checkpoint(run_dir, {
-                "episodes": episodes, "updates": updates, "pool_index": pool_index, "wall_time_s": wall,
-                "online": online.state_dict(), "target": target.state_dict(), "optimizer": optimizer.state_dict(),
-                "replay": replay.state_dict(), "sampler_rng": _rng_state(sampler.rng), "rng": _rng_state(rng),
-                "torch_rng": torch.get_rng_state(), "recipe": _recipe_json(recipe), "feature_names": list(names),
-                "code_version": __version__,
-            })  # fmt: skip
+            save_checkpoint(
+                run_dir,
+                {
+                    "episodes": episodes,
+                    "updates": updates,
+                    "pool_index": pool_index,
+                    "wall_time_s": wall,
+                    "online": online.state_dict(),
+                    "target": target.state_dict(),
+                    "optimizer": optimizer.state_dict(),
+                    "replay": replay.state_dict(),
+                    "sampler_rng": _rng_state(sampler.rng),
+                    "rng": _rng_state(rng),
+                    "torch_rng": torch.get_rng_state(),
+                    "recipe": _recipe_json(recipe),
+                    "feature_names": list(names),
+                    "code_version": __version__,
+                },
+            )
         if on_round is not None:
             on_round(episodes)
     envs.close()
@@ -384,10 +472,17 @@ def train(
     # 6. outputs (the datasets were written with the last checkpoint)
     contents = model_contents(online, recipe, names)
     atomic_write(run_dir / MODEL_FILE, lambda file: torch.save(contents, file))
-    write_meta(run_dir, recipe, names, tables=["train_log.parquet", "steps.parquet"], model=MODEL_FILE,
-               episodes=episodes, updates=updates, action_scales=ACTION_SCALES.tolist())  # fmt: skip
-    return summarize(run_dir, logs, updates, wall_before + time.perf_counter() - started,
-                     checkpoint_path is not None)  # fmt: skip
+    write_meta(
+        run_dir,
+        recipe,
+        names,
+        tables=["train_log.parquet", "steps.parquet"],
+        model=MODEL_FILE,
+        episodes=episodes,
+        updates=updates,
+        action_scales=ACTION_SCALES.tolist(),
+    )
+    return summarize(run_dir, logs, updates, wall_before + time.perf_counter() - started, checkpoint_path is not None)
 
 
 def summarize(run_dir: Path, logs: list[dict], updates: int, wall_time_s: float, resumed: bool) -> dict:
@@ -395,15 +490,20 @@ def summarize(run_dir: Path, logs: list[dict], updates: int, wall_time_s: float,
     window = logs[-max(1, len(logs) // 10) :]
     finished = [r["time_ratio"] for r in window if not r["dropped"]]
     return {
-        "run_dir": str(run_dir), "episodes": len(logs), "updates": updates, "resumed": resumed,
-        "wall_time_s": wall_time_s, "episodes_per_s": len(logs) / max(wall_time_s, 1e-9),
-        "window_episodes": len(window), "mean_return": float(np.mean([r["return"] for r in window])),
+        "run_dir": str(run_dir),
+        "episodes": len(logs),
+        "updates": updates,
+        "resumed": resumed,
+        "wall_time_s": wall_time_s,
+        "episodes_per_s": len(logs) / max(wall_time_s, 1e-9),
+        "window_episodes": len(window),
+        "mean_return": float(np.mean([r["return"] for r in window])),
         "violation_rate": float(np.mean([r["violations"] > 0 for r in window])),
         "violations_per_episode": float(np.mean([r["violations"] for r in window])),
         "drop_rate": float(np.mean([r["dropped"] for r in window])),
         "mean_time_ratio": float(np.mean(finished)) if finished else float("nan"),
         "final_epsilon": window[-1]["epsilon"],
-    }  # fmt: skip
+    }
 
 
 def summary_text(summary: dict) -> str:

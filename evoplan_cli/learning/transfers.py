@@ -118,8 +118,11 @@ def _transfers_from_folder(folder: Path, recipe: Recipe, plant: Plant) -> list[T
         path = JointPath(np.stack(rows.q.to_numpy()))
         for factor in scalings:
             name = f"rrt-{plan.plan_id}" + (f"-v{factor:g}" if len(scalings) > 1 else "")
-            transfers.append(Transfer(name, path, velocity * factor, acceleration, timing.grid_per_segment,
-                                      float(plan.obstacle_height_m)))  # fmt: skip
+            transfers.append(
+                Transfer(
+                    name, path, velocity * factor, acceleration, timing.grid_per_segment, float(plan.obstacle_height_m)
+                )
+            )
     return transfers
 
 

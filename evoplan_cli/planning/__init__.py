@@ -13,7 +13,20 @@ from evoplan_cli.planning.rrt import GeometricPlan, plan_joint_path
 from evoplan_cli.planning.scene import Scene, Workcell, build_scene, robot_geometry
 
 __all__ = [
-    "GeometricPlan", "IKError", "PlannedTransfer", "Scene", "TransferPlanner", "Workcell", "build_scene",
-    "meander_trajectory", "meander_waypoints", "payload_acceleration", "peak_horizontal_acceleration",
-    "plan_joint_path", "robot_geometry", "run_plan", "solve_ik", "tool_down_pose",
-]  # fmt: skip
+    "GeometricPlan",
+    "IKError",
+    "PlannedTransfer",
+    "Scene",
+    "TransferPlanner",
+    "Workcell",
+    "build_scene",
+    "meander_trajectory",
+    "meander_waypoints",
+    "payload_acceleration",
+    "peak_horizontal_acceleration",
+    "plan_joint_path",
+    "robot_geometry",
+    "run_plan",
+    "solve_ik",
+    "tool_down_pose",
+]

@@ -46,10 +46,21 @@ def pose_error(plant: Plant, data: pin.Data, q: np.ndarray, target: pin.SE3) -> 
     return position, rotation
 
 
-def _clik(plant: Plant, data: pin.Data, target: pin.SE3, z: np.ndarray, space: JointSubspace, lower: np.ndarray,
-          upper: np.ndarray, iterations: int, damping: float, tolerance: float, max_step_rad: float = 0.5) -> np.ndarray:
+def _clik(
+    plant: Plant,
+    data: pin.Data,
+    target: pin.SE3,
+    z: np.ndarray,
+    space: JointSubspace,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    iterations: int,
+    damping: float,
+    tolerance: float,
+    max_step_rad: float = 0.5,
+) -> np.ndarray:
     """One damped-least-squares descent in the coordinates z of ``space`` (Jacobian J_e B), from z,
-    steps capped at ``max_step_rad``, z kept in [lower, upper]; the last q, unverified."""  # fmt: skip
+    steps capped at ``max_step_rad``, z kept in [lower, upper]; the last q, unverified."""
     model, fid = plant.model, plant.sensor_frame_id
     for _ in range(iterations):
         q = space.joints(z)

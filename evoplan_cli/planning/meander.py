@@ -42,9 +42,13 @@ def meander_waypoints(plant: Plant, config: EvaluationPathSection) -> np.ndarray
 
 def meander_limits(plant: Plant, config: EvaluationPathSection) -> tuple[np.ndarray, np.ndarray]:
     """The meander's joint velocity (rad/s) and acceleration (rad/s^2) limits; default the plant's."""
-    velocity = plant.velocity_limit if config.velocity_limit_rad_s is None else np.full(plant.nq, config.velocity_limit_rad_s)
+    velocity = (
+        plant.velocity_limit if config.velocity_limit_rad_s is None else np.full(plant.nq, config.velocity_limit_rad_s)
+    )
     acceleration = (
-        plant.acceleration_limit if config.acceleration_limit_rad_s2 is None else np.full(plant.nq, config.acceleration_limit_rad_s2)
+        plant.acceleration_limit
+        if config.acceleration_limit_rad_s2 is None
+        else np.full(plant.nq, config.acceleration_limit_rad_s2)
     )
     return velocity, acceleration
 
@@ -53,9 +57,13 @@ def meander_trajectory(plant: Plant, config: EvaluationPathSection, timing: Timi
     """The meander's "original" trajectory: time-optimal under its limits and the recipe's scaling."""
     velocity, acceleration = meander_limits(plant, config)
     return time_parameterize(
-        JointPath(meander_waypoints(plant, config)), velocity, acceleration,
-        timing.velocity_scaling, timing.acceleration_scaling, timing.grid_per_segment,
-    )  # fmt: skip
+        JointPath(meander_waypoints(plant, config)),
+        velocity,
+        acceleration,
+        timing.velocity_scaling,
+        timing.acceleration_scaling,
+        timing.grid_per_segment,
+    )
 
 
 def payload_acceleration(plant: Plant, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:

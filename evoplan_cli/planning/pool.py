@@ -28,16 +28,31 @@ from evoplan_cli.plant.model import Plant, load_plant
 from evoplan_cli.recipe import Recipe, ToolPose
 from evoplan_cli.timing.parameterize import Trajectory, time_parameterize
 
-PLANS_SCHEMA = pa.schema([
-    ("plan_id", pa.int64()), ("obstacle_height_m", pa.float64()), ("planner", pa.string()),
-    ("status", pa.string()), ("reason", pa.string()), ("solve_time_s", pa.float64()),
-    ("path_length_rad", pa.float64()), ("duration_s", pa.float64()), ("n_waypoints", pa.int64()),
-    ("start_m", pa.list_(pa.float64())), ("goal_m", pa.list_(pa.float64())),
-])  # fmt: skip
-TRAJECTORIES_SCHEMA = pa.schema([
-    ("plan_id", pa.int64()), ("waypoint_index", pa.int64()), ("t", pa.float64()),
-    ("q", pa.list_(pa.float64())), ("qd", pa.list_(pa.float64())), ("qdd", pa.list_(pa.float64())),
-])  # fmt: skip
+PLANS_SCHEMA = pa.schema(
+    [
+        ("plan_id", pa.int64()),
+        ("obstacle_height_m", pa.float64()),
+        ("planner", pa.string()),
+        ("status", pa.string()),
+        ("reason", pa.string()),
+        ("solve_time_s", pa.float64()),
+        ("path_length_rad", pa.float64()),
+        ("duration_s", pa.float64()),
+        ("n_waypoints", pa.int64()),
+        ("start_m", pa.list_(pa.float64())),
+        ("goal_m", pa.list_(pa.float64())),
+    ]
+)
+TRAJECTORIES_SCHEMA = pa.schema(
+    [
+        ("plan_id", pa.int64()),
+        ("waypoint_index", pa.int64()),
+        ("t", pa.float64()),
+        ("q", pa.list_(pa.float64())),
+        ("qd", pa.list_(pa.float64())),
+        ("qdd", pa.list_(pa.float64())),
+    ]
+)
 
 
 @dataclass(frozen=True)
@@ -82,7 +97,9 @@ def planning_box(plant: Plant, recipe: Recipe) -> tuple[np.ndarray, np.ndarray]:
     if len(lower) != plant.nq:
         raise InputError(f"{recipe.source}: planning.joint_lower_rad: expected {plant.nq} values, got {len(lower)}")
     if np.any(lower < plant.lower - 1e-12) or np.any(upper > plant.upper + 1e-12):
-        raise InputError(f"{recipe.source}: planning.joint_lower_rad: the planning box must lie inside the joint limits")
+        raise InputError(
+            f"{recipe.source}: planning.joint_lower_rad: the planning box must lie inside the joint limits"
+        )
     return lower, upper
 
 
@@ -124,13 +141,20 @@ class TransferPlanner:
         self.space = planning_space(self.plant, recipe)
         self.workcell = Workcell(self.plant, recipe.scene, 0.5 * recipe.planning.max_motion_step_m)
 
-    def _ik(self, pose: ToolPose, position_m: np.ndarray, accept: Callable[[np.ndarray], bool],
-            rng: np.random.Generator) -> np.ndarray:  # fmt: skip
+    def _ik(
+        self, pose: ToolPose, position_m: np.ndarray, accept: Callable[[np.ndarray], bool], rng: np.random.Generator
+    ) -> np.ndarray:
         return solve_ik(
-            self.plant, tool_down_pose(position_m, pose.yaw_rad), seeds=[self.plant.home],
-            restarts=self.recipe.planning.ik_restarts, rng=rng, lower=self.lower, upper=self.upper, accept=accept,
+            self.plant,
+            tool_down_pose(position_m, pose.yaw_rad),
+            seeds=[self.plant.home],
+            restarts=self.recipe.planning.ik_restarts,
+            rng=rng,
+            lower=self.lower,
+            upper=self.upper,
+            accept=accept,
             space=self.space,
-        )  # fmt: skip
+        )
 
     def plan(self, plan_id: int, obstacle_height_m: float) -> PlannedTransfer:
         """One query: start and goal points, IK for both, RRT, dense check, time parameterization."""
@@ -139,8 +163,10 @@ class TransferPlanner:
         scene, planning_scene = self.workcell.scene(obstacle_height_m), self.workcell.planning_scene(obstacle_height_m)
         rng, points = np.random.default_rng(seed), np.random.default_rng([seed, 1])  # IK restarts; start and goal
         poses = {"start": recipe.scene.start, "goal": recipe.scene.goal}
-        positions = {name: np.array(pose.position_m) + points.uniform(-1.0, 1.0, 3) * np.array(pose.spread_m)
-                     for name, pose in poses.items()}  # fmt: skip
+        positions = {
+            name: np.array(pose.position_m) + points.uniform(-1.0, 1.0, 3) * np.array(pose.spread_m)
+            for name, pose in poses.items()
+        }
         query = (plan_id, obstacle_height_m, tuple(positions["start"]), tuple(positions["goal"]))
         ends = []
         for name, pose in poses.items():
@@ -153,9 +179,13 @@ class TransferPlanner:
             return PlannedTransfer(*query, plan)
         timing = recipe.timing
         trajectory = time_parameterize(
-            plan.path, self.plant.velocity_limit, self.plant.acceleration_limit,
-            timing.velocity_scaling, timing.acceleration_scaling, timing.grid_per_segment,
-        )  # fmt: skip
+            plan.path,
+            self.plant.velocity_limit,
+            self.plant.acceleration_limit,
+            timing.velocity_scaling,
+            timing.acceleration_scaling,
+            timing.grid_per_segment,
+        )
         return PlannedTransfer(*query, plan, trajectory)
 
     def pool(self) -> list[PlannedTransfer]:

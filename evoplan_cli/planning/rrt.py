@@ -127,9 +127,15 @@ def _state(space: ob.RealVectorStateSpace, q: np.ndarray) -> ob.State:
 
 
 def solve_polyline(
-    planning_scene: Scene, start: np.ndarray, goal: np.ndarray, config: PlanningSection,
-    lower: np.ndarray, upper: np.ndarray, seed: int, space: JointSubspace,
-) -> tuple[np.ndarray | None, float, str]:  # fmt: skip
+    planning_scene: Scene,
+    start: np.ndarray,
+    goal: np.ndarray,
+    config: PlanningSection,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    seed: int,
+    space: JointSubspace,
+) -> tuple[np.ndarray | None, float, str]:
     """OMPL query in the planning scene, on the coordinates of ``space``: the simplified,
     interpolated polyline (K, nq) or None, the solve time (s) and OMPL's status text."""
     ou.RNG.setSeed(int(seed) + 1)  # OMPL seeds must be > 0
@@ -146,7 +152,9 @@ def solve_polyline(
     info = setup.getSpaceInformation()
     resolution = config.max_motion_step_m / np.linalg.norm(arms)  # coordinate step (L2) per check
     info.setStateValidityCheckingResolution(resolution / ompl_space.getMaximumExtent())  # OMPL: fraction of the extent
-    setup.setStartAndGoalStates(_state(ompl_space, space.coordinates(start)), _state(ompl_space, space.coordinates(goal)))
+    setup.setStartAndGoalStates(
+        _state(ompl_space, space.coordinates(start)), _state(ompl_space, space.coordinates(goal))
+    )
     setup.setPlanner(getattr(og, config.planner)(info))
     status = setup.solve(config.time_limit_s)
     solve_time = setup.getLastPlanComputationTime()
@@ -162,9 +170,16 @@ def solve_polyline(
 
 
 def plan_joint_path(
-    scene: Scene, planning_scene: Scene, start: np.ndarray, goal: np.ndarray, config: PlanningSection,
-    lower: np.ndarray, upper: np.ndarray, seed: int, space: JointSubspace | None = None,
-) -> GeometricPlan:  # fmt: skip
+    scene: Scene,
+    planning_scene: Scene,
+    start: np.ndarray,
+    goal: np.ndarray,
+    config: PlanningSection,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    seed: int,
+    space: JointSubspace | None = None,
+) -> GeometricPlan:
     """Plan from ``start`` to ``goal`` (rad) inside [lower, upper] in ``planning_scene`` (conservative,
     grown by half of ``config.max_motion_step_m``), among the configurations of ``space`` (default
     all; start and goal must lie in it); the spline is verified densely in ``scene``."""

@@ -40,11 +40,14 @@ def payload_geometries(plant: Plant) -> list[pin.GeometryObject]:
     )
     return [
         pin.GeometryObject(
-            name, sensor.parentJoint, plant.sensor_frame_id,
-            sensor.placement * pin.SE3(np.eye(3), np.array([0.0, 0.0, z_centre])), shape,
+            name,
+            sensor.parentJoint,
+            plant.sensor_frame_id,
+            sensor.placement * pin.SE3(np.eye(3), np.array([0.0, 0.0, z_centre])),
+            shape,
         )
         for name, shape, z_centre in shapes
-    ]  # fmt: skip
+    ]
 
 
 def robot_geometry(plant: Plant, convex: bool = False) -> pin.GeometryModel:
@@ -150,9 +153,12 @@ class Scene:
 
 
 def build_scene(
-    plant: Plant, config: SceneSection, obstacle_height_m: float,
-    robot: pin.GeometryModel | None = None, margin_m: float = 0.0,
-) -> Scene:  # fmt: skip
+    plant: Plant,
+    config: SceneSection,
+    obstacle_height_m: float,
+    robot: pin.GeometryModel | None = None,
+    margin_m: float = 0.0,
+) -> Scene:
     """The cell with an obstacle of ``obstacle_height_m`` (m); ``robot`` from :func:`robot_geometry`
     (the meshes are loaded if None).
 

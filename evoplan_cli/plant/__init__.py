@@ -16,7 +16,20 @@ from evoplan_cli.plant.strut_wrench import (
 )
 
 __all__ = [
-    "FEATURE_GROUPS", "FEATURE_NAMES", "GRAVITY", "SENSOR_FRAME", "MountMotion", "Payload", "Plant", "Wrench",
-    "joint_torques", "load_plant", "mount_motion", "payload_inertia", "sensor_features", "strut_wrench",
-    "torque_limit_exceeded", "wrench_from_motion",
-]  # fmt: skip
+    "FEATURE_GROUPS",
+    "FEATURE_NAMES",
+    "GRAVITY",
+    "SENSOR_FRAME",
+    "MountMotion",
+    "Payload",
+    "Plant",
+    "Wrench",
+    "joint_torques",
+    "load_plant",
+    "mount_motion",
+    "payload_inertia",
+    "sensor_features",
+    "strut_wrench",
+    "torque_limit_exceeded",
+    "wrench_from_motion",
+]

@@ -107,7 +107,9 @@ class PlantConfig(_Strict):
             level = self.level_tool
             named = list(level.free) + list(level.dependent)
             if sorted(named) != sorted(self.joints):
-                raise ValueError(f"level_tool: free and dependent must name every joint once ({', '.join(self.joints)})")
+                raise ValueError(
+                    f"level_tool: free and dependent must name every joint once ({', '.join(self.joints)})"
+                )
             for joint, rule in level.dependent.items():
                 if not set(rule.coefficients) <= set(level.free):
                     raise ValueError(f"level_tool.dependent.{joint}.coefficients: only free joints may appear")

@@ -59,7 +59,9 @@ class Plant:
     def home(self) -> np.ndarray:
         return np.array(self.config.home, dtype=float)
 
-    def set_payload(self, mass_kg: float, com_offset_m: tuple[float, float, float] | np.ndarray = (0.0, 0.0, 0.0)) -> None:
+    def set_payload(
+        self, mass_kg: float, com_offset_m: tuple[float, float, float] | np.ndarray = (0.0, 0.0, 0.0)
+    ) -> None:
         """Attach a payload of ``mass_kg`` with its centre moved by ``com_offset_m`` (sensor frame)."""
         payload = Payload(float(mass_kg), tuple(float(c) for c in com_offset_m))  # type: ignore[arg-type]
         body = payload_inertia(self.payload_config, payload)
@@ -75,7 +77,10 @@ class Plant:
     def build_collision_model(self) -> pin.GeometryModel:
         """The arm's collision geometry from its URDF (meshes or primitives), for coal via Pinocchio."""
         return pin.buildGeomFromUrdf(
-            self.model, str(self.config.urdf_path()), pin.GeometryType.COLLISION, package_dirs=self.config.package_dirs()
+            self.model,
+            str(self.config.urdf_path()),
+            pin.GeometryType.COLLISION,
+            package_dirs=self.config.package_dirs(),
         )
 
     def within_limits(self, q: np.ndarray, tol: float = 1e-9) -> bool:
@@ -122,7 +127,13 @@ def load_plant(robot: str | Path, payload_file: Path | None = None) -> Plant:
     model.gravity.linear = GRAVITY
     flange = model.frames[model.getFrameId(config.flange_frame)]
     sensor_id = model.addFrame(
-        pin.Frame(SENSOR_FRAME, flange.parentJoint, model.getFrameId(config.flange_frame), flange.placement, pin.FrameType.OP_FRAME)
+        pin.Frame(
+            SENSOR_FRAME,
+            flange.parentJoint,
+            model.getFrameId(config.flange_frame),
+            flange.placement,
+            pin.FrameType.OP_FRAME,
+        )
     )
     payload_config = load_payload_config(payload_file or (config.source.parent / config.payload))
     plant = Plant(

@@ -19,15 +19,29 @@ import pinocchio as pin
 from evoplan_cli.plant.model import GRAVITY, Plant
 
 FEATURE_NAMES: tuple[str, ...] = (
-    "F_x", "F_y", "F_z", "T_x", "T_y", "T_z",
-    "V_x", "V_y", "V_z", "A_x", "A_y", "A_z",
+    "F_x",
+    "F_y",
+    "F_z",
+    "T_x",
+    "T_y",
+    "T_z",
+    "V_x",
+    "V_y",
+    "V_z",
+    "A_x",
+    "A_y",
+    "A_z",
     *(f"q{i}" for i in range(1, 7)),
     *(f"qd{i}" for i in range(1, 7)),
-)  # fmt: skip
+)
 FEATURE_GROUPS: dict[str, tuple[int, ...]] = {
-    "force": (0, 1, 2), "torque": (3, 4, 5), "velocity": (6, 7, 8), "accel": (9, 10, 11),
-    "q": tuple(range(12, 18)), "qd": tuple(range(18, 24)),
-}  # fmt: skip
+    "force": (0, 1, 2),
+    "torque": (3, 4, 5),
+    "velocity": (6, 7, 8),
+    "accel": (9, 10, 11),
+    "q": tuple(range(12, 18)),
+    "qd": tuple(range(18, 24)),
+}
 
 
 @dataclass(frozen=True)

@@ -18,17 +18,40 @@ from evoplan_cli.plant import Payload
 from evoplan_cli.simulation.executor import Episode
 
 _LIST = pa.list_(pa.float64())
-EPISODES_SCHEMA = pa.schema([
-    ("episode_index", pa.int64()), ("robot", pa.string()), ("method", pa.string()), ("path", pa.string()),
-    ("mass_kg", pa.float64()), ("com_offset_m", _LIST), ("obstacle_height_m", pa.float64()), ("seed", pa.int64()),
-    ("planned_time_s", pa.float64()), ("executed_time_s", pa.float64()), ("peak_fx_n", pa.float64()),
-    ("peak_fy_n", pa.float64()), ("violations", pa.int64()), ("dropped", pa.bool_()), ("drop_time_s", pa.float64()),
-    ("mean_scale", pa.float64()),
-])  # fmt: skip
-TICKS_SCHEMA = pa.schema([
-    ("episode_index", pa.int64()), ("timestamp", pa.float64()), ("q", _LIST), ("qd", _LIST), ("qdd", _LIST),
-    ("force", _LIST), ("torque", _LIST), ("force_measured", _LIST), ("torque_measured", _LIST), ("accel", _LIST),
-])  # fmt: skip
+EPISODES_SCHEMA = pa.schema(
+    [
+        ("episode_index", pa.int64()),
+        ("robot", pa.string()),
+        ("method", pa.string()),
+        ("path", pa.string()),
+        ("mass_kg", pa.float64()),
+        ("com_offset_m", _LIST),
+        ("obstacle_height_m", pa.float64()),
+        ("seed", pa.int64()),
+        ("planned_time_s", pa.float64()),
+        ("executed_time_s", pa.float64()),
+        ("peak_fx_n", pa.float64()),
+        ("peak_fy_n", pa.float64()),
+        ("violations", pa.int64()),
+        ("dropped", pa.bool_()),
+        ("drop_time_s", pa.float64()),
+        ("mean_scale", pa.float64()),
+    ]
+)
+TICKS_SCHEMA = pa.schema(
+    [
+        ("episode_index", pa.int64()),
+        ("timestamp", pa.float64()),
+        ("q", _LIST),
+        ("qd", _LIST),
+        ("qdd", _LIST),
+        ("force", _LIST),
+        ("torque", _LIST),
+        ("force_measured", _LIST),
+        ("torque_measured", _LIST),
+        ("accel", _LIST),
+    ]
+)
 
 
 @dataclass(frozen=True)
@@ -48,14 +71,23 @@ class EpisodeInfo:
 def episode_row(info: EpisodeInfo, episode: Episode) -> dict:
     peak = episode.peak_shear
     return {
-        "episode_index": info.episode_index, "robot": info.robot, "method": info.method, "path": info.path,
-        "mass_kg": info.payload.mass_kg, "com_offset_m": list(info.payload.com_offset_m),
-        "obstacle_height_m": info.obstacle_height_m, "seed": info.seed, "planned_time_s": info.planned_time_s,
-        "executed_time_s": episode.executed_time_s, "peak_fx_n": float(peak[0]), "peak_fy_n": float(peak[1]),
-        "violations": episode.violations, "dropped": episode.dropped,
+        "episode_index": info.episode_index,
+        "robot": info.robot,
+        "method": info.method,
+        "path": info.path,
+        "mass_kg": info.payload.mass_kg,
+        "com_offset_m": list(info.payload.com_offset_m),
+        "obstacle_height_m": info.obstacle_height_m,
+        "seed": info.seed,
+        "planned_time_s": info.planned_time_s,
+        "executed_time_s": episode.executed_time_s,
+        "peak_fx_n": float(peak[0]),
+        "peak_fy_n": float(peak[1]),
+        "violations": episode.violations,
+        "dropped": episode.dropped,
         "drop_time_s": episode.executed_time_s if episode.dropped else float("nan"),
         "mean_scale": float(np.mean(episode.scales)) if len(episode.scales) else 1.0,
-    }  # fmt: skip
+    }
 
 
 def ticks_table(indexed: list[tuple[int, Episode]]) -> pa.Table:

@@ -122,16 +122,24 @@ def _slice(readings: TickReadings, stop: int) -> TickReadings:
 
 def observation(readings: TickReadings, q: np.ndarray, qd: np.ndarray, mask: tuple[str, ...]) -> np.ndarray:
     """The 24 features (DESIGN.md order) at the last tick of ``readings``: measured F, T, mount V, measured A, q, qd."""
-    features = np.concatenate([
-        readings.measured_force[-1], readings.measured_torque[-1], readings.velocity[-1], readings.measured_accel[-1],
-        q[-1], qd[-1],
-    ])  # fmt: skip
+    features = np.concatenate(
+        [
+            readings.measured_force[-1],
+            readings.measured_torque[-1],
+            readings.velocity[-1],
+            readings.measured_accel[-1],
+            q[-1],
+            qd[-1],
+        ]
+    )
     for group in mask:
         features[list(FEATURE_GROUPS[group])] = 0.0
     return features
 
 
-def rest_readings(plant: StrutPlant, payload: Payload, q_start: np.ndarray, settings: ExecutionSettings, seed: int) -> TickReadings:
+def rest_readings(
+    plant: StrutPlant, payload: Payload, q_start: np.ndarray, settings: ExecutionSettings, seed: int
+) -> TickReadings:
     """Reset the plant and read it while the arm rests ``settings.settle_s`` at ``q_start``."""
     plant.reset(payload, q_start, seed)
     n_rest = max(1, int(round(settings.settle_s / settings.dt)))
@@ -202,7 +210,7 @@ class Execution:
         self._tick, self._t_knot, self._sdot = n_end, t_end, float(piece.sdot_grid[-1])
         return violated
 
-    def _settle(self, q, qd, qdd, t):  # noqa: ANN001, ANN202
+    def _settle(self, q, qd, qdd, t):
         """After the last segment the servo catches up with the stopped reference: those ticks count."""
         q2, qd2, qdd2 = self.servo.settle()
         t2 = t[-1] + self.settings.dt * np.arange(1, len(q2) + 1) if len(t) else np.zeros(0)
@@ -212,10 +220,19 @@ class Execution:
         t, q, qd, qdd = (np.concatenate(parts) for parts in zip(*self._states))
         obs, scales, violated, times = zip(*self._decisions)
         return Episode(
-            t=t, q=q, qd=qd, qdd=qdd, readings=_concat(self._parts), observations=np.array(obs),
-            scales=np.array(scales), segment_violated=np.array(violated), waypoint_times=np.array(times),
-            dropped=self.dropped, rest_readings=self.rest, rest_q=self.rest_q,
-        )  # fmt: skip
+            t=t,
+            q=q,
+            qd=qd,
+            qdd=qdd,
+            readings=_concat(self._parts),
+            observations=np.array(obs),
+            scales=np.array(scales),
+            segment_violated=np.array(violated),
+            waypoint_times=np.array(times),
+            dropped=self.dropped,
+            rest_readings=self.rest,
+            rest_q=self.rest_q,
+        )
 
 
 def execute(

@@ -53,8 +53,9 @@ class Transfer:
         return self.path.waypoints[0]
 
     def original(self) -> Trajectory:
-        return time_parameterize(self.path, self.velocity_limit, self.acceleration_limit,
-                                 grid_per_segment=self.grid_per_segment)  # fmt: skip
+        return time_parameterize(
+            self.path, self.velocity_limit, self.acceleration_limit, grid_per_segment=self.grid_per_segment
+        )
 
     def retimer(self) -> Retimer:
         return Retimer(self.path, self.velocity_limit, self.acceleration_limit, grid_per_segment=self.grid_per_segment)
@@ -76,8 +77,9 @@ def baseline_timing(
         return FixedTiming(tr.original()), {}
     if method in ("speed-adjust", "speed-adjust-worst-case"):
         tuned_for = payload if method == "speed-adjust" else worst_case
-        found = speed_adjust(tr.path, tr.velocity_limit, tr.acceleration_limit, strut_plant, tuned_for, settings,
-                             tr.grid_per_segment)  # fmt: skip
+        found = speed_adjust(
+            tr.path, tr.velocity_limit, tr.acceleration_limit, strut_plant, tuned_for, settings, tr.grid_per_segment
+        )
         return FixedTiming(found.trajectory), {"override": found.override, "override_feasible": found.feasible}
     if method in ("oracle", "identify-oracle"):
         known = payload
@@ -87,8 +89,9 @@ def baseline_timing(
             rotation = np.repeat(mount_motion(plant, tr.q_start, zero, zero).rotation, len(rest.measured_force), axis=0)
             known = identify_payload(plant, rotation, rest.measured_force, rest.measured_torque)
         plant.set_payload(known.mass_kg, known.com_offset_m)
-        trajectory, solution = oracle_trajectory(plant, tr.path, tr.velocity_limit, tr.acceleration_limit,
-                                                 settings.violation_n, tr.grid_per_segment)  # fmt: skip
+        trajectory, solution = oracle_trajectory(
+            plant, tr.path, tr.velocity_limit, tr.acceleration_limit, settings.violation_n, tr.grid_per_segment
+        )
         found = {"oracle_solve_time_s": solution.solve_time_s}
         if method == "identify-oracle":
             found |= {"identified_mass_kg": known.mass_kg, "identified_com_offset_m": list(known.com_offset_m)}

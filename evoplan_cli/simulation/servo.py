@@ -45,7 +45,9 @@ class ServoState:
         self.q = self.q + self.qd * self.dt
         return qdd
 
-    def track(self, q_ref: np.ndarray, qd_ref: np.ndarray, qdd_ref: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def track(
+        self, q_ref: np.ndarray, qd_ref: np.ndarray, qdd_ref: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Actual (q, qd, qdd) (n, nq) for n reference ticks."""
         q, qd, qdd = np.empty_like(q_ref), np.empty_like(q_ref), np.empty_like(q_ref)
         for i in range(len(q_ref)):

@@ -29,9 +29,13 @@ def execution_settings(recipe: Recipe) -> ExecutionSettings:
     ex = recipe.execution
     servo = ServoModel(**ex.servo.model_dump()) if ex.servo is not None else None
     return ExecutionSettings(
-        rate_hz=ex.rate_hz, violation_n=recipe.limits.violation_n, drop_n=recipe.limits.drop_n,
-        settle_s=ex.settle_s, feature_mask=tuple(ex.feature_mask), servo=servo,
-    )  # fmt: skip
+        rate_hz=ex.rate_hz,
+        violation_n=recipe.limits.violation_n,
+        drop_n=recipe.limits.drop_n,
+        settle_s=ex.settle_s,
+        feature_mask=tuple(ex.feature_mask),
+        servo=servo,
+    )
 
 
 def meander_transfer(plant: Plant, recipe: Recipe) -> Transfer:
@@ -50,8 +54,14 @@ def rrt_transfer(plant: Plant, recipe: Recipe, seed: int) -> Transfer:
     planned = TransferPlanner(recipe, plant).plan(seed, height)
     if not planned.ok:
         raise InputError(f"--path rrt --seed {seed}: planning failed ({planned.plan.reason})")
-    return Transfer(f"rrt-{seed}", planned.plan.path, plant.velocity_limit, plant.acceleration_limit,
-                    recipe.timing.grid_per_segment, height)  # fmt: skip
+    return Transfer(
+        f"rrt-{seed}",
+        planned.plan.path,
+        plant.velocity_limit,
+        plant.acceleration_limit,
+        recipe.timing.grid_per_segment,
+        height,
+    )
 
 
 def run_simulate(recipe: Recipe, method: str, masses: list[float], path_kind: str, seed: int, out: Path) -> list[dict]:

@@ -46,8 +46,13 @@ def execute_run(recipe_path: str, spec: RunSpec, sweep_dir: str) -> dict:
     except Exception as e:  # a failed run is a row of the sweep report, never the end of the sweep
         last = traceback.format_exception_only(type(e), e)[-1].strip()
         return {"run_id": spec.run_id, "status": "failed", "error": last}
-    record = {"run_id": spec.run_id, "status": "done", "seed": spec.seed, "settings": dict(spec.settings),
-              "summary": summary}  # fmt: skip
+    record = {
+        "run_id": spec.run_id,
+        "status": "done",
+        "seed": spec.seed,
+        "settings": dict(spec.settings),
+        "summary": summary,
+    }
     text = json.dumps(record, indent=2).encode()
     atomic_write(folder / DONE, lambda f: f.write(text))
     return record
@@ -64,7 +69,7 @@ def _run_ray(recipe_path: str, specs: list[RunSpec], sweep_dir: Path, address: s
     try:
         import ray
     except ImportError:
-        raise InputError("--executor ray: Ray is not installed (pip install -e \".[ray]\")") from None
+        raise InputError('--executor ray: Ray is not installed (pip install -e ".[ray]")') from None
     started_here = not ray.is_initialized()
     if started_here:
         options = {"address": address} if address else {"num_cpus": max(workers, 1), "include_dashboard": False}
@@ -93,8 +98,14 @@ def merge_dataset(sweep_dir: Path, records: list[dict]) -> int:
     merged = pa.concat_tables(tables, promote_options="default")
     target = Path(sweep_dir) / "dataset"
     staging = Path(tempfile.mkdtemp(dir=sweep_dir, prefix=".dataset."))
-    ds.write_dataset(merged, staging, format="parquet", partitioning=["run"], partitioning_flavor="hive",
-                     existing_data_behavior="overwrite_or_ignore")  # fmt: skip
+    ds.write_dataset(
+        merged,
+        staging,
+        format="parquet",
+        partitioning=["run"],
+        partitioning_flavor="hive",
+        existing_data_behavior="overwrite_or_ignore",
+    )
     if target.exists():
         shutil.rmtree(target)
     os.replace(staging, target)
@@ -105,10 +116,14 @@ def summary_table(records: list[dict]) -> pd.DataFrame:
     """Mean and standard deviation across seeds of each method's evaluation figures, per setting combination."""
     keys = [*records[0]["settings"], "method"] if records else []
     rows = [
-        {**{k: str(v) for k, v in record["settings"].items()}, "method": method,
-         **{k: v for k, v in stats.items() if isinstance(v, (int, float)) and not isinstance(v, bool)}}
-        for record in records for method, stats in record["summary"]["methods"].items()
-    ]  # fmt: skip
+        {
+            **{k: str(v) for k, v in record["settings"].items()},
+            "method": method,
+            **{k: v for k, v in stats.items() if isinstance(v, (int, float)) and not isinstance(v, bool)},
+        }
+        for record in records
+        for method, stats in record["summary"]["methods"].items()
+    ]
     if not rows:
         return pd.DataFrame()
     frame = pd.DataFrame(rows)
@@ -118,14 +133,23 @@ def summary_table(records: list[dict]) -> pd.DataFrame:
     return table.assign(seeds=groups.size()).reset_index()
 
 
-def run_sweep(recipe_path: str, specs: list[RunSpec], out: Path, executor: str = "local", address: str | None = None,
-              workers: int = 0) -> dict:  # fmt: skip
+def run_sweep(
+    recipe_path: str,
+    specs: list[RunSpec],
+    out: Path,
+    executor: str = "local",
+    address: str | None = None,
+    workers: int = 0,
+) -> dict:
     """Run the missing runs of the grid, merge, summarise; returns the sweep report (also ``sweep.json``)."""
     load_recipe(recipe_path, specs[0].overrides())  # a bad recipe or setting fails here, before any run starts
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    finished = {s.run_id: json.loads((run_folder(out, s) / DONE).read_text()) for s in specs
-                if (run_folder(out, s) / DONE).is_file()}  # fmt: skip
+    finished = {
+        s.run_id: json.loads((run_folder(out, s) / DONE).read_text())
+        for s in specs
+        if (run_folder(out, s) / DONE).is_file()
+    }
     missing = [s for s in specs if s.run_id not in finished]
     workers = workers or os.cpu_count() or 1
     if executor == "ray":
@@ -138,17 +162,22 @@ def run_sweep(recipe_path: str, specs: list[RunSpec], out: Path, executor: str =
     if len(table):
         write_table(out / "summary.parquet", pa.Table.from_pandas(table, preserve_index=False))
     report = {
-        "runs": len(specs), "skipped": sorted(finished), "executed": sorted(r["run_id"] for r in results),
+        "runs": len(specs),
+        "skipped": sorted(finished),
+        "executed": sorted(r["run_id"] for r in results),
         "failed": [{"run_id": r["run_id"], "error": r["error"]} for r in results if r["status"] == "failed"],
-        "dataset_rows": rows, "executor": executor,
-    }  # fmt: skip
+        "dataset_rows": rows,
+        "executor": executor,
+    }
     text = json.dumps(report, indent=2).encode()
     atomic_write(out / "sweep.json", lambda f: f.write(text))
     return report
 
 
 def report_text(report: dict, folder: Path) -> str:
-    lines = [f"sweep of {report['runs']} runs: {len(report['executed'])} executed, {len(report['skipped'])} already done, "
-             f"{len(report['failed'])} failed; {report['dataset_rows']} episodes merged into {folder / 'dataset'}"]  # fmt: skip
+    lines = [
+        f"sweep of {report['runs']} runs: {len(report['executed'])} executed, {len(report['skipped'])} already done, "
+        f"{len(report['failed'])} failed; {report['dataset_rows']} episodes merged into {folder / 'dataset'}"
+    ]
     lines += [f"failed {f['run_id']}: {f['error']}" for f in report["failed"]]
     return "\n".join(lines)

@@ -14,6 +14,14 @@ from evoplan_cli.timing.path import JointPath
 from evoplan_cli.timing.retime import Retimer, Segment
 
 __all__ = [
-    "JointPath", "PathConstraints", "PathGrid", "Retimer", "ScaledLimits", "Segment", "Trajectory",
-    "box_constraints", "path_grid", "time_parameterize",
-]  # fmt: skip
+    "JointPath",
+    "PathConstraints",
+    "PathGrid",
+    "Retimer",
+    "ScaledLimits",
+    "Segment",
+    "Trajectory",
+    "box_constraints",
+    "path_grid",
+    "time_parameterize",
+]
