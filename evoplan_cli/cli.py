@@ -7,6 +7,7 @@ Exit codes (DESIGN.md): 0 success, 2 bad usage or bad input (one line naming the
 from __future__ import annotations
 
 import json
+import math
 import sys
 from pathlib import Path
 
@@ -14,17 +15,42 @@ import click
 
 from evoplan_cli import __version__
 from evoplan_cli.errors import InputError, RunFailure
+from evoplan_cli.inputs import SEED_MAX
 
 
 def _floats(text: str, name: str, n: int | None = None) -> list[float]:
-    """Parse ``"0.1,0.2,..."`` into floats; ``n`` checks the count."""
+    """Parse ``"0.1,0.2,..."`` into finite floats; ``n`` checks the count."""
     try:
         values = [float(x) for x in text.replace(" ", "").split(",") if x != ""]
     except ValueError:
         raise InputError(f"--{name}: expected comma-separated numbers, got '{text}'") from None
     if n is not None and len(values) != n:
         raise InputError(f"--{name}: expected {n} values, got {len(values)}")
+    if not all(math.isfinite(v) for v in values):
+        raise InputError(f"--{name}: every value must be a finite number, got '{text}'")
     return values
+
+
+class Finite(click.ParamType):
+    """A finite number (``nan``, ``inf`` refused), optionally ``> 0``: one line naming the option."""
+
+    name = "number"
+
+    def __init__(self, positive: bool = False) -> None:
+        self.positive = positive
+
+    def convert(self, value: object, param: click.Parameter | None, ctx: click.Context | None) -> float:
+        option = param.opts[0] if param is not None else "value"
+        try:
+            number = float(value)  # type: ignore[arg-type]
+        except (TypeError, ValueError):
+            raise InputError(f"{option}: expected a number, got '{value}'") from None
+        if not math.isfinite(number) or (self.positive and number <= 0):
+            raise InputError(f"{option}: must be a finite number{' > 0' if self.positive else ''}, got {value}")
+        return number
+
+
+SEED = click.IntRange(0, SEED_MAX)
 
 
 def _emit(payload: dict, as_json: bool, text: str) -> None:
@@ -56,7 +82,7 @@ def plant_info_cmd(robot: str, as_json: bool) -> None:
 
 @plant.command("wrench")
 @click.argument("robot")
-@click.option("--mass", type=float, required=True, help="Object mass, kg.")
+@click.option("--mass", type=Finite(), required=True, help="Object mass, kg.")
 @click.option("--com", default="0,0,0", show_default=True, help="Centre-of-mass offset x,y,z in m (sensor frame).")
 @click.option("--q", "q_text", required=True, help="Joint angles, rad, comma-separated.")
 @click.option("--v", "v_text", default=None, help="Joint velocities, rad/s (default 0).")
@@ -68,14 +94,14 @@ def plant_wrench_cmd(
     """Strut wrench (sensor frame), sensor features and joint torques at one joint state."""
     from evoplan_cli.plant.info import wrench_report, wrench_text
     from evoplan_cli.plant.model import load_plant
+    from evoplan_cli.preflight import check_mass
 
     p = load_plant(robot)
     n = p.nq
     q = _floats(q_text, "q", n)
     v = _floats(v_text, "v", n) if v_text else [0.0] * n
     a = _floats(a_text, "a", n) if a_text else [0.0] * n
-    if mass < 0:
-        raise InputError(f"--mass: must be >= 0 kg, got {mass}")
+    check_mass("--mass", mass, *p.payload_config.mass_range_kg, p.payload_config.source)
     report = wrench_report(p, mass, _floats(com, "com", 3), q, v, a)
     _emit(report, as_json, wrench_text(report))
 
@@ -88,7 +114,7 @@ def plant_wrench_cmd(
     default=None,
     help="Output folder (default datasets/plan-<recipe stem>).",
 )
-@click.option("--seed", type=click.IntRange(min=0), default=None, help="Override the recipe's seed.")
+@click.option("--seed", type=SEED, default=None, help="Override the recipe's seed.")
 @click.option(
     "--set",
     "overrides",
@@ -104,9 +130,11 @@ def plan_cmd(recipe: str, out: Path | None, seed: int | None, overrides: tuple[s
     original waypoints t, q, qd, qdd) and meta/info.json.
     """
     from evoplan_cli.planning.pool import run_plan, summary_text
+    from evoplan_cli.preflight import preflight
     from evoplan_cli.recipe import load_recipe
 
     loaded = load_recipe(recipe, [*overrides, *([f"seed={seed}"] if seed is not None else [])])
+    preflight(loaded, out=out)
     summary = run_plan(loaded, out)
     _emit(summary, as_json, summary_text(summary))
 
@@ -116,7 +144,7 @@ def plan_cmd(recipe: str, out: Path | None, seed: int | None, overrides: tuple[s
 @click.option(
     "--method", required=True, help="original, speed-adjust, speed-adjust-worst-case, oracle, identify-oracle."
 )
-@click.option("--mass", "masses", type=float, multiple=True, help="Object mass, kg (repeatable; default 4.89).")
+@click.option("--mass", "masses", type=Finite(), multiple=True, help="Object mass, kg (repeatable; default 4.89).")
 @click.option(
     "--path",
     "path_kind",
@@ -125,7 +153,7 @@ def plan_cmd(recipe: str, out: Path | None, seed: int | None, overrides: tuple[s
     show_default=True,
     help="The recipe's evaluation meander, or one RRT transfer planned with --seed.",
 )
-@click.option("--seed", type=int, default=0, show_default=True, help="RRT query and sensor-noise seed.")
+@click.option("--seed", type=SEED, default=0, show_default=True, help="RRT query and sensor-noise seed.")
 @click.option(
     "--out", type=click.Path(path_type=Path), default=None, help="Output folder (default datasets/simulate-<method>)."
 )
@@ -142,11 +170,13 @@ def simulate_cmd(
     as_json: bool,
 ) -> None:
     """Execute one method at 1 kHz on the evaluation path; writes episodes.parquet and ticks.parquet."""
+    from evoplan_cli.preflight import preflight
     from evoplan_cli.recipe import load_recipe
     from evoplan_cli.simulation.simulate import episode_line, run_simulate
 
     loaded = load_recipe(recipe, overrides)
     folder = out if out is not None else Path("datasets") / f"simulate-{method}"
+    preflight(loaded, out=folder, evaluation_path=path_kind == "meander", masses_kg=list(masses) or [4.89])
     rows = run_simulate(loaded, method, list(masses) or [4.89], path_kind, seed, folder)
     _emit({"out": str(folder), "episodes": rows}, as_json, "\n".join([*map(episode_line, rows), f"wrote {folder}"]))
 
@@ -178,9 +208,12 @@ def train_cmd(
     transfer pool (pools/) into the run folder.
     """
     from evoplan_cli.learning.train import summary_text, train
+    from evoplan_cli.preflight import preflight
     from evoplan_cli.recipe import load_recipe
 
-    summary = train(load_recipe(recipe, overrides), out, resume=resume, progress=False if quiet else None)
+    loaded = load_recipe(recipe, overrides)
+    preflight(loaded, out=out)
+    summary = train(loaded, out, resume=resume, progress=False if quiet else None)
     _emit(summary, as_json, summary_text(summary))
 
 
@@ -200,9 +233,12 @@ def eval_cmd(recipe: str, model_dir: Path, out: Path | None, overrides: tuple[st
     eval.weights in the recipe: the weights study on the training and evaluation plants (paper V),
     transfer_study.json instead of summary.json."""
     from evoplan_cli.evaluation.pipeline import evaluate
+    from evoplan_cli.preflight import preflight
     from evoplan_cli.recipe import load_recipe
 
-    result, text = evaluate(load_recipe(recipe, overrides), model_dir, out)
+    loaded = load_recipe(recipe, overrides)
+    preflight(loaded, out=out if out is not None else model_dir / "eval", evaluation_path=True, model_dir=model_dir)
+    result, text = evaluate(loaded, model_dir, out)
     _emit(result, as_json, f"{text}\nwrote {result['out']}")
 
 
@@ -227,9 +263,12 @@ def report_cmd(run_dir: Path) -> None:
 def run_cmd(recipe: str, out: Path | None, overrides: tuple[str, ...]) -> None:
     """Plan, train, evaluate and report RECIPE in one run folder: the main job."""
     from evoplan_cli.evaluation.pipeline import run_pipeline
+    from evoplan_cli.preflight import preflight
     from evoplan_cli.recipe import load_recipe
 
-    run_pipeline(load_recipe(recipe, overrides), out, echo=click.echo)
+    loaded = load_recipe(recipe, overrides)
+    preflight(loaded, out=out, evaluation_path=True, builds_fmus=True)
+    run_pipeline(loaded, out, echo=click.echo)
 
 
 @cli.command("export")
@@ -243,15 +282,24 @@ def run_cmd(recipe: str, out: Path | None, overrides: tuple[str, ...]) -> None:
     help="ros: trajectory_msgs/JointTrajectory, one message per episode.",
 )
 @click.option("--encoding", type=click.Choice(["yaml", "json"]), default="yaml", show_default=True)
-@click.option("--rate", "rate_hz", type=float, default=100.0, show_default=True, help="Points per second of motion.")
+@click.option(
+    "--rate",
+    "rate_hz",
+    type=Finite(positive=True),
+    default=100.0,
+    show_default=True,
+    help="Points per second of motion.",
+)
 @click.option(
     "--out", type=click.Path(path_type=Path), default=None, help="Output folder (default RUN_DIR/export-ros)."
 )
 def export_cmd(run_dir: Path, fmt: str, encoding: str, rate_hz: float, out: Path | None) -> None:
     """Write the executed trajectories of RUN_DIR (a simulate or eval output) for ROS / MoveIt replay."""
     from evoplan_cli.export.ros import export_ros
+    from evoplan_cli.preflight import check_output_folder
 
     folder = out if out is not None else run_dir / f"export-{fmt}"
+    check_output_folder(folder)
     files = export_ros(run_dir, folder, encoding, rate_hz)
     click.echo(f"wrote {len(files)} JointTrajectory messages to {folder}")
 
@@ -278,10 +326,12 @@ def depalletize_cmd(
     the learned policy; compared with every object at the worst-case manual speed and with the oracle."""
     from evoplan_cli.depalletize.registry import load_registry
     from evoplan_cli.depalletize.shift import report_text, run_depalletize
+    from evoplan_cli.preflight import preflight
     from evoplan_cli.recipe import load_recipe
 
     loaded, registry = load_recipe(recipe, overrides), load_registry(registry_file)
     folder = out if out is not None else model_dir / "depalletize"
+    preflight(loaded, out=folder, model_dir=model_dir, registry_file=registry_file)
     report = run_depalletize(loaded, registry, model_dir, folder)
     _emit(report, as_json, report_text(report, folder))
 
@@ -308,14 +358,48 @@ def sweep_cmd(
     as_json: bool,
 ) -> None:
     """Train and evaluate every combination of seeds and settings; merge the results into one dataset."""
+    from evoplan_cli.preflight import check_sweep
     from evoplan_cli.recipe import resolve_recipe_path
     from evoplan_cli.sweep.grid import expand, parse_grid, parse_seeds
     from evoplan_cli.sweep.run import report_text, run_sweep
 
     specs = expand(parse_seeds(seeds), parse_grid(grid))
     folder = out if out is not None else Path("runs") / f"sweep-{resolve_recipe_path(recipe).stem}"
+    check_sweep(recipe, specs, folder)
     report = run_sweep(recipe, specs, folder, executor, address, workers)
     _emit(report, as_json, report_text(report, folder))
+
+
+@cli.group("recipe")
+def recipe_group() -> None:
+    """The recipe schema, and a recipe checked without running it."""
+
+
+@recipe_group.command("keys")
+@click.argument("section", required=False)
+@click.option("--json", "as_json", is_flag=True, help="Machine-readable output.")
+def recipe_keys_cmd(section: str | None, as_json: bool) -> None:
+    """Every recipe key (or SECTION's, e.g. train or scene.start) with its type, default, unit and doc."""
+    from evoplan_cli.recipe_keys import keys_json, keys_text, recipe_keys
+
+    keys = recipe_keys(section)
+    click.echo(json.dumps(keys_json(keys), indent=2) if as_json else keys_text(keys))
+
+
+@recipe_group.command("check")
+@click.argument("recipe_file", metavar="RECIPE")
+@click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE", help="Override a recipe value (repeatable).")
+@click.option("--json", "as_json", is_flag=True, help="Machine-readable output.")
+def recipe_check_cmd(recipe_file: str, overrides: tuple[str, ...], as_json: bool) -> None:
+    """Load and check RECIPE and every file it names (plant, URDF, meshes, FMUs, evaluation path) as a run
+    would, without planning or training: exit 0 if `evoplan run` would start, 2 with the first problem."""
+    from evoplan_cli.preflight import preflight
+    from evoplan_cli.recipe import load_recipe
+
+    loaded = load_recipe(recipe_file, overrides)
+    preflight(loaded, evaluation_path=loaded.evaluation_path is not None, builds_fmus=True)
+    meander = "" if loaded.evaluation_path is not None else " (no evaluation_path: plan and train only)"
+    _emit({"recipe": str(loaded.source), "ok": True}, as_json, f"{loaded.source}: ok{meander}")
 
 
 @cli.group()
@@ -358,21 +442,19 @@ def fmu_info_cmd(path: Path, as_json: bool) -> None:
     default=None,
     help="Robot, plant.mapping and plant.parameters from this recipe (default: UR5, default mapping).",
 )
-@click.option("--mass", type=float, default=2.5, show_default=True, help="Object mass for the short simulation, kg.")
+@click.option("--mass", type=Finite(), default=2.5, show_default=True, help="Object mass for the short simulation, kg.")
 @click.option("--json", "as_json", is_flag=True, help="Machine-readable output.")
 def fmu_check_cmd(path: Path, recipe: str | None, mass: float, as_json: bool) -> None:
     """fmpy's validation of PATH plus a short simulation through the FMU plant."""
     from evoplan_cli.fmu.check import check_fmu, check_text
     from evoplan_cli.recipe import load_recipe
 
-    if mass < 0:
-        raise InputError(f"--mass: must be >= 0 kg, got {mass}")
     report = check_fmu(path, load_recipe(recipe) if recipe is not None else None, mass)
     _emit(report, as_json, check_text(report))
 
 
 def main() -> None:
-    """Console entry point: turns :class:`InputError` into exit code 2 with one line."""
+    """Console entry point: turns :class:`InputError` and usage errors into exit code 2 with one line."""
     try:
         cli.main(standalone_mode=False)
     except InputError as e:
@@ -384,6 +466,13 @@ def main() -> None:
     except click.exceptions.Abort:
         click.echo("aborted", err=True)
         sys.exit(1)
+    except click.UsageError as e:
+        if isinstance(e, click.exceptions.NoArgsIsHelpError):
+            e.show()  # the help text
+        else:
+            hint = f" (see '{e.ctx.command_path} --help')" if e.ctx is not None else ""
+            click.echo(f"error: {e.format_message()}{hint}", err=True)
+        sys.exit(e.exit_code)
     except click.ClickException as e:
         e.show()
         sys.exit(e.exit_code)

@@ -6,104 +6,107 @@ the evaluation path. SI units throughout (m, rad, s, N). ``load_recipe`` reads t
 :class:`~evoplan_cli.errors.InputError` line naming the file and the key path, e.g.
 ``recipes/x.yaml: scene.obstacle_height_m: ...``.
 
-Later stages add their own section: a new ``BaseModel`` subclass of :class:`Section` and one field
-on :class:`Recipe`.
+Every field carries its own docstring, with its unit (the SI unit is also the suffix of its name:
+``_m``, ``_kg``, ``_s``, ``_n``, ``_hz``, ``_rad``); ``evoplan recipe keys`` prints them all
+(:mod:`evoplan_cli.recipe_keys`). Numbers are finite and booleans are not numbers
+(:mod:`evoplan_cli.inputs`). Later stages add their own section: a subclass of :class:`Section` and
+one field on :class:`Recipe`.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Literal
+from typing import Annotated, Literal
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, NonNegativeFloat, ValidationError, field_validator, model_validator
+from pydantic import Field, ValidationError, field_validator, model_validator
 
 from evoplan_cli.errors import InputError, validation_error
+from evoplan_cli.inputs import InputModel, Integer, Interval, NonNegative, Ordered, Real, Seed, read_yaml
 from evoplan_cli.paths import RECIPES_DIR
-from evoplan_cli.plant.config import read_yaml
+from evoplan_cli.plant.config import MassRange
 from evoplan_cli.timing.parameterize import GRID_PER_SEGMENT
 
-Vector3 = tuple[float, float, float]
-HalfWidths = tuple[NonNegativeFloat, NonNegativeFloat, NonNegativeFloat]  # +- bounds per axis, >= 0
+Vector3 = tuple[Real, Real, Real]
+HalfWidths = tuple[NonNegative, NonNegative, NonNegative]  # +- bounds per axis, >= 0
+Positive = Annotated[Real, Field(gt=0)]
+Fraction = Annotated[Real, Field(gt=0, le=1)]  # a factor in (0, 1]
 Planner = Literal["RRTConnect", "RRT", "RRTstar", "InformedRRTstar", "PRM", "PRMstar"]
+#: The largest hidden state of the LSTM: what a recipe may ask for and a model.pt may hold.
+MAX_HIDDEN_SIZE = 4096
 
 
-class Section(BaseModel):
-    """Base of every recipe section: unknown keys are errors, values are immutable."""
-
-    model_config = ConfigDict(extra="forbid", frozen=True)
+class Section(InputModel):
+    """Base of every recipe section: unknown keys are errors, values are immutable and finite."""
 
 
 class Box(Section):
-    """An axis-aligned box in the world frame: centre and full edge lengths, m."""
+    """An axis-aligned box in the world frame."""
 
     center_m: Vector3
-    size_m: Vector3
-
-    @field_validator("size_m")
-    @classmethod
-    def _positive(cls, v: Vector3) -> Vector3:
-        if min(v) <= 0:
-            raise ValueError("all edge lengths must be > 0 m")
-        return v
+    """Centre, m (world frame)."""
+    size_m: tuple[Positive, Positive, Positive]
+    """Full edge lengths along x, y, z, m."""
 
 
 class ToolPose(Section):
-    """A tool-down target: sensor origin at ``position_m`` (world), sensor z = world -z, turned by
-    ``yaw_rad``. Each planning query draws the point uniformly within +-``spread_m`` (per world axis)
-    of ``position_m``: a pick anywhere on the pallet, a place anywhere along the belt."""
+    """A tool-down target: sensor z = world -z. Each planning query draws the point uniformly within
+    +-``spread_m`` (per world axis) of ``position_m``: a pick anywhere on the pallet, a place anywhere
+    along the belt."""
 
     position_m: Vector3
-    yaw_rad: float = 0.0
+    """Nominal position of the sensor origin, m (world frame)."""
+    yaw_rad: Real = 0.0
+    """Rotation of the tool about the world z axis, rad."""
     spread_m: HalfWidths = (0.0, 0.0, 0.0)
+    """Half-widths of the box the point is drawn from, per world axis, m."""
 
 
 class SceneSection(Section):
     """The work cell (paper Fig. 5): floor at z = 0, a pallet (start side), a conveyor (goal side) and
-    one box obstacle between them standing on the floor, its height drawn per query from
-    ``obstacle_height_m`` (paper: 0 to 1000 mm)."""
+    one box obstacle between them standing on the floor, its height drawn per query."""
 
     pallet: Box = Box(center_m=(0.40, 0.45, 0.075), size_m=(0.40, 0.30, 0.15))
+    """The pallet (start side)."""
     conveyor: Box = Box(center_m=(0.40, -0.45, 0.10), size_m=(0.80, 0.25, 0.20))
-    obstacle_center_xy_m: tuple[float, float] = (0.45, 0.0)
-    obstacle_size_xy_m: tuple[float, float] = (0.30, 0.10)
-    obstacle_height_m: tuple[float, float] = (0.0, 1.0)
+    """The conveyor (goal side)."""
+    obstacle_center_xy_m: tuple[Real, Real] = (0.45, 0.0)
+    """Centre of the obstacle's footprint, m (world x, y)."""
+    obstacle_size_xy_m: tuple[Positive, Positive] = (0.30, 0.10)
+    """Edge lengths of the obstacle's footprint, m."""
+    obstacle_height_m: Annotated[Interval, Ordered("m")] = (0.0, 1.0)
+    """Range the obstacle height is drawn from per query, m (paper: 0 to 1000 mm)."""
     start: ToolPose = ToolPose(position_m=(0.40, 0.45, 0.30))
+    """Where each transfer starts: over the pallet."""
     goal: ToolPose = ToolPose(position_m=(0.40, -0.45, 0.35))
-
-    @field_validator("obstacle_height_m")
-    @classmethod
-    def _height_range(cls, v: tuple[float, float]) -> tuple[float, float]:
-        if not 0.0 <= v[0] <= v[1]:
-            raise ValueError("must satisfy 0 <= low <= high (m)")
-        return v
-
-    @field_validator("obstacle_size_xy_m")
-    @classmethod
-    def _footprint(cls, v: tuple[float, float]) -> tuple[float, float]:
-        if min(v) <= 0:
-            raise ValueError("both edge lengths must be > 0 m")
-        return v
+    """Where each transfer ends: over the conveyor."""
 
 
 class PlanningSection(Section):
-    """OMPL geometric planning in joint space (paper III-C: RRT from start to goal).
-
-    ``tool_orientation``: ``free`` searches all of joint space (the tool may tilt on the way);
-    ``level`` only the configurations that keep the tool pointing down (the plant's ``level_tool``),
-    so a suction-held object is carried level.
-    """
+    """OMPL geometric planning in joint space (paper III-C: RRT from start to goal)."""
 
     planner: Planner = "RRTConnect"
+    """The OMPL planner."""
     tool_orientation: Literal["free", "level"] = "free"
-    time_limit_s: float = Field(1.0, gt=0)
-    queries: int = Field(100, ge=1)  # planning queries (obstacle heights) in the pool
-    n_waypoints: int = Field(40, ge=2)  # waypoints of the interpolated path
-    max_motion_step_m: float = Field(0.005, gt=0)  # no point of robot or payload moves more between checks
-    verify_step_m: float = Field(0.001, gt=0)  # step of the dense re-check of the final spline
-    joint_lower_rad: list[float] | None = None  # planning box; default the plant's position limits
-    joint_upper_rad: list[float] | None = None
-    ik_restarts: int = Field(20, ge=1)
+    """``free`` searches all of joint space (the tool may tilt on the way); ``level`` only the
+    configurations that keep the tool pointing down (the plant's ``level_tool``), so a suction-held
+    object is carried level."""
+    time_limit_s: Real = Field(1.0, gt=0)
+    """Planning time per query, s."""
+    queries: Integer = Field(100, ge=1)
+    """Planning queries (obstacle heights) in the pool."""
+    n_waypoints: Integer = Field(40, ge=2, le=1000)
+    """Waypoints of the interpolated path."""
+    max_motion_step_m: Real = Field(0.005, gt=0)
+    """No point of robot or payload moves more between two collision checks, m."""
+    verify_step_m: Real = Field(0.001, gt=0)
+    """Step of the dense re-check of the final spline, m."""
+    joint_lower_rad: list[Real] | None = None
+    """Lower corner of the planning box, one value per joint, rad (default: the plant's position limits)."""
+    joint_upper_rad: list[Real] | None = None
+    """Upper corner of the planning box, one value per joint, rad (default: the plant's position limits)."""
+    ik_restarts: Integer = Field(20, ge=1)
+    """Random restarts of the inverse kinematics of start and goal."""
 
     @model_validator(mode="after")
     def _box(self) -> "PlanningSection":
@@ -118,30 +121,39 @@ class PlanningSection(Section):
 
 
 class TimingSection(Section):
-    """Time parameterization of the planned path: fractions of the plant's joint limits."""
+    """Time parameterization of the planned path under the plant's joint limits."""
 
-    velocity_scaling: float = Field(1.0, gt=0, le=1)
-    acceleration_scaling: float = Field(1.0, gt=0, le=1)
-    grid_per_segment: int = Field(GRID_PER_SEGMENT, ge=2)  # joint limits within 1 % between grid points
+    velocity_scaling: Fraction = 1.0
+    """Fraction of the plant's joint velocity limits."""
+    acceleration_scaling: Fraction = 1.0
+    """Fraction of the plant's joint acceleration limits."""
+    grid_per_segment: Integer = Field(GRID_PER_SEGMENT, ge=2, le=1000)
+    """Grid intervals per path segment (the joint limits hold within 1 % between grid points)."""
 
 
 class EvaluationPathSection(Section):
-    """The evaluation meander (paper Fig. 6): tool-down points in the plane z = ``height_m``, no
-    obstacles, never used in training. Its own joint limits (rad/s, rad/s^2, same for every joint)
-    set how hard it drives the payload; default the plant's."""
+    """The evaluation meander (paper Fig. 6): tool-down points in a horizontal plane, no obstacles,
+    never used in training. Its own joint limits set how hard it drives the payload."""
 
-    points_xy_m: list[tuple[float, float]] = Field(min_length=2)
-    height_m: float
-    yaw_rad: float = 0.0
-    velocity_limit_rad_s: float | None = Field(None, gt=0)
-    acceleration_limit_rad_s2: float | None = Field(None, gt=0)
+    points_xy_m: list[tuple[Real, Real]] = Field(min_length=2)
+    """The meander's points, m (world x, y)."""
+    height_m: Real
+    """Height of the plane of the points, m (world z)."""
+    yaw_rad: Real = 0.0
+    """Rotation of the tool about the world z axis, rad."""
+    velocity_limit_rad_s: Real | None = Field(None, gt=0)
+    """Joint velocity limit, the same for every joint, rad/s (default: the plant's)."""
+    acceleration_limit_rad_s2: Real | None = Field(None, gt=0)
+    """Joint acceleration limit, the same for every joint, rad/s^2 (default: the plant's)."""
 
 
 class LimitsSection(Section):
-    """Force limits on the strut shear |F_x|, |F_y| (DESIGN.md): violation and drop, N."""
+    """Force limits on the strut shear |F_x|, |F_y| (DESIGN.md)."""
 
-    violation_n: float = Field(15.0, gt=0)
-    drop_n: float = Field(25.0, gt=0)
+    violation_n: Real = Field(15.0, gt=0)
+    """A segment whose shear exceeds this violates the limit, N (paper: 15 N)."""
+    drop_n: Real = Field(25.0, gt=0)
+    """The object drops at the first tick whose shear exceeds this, N; >= ``violation_n``."""
 
     @model_validator(mode="after")
     def _order(self) -> "LimitsSection":
@@ -156,81 +168,100 @@ FeatureGroup = Literal["force", "torque", "velocity", "accel", "q", "qd"]
 class ServoSection(Section):
     """Joint servo model (PD position loop with lag); absent = ideal tracking."""
 
-    bandwidth_hz: float = Field(8.0, gt=0)
-    damping: float = Field(1.0, gt=0)
-    feedforward: float = Field(0.0, ge=0, le=1)
+    bandwidth_hz: Real = Field(8.0, gt=0)
+    """Closed-loop bandwidth of each joint, Hz."""
+    damping: Real = Field(1.0, gt=0)
+    """Damping ratio of the closed loop."""
+    feedforward: Real = Field(0.0, ge=0, le=1)
+    """Fraction of the planned acceleration fed forward, [0, 1]."""
 
 
 class ExecutionSection(Section):
     """How trajectories are executed: control rate, rest before the motion, observation masking, servo."""
 
-    rate_hz: float = Field(1000.0, ge=50, le=10000)
-    settle_s: float = Field(0.1, gt=0, le=5)  # rest at the start: static F/T readings (observation 0, identification)
-    feature_mask: list[FeatureGroup] = []  # feature groups zeroed in the observation (the RV-7FL study drops "accel")
+    rate_hz: Real = Field(1000.0, ge=50, le=10000)
+    """Control and sampling rate of the executor, Hz."""
+    settle_s: Real = Field(0.1, gt=0, le=5)
+    """Rest at the start, s: static F/T readings (observation 0, identification)."""
+    feature_mask: list[FeatureGroup] = []
+    """Feature groups zeroed in the observation (the RV-7FL study drops ``accel``)."""
     servo: ServoSection | None = None
+    """The joint servo model; null = ideal tracking."""
 
 
 class TrainSection(Section):
     """Learning (paper III-B, III-D): a recurrent DQN trained on waypoint-level episodes.
 
-    Each episode draws a payload (mass uniform in ``mass_range_kg``, centre-of-mass offset uniform in
-    +-``com_offset_max_m`` per axis) and a transfer of the RRT pool (planned from ``scene`` and
-    ``planning``, each path timed once per factor of ``velocity_scalings`` on the joint velocity
-    limits; re-planned every ``replan_every_episodes``, 0 = never) on which that payload stays below
-    ``feasible_shear_fraction`` x ``limits.violation_n`` when the whole transfer runs at the largest
-    reduction (the shear of a tilted tool's gravity or of joint velocity is beyond any acceleration
-    reduction). Reward (eq. 1): -``violation_penalty`` per
-    violating waypoint, ``T_original / T_executed - 1`` at the end (``time_reward: per_waypoint``:
-    the same slowdown charged per segment), -``drop_penalty`` on a drop. ``plan_preview`` appends the
-    plan preview to the paper's 24 features (per action: the shear the plan predicts for the next
-    segment and for the one after it, the time cost, and both shears' excess over the limit; see
-    :mod:`~evoplan_cli.learning.preview`). ``checkpoint_every`` and
-    the epsilon schedule count episodes; ``updates_per_episode`` gradient steps per collected episode.
+    Each episode draws a payload and a transfer of the RRT pool (planned from ``scene`` and
+    ``planning``, each path timed once per factor of ``velocity_scalings``) on which that payload
+    stays below ``feasible_shear_fraction`` x ``limits.violation_n`` when the whole transfer runs at
+    the largest reduction (the shear of a tilted tool's gravity or of joint velocity is beyond any
+    acceleration reduction). Reward (eq. 1): -``violation_penalty`` per violating waypoint,
+    ``T_original / T_executed - 1`` at the end, -``drop_penalty`` on a drop.
     """
 
-    episodes: int = Field(2000, ge=1)
-    seed: int | None = Field(None, ge=0)  # default: the recipe's seed
-    n_envs: int = Field(16, ge=1)  # environments stepped in lock-step, one batched forward pass
-    workers: int = Field(0, ge=0)  # simulation processes (0: in-process)
-    threads: int = Field(1, ge=1)  # torch CPU threads
-    mass_range_kg: tuple[float, float] = (0.0, 5.0)
+    episodes: Integer = Field(2000, ge=1)
+    """Training episodes."""
+    seed: Seed | None = None
+    """Seed of the training (default: the recipe's ``seed``)."""
+    n_envs: Integer = Field(16, ge=1)
+    """Environments stepped in lock-step, one batched forward pass."""
+    workers: Integer = Field(0, ge=0)
+    """Simulation processes (0: in-process)."""
+    threads: Integer = Field(1, ge=1)
+    """Torch CPU threads."""
+    mass_range_kg: MassRange = (0.0, 5.0)
+    """Range each episode's object mass is drawn from (uniform), kg; within the plant's payload definition."""
     com_offset_max_m: HalfWidths = (0.0, 0.0, 0.0)
-    feasible_shear_fraction: float = Field(1.0, gt=0, le=1)
-    velocity_scalings: list[float] = Field([1.0], min_length=1)
-    replan_every_episodes: int = Field(0, ge=0)
+    """Largest centre-of-mass offset per sensor axis (each episode draws it uniformly in +-), m."""
+    feasible_shear_fraction: Fraction = 1.0
+    """A transfer is drawn only if, at the largest reduction, the payload's shear stays below this
+    fraction of ``limits.violation_n``."""
+    velocity_scalings: list[Fraction] = Field([1.0], min_length=1)
+    """Each planned path is timed once per factor on the joint velocity limits, (0, 1]."""
+    replan_every_episodes: Integer = Field(0, ge=0)
+    """Episodes between re-plannings of the transfer pool (0: never)."""
     plan_preview: bool = False
-    violation_penalty: float = Field(1.0, ge=0)
-    drop_penalty: float = Field(10.0, ge=0)
+    """Append the plan preview to the paper's 24 features: per action, the shear the plan predicts for
+    the next segment and for the one after it, the time cost, and both shears' excess over the limit
+    (:mod:`~evoplan_cli.learning.preview`)."""
+    violation_penalty: Real = Field(1.0, ge=0)
+    """Reward per violating waypoint: minus this."""
+    drop_penalty: Real = Field(10.0, ge=0)
+    """Reward of a drop: minus this."""
     time_reward: Literal["final", "per_waypoint"] = "final"
-    gamma: float = Field(0.99, gt=0, le=1)
-    n_step: int = Field(1, ge=1)
-    lr: float = Field(1e-3, gt=0)
-    hidden_size: int = Field(64, ge=1)
-    batch_size: int = Field(32, ge=1)  # episodes per gradient step
-    replay_episodes: int = Field(5000, ge=1)
-    learning_starts: int = Field(200, ge=1)  # episodes collected before the first gradient step
-    updates_per_episode: float = Field(0.5, gt=0)
-    target_update_every: int = Field(100, ge=1)  # gradient steps between target-network copies
-    grad_clip: float = Field(10.0, gt=0)
-    epsilon_start: float = Field(1.0, ge=0, le=1)
-    epsilon_end: float = Field(0.05, ge=0, le=1)
-    epsilon_decay_episodes: int = Field(1000, ge=1)
-    normalizer_episodes: int = Field(32, ge=1)  # random-policy episodes that fix the observation normaliser
-    checkpoint_every: int = Field(500, ge=1)
-
-    @field_validator("mass_range_kg")
-    @classmethod
-    def _masses(cls, v: tuple[float, float]) -> tuple[float, float]:
-        if not 0.0 <= v[0] <= v[1]:
-            raise ValueError("must satisfy 0 <= low <= high (kg)")
-        return v
-
-    @field_validator("velocity_scalings")
-    @classmethod
-    def _scalings(cls, v: list[float]) -> list[float]:
-        if not all(0.0 < s <= 1.0 for s in v):
-            raise ValueError("every factor must be in (0, 1]")
-        return v
+    """``final``: T_original / T_executed - 1 at the end (eq. 1); ``per_waypoint``: the same slowdown
+    charged per segment."""
+    gamma: Real = Field(0.99, gt=0, le=1)
+    """Discount factor per decision."""
+    n_step: Integer = Field(1, ge=1)
+    """Decisions per n-step TD target."""
+    lr: Real = Field(1e-3, gt=0)
+    """Adam learning rate."""
+    hidden_size: Integer = Field(64, ge=1, le=MAX_HIDDEN_SIZE)
+    """Width of the encoder and of the LSTM state."""
+    batch_size: Integer = Field(32, ge=1)
+    """Episodes per gradient step."""
+    replay_episodes: Integer = Field(5000, ge=1)
+    """Episodes the replay buffer holds."""
+    learning_starts: Integer = Field(200, ge=1)
+    """Episodes collected before the first gradient step."""
+    updates_per_episode: Real = Field(0.5, gt=0)
+    """Gradient steps per collected episode."""
+    target_update_every: Integer = Field(100, ge=1)
+    """Gradient steps between target-network copies."""
+    grad_clip: Real = Field(10.0, gt=0)
+    """Largest gradient norm (clipped)."""
+    epsilon_start: Real = Field(1.0, ge=0, le=1)
+    """Exploration rate of the first episode, [0, 1]."""
+    epsilon_end: Real = Field(0.05, ge=0, le=1)
+    """Exploration rate after the decay, [0, 1]; <= ``epsilon_start``."""
+    epsilon_decay_episodes: Integer = Field(1000, ge=1)
+    """Episodes of the linear decay of the exploration rate."""
+    normalizer_episodes: Integer = Field(32, ge=1)
+    """Random-policy episodes that fix the observation normaliser."""
+    checkpoint_every: Integer = Field(500, ge=1)
+    """Episodes between checkpoints."""
 
     @model_validator(mode="after")
     def _schedule(self) -> "TrainSection":
@@ -240,25 +271,22 @@ class TrainSection(Section):
 
 
 class DepalletizeSection(Section):
-    """A depalletizing shift (paper Fig. 3, Phase 2): ``picks`` objects from a mixed pallet, each a
-    registered object with probability 1 - ``unknown_share`` (registry) or else an unknown one with a
-    mass uniform in ``unknown_mass_range_kg``; transfers cycle through ``transfers`` RRT paths of the
-    planning pool. A pick costs the loaded transfer, the empty return (original timing) and
-    ``handling_time_s`` (suction grip and release)."""
+    """A depalletizing shift (paper Fig. 3, Phase 2): objects from a mixed pallet, each a registered
+    object (registry) or an unknown one. A pick costs the loaded transfer, the empty return (original
+    timing) and the handling time."""
 
-    picks: int = Field(20, ge=1)
-    unknown_share: float = Field(0.5, ge=0, le=1)
-    unknown_mass_range_kg: tuple[float, float] = (0.0, 5.0)
-    transfers: int = Field(4, ge=1)
-    handling_time_s: float = Field(1.0, ge=0)
-    seed: int | None = Field(None, ge=0)
-
-    @field_validator("unknown_mass_range_kg")
-    @classmethod
-    def _range(cls, v: tuple[float, float]) -> tuple[float, float]:
-        if not 0.0 <= v[0] <= v[1]:
-            raise ValueError("must satisfy 0 <= low <= high (kg)")
-        return v
+    picks: Integer = Field(20, ge=1)
+    """Objects picked in the shift."""
+    unknown_share: Real = Field(0.5, ge=0, le=1)
+    """Probability that a pick is an unknown object, [0, 1] (else a registered one)."""
+    unknown_mass_range_kg: MassRange = (0.0, 5.0)
+    """Range an unknown object's mass is drawn from (uniform), kg; within the plant's payload definition."""
+    transfers: Integer = Field(4, ge=1)
+    """RRT paths of the planning pool the picks cycle through."""
+    handling_time_s: Real = Field(1.0, ge=0)
+    """Suction grip and release per pick, s."""
+    seed: Seed | None = None
+    """Seed of the shift (default: the recipe's ``seed``)."""
 
 
 Names3 = tuple[str, str, str]  # FMU variable names of a vector's x, y, z (sensor frame)
@@ -267,42 +295,59 @@ Names3 = tuple[str, str, str]  # FMU variable names of a vector's x, y, z (senso
 class FmuMapping(Section):
     """FMU variable names for each role of the FMU plant; the defaults are ``fmus/suction_gripper``'s.
 
-    Inputs are set every tick (sensor frame: mount linear acceleration without gravity, gravity,
-    angular velocity and acceleration); outputs are read every tick; the payload parameters are set at
-    every reset from the episode's payload and the plant's payload definition. A role set to null is
-    not used: no ``strut_force``/``strut_torque`` -> the sensor reading is taken as the physical wrench;
-    no ``attached`` -> the FMU never drops the object; no ``inertia``/strut roles/``seed`` -> left at the
-    FMU's values.
+    Inputs are set every tick (sensor frame); outputs are read every tick; the payload parameters are
+    set at every reset from the episode's payload and the plant's payload definition. A role set to
+    null is not used.
     """
 
     linear_acceleration: Names3 = ("acceleration_x", "acceleration_y", "acceleration_z")
+    """Input: mount linear acceleration without gravity, m/s^2 (sensor frame)."""
     gravity: Names3 = ("gravity_x", "gravity_y", "gravity_z")
+    """Input: gravity, m/s^2 (sensor frame)."""
     angular_velocity: Names3 = ("angular_velocity_x", "angular_velocity_y", "angular_velocity_z")
+    """Input: mount angular velocity, rad/s (sensor frame)."""
     angular_acceleration: Names3 = ("angular_acceleration_x", "angular_acceleration_y", "angular_acceleration_z")
+    """Input: mount angular acceleration, rad/s^2 (sensor frame)."""
     sensor_force: Names3 = ("sensor_force_x", "sensor_force_y", "sensor_force_z")
+    """Output: the F/T sensor's force reading, N (sensor frame)."""
     sensor_torque: Names3 = ("sensor_torque_x", "sensor_torque_y", "sensor_torque_z")
+    """Output: the F/T sensor's torque reading, N m (sensor frame)."""
     accelerometer: Names3 = ("accelerometer_x", "accelerometer_y", "accelerometer_z")
+    """Output: the accelerometer reading, m/s^2 (sensor frame)."""
     strut_force: Names3 | None = ("strut_force_x", "strut_force_y", "strut_force_z")
+    """Output: the physical force on the strut, N (null: the sensor reading is taken as the physical wrench)."""
     strut_torque: Names3 | None = ("strut_torque_x", "strut_torque_y", "strut_torque_z")
+    """Output: the physical torque on the strut, N m (null: the sensor reading)."""
     attached: str | None = "attached"
+    """Output: the seal state (null: the FMU never drops the object)."""
     mass: str = "mass"
+    """Parameter: the object's mass, kg."""
     center_of_mass: Names3 = ("com_x", "com_y", "com_z")
+    """Parameter: the object's centre of mass, m (sensor frame)."""
     inertia: Names3 | None = ("inertia_xx", "inertia_yy", "inertia_zz")
+    """Parameter: the object's principal moments of inertia, kg m^2 (null: the FMU's values)."""
     strut_mass: str | None = "strut_mass"
+    """Parameter: the strut's mass, kg (null: the FMU's value)."""
     strut_length: str | None = "strut_length"
+    """Parameter: the strut's length, m (null: the FMU's value)."""
     strut_diameter: str | None = "strut_diameter"
+    """Parameter: the strut's diameter, m (null: the FMU's value)."""
     seed: str | None = "seed"
+    """Parameter: the sensor-noise seed (null: the FMU's value)."""
 
 
 class PlantSection(Section):
-    """What carries the payload: the rigid Pinocchio strut (``pinocchio``), or an FMI 2.0
-    Co-Simulation FMU (``fmu``: path relative to the current directory) driven with the arm's
-    Pinocchio kinematics through ``mapping``; ``parameters`` sets further FMU parameters by name."""
+    """What carries the payload: the rigid Pinocchio strut, or an FMI 2.0 Co-Simulation FMU driven
+    with the arm's Pinocchio kinematics."""
 
     kind: Literal["pinocchio", "fmu"] = "pinocchio"
+    """``pinocchio``: the rigid strut; ``fmu``: the FMU at ``fmu``."""
     fmu: Path | None = None
+    """The ``.fmu`` file, relative to the current directory (needed with ``kind: fmu``)."""
     mapping: FmuMapping = FmuMapping()
-    parameters: dict[str, float] = {}
+    """Which FMU variable plays which role."""
+    parameters: dict[str, Real] = {}
+    """Further FMU parameters, set by name at every reset (in the FMU's units)."""
 
     @model_validator(mode="after")
     def _fmu_file(self) -> "PlantSection":
@@ -316,13 +361,17 @@ EvalMethod = Literal["original", "proposed", "speed-adjust", "speed-adjust-worst
 
 class WeightsSection(Section):
     """Paper V-A: weights added to the tool by hand. The meander runs ``repeats`` times (different
-    sensor-noise seeds) at each mass of ``masses_kg`` with each of ``methods``; the number of weights
-    of a mass is (mass - lightest mass) / ``weight_kg`` (paper Fig. 11: 1.25 kg is 0, 5.0 kg is 7.5)."""
+    sensor-noise seeds) at each mass with each method; the number of weights of a mass is
+    (mass - lightest mass) / ``weight_kg`` (paper Fig. 11: 1.25 kg is 0, 5.0 kg is 7.5)."""
 
-    masses_kg: list[float] = Field(min_length=1)
-    repeats: int = Field(5, ge=1)
-    weight_kg: float = Field(0.5, gt=0)
+    masses_kg: list[Real] = Field(min_length=1)
+    """The masses, kg: >= 0, strictly increasing, within the plant's payload definition."""
+    repeats: Integer = Field(5, ge=1)
+    """Runs per mass and method, each with its own sensor-noise seed."""
+    weight_kg: Real = Field(0.5, gt=0)
+    """Mass of one weight, kg."""
     methods: list[EvalMethod] = ["original", "proposed", "oracle"]
+    """The methods compared; must list ``original`` and ``proposed``, each method once."""
 
     @field_validator("masses_kg")
     @classmethod
@@ -340,44 +389,55 @@ class WeightsSection(Section):
 
 
 class EvalSection(Section):
-    """The evaluation on the evaluation path, on ``plant`` (default: the recipe's ``plant``, the one
-    training uses). Paper IV-A: ``trials`` masses drawn uniformly from ``mass_range_kg`` with
-    ``seed`` (default the recipe's), plus the paper's ``case_mass_kg`` (Fig. 9); tables per
-    ``bin_width_kg`` of mass. With ``weights`` instead the paper's V-A study (Fig. 11), run on this
-    plant and on the training plant (the sim-to-real gap). ``workers`` processes (0: one per CPU core)."""
+    """The evaluation on the evaluation path. Paper IV-A: trials with masses drawn uniformly, plus the
+    paper's case mass (Fig. 9), tables per mass bin. With ``weights`` instead the paper's V-A study
+    (Fig. 11), run on this plant and on the training plant (the sim-to-real gap)."""
 
-    trials: int = Field(50, ge=1)
-    seed: int | None = Field(None, ge=0)
-    mass_range_kg: tuple[float, float] = (0.0, 5.0)
-    case_mass_kg: float = Field(4.89, ge=0)
-    bin_width_kg: float = Field(0.5, gt=0)
-    workers: int = Field(0, ge=0)
+    trials: Integer = Field(50, ge=1)
+    """Trials (masses drawn uniformly from ``mass_range_kg``)."""
+    seed: Seed | None = None
+    """Seed of the trials' masses (default: the recipe's ``seed``)."""
+    mass_range_kg: Annotated[Interval, Ordered("kg", strict=True)] = (0.0, 5.0)
+    """Range the trials' masses are drawn from, kg; within the plant's payload definition."""
+    case_mass_kg: Real = Field(4.89, ge=0)
+    """The paper's case (Fig. 9), kg; within the plant's payload definition."""
+    bin_width_kg: Real = Field(0.5, gt=0)
+    """Width of the mass bins of the tables, kg."""
+    workers: Integer = Field(0, ge=0)
+    """Processes (0: one per CPU core)."""
     plant: PlantSection | None = None
+    """The evaluation plant (null: the recipe's ``plant``, the one training uses)."""
     weights: WeightsSection | None = None
-
-    @field_validator("mass_range_kg")
-    @classmethod
-    def _mass_range(cls, v: tuple[float, float]) -> tuple[float, float]:
-        if not 0.0 <= v[0] < v[1]:
-            raise ValueError("must satisfy 0 <= low < high (kg)")
-        return v
+    """The weights study (paper V-A) instead of the random trials."""
 
 
 class Recipe(Section):
     """A whole experiment. ``source`` is the file it came from (not part of the recipe)."""
 
-    robot: str = "ur5"  # a plant name in plants/ or a path to a plant YAML
-    seed: int = Field(0, ge=0)
+    robot: str = "ur5"
+    """A plant name in ``plants/`` (``ur5``, ``rv7fl``) or a path to a plant YAML."""
+    seed: Seed = 0
+    """Seed of the planning pool, the evaluation trials and every stage without its own seed."""
     scene: SceneSection = SceneSection()
+    """The work cell."""
     planning: PlanningSection = PlanningSection()
+    """RRT planning of the transfers."""
     timing: TimingSection = TimingSection()
+    """Time parameterization of the planned paths."""
     evaluation_path: EvaluationPathSection | None = None
+    """The evaluation meander (needed by ``eval``, ``run`` and ``simulate --path meander``)."""
     limits: LimitsSection = LimitsSection()
+    """Force limits on the strut shear."""
     execution: ExecutionSection = ExecutionSection()
+    """How trajectories are executed."""
     depalletize: DepalletizeSection = DepalletizeSection()
+    """The depalletizing shift (``evoplan depalletize``)."""
     eval: EvalSection = EvalSection()
+    """The evaluation (``evoplan eval``)."""
     train: TrainSection = TrainSection()
+    """The learning (``evoplan train``)."""
     plant: PlantSection = PlantSection()
+    """What carries the payload in training and (by default) in evaluation."""
     source: Path = Field(default=Path("."), exclude=True)
 
 
@@ -396,7 +456,7 @@ def apply_override(data: dict, override: str, source: Path) -> None:
         raise InputError(f"--set {override}: expected key.sub=value")
     try:
         value = yaml.safe_load(text)
-    except yaml.YAMLError:
+    except (yaml.YAMLError, RecursionError):
         raise InputError(f"--set {key}: value '{text}' is not valid YAML") from None
     *parents, leaf = key.split(".")
     node = data

@@ -20,6 +20,8 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from evoplan_cli import __version__
+from evoplan_cli.errors import InputError
+from evoplan_cli.inputs import read_text
 
 SCHEMA_VERSION = 1
 META_FILE = Path("meta") / "info.json"
@@ -102,4 +104,25 @@ def write_meta(folder: str | Path, recipe: Any, feature_names: Iterable[str] = (
 
 
 def read_meta(folder: str | Path) -> dict:
-    return json.loads((Path(folder) / META_FILE).read_text())
+    """The ``meta/info.json`` of a dataset folder; a missing or broken one is an :class:`InputError`."""
+    path = Path(folder) / META_FILE
+    try:
+        info = json.loads(read_text(path))
+    except json.JSONDecodeError as e:
+        raise InputError(f"{path}: not a dataset description (invalid JSON: {e.msg})") from None
+    if not isinstance(info, dict):
+        raise InputError(f"{path}: not a dataset description (expected a JSON object)")
+    return info
+
+
+def read_table(path: str | Path, **options: Any) -> pa.Table:
+    """A Parquet file (``options`` as for ``pyarrow.parquet.read_table``: columns, filters); a missing,
+    truncated or foreign file is an :class:`InputError` naming it."""
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"{path}: {'is a directory, expected a file' if path.is_dir() else 'no such file'}")
+    try:
+        return pq.read_table(path, **options)
+    except (pa.ArrowException, OSError) as e:
+        reason = (str(e).splitlines() or [type(e).__name__])[0]
+        raise InputError(f"{path}: not a readable Parquet file ({reason})") from None

@@ -15,28 +15,32 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+from pydantic import Field, ValidationError, field_validator
 
 from evoplan_cli.errors import validation_error
+from evoplan_cli.inputs import InputModel, Real, read_yaml
 from evoplan_cli.plant import Payload
-from evoplan_cli.plant.config import read_yaml
 
 
-class RegisteredObject(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+class RegisteredObject(InputModel):
+    """An object whose weight is known and whose speed a technician has tuned by hand."""
 
     name: str = Field(min_length=1)
-    mass_kg: float = Field(ge=0)
-    com_offset_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    acceleration_override: float = Field(gt=0, le=1)
+    """Unique name of the object."""
+    mass_kg: Real = Field(ge=0)
+    """Mass of the object, kg (within the plant's payload definition, ``mass_range_kg``)."""
+    com_offset_m: tuple[Real, Real, Real] = (0.0, 0.0, 0.0)
+    """Centre-of-mass offset from the object's geometric centre, m (sensor frame)."""
+    acceleration_override: Real = Field(gt=0, le=1)
+    """The hand-tuned uniform acceleration scale, (0, 1]."""
 
     @property
     def payload(self) -> Payload:
         return Payload(self.mass_kg, self.com_offset_m)
 
 
-class Registry(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+class Registry(InputModel):
+    """The registered objects of a cell."""
 
     objects: list[RegisteredObject] = Field(min_length=1)
 

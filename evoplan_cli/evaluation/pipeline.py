@@ -22,7 +22,7 @@ from evoplan_cli.evaluation.report import run_report
 from evoplan_cli.evaluation.runner import check_eval_plant, run_eval
 from evoplan_cli.evaluation.summary import summary_text
 from evoplan_cli.evaluation.transfer_study import run_transfer_study, study_text
-from evoplan_cli.fmu.build import build_fmu
+from evoplan_cli.fmu.build import build_fmu, stale
 from evoplan_cli.learning.train import default_run_dir, train
 from evoplan_cli.learning.train import summary_text as train_text
 from evoplan_cli.planning.pool import run_plan
@@ -52,14 +52,6 @@ def train_and_evaluate(recipe: Recipe, run_dir: Path, echo: Callable[[str], None
     result, text = evaluate(recipe, run_dir)
     echo(text)
     return result
-
-
-def stale(fmu: Path, source: Path) -> bool:
-    """Whether ``fmu`` is missing or older than what it is built from (``modelDescription.xml``, ``sources/``)."""
-    if not fmu.is_file():
-        return True
-    inputs = [source / "modelDescription.xml", *(f for f in (source / "sources").rglob("*") if f.is_file())]
-    return max(f.stat().st_mtime for f in inputs) > fmu.stat().st_mtime
 
 
 def build_plant_fmus(recipe: Recipe, echo: Callable[[str], None] = _quiet) -> None:

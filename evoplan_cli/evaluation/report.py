@@ -12,11 +12,9 @@ import json
 import os
 from pathlib import Path
 
-import pandas as pd
-import pyarrow.parquet as pq
 from pydantic import ValidationError
 
-from evoplan_cli.data import atomic_write
+from evoplan_cli.data import atomic_write, read_table
 from evoplan_cli.errors import InputError
 from evoplan_cli.evaluation.figures import (
     action_rates_figure,
@@ -29,6 +27,7 @@ from evoplan_cli.evaluation.figures import (
 from evoplan_cli.evaluation.runner import METHODS, N_ACTIONS, action_label
 from evoplan_cli.evaluation.summary import Summary, summary_bins
 from evoplan_cli.evaluation.transfer_study import STUDY_FILE, TransferStudy
+from evoplan_cli.inputs import read_text
 
 FIGURES = {  # file name -> caption
     "fig7_action_rate_by_mass.png": "Selected action rate by mass (paper Fig. 7)",
@@ -50,7 +49,7 @@ def eval_folder(run_dir: Path) -> Path:
 
 def _read(path: Path, schema: type[Summary] | type[TransferStudy]) -> dict:
     try:
-        return schema.model_validate(json.loads(path.read_text())).model_dump(mode="json")
+        return schema.model_validate(json.loads(read_text(path))).model_dump(mode="json")
     except (json.JSONDecodeError, ValidationError) as e:
         raise InputError(f"{path}: not an evoplan {path.stem.replace('_', ' ')} ({type(e).__name__})") from None
 
@@ -333,7 +332,7 @@ The proposed method per mass:
 def run_study_report(run_dir: Path, folder: Path) -> Path:
     """Draw the weights study's figures into ``folder/figures`` and write ``run_dir/report.md``."""
     study = _read(folder / STUDY_FILE, TransferStudy)
-    episodes = pd.read_parquet(folder / "episodes.parquet")
+    episodes = read_table(folder / "episodes.parquet").to_pandas()
     drawn = {
         f"Force and transport time by number of weights on the {role} (paper Fig. 11)": weights_figure(
             episodes, study, role, folder / "figures" / f"fig11_{role}.png"
@@ -355,9 +354,9 @@ def run_report(run_dir: Path) -> Path:
     if (folder / STUDY_FILE).is_file():
         return run_study_report(run_dir, folder)
     summary = read_summary(folder)
-    episodes = pd.read_parquet(folder / "episodes.parquet")
+    episodes = read_table(folder / "episodes.parquet").to_pandas()
     case_ids = episodes.episode_index[episodes.case].tolist()
-    ticks = pq.read_table(
+    ticks = read_table(
         folder / "ticks.parquet",
         columns=["episode_index", "timestamp", "force"],
         filters=[("episode_index", "in", case_ids)],

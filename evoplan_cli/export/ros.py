@@ -19,7 +19,7 @@ import numpy as np
 import pandas as pd
 import yaml
 
-from evoplan_cli.data import atomic_write, read_meta
+from evoplan_cli.data import META_FILE, atomic_write, read_meta, read_table
 from evoplan_cli.errors import InputError
 from evoplan_cli.plant import load_plant
 
@@ -33,7 +33,8 @@ def _duration(t: float) -> dict:
 def joint_trajectory(joint_names: list[str], ticks: pd.DataFrame, rate_hz: float) -> dict:
     """One JointTrajectory from one episode's ticks (timestamps in s from the motion start)."""
     t = ticks["timestamp"].to_numpy()
-    step = max(1, int(round(1.0 / (rate_hz * np.median(np.diff(t)))))) if len(t) > 1 else 1
+    ticks_per_point = 1.0 / (rate_hz * np.median(np.diff(t))) if len(t) > 1 else 1.0
+    step = max(1, int(round(min(ticks_per_point, len(t)))))  # a rate below one point per motion keeps both ends
     keep = np.unique(np.append(np.arange(0, len(t), step), len(t) - 1))
     q, qd, qdd = (np.stack(ticks[c].to_numpy())[keep] for c in ("q", "qd", "qdd"))
     points = [
@@ -67,12 +68,15 @@ def export_ros(run_dir: Path, out: Path, encoding: str = "yaml", rate_hz: float 
     folder = dataset_folder(run_dir)
     if encoding not in ("yaml", "json"):
         raise InputError(f"--encoding: unknown encoding '{encoding}' (yaml, json)")
-    if rate_hz <= 0:
-        raise InputError(f"--rate: must be > 0 Hz, got {rate_hz}")
-    robot = read_meta(folder)["recipe"]["robot"]
+    if not np.isfinite(rate_hz) or rate_hz <= 0:
+        raise InputError(f"--rate: must be a finite number > 0 Hz, got {rate_hz}")
+    recipe = read_meta(folder).get("recipe")
+    robot = recipe.get("robot") if isinstance(recipe, dict) else None
+    if not isinstance(robot, str):
+        raise InputError(f"{folder / META_FILE}: recipe.robot: missing, not a simulate or eval output")
     joint_names = load_plant(robot).joint_names
-    episodes = pd.read_parquet(folder / "episodes.parquet")
-    ticks = pd.read_parquet(folder / "ticks.parquet")
+    episodes = read_table(folder / "episodes.parquet").to_pandas()
+    ticks = read_table(folder / "ticks.parquet").to_pandas()
     written = []
     for index in episodes["episode_index"]:
         message = joint_trajectory(joint_names, ticks[ticks["episode_index"] == index], rate_hz)

@@ -104,3 +104,11 @@ def build_fmu(source: str | Path, target: str | Path | None = None) -> Path:
         atomic_write(target, _zip_folder(staging))
     log.unlink(missing_ok=True)
     return target
+
+
+def stale(fmu: Path, source: Path) -> bool:
+    """Whether ``fmu`` is missing or older than what it is built from (``modelDescription.xml``, ``sources/``)."""
+    if not fmu.is_file():
+        return True
+    inputs = [source / "modelDescription.xml", *(f for f in (source / "sources").rglob("*") if f.is_file())]
+    return max(f.stat().st_mtime for f in inputs) > fmu.stat().st_mtime

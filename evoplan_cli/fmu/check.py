@@ -18,6 +18,7 @@ from evoplan_cli.errors import InputError
 from evoplan_cli.fmu.archive import open_fmu
 from evoplan_cli.fmu.plant import FmuStrutPlant
 from evoplan_cli.plant import Payload, Plant, load_plant, strut_wrench
+from evoplan_cli.preflight import check_mass
 from evoplan_cli.recipe import PlantSection, Recipe
 
 
@@ -46,6 +47,7 @@ def check_fmu(path: str | Path, recipe: Recipe | None = None, mass_kg: float = 2
         raise InputError(f"{path}: fmpy validation: {problems[0]} ({len(problems)} problem(s))")
     section = recipe.plant if recipe is not None else PlantSection()
     plant = load_plant(recipe.robot if recipe is not None else "ur5")
+    check_mass("--mass", mass_kg, *plant.payload_config.mass_range_kg, plant.payload_config.source)
     strut = FmuStrutPlant(plant, fmu, section.mapping, section.parameters, dt)
     q, qd, qdd = swing(plant, dt)
     start = time.perf_counter()

@@ -17,11 +17,12 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from evoplan_cli.errors import InputError
+from evoplan_cli.errors import InputError, shown
 from evoplan_cli.learning.agent import QNetwork
 from evoplan_cli.learning.env import feature_names
 from evoplan_cli.learning.preview import PREVIEW_BLOCKS, PlanPreview
 from evoplan_cli.plant import Plant, load_plant
+from evoplan_cli.recipe import MAX_HIDDEN_SIZE
 from evoplan_cli.simulation.methods import Transfer
 
 MODEL_FILE = "model.pt"
@@ -106,8 +107,11 @@ class LearnedPolicy:
                 f"{path}: the model observes {len(names)} features ({', '.join(names)}), this code "
                 f"gives {len(expected)} ({', '.join(expected)}): retrain it"
             )
+        hidden = contents["hidden_size"]
+        if type(hidden) is not int or not 1 <= hidden <= MAX_HIDDEN_SIZE:
+            raise InputError(f"{path}: hidden_size: must be an integer in [1, {MAX_HIDDEN_SIZE}], got {shown(hidden)}")
         blocks = PREVIEW_BLOCKS if contents["plan_preview"] else 0
-        network = QNetwork(len(names), int(contents["hidden_size"]), len(contents["action_scales"]), blocks)
+        network = QNetwork(len(names), hidden, len(contents["action_scales"]), blocks)
         try:
             network.load_state_dict(contents["state_dict"])
         except (RuntimeError, KeyError) as e:

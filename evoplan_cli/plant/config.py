@@ -6,20 +6,19 @@ Units are SI throughout: metres, kilograms, radians, seconds, newtons.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Literal
+from typing import Annotated, Literal
 
-import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import Field, ValidationError, model_validator
 
 from evoplan_cli.errors import InputError, validation_error
+from evoplan_cli.inputs import InputModel, Interval, Ordered, Real, read_yaml
 from evoplan_cli.paths import PLANTS_DIR, cmeel_share
 
+#: A range of object masses, kg (at least 0 kg)
+MassRange = Annotated[Interval, Ordered("kg")]
 
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
 
-
-class UrdfSource(_Strict):
+class UrdfSource(InputModel):
     """Where the URDF comes from: a file beside the plant YAML, or a path inside an installed data package."""
 
     file: str | None = None
@@ -35,41 +34,51 @@ class UrdfSource(_Strict):
         return self
 
 
-class JointLimits(_Strict):
+class JointLimits(InputModel):
     """Per-joint limits, in the order of ``joints``. Position limits default to the URDF's."""
 
-    position_lower: list[float] | None = None  # rad
-    position_upper: list[float] | None = None  # rad
-    velocity: list[float]  # rad/s
-    acceleration: list[float]  # rad/s^2
-    effort: list[float] | None = None  # N*m, defaults to the URDF's
+    position_lower: list[Real] | None = None
+    """Lower position limit of each joint, rad (default: the URDF's)."""
+    position_upper: list[Real] | None = None
+    """Upper position limit of each joint, rad (default: the URDF's)."""
+    velocity: list[Real]
+    """Velocity limit of each joint, rad/s."""
+    acceleration: list[Real]
+    """Acceleration limit of each joint, rad/s^2."""
+    effort: list[Real] | None = None
+    """Torque limit of each joint, N m (default: the URDF's)."""
 
 
-class SensorModel(_Strict):
+class SensorModel(InputModel):
     """The F/T sensor and accelerometer at the strut mounting (used by the executor)."""
 
-    force_noise_std_n: float = Field(0.0, ge=0)
-    torque_noise_std_nm: float = Field(0.0, ge=0)
-    accel_noise_std_mps2: float = Field(0.0, ge=0)
-    ft_cutoff_hz: float = Field(200.0, gt=0)  # first-order low-pass of the F/T reading
-    accel_lag_s: float = Field(0.0, ge=0)  # pure delay of the accelerometer
+    force_noise_std_n: Real = Field(0.0, ge=0)
+    """Standard deviation of the force reading's white noise, N."""
+    torque_noise_std_nm: Real = Field(0.0, ge=0)
+    """Standard deviation of the torque reading's white noise, N m."""
+    accel_noise_std_mps2: Real = Field(0.0, ge=0)
+    """Standard deviation of the accelerometer's white noise, m/s^2."""
+    ft_cutoff_hz: Real = Field(200.0, gt=0)
+    """Cut-off frequency of the first-order low-pass of the F/T reading, Hz."""
+    accel_lag_s: Real = Field(0.0, ge=0)
+    """Pure delay of the accelerometer, s."""
 
 
-class ReachSpec(_Strict):
+class ReachSpec(InputModel):
     """Reach as catalogues quote it: the largest distance between two frames over the joint ranges."""
 
     from_frame: str
     to_frame: str
 
 
-class DependentJoint(_Strict):
+class DependentJoint(InputModel):
     """A joint that follows the free ones: q_j = offset_rad + sum of coefficient * q_free (rad)."""
 
-    offset_rad: float = 0.0
-    coefficients: dict[str, float] = {}
+    offset_rad: Real = 0.0
+    coefficients: dict[str, Real] = {}
 
 
-class LevelTool(_Strict):
+class LevelTool(InputModel):
     """The joint configurations that keep the sensor's z axis pointing down (world -z), an affine set
     for arms whose wrist can compensate the shoulder and elbow: the ``free`` joints are planned, each
     ``dependent`` joint follows them (``planning.tool_orientation: level``)."""
@@ -78,15 +87,17 @@ class LevelTool(_Strict):
     dependent: dict[str, DependentJoint]
 
 
-class PlantConfig(_Strict):
+class PlantConfig(InputModel):
     name: str
     urdf: UrdfSource
     joints: list[str] = Field(min_length=1)
     flange_frame: str
     limits: JointLimits
-    home: list[float]  # rad
+    home: list[Real]
+    """The home configuration, rad."""
     sensor: SensorModel = SensorModel()
-    payload: str = "payload.yaml"  # relative to the plant YAML
+    payload: str = "payload.yaml"
+    """The payload definition, relative to the plant YAML."""
     reach: ReachSpec | None = None
     level_tool: LevelTool | None = None
     source: Path = Field(default=Path("."), exclude=True)
@@ -103,6 +114,9 @@ class PlantConfig(_Strict):
                 raise ValueError(f"limits.{name}: expected {n} values, got {len(values)}")
             if values is not None and name in ("velocity", "acceleration", "effort") and min(values) <= 0:
                 raise ValueError(f"limits.{name}: values must be > 0")
+        lower, upper = self.limits.position_lower, self.limits.position_upper
+        if lower is not None and upper is not None and any(lo > hi for lo, hi in zip(lower, upper)):
+            raise ValueError("limits.position_lower: must be <= limits.position_upper for every joint")
         if self.level_tool is not None:
             level = self.level_tool
             named = list(level.free) + list(level.dependent)
@@ -129,55 +143,35 @@ class PlantConfig(_Strict):
         return dirs
 
 
-class Strut(_Strict):
+class Strut(InputModel):
     """The strut between sensor and object: a solid rod along +z of the sensor frame."""
 
-    diameter_m: float = Field(gt=0)
-    length_m: float = Field(gt=0)
-    mass_kg: float = Field(ge=0)
+    diameter_m: Real = Field(gt=0)
+    length_m: Real = Field(gt=0)
+    mass_kg: Real = Field(ge=0)
 
 
-class PayloadObject(_Strict):
+class PayloadObject(InputModel):
     """The transported object: a solid cylinder on the end of the strut, axis along +z of the sensor."""
 
-    diameter_m: float = Field(gt=0)
-    height_m: float = Field(gt=0)
+    diameter_m: Real = Field(gt=0)
+    height_m: Real = Field(gt=0)
 
 
-class PayloadConfig(_Strict):
+class PayloadConfig(InputModel):
     name: str
     strut: Strut
     object: PayloadObject
-    mass_range_kg: tuple[float, float] = (0.0, 5.0)
-    com_offset_m: tuple[float, float, float] = (0.0, 0.0, 0.0)  # biased packing, from the object's centre
+    mass_range_kg: MassRange = (0.0, 5.0)
+    """The object masses this payload is defined for, kg: every mass a recipe, registry or option names lies in it."""
+    com_offset_m: tuple[Real, Real, Real] = (0.0, 0.0, 0.0)
+    """Biased packing: the object's mass centre relative to its geometric centre, m (sensor frame)."""
     source: Path = Field(default=Path("."), exclude=True)
-
-    @field_validator("mass_range_kg")
-    @classmethod
-    def _range(cls, v: tuple[float, float]) -> tuple[float, float]:
-        if not 0 <= v[0] <= v[1]:
-            raise ValueError("mass_range_kg must satisfy 0 <= low <= high")
-        return v
 
     @property
     def object_centre_m(self) -> float:
         """Distance along +z of the sensor from the sensor origin to the object's geometric centre."""
         return self.strut.length_m + 0.5 * self.object.height_m
-
-
-def read_yaml(path: Path) -> dict:
-    """Read a YAML mapping; any problem becomes an :class:`InputError` naming the file."""
-    if not path.is_file():
-        raise InputError(f"{path}: no such file")
-    try:
-        data = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as e:
-        mark = getattr(e, "problem_mark", None)
-        where = f" line {mark.line + 1}" if mark is not None else ""
-        raise InputError(f"{path}:{where} malformed YAML ({getattr(e, 'problem', None) or e})") from None
-    if not isinstance(data, dict):
-        raise InputError(f"{path}: expected a YAML mapping at the top level")
-    return data
 
 
 def resolve_plant_path(robot: str) -> Path:

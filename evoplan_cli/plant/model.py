@@ -75,13 +75,17 @@ class Plant:
         return self._payload_inertia
 
     def build_collision_model(self) -> pin.GeometryModel:
-        """The arm's collision geometry from its URDF (meshes or primitives), for coal via Pinocchio."""
-        return pin.buildGeomFromUrdf(
-            self.model,
-            str(self.config.urdf_path()),
-            pin.GeometryType.COLLISION,
-            package_dirs=self.config.package_dirs(),
-        )
+        """The arm's collision geometry from its URDF (meshes or primitives), for coal via Pinocchio;
+        a mesh that is missing or unreadable is an :class:`InputError` naming the plant file."""
+        try:
+            return pin.buildGeomFromUrdf(
+                self.model,
+                str(self.config.urdf_path()),
+                pin.GeometryType.COLLISION,
+                package_dirs=self.config.package_dirs(),
+            )
+        except (RuntimeError, ValueError) as e:
+            raise InputError(f"{self.config.source}: urdf: {(str(e).splitlines() or [type(e).__name__])[0]}") from None
 
     def within_limits(self, q: np.ndarray, tol: float = 1e-9) -> bool:
         q = np.asarray(q)

@@ -8,10 +8,15 @@ the name is the run's partition value in the merged dataset and its folder under
 from __future__ import annotations
 
 import itertools
+import math
 import re
 from dataclasses import dataclass, field
 
 from evoplan_cli.errors import InputError
+from evoplan_cli.inputs import SEED_MAX
+
+#: The most runs a sweep may have (seeds x settings).
+MAX_RUNS = 10_000
 
 
 @dataclass(frozen=True)
@@ -33,16 +38,24 @@ class RunSpec:
 
 
 def parse_seeds(text: str) -> list[int]:
-    """``"0-4"`` -> [0, 1, 2, 3, 4]; ``"0,2,7"`` -> [0, 2, 7]; ranges and lists may mix."""
+    """``"0-4"`` -> [0, 1, 2, 3, 4]; ``"0,2,7"`` -> [0, 2, 7]; ranges and lists may mix.
+
+    Seeds lie in [0, :data:`~evoplan_cli.inputs.SEED_MAX`] and a sweep has at most :data:`MAX_RUNS` of them.
+    """
     seeds: list[int] = []
     try:
         for part in text.split(","):
             low, sep, high = part.strip().partition("-")
-            seeds.extend(range(int(low), int(high) + 1) if sep else [int(low)])
+            first, last = (int(low), int(high)) if sep else (int(low), int(low))
+            if not 0 <= first <= last <= SEED_MAX:
+                raise InputError(f"--seeds: {part.strip()}: need seeds 0 <= low <= high <= {SEED_MAX}")
+            if len(seeds) + last - first + 1 > MAX_RUNS:
+                raise InputError(f"--seeds: more than {MAX_RUNS} seeds in '{text}'")
+            seeds.extend(range(first, last + 1))
     except ValueError:
         raise InputError(f"--seeds: expected e.g. 0-4 or 0,2,7, got '{text}'") from None
-    if not seeds or min(seeds) < 0 or len(set(seeds)) != len(seeds):
-        raise InputError(f"--seeds: need distinct seeds >= 0, got '{text}'")
+    if len(set(seeds)) != len(seeds):
+        raise InputError(f"--seeds: need distinct seeds, got '{text}'")
     return seeds
 
 
@@ -60,7 +73,9 @@ def parse_grid(sets: tuple[str, ...] | list[str]) -> list[tuple[str, list[str]]]
 
 
 def expand(seeds: list[int], grid: list[tuple[str, list[str]]]) -> list[RunSpec]:
-    """Every combination: settings outermost, seeds innermost."""
+    """Every combination: settings outermost, seeds innermost (at most :data:`MAX_RUNS`)."""
+    if math.prod([len(seeds), *(len(values) for _, values in grid)]) > MAX_RUNS:
+        raise InputError(f"--seeds, --set: more than {MAX_RUNS} runs in the grid")
     keys = [k for k, _ in grid]
     combos = itertools.product(*(values for _, values in grid))
     return [RunSpec(seed, tuple(zip(keys, combo))) for combo in combos for seed in seeds]
