@@ -27,6 +27,8 @@ from evoplan_cli.errors import InputError
 from evoplan_cli.recipe import PlantSection, Recipe, load_recipe
 
 if TYPE_CHECKING:
+    from evoplan_cli.plant import Plant
+    from evoplan_cli.plant.config import PayloadConfig
     from evoplan_cli.sweep.grid import RunSpec
 
 
@@ -49,12 +51,41 @@ def check_output_folder(path: str | Path, option: str = "--out") -> None:
         raise InputError(f"{option}: {path}: cannot write in {existing} ({e.strerror or type(e).__name__})") from None
 
 
-def check_mass(where: str, mass_kg: float, low: float, high: float, definition: Path) -> None:
-    """A mass (kg) within the payload definition's ``mass_range_kg`` [low, high]."""
+def check_mass(where: str, mass_kg: float, payload: PayloadConfig) -> None:
+    """A mass (kg) within the payload definition's ``mass_range_kg``."""
+    low, high = payload.mass_range_kg
     if not math.isfinite(mass_kg) or not low <= mass_kg <= high:
         raise InputError(
-            f"{where}: must be within the payload's mass range {low:g}-{high:g} kg ({definition}), got {mass_kg:g}"
+            f"{where}: must be within the payload's mass range {low:g}-{high:g} kg ({payload.source}), got {mass_kg:g}"
         )
+
+
+def check_com_offset(where: str, offset_m: Sequence[float], payload: PayloadConfig) -> None:
+    """A centre-of-mass offset (m, sensor frame, from the object's centre) inside the object: a mass
+    centre lies within its body, here the payload's cylinder (radius in x-y, half the height in z)."""
+    x, y, z = offset_m
+    radius, half_height = 0.5 * payload.object.diameter_m, 0.5 * payload.object.height_m
+    if not all(math.isfinite(c) for c in offset_m) or math.hypot(x, y) > radius + 1e-12 or abs(z) > half_height + 1e-12:
+        raise InputError(
+            f"{where}: must lie inside the object (|(x, y)| <= {radius:g} m, |z| <= {half_height:g} m, "
+            f"{payload.source}), got [{x:g}, {y:g}, {z:g}]"
+        )
+
+
+def check_joint_state(plant: Plant, q: Sequence[float], v: Sequence[float], a: Sequence[float]) -> None:
+    """Joint angles (rad) within the position limits, velocities (rad/s) and accelerations (rad/s^2)
+    within the plant's limits: ``--q``, ``--v``, ``--a`` of ``plant wrench``."""
+    rows = (
+        ("--q", q, plant.lower, plant.upper, "rad"),
+        ("--v", v, -plant.velocity_limit, plant.velocity_limit, "rad/s"),
+        ("--a", a, -plant.acceleration_limit, plant.acceleration_limit, "rad/s^2"),
+    )
+    for option, values, lower, upper, unit in rows:
+        for name, value, lo, hi in zip(plant.joint_names, values, lower, upper):
+            if not lo - 1e-9 <= value <= hi + 1e-9:
+                raise InputError(
+                    f"{option}: {name} must be within [{lo:g}, {hi:g}] {unit} ({plant.config.source}), got {value:g}"
+                )
 
 
 def _check_fmu_plant(recipe: Recipe, section: PlantSection, key: str, builds_fmus: bool) -> None:
@@ -98,7 +129,6 @@ def preflight(
         check_output_folder(out)
     planner = TransferPlanner(recipe)  # plant, URDF, meshes, payload, planning box, level-tool set, scene
     payload = planner.plant.payload_config
-    low, high = payload.mass_range_kg
     masses = {
         "train.mass_range_kg": recipe.train.mass_range_kg,
         "eval.mass_range_kg": recipe.eval.mass_range_kg,
@@ -108,9 +138,10 @@ def preflight(
     }
     for key, values in masses.items():
         for mass in values:
-            check_mass(f"{recipe.source}: {key}", mass, low, high, payload.source)
+            check_mass(f"{recipe.source}: {key}", mass, payload)
     for mass in masses_kg:
-        check_mass("--mass", mass, low, high, payload.source)
+        check_mass("--mass", mass, payload)
+    check_com_offset(f"{recipe.source}: train.com_offset_max_m", recipe.train.com_offset_max_m, payload)
     for key, section in (("plant", recipe.plant), ("eval.plant", recipe.eval.plant)):
         if section is not None and section.kind == "fmu":
             _check_fmu_plant(recipe, section, key, builds_fmus)
@@ -125,7 +156,8 @@ def preflight(
         from evoplan_cli.depalletize.registry import load_registry
 
         for i, obj in enumerate(load_registry(registry_file).objects):
-            check_mass(f"{registry_file}: objects.{i}.mass_kg", obj.mass_kg, low, high, payload.source)
+            check_mass(f"{registry_file}: objects.{i}.mass_kg", obj.mass_kg, payload)
+            check_com_offset(f"{registry_file}: objects.{i}.com_offset_m", obj.com_offset_m, payload)
     if model_dir is not None:
         from evoplan_cli.learning.policy import LearnedPolicy
 

@@ -47,7 +47,7 @@ def check_fmu(path: str | Path, recipe: Recipe | None = None, mass_kg: float = 2
         raise InputError(f"{path}: fmpy validation: {problems[0]} ({len(problems)} problem(s))")
     section = recipe.plant if recipe is not None else PlantSection()
     plant = load_plant(recipe.robot if recipe is not None else "ur5")
-    check_mass("--mass", mass_kg, *plant.payload_config.mass_range_kg, plant.payload_config.source)
+    check_mass("--mass", mass_kg, plant.payload_config)
     strut = FmuStrutPlant(plant, fmu, section.mapping, section.parameters, dt)
     q, qd, qdd = swing(plant, dt)
     start = time.perf_counter()

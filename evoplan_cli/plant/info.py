@@ -24,11 +24,14 @@ def urdf_mass_kg(p: Plant) -> float:
 
 
 def plant_info(robot: str) -> dict:
+    """What ``evoplan plant info`` reports; the collision meshes are loaded too (a missing one is an
+    :class:`~evoplan_cli.errors.InputError`, as it is for planning)."""
     p = load_plant(robot)
     pc = p.payload_config
     return {
         "name": p.name,
         "urdf": str(p.config.urdf_path()),
+        "collision_geometries": p.build_collision_model().ngeoms,
         "joints": [
             {
                 "name": name,
