@@ -8,6 +8,7 @@ the summary recomputed here from episodes.parquet with plain pandas.
 from __future__ import annotations
 
 import json
+import shutil
 from pathlib import Path
 
 import matplotlib
@@ -17,7 +18,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 import pytest
-from evoplan_run import evoplan
+from evoplan_run import evoplan, evoplan_main
 
 from evoplan_cli.evaluation.runner import METHODS, eval_trials
 from evoplan_cli.evaluation.summary import Summary, rank_correlation, summarize
@@ -318,3 +319,34 @@ def test_bad_models_exit_2_with_one_line(run: tuple[Path, Path], tmp_path: Path)
         assert named in result.stderr and "Traceback" not in result.stderr
     no_eval = evoplan("report", str(tmp_path))
     assert no_eval.returncode == 2 and "summary.json" in no_eval.stderr
+
+
+@pytest.mark.slow
+def test_broken_evaluations_and_models_exit_2_before_any_work(run: tuple[Path, Path], tmp_path: Path) -> None:
+    import torch
+
+    recipe, run_dir = run
+    truncated, latin = tmp_path / "truncated", tmp_path / "latin"
+    for copy in (truncated, latin):
+        shutil.copytree(run_dir / "eval", copy / "eval")
+    data = (truncated / "eval" / "episodes.parquet").read_bytes()
+    (truncated / "eval" / "episodes.parquet").write_bytes(data[: len(data) // 2])  # an ArrowInvalid traceback
+    summary = latin / "eval" / "summary.json"
+    summary.write_bytes(summary.read_text().replace("original", "origin\xe4l").encode("latin-1"))  # UnicodeDecodeError
+    absurd = tmp_path / "absurd"
+    absurd.mkdir()
+    contents = torch.load(run_dir / "model.pt", weights_only=True)
+    torch.save({**contents, "hidden_size": 10**15}, absurd / "model.pt")  # a 10^15-wide network
+    cases = [
+        (["report", str(truncated)], "episodes.parquet: not a readable Parquet file"),
+        (["report", str(latin)], "summary.json: not UTF-8 text"),
+        (["eval", str(recipe), "--model", str(absurd)], "model.pt: hidden_size: must be an integer in [1, 4096]"),
+        (
+            ["eval", str(recipe), "--model", str(run_dir), "--out", "/proc/1/evoplan-eval"],
+            "--out: /proc/1/evoplan-eval",
+        ),
+    ]
+    for args, fragment in cases:  # the last one evaluated everything, then failed to write
+        code, _, err = evoplan_main(*args)
+        assert code == 2 and err.count("\n") == 1 and fragment in err, err
+    assert not (absurd / "eval").exists()

@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
+import shutil
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
-from evoplan_run import evoplan
+from evoplan_run import evoplan, evoplan_main
 
 from evoplan_cli.export.ros import read_joint_trajectory
 
@@ -64,3 +65,34 @@ def test_export_decimates_but_keeps_the_goal(simulated: Path, tmp_path: Path) ->
 def test_export_of_a_folder_without_episodes_exits_2(tmp_path: Path) -> None:
     proc = evoplan("export", str(tmp_path))
     assert proc.returncode == 2 and len(proc.stderr.strip().splitlines()) == 1 and "episodes.parquet" in proc.stderr
+
+
+@pytest.mark.parametrize("rate", ["nan", "inf", "-inf", "0", "abc"])
+def test_export_rate_must_be_a_finite_positive_number(simulated: Path, tmp_path: Path, rate: str) -> None:
+    code, _, err = evoplan_main("export", str(simulated), "--rate", rate, "--out", str(tmp_path / "x"))
+    assert code == 2 and err.count("\n") == 1 and err.startswith("error: --rate"), err  # nan: a traceback, inf: exit 0
+    assert not (tmp_path / "x").exists()
+
+
+def test_export_at_a_rate_below_one_point_per_motion_keeps_both_ends(simulated: Path, tmp_path: Path) -> None:
+    code, _, err = evoplan_main(
+        "export", str(simulated), "--rate", "1e-320", "--out", str(tmp_path)
+    )  # an OverflowError
+    assert code == 0, err
+    message = read_joint_trajectory(tmp_path / "episode_0000.yaml")
+    mine = pd.read_parquet(simulated / "ticks.parquet").query("episode_index == 0")
+    assert [p["positions"] for p in message["points"]] == [mine.q.iloc[0].tolist(), mine.q.iloc[-1].tolist()]
+
+
+def test_export_of_a_truncated_or_undescribed_dataset_exits_2(simulated: Path, tmp_path: Path) -> None:
+    truncated = tmp_path / "truncated"
+    shutil.copytree(simulated, truncated)
+    data = (truncated / "ticks.parquet").read_bytes()
+    (truncated / "ticks.parquet").write_bytes(data[: len(data) // 2])
+    code, _, err = evoplan_main("export", str(truncated), "--out", str(tmp_path / "a"))
+    assert code == 2 and err.count("\n") == 1 and "ticks.parquet: not a readable Parquet file" in err, err
+    undescribed = tmp_path / "undescribed"
+    shutil.copytree(simulated, undescribed)
+    (undescribed / "meta" / "info.json").unlink()
+    code, _, err = evoplan_main("export", str(undescribed), "--out", str(tmp_path / "b"))
+    assert code == 2 and err.count("\n") == 1 and "meta/info.json: no such file" in err, err  # a FileNotFoundError

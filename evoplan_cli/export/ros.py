@@ -33,8 +33,9 @@ def _duration(t: float) -> dict:
 def joint_trajectory(joint_names: list[str], ticks: pd.DataFrame, rate_hz: float) -> dict:
     """One JointTrajectory from one episode's ticks (timestamps in s from the motion start)."""
     t = ticks["timestamp"].to_numpy()
-    ticks_per_point = 1.0 / (rate_hz * np.median(np.diff(t))) if len(t) > 1 else 1.0
-    step = max(1, int(round(min(ticks_per_point, len(t)))))  # a rate below one point per motion keeps both ends
+    points_per_tick = rate_hz * float(np.median(np.diff(t))) if len(t) > 1 else 1.0
+    # a rate below one point per motion keeps both ends (and 1 / points_per_tick could overflow)
+    step = len(t) if points_per_tick * len(t) < 1.0 else max(1, int(round(1.0 / points_per_tick)))
     keep = np.unique(np.append(np.arange(0, len(t), step), len(t) - 1))
     q, qd, qdd = (np.stack(ticks[c].to_numpy())[keep] for c in ("q", "qd", "qdd"))
     points = [
