@@ -40,13 +40,15 @@ SECTION = "(section)"  # the default of a section: its keys' defaults
 
 @dataclass(frozen=True)
 class Key:
-    """One recipe key: dotted path, type with its constraints, default (JSON), unit and description."""
+    """One recipe key: dotted path, type with its constraints, default (JSON), unit and description;
+    ``required``: the key must be given whenever its section is (its default is the section's)."""
 
     path: str
     type: str
     default: Any
     unit: str
     doc: str
+    required: bool = False
 
 
 def unit_of(name: str) -> str:
@@ -124,7 +126,8 @@ def _walk(model: type[BaseModel], prefix: str, defaults: BaseModel | None) -> ty
         doc = " ".join((field.description or "").split())
         section = _section(field.annotation)
         if section is None:
-            yield Key(path, type_text(field.annotation, field.metadata), _plain(default), unit_of(name), doc)
+            kind = type_text(field.annotation, field.metadata)
+            yield Key(path, kind, _plain(default), unit_of(name), doc, field.is_required())
             continue
         yield Key(path, type_text(field.annotation), None if default is None else SECTION, "", doc)
         yield from _walk(section, f"{path}.", default if isinstance(default, BaseModel) else None)
@@ -156,7 +159,8 @@ def keys_text(keys: list[Key]) -> str:
             else f" = {key.default if key.default == REQUIRED else json.dumps(key.default)}"
         )
         unit = f"  [{key.unit}]" if key.unit else ""
-        lines.append(f"{key.path}: {key.type}{default}{unit}")
+        required = " (required in its section)" if key.required and key.default != REQUIRED else ""
+        lines.append(f"{key.path}: {key.type}{default}{required}{unit}")
         if key.doc:
             lines.append(f"    {key.doc}")
     return "\n".join(lines)
