@@ -456,15 +456,24 @@ def fmu_check_cmd(path: Path, recipe: str | None, mass: float, as_json: bool) ->
     _emit(report, as_json, check_text(report))
 
 
+#: what str.splitlines() breaks at, each shown as its escape
+_LINE_BREAKS = {ord(c): repr(c)[1:-1] for c in "\n\r\v\f\x1c\x1d\x1e\x85\u2028\u2029"}
+
+
+def _one_line(message: str) -> str:
+    """``message`` on one line: line breaks a user typed (a file name, a --set value) shown escaped."""
+    return message.translate(_LINE_BREAKS)
+
+
 def main() -> None:
     """Console entry point: turns :class:`InputError` and usage errors into exit code 2 with one line."""
     try:
         cli.main(standalone_mode=False)
     except InputError as e:
-        click.echo(f"error: {e}", err=True)
+        click.echo(f"error: {_one_line(str(e))}", err=True)
         sys.exit(2)
     except RunFailure as e:
-        click.echo(f"failed: {e}", err=True)
+        click.echo(f"failed: {_one_line(str(e))}", err=True)
         sys.exit(1)
     except click.exceptions.Abort:
         click.echo("aborted", err=True)
@@ -474,7 +483,7 @@ def main() -> None:
             e.show()  # the help text
         else:
             hint = f" (see '{e.ctx.command_path} --help')" if e.ctx is not None else ""
-            click.echo(f"error: {e.format_message()}{hint}", err=True)
+            click.echo(f"error: {_one_line(e.format_message())}{hint}", err=True)
         sys.exit(e.exit_code)
     except click.ClickException as e:
         e.show()

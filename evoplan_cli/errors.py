@@ -39,6 +39,8 @@ _MESSAGES = {
     "int_type": "must be an integer",
     "int_parsing": "must be an integer",
     "int_from_float": "must be an integer",
+    "boolean_number": "must be a number",
+    "boolean_integer": "must be an integer",
     "bool_type": "must be true or false",
     "string_type": "must be a string",
 }

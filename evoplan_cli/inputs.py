@@ -6,8 +6,9 @@ A file that cannot be used is bad input, never a crash: missing, a folder, unrea
 derive from :class:`InputModel` and spell their numbers with the types below, so that a value that
 is not a finite number is refused with its key (:func:`~evoplan_cli.errors.validation_error`):
 
-- :data:`Real`: a finite number; an integer is accepted, a boolean or a quoted string is not;
-- :data:`Integer`: an integer, not a boolean and not ``2.0``;
+- :data:`Real`: a finite number; an integer or a numeric string (YAML reads ``3e-4`` as one) is
+  accepted, a boolean is not;
+- :data:`Integer`: an integer (``2.0`` and ``"2"`` are 2), not a boolean and not ``2.5``;
 - :data:`Seed`: an integer in [0, 2^32 - 1], what numpy, torch and OMPL all take;
 - :data:`Interval` with :class:`Ordered`: a range ``[low, high]`` with ``low <= high``, in a unit.
 """
@@ -16,11 +17,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Annotated, Any, Literal
 
 import yaml
-from pydantic import AllowInfNan, BaseModel, ConfigDict, Field, GetCoreSchemaHandler, Strict
-from pydantic_core import core_schema
+from pydantic import AllowInfNan, BaseModel, ConfigDict, Field, GetCoreSchemaHandler
+from pydantic_core import PydanticCustomError, core_schema
 
 from evoplan_cli.errors import InputError
 
@@ -29,9 +30,25 @@ MAX_INPUT_BYTES = 1 << 20
 #: The largest seed (numpy, torch and OMPL all take 32-bit seeds).
 SEED_MAX = 2**32 - 1
 
-Real = Annotated[float, Strict(), AllowInfNan(False)]
-Integer = Annotated[int, Strict()]
-Seed = Annotated[int, Strict(), Field(ge=0, le=SEED_MAX)]
+
+@dataclass(frozen=True)
+class NotBoolean:
+    """A number field's rule: ``true`` is not 1 (pydantic's lax numbers take booleans)."""
+
+    kind: Literal["number", "integer"]
+
+    def __get_pydantic_core_schema__(self, source: Any, handler: GetCoreSchemaHandler) -> core_schema.CoreSchema:
+        return core_schema.no_info_before_validator_function(self.check, handler(source))
+
+    def check(self, value: Any) -> Any:
+        if isinstance(value, bool):
+            raise PydanticCustomError(f"boolean_{self.kind}", f"must be a {self.kind}, not a boolean")
+        return value
+
+
+Real = Annotated[float, NotBoolean("number"), AllowInfNan(False)]
+Integer = Annotated[int, NotBoolean("integer")]
+Seed = Annotated[Integer, Field(ge=0, le=SEED_MAX)]
 NonNegative = Annotated[Real, Field(ge=0)]
 Interval = tuple[Real, Real]  # (low, high); give it an Ordered rule
 

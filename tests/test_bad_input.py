@@ -300,3 +300,16 @@ def test_read_yaml_names_the_file(tmp_path) -> None:
     (tmp_path / "list.yaml").write_text("- 1\n")
     with pytest.raises(InputError, match="list.yaml: expected a YAML mapping"):
         read_yaml(tmp_path / "list.yaml")
+
+
+def test_numbers_yaml_reads_as_strings_still_count_but_booleans_do_not() -> None:
+    recipe = load_recipe(QUICKSTART, ["train.lr=3e-4", "train.episodes=2.0", "seed=7"])  # YAML 1.1: 3e-4 is a string
+    assert (recipe.train.lr, recipe.train.episodes, recipe.seed) == (3e-4, 2, 7)
+    for override, message in [
+        ("train.lr=1e999", "train.lr: must be a finite number, got '1e999'"),
+        ("train.episodes=2.5", "train.episodes: must be an integer, got 2.5"),
+        ("seed=false", "seed: must be an integer, got false"),
+    ]:
+        with pytest.raises(InputError) as info:
+            load_recipe(QUICKSTART, [override])
+        assert message in str(info.value)

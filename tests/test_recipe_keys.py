@@ -10,9 +10,10 @@ from pathlib import Path
 
 import pytest
 from evoplan_run import evoplan_main
-from pydantic import BaseModel, Strict
+from pydantic import BaseModel
 
 from evoplan_cli.depalletize.registry import Registry
+from evoplan_cli.inputs import NotBoolean
 from evoplan_cli.plant.config import PayloadConfig, PlantConfig
 from evoplan_cli.recipe import Recipe, load_recipe
 from evoplan_cli.recipe_keys import SECTION, recipe_keys, unit_of
@@ -35,12 +36,12 @@ def _leaves(annotation: typing.Any) -> typing.Iterator[typing.Any]:
 
 
 def _loose_numbers(annotation: typing.Any, metadata: tuple = ()) -> list[str]:
-    """Plain ``float``/``int`` inside ``annotation`` (lax: they take booleans); Annotated-Strict ones are fine."""
+    """Plain ``float``/``int`` inside ``annotation`` (they take booleans); those with the NotBoolean rule are fine."""
     if typing.get_origin(annotation) is typing.Annotated:
         inner, *extra = typing.get_args(annotation)
         return _loose_numbers(inner, (*metadata, *extra))
     if annotation in (float, int):
-        return [] if any(isinstance(m, Strict) for m in metadata) else [annotation.__name__]
+        return [] if any(isinstance(m, NotBoolean) for m in metadata) else [annotation.__name__]
     return [name for arg in typing.get_args(annotation) for name in _loose_numbers(arg)]
 
 
