@@ -94,7 +94,7 @@ def plant_wrench_cmd(
     """Strut wrench (sensor frame), sensor features and joint torques at one joint state."""
     from evoplan_cli.plant.info import wrench_report, wrench_text
     from evoplan_cli.plant.model import load_plant
-    from evoplan_cli.preflight import check_com_offset, check_joint_state, check_mass
+    from evoplan_cli.preflight import check_wrench_state
 
     p = load_plant(robot)
     n = p.nq
@@ -102,9 +102,7 @@ def plant_wrench_cmd(
     v = _floats(v_text, "v", n) if v_text else [0.0] * n
     a = _floats(a_text, "a", n) if a_text else [0.0] * n
     offset = _floats(com, "com", 3)
-    check_mass("--mass", mass, p.payload_config)
-    check_com_offset("--com", offset, p.payload_config)
-    check_joint_state(p, q, v, a)
+    check_wrench_state(p, mass, offset, q, v, a)
     report = wrench_report(p, mass, offset, q, v, a)
     _emit(report, as_json, wrench_text(report))
 

@@ -72,9 +72,19 @@ def check_com_offset(where: str, offset_m: Sequence[float], payload: PayloadConf
         )
 
 
-def check_joint_state(plant: Plant, q: Sequence[float], v: Sequence[float], a: Sequence[float]) -> None:
-    """Joint angles (rad) within the position limits, velocities (rad/s) and accelerations (rad/s^2)
-    within the plant's limits: ``--q``, ``--v``, ``--a`` of ``plant wrench``."""
+def check_wrench_state(
+    plant: Plant,
+    mass_kg: float,
+    com_offset_m: Sequence[float],
+    q: Sequence[float],
+    v: Sequence[float],
+    a: Sequence[float],
+) -> None:
+    """The state ``plant wrench`` evaluates: a payload the plant's payload definition allows (``--mass``,
+    ``--com``), joint angles (rad) within the position limits, velocities (rad/s) and accelerations
+    (rad/s^2) within the plant's limits (``--q``, ``--v``, ``--a``)."""
+    check_mass("--mass", mass_kg, plant.payload_config)
+    check_com_offset("--com", com_offset_m, plant.payload_config)
     rows = (
         ("--q", q, plant.lower, plant.upper, "rad"),
         ("--v", v, -plant.velocity_limit, plant.velocity_limit, "rad/s"),

@@ -18,7 +18,7 @@ from evoplan_run import evoplan_main
 from evoplan_cli.depalletize.registry import load_registry
 from evoplan_cli.errors import InputError
 from evoplan_cli.inputs import MAX_INPUT_BYTES, SEED_MAX, Ordered, read_yaml
-from evoplan_cli.plant.config import load_plant_config
+from evoplan_cli.plant.config import load_payload_config, load_plant_config
 from evoplan_cli.preflight import check_output_folder, preflight
 from evoplan_cli.recipe import load_recipe
 from evoplan_cli.sweep.grid import MAX_RUNS, expand, parse_grid, parse_seeds
@@ -26,6 +26,12 @@ from evoplan_cli.sweep.grid import MAX_RUNS, expand, parse_grid, parse_seeds
 REPO = Path(__file__).resolve().parent.parent
 QUICKSTART = str(REPO / "recipes" / "quickstart.yaml")
 Q_HOME = "0,-1.5708,1.5708,-1.5708,-1.5708,0"
+
+
+def assert_override_refused(override: str, message: str) -> None:
+    with pytest.raises(InputError) as info:
+        load_recipe(QUICKSTART, [override])
+    assert message in str(info.value)
 
 
 def refused(code: int, err: str, *fragments: str) -> bool:
@@ -116,8 +122,6 @@ def test_plant_files_refuse_non_finite_numbers(tmp_path) -> None:
     data["strut"]["mass_kg"] = math.inf
     (tmp_path / "payload.yaml").write_text(yaml.safe_dump(data))
     with pytest.raises(InputError, match=r"payload.yaml: strut.mass_kg: must be a finite number, got inf"):
-        from evoplan_cli.plant.config import load_payload_config
-
         load_payload_config(tmp_path / "payload.yaml")
 
 
@@ -283,13 +287,9 @@ def test_one_range_type_checks_order_minimum_and_strictness(tmp_path) -> None:
         ("depalletize.unknown_mass_range_kg=[3, 2]", "depalletize.unknown_mass_range_kg: must satisfy"),
         ("eval.mass_range_kg=[2, 2]", "eval.mass_range_kg: must satisfy 0 <= low < high (kg), got [2, 2]"),
     ]:
-        with pytest.raises(InputError) as info:
-            load_recipe(QUICKSTART, [override])
-        assert key in str(info.value)
+        assert_override_refused(override, key)
     payload = yaml.safe_load((REPO / "plants" / "payload.yaml").read_text()) | {"mass_range_kg": [5, 1]}
     (tmp_path / "payload.yaml").write_text(yaml.safe_dump(payload))
-    from evoplan_cli.plant.config import load_payload_config
-
     with pytest.raises(InputError, match=r"mass_range_kg: must satisfy 0 <= low <= high \(kg\), got \[5, 1\]"):
         load_payload_config(tmp_path / "payload.yaml")
 
@@ -310,6 +310,4 @@ def test_numbers_yaml_reads_as_strings_still_count_but_booleans_do_not() -> None
         ("train.episodes=2.5", "train.episodes: must be an integer, got 2.5"),
         ("seed=false", "seed: must be an integer, got false"),
     ]:
-        with pytest.raises(InputError) as info:
-            load_recipe(QUICKSTART, [override])
-        assert message in str(info.value)
+        assert_override_refused(override, message)
