@@ -19,7 +19,7 @@ import yaml
 from pydantic import BaseModel, ConfigDict, Field, NonNegativeFloat, ValidationError, field_validator, model_validator
 
 from evoplan_cli.errors import InputError, validation_error
-from evoplan_cli.paths import RECIPES_DIR
+from evoplan_cli.paths import RECIPES_DIR, find_data
 from evoplan_cli.plant.config import read_yaml
 from evoplan_cli.timing.parameterize import GRID_PER_SEGMENT
 
@@ -382,11 +382,12 @@ class Recipe(Section):
 
 
 def resolve_recipe_path(recipe: str | Path) -> Path:
-    """A bare name (``quickstart``) names a file in ``recipes/``; anything else is a path."""
+    """A bare name (``quickstart``) names a packaged recipe (``recipes/``); anything else is a path, and a
+    relative ``recipes/NAME.yaml`` that the working directory lacks is the packaged one."""
     text = str(recipe)
     if "/" not in text and not text.endswith((".yaml", ".yml")):
         return RECIPES_DIR / f"{text}.yaml"
-    return Path(text)
+    return find_data(text)
 
 
 def apply_override(data: dict, override: str, source: Path) -> None:

@@ -24,7 +24,7 @@ from evoplan_run import evoplan
 
 from evoplan_cli.evaluation.transfer_study import TransferStudy, n_weights, weight_trials
 from evoplan_cli.learning.policy import LearnedPolicy
-from evoplan_cli.paths import PROJECT_ROOT, RECIPES_DIR
+from evoplan_cli.paths import FMUS_DIR, RECIPES_DIR
 from evoplan_cli.plant import FEATURE_GROUPS
 from evoplan_cli.recipe import load_recipe
 
@@ -108,7 +108,7 @@ def test_bad_study_sections_exit_2(tmp_path: Path, override: str, named: str) ->
 def study(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path, subprocess.CompletedProcess]:
     folder = tmp_path_factory.mktemp("study")
     source = folder / "suction_gripper"  # the FMU's sources; the run builds suction_gripper.fmu beside them
-    shutil.copytree(PROJECT_ROOT / "fmus" / "suction_gripper", source, ignore=shutil.ignore_patterns("build"))
+    shutil.copytree(FMUS_DIR / "suction_gripper", source, ignore=shutil.ignore_patterns("build"))
     recipe = folder / "tiny-rv7fl.yaml"
     recipe.write_text(tiny_recipe(folder / "suction_gripper.fmu"))
     result = evoplan("run", str(recipe), "--out", str(folder / "run"))

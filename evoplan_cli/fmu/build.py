@@ -26,6 +26,7 @@ from fmpy.build import build_platform_binary
 from evoplan_cli.data.io import atomic_write
 from evoplan_cli.errors import InputError, RunFailure
 from evoplan_cli.fmu.archive import check_interface, first_line
+from evoplan_cli.paths import find_data
 
 
 class BuildError(RunFailure):
@@ -80,15 +81,21 @@ def _zip_folder(folder: Path) -> Callable[[IO[bytes]], None]:
 
 
 def build_fmu(source: str | Path, target: str | Path | None = None) -> Path:
-    """Build ``source`` (e.g. ``fmus/suction_gripper``) into ``target`` (default ``fmus/suction_gripper.fmu``).
+    """Build ``source`` (e.g. ``fmus/suction_gripper``) into ``target`` (default ``source`` + ``.fmu``).
 
+    A relative ``fmus/NAME`` that the working directory lacks is the packaged source folder
+    (:func:`~evoplan_cli.paths.find_data`); the default target is still ``fmus/NAME.fmu`` relative to
+    the working directory, where recipes name it (``plant.fmu``), never inside the installed package.
     The CMake and compiler output goes to ``<target>.build.log`` (kept only when the build fails).
     """
-    source = Path(source)
+    target = Path(target) if target is not None else Path(source).with_suffix(".fmu")
+    source = find_data(source)
     source_description(source)
-    target = Path(target) if target is not None else source.with_suffix(".fmu")
     log = target.with_name(target.name + ".build.log")
-    target.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise InputError(f"{target.parent}: cannot create the FMU's folder ({e.strerror}); give --out") from None
     with tempfile.TemporaryDirectory(prefix="evoplan-fmu-build-") as scratch:
         staging, build = Path(scratch) / "fmu", Path(scratch) / "build"
         staging.mkdir()

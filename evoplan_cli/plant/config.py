@@ -12,7 +12,7 @@ import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from evoplan_cli.errors import InputError, validation_error
-from evoplan_cli.paths import PLANTS_DIR, cmeel_share
+from evoplan_cli.paths import PLANTS_DIR, cmeel_share, find_data
 
 
 class _Strict(BaseModel):
@@ -181,14 +181,15 @@ def read_yaml(path: Path) -> dict:
 
 
 def resolve_plant_path(robot: str) -> Path:
-    """``ur5`` / ``rv7fl`` name a file in ``plants/``; anything else is a path to a plant YAML."""
-    candidate = PLANTS_DIR / f"{robot}.yaml"
+    """``ur5`` / ``rv7fl`` name a packaged plant (``plants/``); anything else is a path to a plant YAML, and a
+    relative ``plants/NAME.yaml`` that the working directory lacks is the packaged one."""
     if "/" not in robot and not robot.endswith((".yaml", ".yml")):
+        candidate = PLANTS_DIR / f"{robot}.yaml"
         if not candidate.is_file():
             known = sorted(p.stem for p in PLANTS_DIR.glob("*.yaml") if p.stem != "payload")
             raise InputError(f"unknown robot '{robot}' (known: {', '.join(known)}, or a path to a plant YAML)")
         return candidate
-    return Path(robot)
+    return find_data(robot)
 
 
 def load_plant_config(robot: str) -> PlantConfig:
