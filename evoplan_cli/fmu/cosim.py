@@ -4,14 +4,19 @@ The hot path is one tick: ``fmi2SetReal`` (all inputs), ``fmi2DoStep``, ``fmi2Ge
 and, if mapped, ``fmi2GetBoolean`` for the attached flag. Value references are resolved once into
 ctypes arrays and the values travel through numpy buffers that the C side reads and writes directly.
 Convention: the inputs of tick k are held over (t_{k-1}, t_k]; the outputs are read at t_k.
+
+Every instance loads the binary of the FMU's one unpacked folder in the cache
+(:func:`~evoplan_cli.fmu.archive.unpacked`): the loader maps the shared library once per process and
+each ``fmi2Instantiate`` gets its own state, as FMI 2.0 requires of an FMU unless its model
+description says ``canBeInstantiatedOnlyOncePerProcess``; a second instance of such an FMU in one
+process is refused.
 """
 
 from __future__ import annotations
 
-import tempfile
 import weakref
+from collections import Counter
 from ctypes import POINTER, c_double
-from pathlib import Path
 
 import numpy as np
 from fmpy.fmi1 import FMICallException
@@ -19,12 +24,14 @@ from fmpy.fmi2 import FMU2Slave, fmi2Boolean, fmi2Integer, fmi2True, fmi2ValueRe
 from fmpy.model_description import ScalarVariable
 
 from evoplan_cli.errors import InputError
-from evoplan_cli.fmu.archive import Fmu, extract, first_line
+from evoplan_cli.fmu.archive import Fmu, first_line, unpacked
+
+_LIVE: Counter[str] = Counter()  # live instances in this process, per FMU content (sha256)
 
 
-def _release(slave: FMU2Slave, folder: tempfile.TemporaryDirectory) -> None:
-    slave.freeInstance()
-    folder.cleanup()
+def _release(slave: FMU2Slave, sha256: str) -> None:
+    slave.freeInstance()  # frees the instance and closes this instance's handle on the library
+    _LIVE[sha256] -= 1
 
 
 def set_variable(slave: FMU2Slave, variable: ScalarVariable, value: float) -> None:
@@ -54,22 +61,27 @@ class CoSimulation:
         flag: ScalarVariable | None = None,
     ) -> None:
         self.fmu, self.dt = fmu, dt
-        folder = tempfile.TemporaryDirectory(prefix="evoplan-fmu-")
+        if fmu.description.coSimulation.canBeInstantiatedOnlyOncePerProcess and _LIVE[fmu.sha256]:
+            raise InputError(
+                f"{fmu.path}: canBeInstantiatedOnlyOncePerProcess: evoplan runs several instances per process"
+            )
+        unzipdir = unpacked(fmu)
         try:
-            unzipdir = extract(fmu, Path(folder.name))
             self.slave = FMU2Slave(
                 guid=fmu.description.guid,
                 unzipDirectory=str(unzipdir),
                 modelIdentifier=fmu.model_identifier,
                 instanceName="evoplan",
             )
+        except Exception as e:  # the binary does not load or lacks functions
+            raise InputError(f"{fmu.path}: cannot load the binary ({first_line(e)})") from None
+        try:
             self.slave.instantiate()
-        except Exception as e:  # not unpackable; the binary does not load, lacks functions, refuses to instantiate
-            folder.cleanup()
-            if isinstance(e, InputError):
-                raise
+        except Exception as e:  # the FMU refuses to instantiate
+            self.slave.freeLibrary()
             raise InputError(f"{fmu.path}: cannot instantiate ({first_line(e)})") from None
-        weakref.finalize(self, _release, self.slave, folder)
+        _LIVE[fmu.sha256] += 1
+        weakref.finalize(self, _release, self.slave, fmu.sha256)
         self._u, self._y = np.zeros(len(inputs)), np.zeros(len(outputs))
         self._u_ptr = self._u.ctypes.data_as(POINTER(c_double))
         self._y_ptr = self._y.ctypes.data_as(POINTER(c_double))
