@@ -14,12 +14,11 @@ import time
 
 import pinocchio as pin
 
-from evoplan_cli.plant import Payload, load_plant
+from evoplan_cli.baselines.methods import run_baseline
+from evoplan_cli.cell import Cell
+from evoplan_cli.plant import Payload
 from evoplan_cli.recipe import load_recipe
 from evoplan_cli.simulation.executor import FixedTiming, execute
-from evoplan_cli.simulation.methods import run_baseline
-from evoplan_cli.simulation.plant_interface import PinocchioStrutPlant
-from evoplan_cli.simulation.simulate import execution_settings, meander_transfer
 
 METHODS = ("original", "speed-adjust", "oracle", "identify-oracle")
 
@@ -37,11 +36,9 @@ def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--recipe", default="recipes/paper-ur5.yaml")
     args = parser.parse_args()
-    recipe = load_recipe(args.recipe)
-    plant = load_plant(recipe.robot)
-    settings = execution_settings(recipe)
-    transfer = meander_transfer(plant, recipe)
-    strut = PinocchioStrutPlant(plant, settings.dt)
+    cell = Cell.from_recipe(load_recipe(args.recipe))
+    plant, settings, transfer = cell.plant, cell.settings, cell.meander
+    strut = cell.strut_plant()
     original = transfer.original()
     timing = FixedTiming(original)
 
@@ -64,7 +61,7 @@ def main() -> None:
     for mass in (0.0, 1.0, 2.0, 3.0, 4.0, 4.89, 5.0):
         row: dict = {"mass_kg": mass}
         for method in METHODS:
-            ep = run_baseline(method, transfer, plant, strut, Payload(mass), settings, Payload(5.0))
+            ep = run_baseline(method, transfer, plant, strut, Payload(mass), settings, cell.worst_case)
             row[method] = {
                 "time_s": round(ep.executed_time_s, 3),
                 "peak_shear_n": round(float(ep.peak_shear.max()), 2),

@@ -16,12 +16,12 @@ import time
 
 import numpy as np
 
+from evoplan_cli.cell import Cell
 from evoplan_cli.fmu import FmuStrutPlant, build_fmu, fmu_inputs, open_fmu
 from evoplan_cli.paths import FMUS_DIR
 from evoplan_cli.plant import Payload, load_plant, mount_motion
 from evoplan_cli.recipe import load_recipe
 from evoplan_cli.simulation.plant_interface import PinocchioStrutPlant
-from evoplan_cli.simulation.simulate import meander_transfer
 
 
 def best_rate(run, n: int, repeats: int) -> float:
@@ -44,7 +44,7 @@ def main() -> None:
         build_fmu(FMUS_DIR / "suction_gripper")
     fmu = open_fmu(args.fmu)
     plant = load_plant("ur5")
-    transfer = meander_transfer(plant, load_recipe("recipes/paper-ur5.yaml"))
+    transfer = Cell.from_recipe(load_recipe("recipes/paper-ur5.yaml")).meander
     trajectory = transfer.original()
     dt = 1e-3
     q, qd, qdd = trajectory.sample(np.arange(0.0, trajectory.duration, dt))

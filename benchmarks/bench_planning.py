@@ -16,8 +16,9 @@ import time
 
 import numpy as np
 
-from evoplan_cli.planning.meander import meander_trajectory, peak_horizontal_acceleration
-from evoplan_cli.planning.pool import TransferPlanner, obstacle_heights
+from evoplan_cli.cell import Cell
+from evoplan_cli.planning.meander import peak_horizontal_acceleration
+from evoplan_cli.planning.pool import obstacle_heights
 from evoplan_cli.recipe import load_recipe
 from evoplan_cli.timing.parameterize import time_parameterize
 
@@ -37,8 +38,8 @@ def main() -> None:
     parser.add_argument("--set", action="append", default=[], help="Recipe override KEY=VALUE (repeatable).")
     args = parser.parse_args()
     recipe = load_recipe(args.recipe, [*args.set, f"planning.queries={args.queries}"])
-    planner = TransferPlanner(recipe)
-    plant, timing = planner.plant, recipe.timing
+    cell = Cell.from_recipe(recipe)
+    planner, plant, timing = cell.planner, cell.plant, recipe.timing
 
     solve, total, parameterize, lengths, durations, reasons = [], [], [], [], [], []
     for plan_id, height in enumerate(obstacle_heights(recipe)):
@@ -63,7 +64,7 @@ def main() -> None:
         parameterize.append(time.perf_counter() - start)
 
     height = float(np.mean(recipe.scene.obstacle_height_m))
-    meander = meander_trajectory(plant, recipe.evaluation_path, timing)
+    meander = cell.meander.original()
     report = {
         "recipe": str(recipe.source),
         "planner": recipe.planning.planner,

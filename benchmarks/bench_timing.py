@@ -16,8 +16,9 @@ import time
 import numpy as np
 
 from evoplan_cli.timing import JointPath, Retimer, time_parameterize
+from evoplan_cli.timing.actions import PAPER_ACTIONS
 
-ACTION_SCALES = (1.0, 0.9, 0.8, 0.7, 0.6, 0.5)
+ACTION_SCALES = tuple(float(c) for c in PAPER_ACTIONS.scales)
 
 
 def _median_seconds(fn, repeats: int) -> float:

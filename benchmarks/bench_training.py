@@ -31,17 +31,19 @@ import numpy as np
 import pyarrow.parquet as pq
 import torch
 
+from evoplan_cli.baselines.methods import run_baseline
+from evoplan_cli.cell import Cell
 from evoplan_cli.learning.agent import EpisodeReplay, QNetwork, td_loss
-from evoplan_cli.learning.env import EpisodeSampler, VecEnv, feature_names, plant_factory
+from evoplan_cli.learning.env import EpisodeSampler, VecEnv
 from evoplan_cli.learning.policy import LearnedPolicy
-from evoplan_cli.learning.train import run_round, train
-from evoplan_cli.learning.transfers import ACTION_SCALES, PathShear, load_pool
-from evoplan_cli.plant import Payload, Plant, load_plant
-from evoplan_cli.recipe import load_recipe
+from evoplan_cli.learning.preview import feature_names
+from evoplan_cli.learning.train import collect, train
+from evoplan_cli.learning.transfers import load_pool, shear_per_kg
+from evoplan_cli.plant import Payload, Plant
+from evoplan_cli.recipe import PlantSection, load_recipe
 from evoplan_cli.simulation.executor import RetimedTiming, execute
-from evoplan_cli.simulation.methods import Transfer, run_baseline
-from evoplan_cli.simulation.plant_interface import PinocchioStrutPlant
-from evoplan_cli.simulation.simulate import execution_settings, meander_transfer
+from evoplan_cli.timing.actions import ActionSpace
+from evoplan_cli.timing.transfer import Transfer
 
 MEANDER_MASSES = (0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0, 4.5, 4.89, 5.0)
 
@@ -60,23 +62,22 @@ class TimedNetwork(QNetwork):
 
 def throughput(episodes: int, updates: int) -> dict:
     recipe = load_recipe("recipes/quickstart.yaml")
-    cfg = recipe.train
-    plant = load_plant(recipe.robot)
-    settings = execution_settings(recipe)
+    cell, cfg = Cell.from_recipe(recipe), recipe.train
     with tempfile.TemporaryDirectory() as folder:
-        pool = load_pool(Path(folder), recipe, plant, recipe.seed, 0)
-    names = feature_names(cfg.plan_preview)
+        pool = load_pool(Path(folder), cell, recipe.seed, 0)
+    names = feature_names(cfg.plan_preview, cell.actions)
     torch.set_num_threads(1)
     rows, replay = [], EpisodeReplay(10_000)
     for n_envs in (1, 8, 32):
-        envs = VecEnv(n_envs, plant_factory(recipe, settings.dt), settings, cfg, recipe.robot)
+        envs = VecEnv(n_envs, cell)
         envs.load(pool)
-        network = TimedNetwork(len(names), cfg.hidden_size)
+        network = TimedNetwork(len(names), cfg.hidden_size, cell.actions)
         sampler, rng = EpisodeSampler(cfg, recipe.limits.violation_n, 0), np.random.default_rng(0)
         TimedNetwork.seconds, steps, done = 0.0, 0, 0
         start = time.perf_counter()
         while done < episodes:
-            results = run_round(envs, network, sampler, pool, min(n_envs, episodes - done), 0.5, rng)
+            n = min(n_envs, episodes - done)
+            results = collect(envs, network, sampler, pool, n, 0.5, rng, cell.actions)
             done += len(results)
             steps += sum(len(r.actions) for r in results)
             for r in results:
@@ -94,7 +95,7 @@ def throughput(episodes: int, updates: int) -> dict:
             }
         )
 
-    online, target = QNetwork(len(names), cfg.hidden_size), QNetwork(len(names), cfg.hidden_size)
+    online, target = (QNetwork(len(names), cfg.hidden_size, cell.actions) for _ in range(2))
     optimizer = torch.optim.Adam(online.parameters(), lr=cfg.lr)
     rng, times = np.random.default_rng(1), []
     for _ in range(updates):
@@ -121,7 +122,7 @@ def full_training(recipe_path: str, out: str | None) -> dict:
     rates (decisions and gradient steps per second of wall time, simulation and learning together)."""
     recipe = load_recipe(recipe_path)
     start = time.perf_counter()
-    summary = train(recipe, Path(out) if out else None, progress=False)
+    summary = train(Cell.from_recipe(recipe), Path(out) if out else Path("runs") / recipe.source.stem, progress=False)
     wall = time.perf_counter() - start
     peak_kib = (
         resource.getrusage(resource.RUSAGE_SELF).ru_maxrss + resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
@@ -139,7 +140,7 @@ def full_training(recipe_path: str, out: str | None) -> dict:
 
 
 def best_action_sequence(
-    kinematics: Plant, transfer: Transfer, load_kg: float, limit_n: float, width: int = 60
+    kinematics: Plant, transfer: Transfer, actions: ActionSpace, load_kg: float, limit_n: float, width: int = 60
 ) -> tuple[float, str]:
     """The fastest per-waypoint action sequence the plan expects to stay within ``limit_n`` for a
     known ``load_kg`` (kg at the sensor), by beam search: after each segment, the ``width`` fastest
@@ -147,12 +148,12 @@ def best_action_sequence(
     for the next corner must not crowd out a slower one). A bound on what any policy over the six
     reductions can reach on this path, with the mass known; (time s, actions)."""
     retimer = transfer.retimer()
-    shear = PathShear(kinematics, retimer)
+    shear = shear_per_kg(kinematics, retimer.grid)
     beams = [(0.0, 0.0, "")]  # (elapsed s, path velocity at the knot rad/s, actions so far)
     for k in range(retimer.n_segments):
         children = []
         for elapsed, sdot, actions in beams:
-            for a, scale in enumerate(ACTION_SCALES):
+            for a, scale in enumerate(actions.scales):
                 segment = retimer.segment(k, sdot, float(scale))
                 if load_kg * shear.segment_peak(segment) <= limit_n:
                     children.append((elapsed + segment.duration, segment.sdot_end, actions + str(a)))
@@ -172,15 +173,13 @@ def best_action_sequence(
 def meander(run_dir: str, recipe_path: str) -> dict:
     """The trained policy next to the baselines on the evaluation meander, per mass."""
     recipe = load_recipe(recipe_path)
-    plant = load_plant(recipe.robot)
-    settings = execution_settings(recipe)
-    strut = PinocchioStrutPlant(plant, settings.dt)
-    transfer = meander_transfer(plant, recipe)
+    cell = Cell.from_recipe(recipe)
+    plant, settings, transfer, worst = cell.plant, cell.settings, cell.meander, cell.worst_case
+    strut = cell.strut_plant(PlantSection())  # the rigid strut, whatever the recipe's plant
     policy = LearnedPolicy.load(run_dir)
-    worst = Payload(plant.payload_config.mass_range_kg[1])
     rows = []
     for mass in MEANDER_MASSES:
-        controller = policy.controller(transfer)
+        controller = policy.controller(transfer, plant)
         episodes = {
             "proposed": execute(
                 RetimedTiming(transfer.retimer()), strut, Payload(mass), transfer.q_start, settings, controller, seed=1
@@ -189,7 +188,7 @@ def meander(run_dir: str, recipe_path: str) -> dict:
         for method in ("original", "speed-adjust", "oracle"):
             episodes[method] = run_baseline(method, transfer, plant, strut, Payload(mass), settings, worst, seed=1)
         load = mass + plant.payload_config.strut.mass_kg
-        bound_s, bound_actions = best_action_sequence(plant, transfer, load, recipe.limits.violation_n)
+        bound_s, bound_actions = best_action_sequence(plant, transfer, policy.actions, load, recipe.limits.violation_n)
         row = {
             "mass_kg": mass,
             "actions": "".join(map(str, controller.actions)),

@@ -1,4 +1,4 @@
-"""The `evoplan` command line: parses arguments and delegates; no physics here.
+"""The `evoplan` command line: parses the options and calls :mod:`evoplan_cli.commands`; no physics here.
 
 Exit codes (DESIGN.md): 0 success, 2 bad usage or bad input (one line naming the field or file),
 1 runtime failure.
@@ -16,18 +16,19 @@ from evoplan_cli import __version__
 from evoplan_cli.errors import InputError, RunFailure
 
 
-def _floats(text: str, name: str, n: int | None = None) -> list[float]:
-    """Parse ``"0.1,0.2,..."`` into floats; ``n`` checks the count."""
+def _floats(text: str | None, name: str) -> list[float] | None:
+    """Parse ``"0.1,0.2,..."`` into floats (None stays None)."""
+    if text is None:
+        return None
     try:
-        values = [float(x) for x in text.replace(" ", "").split(",") if x != ""]
+        return [float(x) for x in text.replace(" ", "").split(",") if x != ""]
     except ValueError:
         raise InputError(f"--{name}: expected comma-separated numbers, got '{text}'") from None
-    if n is not None and len(values) != n:
-        raise InputError(f"--{name}: expected {n} values, got {len(values)}")
-    return values
 
 
-def _emit(payload: dict, as_json: bool, text: str) -> None:
+def _emit(output: tuple[dict, str], as_json: bool) -> None:
+    """Print a command's output: its JSON payload with ``--json``, else its text."""
+    payload, text = output
     click.echo(json.dumps(payload, indent=2) if as_json else text)
 
 
@@ -48,10 +49,9 @@ def plant() -> None:
 @click.option("--json", "as_json", is_flag=True, help="Machine-readable output.")
 def plant_info_cmd(robot: str, as_json: bool) -> None:
     """Joints, limits, frames, payload and reach of ROBOT (ur5, rv7fl or a plant YAML)."""
-    from evoplan_cli.plant.info import plant_info, plant_info_text
+    from evoplan_cli.commands import plant as command
 
-    info = plant_info(robot)
-    _emit(info, as_json, plant_info_text(info))
+    _emit(command.info(robot), as_json)
 
 
 @plant.command("wrench")
@@ -66,18 +66,10 @@ def plant_wrench_cmd(
     robot: str, mass: float, com: str, q_text: str, v_text: str | None, a_text: str | None, as_json: bool
 ) -> None:
     """Strut wrench (sensor frame), sensor features and joint torques at one joint state."""
-    from evoplan_cli.plant.info import wrench_report, wrench_text
-    from evoplan_cli.plant.model import load_plant
+    from evoplan_cli.commands import plant as command
 
-    p = load_plant(robot)
-    n = p.nq
-    q = _floats(q_text, "q", n)
-    v = _floats(v_text, "v", n) if v_text else [0.0] * n
-    a = _floats(a_text, "a", n) if a_text else [0.0] * n
-    if mass < 0:
-        raise InputError(f"--mass: must be >= 0 kg, got {mass}")
-    report = wrench_report(p, mass, _floats(com, "com", 3), q, v, a)
-    _emit(report, as_json, wrench_text(report))
+    q, v, a = _floats(q_text, "q"), _floats(v_text or None, "v"), _floats(a_text or None, "a")
+    _emit(command.wrench(robot, mass, _floats(com, "com"), q, v, a), as_json)
 
 
 @cli.command("plan")
@@ -103,12 +95,9 @@ def plan_cmd(recipe: str, out: Path | None, seed: int | None, overrides: tuple[s
     Writes plans.parquet (one row per query, failed ones with a reason), trajectories.parquet (the
     original waypoints t, q, qd, qdd) and meta/info.json.
     """
-    from evoplan_cli.planning.pool import run_plan, summary_text
-    from evoplan_cli.recipe import load_recipe
+    from evoplan_cli.commands import plan as command
 
-    loaded = load_recipe(recipe, [*overrides, *([f"seed={seed}"] if seed is not None else [])])
-    summary = run_plan(loaded, out)
-    _emit(summary, as_json, summary_text(summary))
+    _emit(command.run(recipe, [*overrides, *([f"seed={seed}"] if seed is not None else [])], out), as_json)
 
 
 @cli.command("simulate")
@@ -142,13 +131,9 @@ def simulate_cmd(
     as_json: bool,
 ) -> None:
     """Execute one method at 1 kHz on the evaluation path; writes episodes.parquet and ticks.parquet."""
-    from evoplan_cli.recipe import load_recipe
-    from evoplan_cli.simulation.simulate import episode_line, run_simulate
+    from evoplan_cli.commands import simulate as command
 
-    loaded = load_recipe(recipe, overrides)
-    folder = out if out is not None else Path("datasets") / f"simulate-{method}"
-    rows = run_simulate(loaded, method, list(masses) or [4.89], path_kind, seed, folder)
-    _emit({"out": str(folder), "episodes": rows}, as_json, "\n".join([*map(episode_line, rows), f"wrote {folder}"]))
+    _emit(command.run(recipe, list(overrides), method, list(masses), path_kind, seed, out), as_json)
 
 
 @cli.command("train")
@@ -177,11 +162,9 @@ def train_cmd(
     Writes model.pt, checkpoints/, train_log.parquet, steps.parquet, meta/info.json and the cached
     transfer pool (pools/) into the run folder.
     """
-    from evoplan_cli.learning.train import summary_text, train
-    from evoplan_cli.recipe import load_recipe
+    from evoplan_cli.commands import train as command
 
-    summary = train(load_recipe(recipe, overrides), out, resume=resume, progress=False if quiet else None)
-    _emit(summary, as_json, summary_text(summary))
+    _emit(command.run(recipe, list(overrides), out, resume, quiet), as_json)
 
 
 @cli.command("eval")
@@ -199,20 +182,18 @@ def eval_cmd(recipe: str, model_dir: Path, out: Path | None, overrides: tuple[st
     identify-oracle on the same trials; writes episodes.parquet, ticks.parquet and summary.json. With
     eval.weights in the recipe: the weights study on the training and evaluation plants (paper V),
     transfer_study.json instead of summary.json."""
-    from evoplan_cli.evaluation.pipeline import evaluate
-    from evoplan_cli.recipe import load_recipe
+    from evoplan_cli.commands import eval as command
 
-    result, text = evaluate(load_recipe(recipe, overrides), model_dir, out)
-    _emit(result, as_json, f"{text}\nwrote {result['out']}")
+    _emit(command.run(recipe, list(overrides), model_dir, out), as_json)
 
 
 @cli.command("report")
 @click.argument("run_dir", type=click.Path(path_type=Path))
 def report_cmd(run_dir: Path) -> None:
     """Write RUN_DIR/report.md (claims, tables, figures) from the evaluation in RUN_DIR/eval or RUN_DIR."""
-    from evoplan_cli.evaluation.report import run_report
+    from evoplan_cli.commands import report as command
 
-    click.echo(f"wrote {run_report(run_dir)}")
+    _emit(command.run(run_dir), as_json=False)
 
 
 @cli.command("run")
@@ -226,10 +207,9 @@ def report_cmd(run_dir: Path) -> None:
 @click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE", help="Override a recipe value (repeatable).")
 def run_cmd(recipe: str, out: Path | None, overrides: tuple[str, ...]) -> None:
     """Plan, train, evaluate and report RECIPE in one run folder: the main job."""
-    from evoplan_cli.evaluation.pipeline import run_pipeline
-    from evoplan_cli.recipe import load_recipe
+    from evoplan_cli.commands import run as command
 
-    run_pipeline(load_recipe(recipe, overrides), out, echo=click.echo)
+    command.run(recipe, list(overrides), out, echo=click.echo)
 
 
 @cli.command("export")
@@ -249,11 +229,9 @@ def run_cmd(recipe: str, out: Path | None, overrides: tuple[str, ...]) -> None:
 )
 def export_cmd(run_dir: Path, fmt: str, encoding: str, rate_hz: float, out: Path | None) -> None:
     """Write the executed trajectories of RUN_DIR (a simulate or eval output) for ROS / MoveIt replay."""
-    from evoplan_cli.export.ros import export_ros
+    from evoplan_cli.commands import export as command
 
-    folder = out if out is not None else run_dir / f"export-{fmt}"
-    files = export_ros(run_dir, folder, encoding, rate_hz)
-    click.echo(f"wrote {len(files)} JointTrajectory messages to {folder}")
+    _emit(command.run(run_dir, fmt, encoding, rate_hz, out), as_json=False)
 
 
 @cli.command("depalletize")
@@ -276,14 +254,9 @@ def depalletize_cmd(
 ) -> None:
     """A shift of picks from a mixed pallet: registered objects at their hand-tuned speed, unknown ones with
     the learned policy; compared with every object at the worst-case manual speed and with the oracle."""
-    from evoplan_cli.depalletize.registry import load_registry
-    from evoplan_cli.depalletize.shift import report_text, run_depalletize
-    from evoplan_cli.recipe import load_recipe
+    from evoplan_cli.commands import depalletize as command
 
-    loaded, registry = load_recipe(recipe, overrides), load_registry(registry_file)
-    folder = out if out is not None else model_dir / "depalletize"
-    report = run_depalletize(loaded, registry, model_dir, folder)
-    _emit(report, as_json, report_text(report, folder))
+    _emit(command.run(recipe, list(overrides), registry_file, model_dir, out), as_json)
 
 
 @cli.command("sweep")
@@ -308,14 +281,9 @@ def sweep_cmd(
     as_json: bool,
 ) -> None:
     """Train and evaluate every combination of seeds and settings; merge the results into one dataset."""
-    from evoplan_cli.recipe import resolve_recipe_path
-    from evoplan_cli.sweep.grid import expand, parse_grid, parse_seeds
-    from evoplan_cli.sweep.run import report_text, run_sweep
+    from evoplan_cli.commands import sweep as command
 
-    specs = expand(parse_seeds(seeds), parse_grid(grid))
-    folder = out if out is not None else Path("runs") / f"sweep-{resolve_recipe_path(recipe).stem}"
-    report = run_sweep(recipe, specs, folder, executor, address, workers)
-    _emit(report, as_json, report_text(report, folder))
+    _emit(command.run(recipe, seeds, list(grid), executor, address, workers, out), as_json)
 
 
 @cli.group()
@@ -334,10 +302,9 @@ def fmu() -> None:
 @click.option("--json", "as_json", is_flag=True, help="Machine-readable output.")
 def fmu_build_cmd(source: Path, out: Path | None, as_json: bool) -> None:
     """Compile the FMU source folder SOURCE (modelDescription.xml + sources/) with fmpy's CMake build."""
-    from evoplan_cli.fmu.build import build_fmu
+    from evoplan_cli.commands import fmu as command
 
-    target = build_fmu(source, out)
-    _emit({"fmu": str(target)}, as_json, f"built {target}")
+    _emit(command.build(source, out), as_json)
 
 
 @fmu.command("info")
@@ -345,10 +312,9 @@ def fmu_build_cmd(source: Path, out: Path | None, as_json: bool) -> None:
 @click.option("--json", "as_json", is_flag=True, help="Machine-readable output.")
 def fmu_info_cmd(path: Path, as_json: bool) -> None:
     """Interfaces, platforms and variables of the FMU at PATH."""
-    from evoplan_cli.fmu.info import fmu_info, fmu_info_text
+    from evoplan_cli.commands import fmu as command
 
-    info = fmu_info(path)
-    _emit(info, as_json, fmu_info_text(info))
+    _emit(command.info(path), as_json)
 
 
 @fmu.command("check")
@@ -362,13 +328,9 @@ def fmu_info_cmd(path: Path, as_json: bool) -> None:
 @click.option("--json", "as_json", is_flag=True, help="Machine-readable output.")
 def fmu_check_cmd(path: Path, recipe: str | None, mass: float, as_json: bool) -> None:
     """fmpy's validation of PATH plus a short simulation through the FMU plant."""
-    from evoplan_cli.fmu.check import check_fmu, check_text
-    from evoplan_cli.recipe import load_recipe
+    from evoplan_cli.commands import fmu as command
 
-    if mass < 0:
-        raise InputError(f"--mass: must be >= 0 kg, got {mass}")
-    report = check_fmu(path, load_recipe(recipe) if recipe is not None else None, mass)
-    _emit(report, as_json, check_text(report))
+    _emit(command.check(path, recipe, mass), as_json)
 
 
 def main() -> None:

@@ -19,9 +19,11 @@ import pandas as pd
 import pytest
 from evoplan_run import evoplan
 
+from evoplan_cli.errors import InputError
 from evoplan_cli.evaluation.runner import METHODS, eval_trials
-from evoplan_cli.evaluation.summary import Summary, rank_correlation, summarize
+from evoplan_cli.evaluation.summary import Summary, rank_correlation, read_summary, summarize
 from evoplan_cli.recipe import load_recipe
+from evoplan_cli.timing.actions import PAPER_ACTIONS
 
 MEANDER = """
 evaluation_path:
@@ -143,7 +145,7 @@ def _episodes() -> pd.DataFrame:
 
 def test_summary_matches_hand_computation(tmp_path: Path) -> None:
     recipe = load_recipe(write_recipe(tmp_path, MEANDER + "eval: {trials: 4, bin_width_kg: 2.5}\n"))
-    summary = summarize(_episodes(), recipe, tmp_path)
+    summary = summarize(_episodes(), recipe, tmp_path, len(PAPER_ACTIONS))
     Summary.model_validate(summary)
     json.dumps(summary, allow_nan=False)  # valid JSON: no NaN anywhere
 
@@ -160,7 +162,9 @@ def test_summary_matches_hand_computation(tmp_path: Path) -> None:
         "drops": 1,
     }
     assert summary["methods"]["proposed"]["mean_time_s"] == pytest.approx((3 + 3.1 + 3.6 + 3.9) / 4)
-    assert summary["case_4_89kg"]["speed-adjust"]["time_s"] == 4.3 and summary["case_4_89kg"]["original"]["dropped"]
+    case = summary["case"]
+    assert case["mass_kg"] == 4.89 and case["methods"]["speed-adjust"]["time_s"] == 4.3
+    assert case["methods"]["original"]["dropped"]
 
     light, heavy = summary["action_rate_by_mass"]
     assert (light["mass_lo_kg"], light["mass_hi_kg"], heavy["mass_hi_kg"]) == (0.0, 2.5, 5.0)
@@ -195,10 +199,29 @@ def test_claims_fail_when_the_policy_misbehaves(tmp_path: Path) -> None:
     episodes = _episodes()
     case = (episodes.method == "proposed") & episodes.case
     episodes.loc[case, ["peak_fy_n", "executed_time_s", "dropped"]] = [26.0, 1.1, True]
-    claims = {c["id"]: c["passed"] for c in summarize(episodes, recipe, tmp_path)["claims"]}
+    claims = {c["id"]: c["passed"] for c in summarize(episodes, recipe, tmp_path, len(PAPER_ACTIONS))["claims"]}
     assert claims["proposed-within-limit-at-case"] is False
     assert claims["proposed-faster-than-speed-adjust-at-case"] is False  # 1.1 s, but dropped
     assert claims["proposed-no-drops"] is True  # the case is not one of the trials
+
+
+def test_a_summary_of_schema_version_1_is_one_line_naming_the_file(tmp_path: Path) -> None:
+    """Version 1 called the case ``case_4_89kg`` (one entry per method with its mass): readers refuse
+    it with the version, not a KeyError."""
+    recipe = load_recipe(write_recipe(tmp_path, MEANDER + "eval: {trials: 4, bin_width_kg: 2.5}\n"))
+    summary = summarize(_episodes(), recipe, tmp_path, len(PAPER_ACTIONS))
+    case = summary.pop("case")
+    old = summary | {
+        "schema_version": 1,
+        "case_4_89kg": {m: c | {"mass_kg": case["mass_kg"]} for m, c in case["methods"].items()},
+    }
+    (tmp_path / "eval").mkdir()
+    (tmp_path / "eval" / "summary.json").write_text(json.dumps(old))
+    with pytest.raises(InputError, match=r"summary.json: .*schema version 1, this code reads version 2"):
+        read_summary(tmp_path / "eval")
+    result = evoplan("report", str(tmp_path))
+    assert result.returncode == 2 and len(result.stderr.strip().splitlines()) == 1, result.stderr
+    assert "summary.json" in result.stderr and "schema version 1" in result.stderr
 
 
 def test_rank_correlation_with_ties() -> None:
@@ -241,7 +264,7 @@ def test_run_writes_every_output(run: tuple[Path, Path]) -> None:
         assert image.shape[0] > 300 and image.shape[1] > 300 and image.std() > 0.05, name  # drawn, not blank
     report = (run_dir / "report.md").read_text()
     assert all(f"eval/figures/{name}" in report for name in FIGURES)
-    summary = json.loads((run_dir / "eval" / "summary.json").read_text())
+    summary = read_summary(run_dir / "eval")
     for claim in summary["claims"]:
         assert claim["statement"] in report
 
@@ -275,10 +298,9 @@ def test_episodes_and_ticks_agree(run: tuple[Path, Path]) -> None:
 @pytest.mark.slow
 def test_summary_is_the_episodes_recomputed(run: tuple[Path, Path]) -> None:
     _, run_dir = run
-    summary = json.loads((run_dir / "eval" / "summary.json").read_text())
-    Summary.model_validate(summary)
-    assert set(summary) >= {"trials", "methods", "case_4_89kg", "action_rate_by_mass", "ratios", "claims"}
-    assert summary["trials"] == 3 and set(summary["methods"]) == set(METHODS) == set(summary["case_4_89kg"])
+    summary = read_summary(run_dir / "eval")
+    assert set(summary) >= {"trials", "methods", "case", "action_rate_by_mass", "ratios", "claims"}
+    assert summary["trials"] == 3 and set(summary["methods"]) == set(METHODS) == set(summary["case"]["methods"])
     episodes = pd.read_parquet(run_dir / "eval" / "episodes.parquet")
     trials = episodes[~episodes.case]
     for method, stats in summary["methods"].items():

@@ -6,9 +6,10 @@ import numpy as np
 import pytest
 
 from evoplan_cli.baselines.identify import identify_payload
-from evoplan_cli.planning.meander import meander_limits, meander_waypoints
+from evoplan_cli.baselines.methods import run_baseline
+from evoplan_cli.cell import Cell
 from evoplan_cli.plant import Payload, Plant, load_plant, mount_motion, strut_wrench
-from evoplan_cli.recipe import load_recipe
+from evoplan_cli.recipe import ExecutionSection, ServoSection, load_recipe
 from evoplan_cli.simulation.executor import (
     Episode,
     ExecutionSettings,
@@ -17,13 +18,12 @@ from evoplan_cli.simulation.executor import (
     execute,
     rest_readings,
 )
-from evoplan_cli.simulation.methods import Transfer, run_baseline
 from evoplan_cli.simulation.plant_interface import PinocchioStrutPlant
 from evoplan_cli.simulation.sensors import Delay, LowPass
-from evoplan_cli.simulation.servo import ServoModel
-from evoplan_cli.timing.path import JointPath
+from evoplan_cli.simulation.servo import SETTLE_TOLERANCE_RAD
+from evoplan_cli.timing.transfer import Transfer
 
-SETTINGS = ExecutionSettings()
+SETTINGS = ExecutionSettings.from_sections()
 WORST = Payload(5.0)
 LIMIT_TOLERANCE = 0.01  # joint limits between grid points at 20 intervals per segment (timing module)
 
@@ -34,10 +34,8 @@ def plant() -> Plant:
 
 
 @pytest.fixture(scope="module")
-def meander(plant: Plant) -> Transfer:
-    config = load_recipe("recipes/paper-ur5.yaml").evaluation_path
-    velocity, acceleration = meander_limits(plant, config)
-    return Transfer("meander", JointPath(meander_waypoints(plant, config)), velocity, acceleration)
+def meander() -> Transfer:
+    return Cell.from_recipe(load_recipe("recipes/paper-ur5.yaml")).meander
 
 
 def _run(method: str, plant: Plant, transfer: Transfer, mass: float, settings: ExecutionSettings = SETTINGS) -> Episode:
@@ -182,12 +180,13 @@ def test_delay_shifts_by_whole_ticks_across_calls() -> None:
 
 def test_servo_lags_then_settles(plant: Plant, meander: Transfer) -> None:
     ideal = _run("original", plant, meander, 1.0)
-    servo = _run("original", plant, meander, 1.0, ExecutionSettings(servo=ServoModel(bandwidth_hz=8.0)))
+    settings = ExecutionSettings.from_sections(ExecutionSection(servo=ServoSection(bandwidth_hz=8.0)))
+    servo = _run("original", plant, meander, 1.0, settings)
     reference = meander.original().sample(servo.t[: len(ideal.t)])[0]
     lag = np.abs(servo.q[: len(ideal.t)] - reference).max()
     assert lag > 1e-3  # the PD loop without feedforward trails the reference
     assert servo.executed_time_s > ideal.executed_time_s
-    assert np.abs(servo.q[-1] - meander.path.waypoints[-1]).max() < ServoModel().settle_tolerance_rad
+    assert np.abs(servo.q[-1] - meander.path.waypoints[-1]).max() < SETTLE_TOLERANCE_RAD
 
 
 def test_sensor_noise_is_seeded(plant: Plant, meander: Transfer) -> None:

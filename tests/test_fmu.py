@@ -19,22 +19,22 @@ import pytest
 from evoplan_run import evoplan
 from fmpy.validation import validate_fmu
 
+from evoplan_cli.cell import Cell
 from evoplan_cli.errors import InputError
-from evoplan_cli.fmu import BuildError, FmuStrutPlant, build_fmu, open_fmu, resolve_channels, strut_plant_from_recipe
+from evoplan_cli.fmu import BuildError, FmuStrutPlant, build_fmu, open_fmu, resolve_channels
 from evoplan_cli.fmu.cosim import CoSimulation
 from evoplan_cli.paths import FMUS_DIR
 from evoplan_cli.plant import Payload, Plant, mount_motion, strut_wrench
-from evoplan_cli.recipe import FmuMapping, load_recipe
+from evoplan_cli.recipe import FmuMapping, LimitsSection, load_recipe
 from evoplan_cli.simulation.executor import Episode, ExecutionSettings, FixedTiming, execute
-from evoplan_cli.simulation.methods import Transfer
 from evoplan_cli.simulation.plant_interface import PinocchioStrutPlant
-from evoplan_cli.simulation.simulate import meander_transfer
+from evoplan_cli.timing.transfer import Transfer
 
 SOURCE = FMUS_DIR / "suction_gripper"
 DT = 1e-3
 G = 9.81
 NO_NOISE = {"force_noise_std": 0.0, "torque_noise_std": 0.0, "accelerometer_noise_std": 0.0}
-NO_DROP = ExecutionSettings(drop_n=1e9)  # drops come from the FMU's seal only
+NO_DROP = ExecutionSettings.from_sections(limits=LimitsSection(drop_n=1e9))  # drops come from the FMU's seal only
 # The defaults of modelDescription.xml, for the analytic references
 K_LAT, C_LAT, F_SUCTION, MU, F_CUTOFF, STRUT_MASS = 4.0e4, 100.0, 100.0, 0.5, 100.0, 0.0106
 
@@ -49,8 +49,8 @@ def fmu_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 @pytest.fixture(scope="module")
-def meander(ur5: Plant) -> Transfer:
-    return meander_transfer(ur5, load_recipe("recipes/paper-ur5.yaml"))
+def meander() -> Transfer:
+    return Cell.from_recipe(load_recipe("recipes/paper-ur5.yaml")).meander
 
 
 def run_meander(plant, meander: Transfer, mass: float, com=(0.0, 0.0, 0.0)) -> Episode:
@@ -334,20 +334,20 @@ def test_a_third_party_fmu_with_other_names_plugs_in_through_the_mapping(fmu_fil
         FmuStrutPlant(ur5, open_fmu(vendor.with_suffix(".fmu")))
 
 
-def test_the_recipe_picks_the_plant(fmu_file: Path, ur5: Plant, tmp_path: Path) -> None:
+def test_the_recipe_picks_the_plant(fmu_file: Path, tmp_path: Path) -> None:
     recipe = tmp_path / "r.yaml"
     recipe.write_text(f"plant: {{kind: fmu, fmu: {fmu_file}, parameters: {{stiffness_lateral: 5.0e4}}}}\n")
-    assert isinstance(strut_plant_from_recipe(load_recipe(recipe), ur5, DT), FmuStrutPlant)
-    assert isinstance(strut_plant_from_recipe(load_recipe("recipes/quickstart.yaml"), ur5, DT), PinocchioStrutPlant)
+    assert isinstance(Cell.from_recipe(load_recipe(recipe)).strut_plant(), FmuStrutPlant)
+    assert isinstance(Cell.from_recipe(load_recipe("recipes/quickstart.yaml")).strut_plant(), PinocchioStrutPlant)
     recipe.write_text(f"plant: {{kind: fmu, fmu: {tmp_path / 'absent.fmu'}}}\n")
     with pytest.raises(InputError, match=r"r.yaml: plant.fmu: .*absent.fmu: no such file"):
-        strut_plant_from_recipe(load_recipe(recipe), ur5, DT)
+        Cell.from_recipe(load_recipe(recipe)).strut_plant()
     recipe.write_text("plant: {kind: fmu}\n")
     with pytest.raises(InputError, match=r"r.yaml: plant: .*needs fmu"):
         load_recipe(recipe)
     recipe.write_text(f"plant: {{kind: fmu, fmu: {fmu_file}, parameters: {{mass: 3.0}}}}\n")
     with pytest.raises(InputError, match=r"plant.parameters.mass: set by evoplan at every reset"):
-        strut_plant_from_recipe(load_recipe(recipe), ur5, DT)
+        Cell.from_recipe(load_recipe(recipe)).strut_plant()
 
 
 def copy_fmu(fmu_file: Path, target: Path, edit=lambda xml: xml, binaries: bool = True) -> Path:

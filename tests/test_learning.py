@@ -15,26 +15,23 @@ import torch
 import yaml
 from evoplan_run import evoplan
 
+from evoplan_cli.cell import Cell
 from evoplan_cli.errors import InputError
 from evoplan_cli.learning.agent import EpisodeReplay, QNetwork, td_loss
-from evoplan_cli.learning.env import (
-    ACTION_SCALES,
-    EpisodeSampler,
-    EpisodeSpec,
-    PoolRuntime,
-    TransferEnv,
-    feature_names,
-)
+from evoplan_cli.learning.env import EpisodeSampler, EpisodeSpec, PoolRuntime, TransferEnv
 from evoplan_cli.learning.policy import LearnedPolicy
-from evoplan_cli.learning.preview import PREVIEW_NAMES, PlanPreview
+from evoplan_cli.learning.preview import PlanPreview, feature_names, preview_names
 from evoplan_cli.learning.train import train
 from evoplan_cli.learning.transfers import TransferPool, load_pool, shear_profile
 from evoplan_cli.plant import FEATURE_NAMES, Payload, Plant, load_plant
 from evoplan_cli.recipe import Recipe, load_recipe
 from evoplan_cli.simulation.executor import Execution, RetimedTiming, execute
 from evoplan_cli.simulation.plant_interface import PinocchioStrutPlant
-from evoplan_cli.simulation.simulate import execution_settings
+from evoplan_cli.timing.actions import PAPER_ACTIONS
 from evoplan_cli.timing.parameterize import time_parameterize
+
+ACTION_SCALES = PAPER_ACTIONS.scales
+PREVIEW_NAMES = preview_names(PAPER_ACTIONS)
 
 TINY = {
     "robot": "ur5",
@@ -80,15 +77,20 @@ def tiny(tmp_path_factory: pytest.TempPathFactory) -> Recipe:
 
 
 @pytest.fixture(scope="module")
-def pool(tiny: Recipe, ur5: Plant, tmp_path_factory: pytest.TempPathFactory) -> TransferPool:
-    return load_pool(tmp_path_factory.mktemp("pool"), tiny, ur5, 3, 0)
+def cell(tiny: Recipe) -> Cell:
+    return Cell.from_recipe(tiny)
 
 
 @pytest.fixture(scope="module")
-def reference_run(tiny: Recipe, tmp_path_factory: pytest.TempPathFactory) -> Path:
+def pool(cell: Cell, tmp_path_factory: pytest.TempPathFactory) -> TransferPool:
+    return load_pool(tmp_path_factory.mktemp("pool"), cell, 3, 0)
+
+
+@pytest.fixture(scope="module")
+def reference_run(cell: Cell, tmp_path_factory: pytest.TempPathFactory) -> Path:
     """An uninterrupted run of the tiny recipe."""
     out = tmp_path_factory.mktemp("reference")
-    train(tiny, out, progress=False)
+    train(cell, out, progress=False)
     return out
 
 
@@ -106,9 +108,9 @@ def _assert_same_weights(a: Path, b: Path) -> None:
 # --- environment ---------------------------------------------------------------------------------
 
 
-def _env(tiny: Recipe, pool: TransferPool) -> TransferEnv:
-    runtime = PoolRuntime(pool, None, tiny.limits.violation_n)
-    return TransferEnv(runtime, PinocchioStrutPlant(load_plant("ur5")), execution_settings(tiny), tiny.train)
+def _env(cell: Cell, pool: TransferPool) -> TransferEnv:
+    runtime = PoolRuntime(pool, None, cell.settings.violation_n, cell.actions)
+    return TransferEnv(cell, runtime, PinocchioStrutPlant(load_plant("ur5")))
 
 
 def _play(env: TransferEnv, spec: EpisodeSpec, choose) -> object:
@@ -120,10 +122,10 @@ def _play(env: TransferEnv, spec: EpisodeSpec, choose) -> object:
     return result
 
 
-def test_constant_action_reward_matches_an_independent_time_parameterization(tiny: Recipe, pool: TransferPool) -> None:
+def test_constant_action_reward_matches_an_independent_time_parameterization(cell: Cell, pool: TransferPool) -> None:
     """Light payload, no violations: the return is eq. (1), T_original / T_executed - 1, with both
     times from time_parameterize at scale 1 and at the action's scale (the retimer must reproduce it)."""
-    env = _env(tiny, pool)
+    env = _env(cell, pool)
     transfer = pool.transfers[0]
     t_original = transfer.original().duration
     for action in (0, 3, 5):
@@ -141,10 +143,10 @@ def test_constant_action_reward_matches_an_independent_time_parameterization(tin
         assert float(result.rewards.sum()) == pytest.approx(t_original / t_scaled - 1.0, abs=2e-3)
 
 
-def test_violations_and_drop_are_penalised_per_waypoint(tiny: Recipe, pool: TransferPool) -> None:
+def test_violations_and_drop_are_penalised_per_waypoint(tiny: Recipe, cell: Cell, pool: TransferPool) -> None:
     """A heavy payload at full speed: -1 on every segment whose shear (re-checked from the ticks) exceeded
     15 N, the drop penalty on the last decision."""
-    env = _env(tiny, pool)
+    env = _env(cell, pool)
     result = _play(env, EpisodeSpec(0, Payload(5.0), seed=1), lambda k, o: 0)
     assert result.violated.any()
     expected = -tiny.train.violation_penalty * result.violated.astype(float)
@@ -166,7 +168,7 @@ def _executed_segment_peaks(episode, mass: float, strut_kg: float) -> np.ndarray
 
 @pytest.mark.parametrize("scale", [1.0, 0.5])
 def test_shear_profile_matches_the_executed_strut_force_per_segment(
-    tiny: Recipe, ur5: Plant, pool: TransferPool, scale: float
+    cell: Cell, ur5: Plant, pool: TransferPool, scale: float
 ) -> None:
     """The linear force model on the grid against the executor's 1 kHz physical strut force at 2 kg."""
     transfer, mass = pool.transfers[1], 2.0
@@ -175,21 +177,21 @@ def test_shear_profile_matches_the_executed_strut_force_per_segment(
         PinocchioStrutPlant(load_plant("ur5")),
         Payload(mass),
         transfer.q_start,
-        execution_settings(tiny),
+        cell.settings,
         controller=lambda k, o: scale,
     )
     executed = _executed_segment_peaks(episode, mass, ur5.payload_config.strut.mass_kg)
     assert shear_profile(load_plant("ur5"), transfer, scale) == pytest.approx(executed, rel=0.02, abs=0.02)
 
 
-def test_plan_preview_predicts_the_segments_the_executor_then_runs(tiny: Recipe, pool: TransferPool) -> None:
+def test_plan_preview_predicts_the_segments_the_executor_then_runs(cell: Cell, pool: TransferPool) -> None:
     """Following a policy of alternating 0.7 and 0.5, the preview's entries for those scales equal the
     executed peak shear per kg of the segment, its least shear of the next segment (after 0.7) no more
     than what was executed there at 0.5, its time cost the executed segment duration against the original's, and its
     excess what the executed peak exceeded the limit by (a limit low enough for some segments to exceed it)."""
     transfer, mass, kinematics = pool.transfers[2], 2.0, load_plant("ur5")
     limit_n = 3.0  # N for the 1 kg load below
-    preview, sdot, previews = PlanPreview(kinematics, transfer.retimer(), limit_n), 0.0, []
+    preview, sdot, previews = PlanPreview(kinematics, transfer.retimer(), limit_n, PAPER_ACTIONS), 0.0, []
 
     def controller(k: int, observation: np.ndarray) -> float:
         nonlocal sdot
@@ -203,7 +205,7 @@ def test_plan_preview_predicts_the_segments_the_executor_then_runs(tiny: Recipe,
         PinocchioStrutPlant(load_plant("ur5")),
         Payload(mass),
         transfer.q_start,
-        execution_settings(tiny),
+        cell.settings,
         controller=controller,
     )
     executed = _executed_segment_peaks(episode, mass, kinematics.payload_config.strut.mass_kg)
@@ -256,7 +258,7 @@ def test_sampler_draws_only_transfers_on_which_the_payload_can_avoid_violations(
 
 def test_td_targets_match_a_loop_over_the_double_dqn_n_step_definition() -> None:
     torch.manual_seed(0)
-    online, target = QNetwork(3, 8), QNetwork(3, 8)
+    online, target = QNetwork(3, 8, PAPER_ACTIONS), QNetwork(3, 8, PAPER_ACTIONS)
     replay = EpisodeReplay(10)
     rng = np.random.default_rng(0)
     for length in (5, 2, 7):
@@ -333,16 +335,16 @@ def test_training_lowers_the_td_loss_and_beats_a_random_policy(tmp_path: Path, p
             n_step=3,
         )
     )
-    train(recipe, tmp_path / "run", progress=False)
+    cell = Cell.from_recipe(recipe)
+    train(cell, tmp_path / "run", progress=False)
     log = pd.read_parquet(tmp_path / "run" / "train_log.parquet")
     losses = log.loss.dropna().to_numpy()
     assert losses[-50:].mean() < 0.6 * losses[:50].mean()
 
     env = TransferEnv(
-        PoolRuntime(pool, load_plant("ur5"), recipe.limits.violation_n),
+        cell,
+        PoolRuntime(pool, load_plant("ur5"), recipe.limits.violation_n, cell.actions),
         PinocchioStrutPlant(load_plant("ur5")),
-        execution_settings(recipe),
-        recipe.train,
     )
     sampler = EpisodeSampler(recipe.train, recipe.limits.violation_n, seed=99)
     specs = [sampler.sample(pool) for _ in range(24)]
@@ -355,13 +357,13 @@ def test_training_lowers_the_td_loss_and_beats_a_random_policy(tmp_path: Path, p
     spec = specs[0]
     played = _play(env, spec, _greedy(policy.network))
     transfer = pool.transfers[spec.transfer]
-    controller = policy.controller(transfer)
+    controller = policy.controller(transfer, cell.plant)
     episode = execute(
         RetimedTiming(transfer.retimer()),
         PinocchioStrutPlant(load_plant("ur5")),
         spec.payload,
         transfer.q_start,
-        execution_settings(recipe),
+        cell.settings,
         controller,
         spec.seed,
     )
@@ -372,7 +374,7 @@ def test_training_lowers_the_td_loss_and_beats_a_random_policy(tmp_path: Path, p
 
 
 def test_a_resumed_run_ends_with_the_weights_of_an_uninterrupted_one(
-    tiny: Recipe, reference_run: Path, tmp_path: Path
+    tiny: Recipe, cell: Cell, reference_run: Path, tmp_path: Path
 ) -> None:
     class Killed(Exception):
         pass
@@ -382,9 +384,9 @@ def test_a_resumed_run_ends_with_the_weights_of_an_uninterrupted_one(
             raise Killed
 
     with pytest.raises(Killed):
-        train(tiny, tmp_path, progress=False, on_round=kill_after_72)
+        train(cell, tmp_path, progress=False, on_round=kill_after_72)
     assert not (tmp_path / "model.pt").exists()
-    summary = train(tiny, tmp_path, resume=True, progress=False)
+    summary = train(cell, tmp_path, resume=True, progress=False)
     assert summary["resumed"] and summary["episodes"] == tiny.train.episodes
     _assert_same_weights(reference_run, tmp_path)
     pd.testing.assert_frame_equal(
@@ -396,7 +398,7 @@ def test_same_seed_gives_the_same_model_and_steps_with_or_without_workers(
     tiny: Recipe, reference_run: Path, tmp_path: Path
 ) -> None:
     workers = tiny.model_copy(update={"train": tiny.train.model_copy(update={"workers": 2})})
-    train(workers, tmp_path, progress=False)
+    train(Cell.from_recipe(workers), tmp_path, progress=False)
     _assert_same_weights(reference_run, tmp_path)
     pd.testing.assert_frame_equal(
         pd.read_parquet(reference_run / "steps.parquet"), pd.read_parquet(tmp_path / "steps.parquet")
@@ -405,7 +407,7 @@ def test_same_seed_gives_the_same_model_and_steps_with_or_without_workers(
 
 def test_replanning_switches_to_a_new_cached_pool(tmp_path: Path) -> None:
     recipe = load_recipe(_recipe_file(tmp_path, episodes=32, replan_every_episodes=16, checkpoint_every=32))
-    train(recipe, tmp_path / "run", progress=False)
+    train(Cell.from_recipe(recipe), tmp_path / "run", progress=False)
     log = pd.read_parquet(tmp_path / "run" / "train_log.parquet")
     assert list(log.pool) == [0] * 16 + [1] * 16
     first, second = (pd.read_parquet(tmp_path / "run" / "pools" / f"{i:03d}" / "plans.parquet") for i in (0, 1))
@@ -434,13 +436,13 @@ def test_datasets_load_in_pandas_and_agree_with_each_other(tiny: Recipe, referen
 
 
 def test_the_policy_controller_drives_execute_and_execution_alike(
-    tiny: Recipe, reference_run: Path, pool: TransferPool
+    cell: Cell, reference_run: Path, pool: TransferPool
 ) -> None:
     """A fresh controller per episode; its stepwise LSTM choices equal the argmax of the network run
     over the whole observation sequence at once."""
     policy = LearnedPolicy.load(reference_run)
-    assert policy.feature_mask == () and policy.feature_names == feature_names(False)
-    transfer, settings = pool.transfers[2], execution_settings(tiny)
+    assert policy.feature_mask == () and policy.feature_names == feature_names(False, PAPER_ACTIONS)
+    transfer, settings = pool.transfers[2], cell.settings
     strut = PinocchioStrutPlant(load_plant("ur5"), settings.dt)
     controller = policy.controller()
     episode = execute(
@@ -512,7 +514,8 @@ def test_corrupt_or_mismatched_checkpoints_exit_2_naming_the_file(
     assert done.returncode == 2 and "23 features" in done.stderr and done.stderr.count("\n") == 1, done.stderr
 
     with pytest.raises(InputError, match="train.lr: differs from the run being resumed"):
-        train(tiny.model_copy(update={"train": tiny.train.model_copy(update={"lr": 0.5})}), reference_run, resume=True)
+        changed = tiny.model_copy(update={"train": tiny.train.model_copy(update={"lr": 0.5})})
+        train(Cell.from_recipe(changed), reference_run, resume=True)
 
 
 def test_missing_corrupt_or_mismatched_models_raise_one_line(reference_run: Path, tmp_path: Path) -> None:

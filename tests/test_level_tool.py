@@ -12,10 +12,10 @@ import pytest
 import yaml
 from evoplan_run import evoplan
 
+from evoplan_cli.cell import Cell
 from evoplan_cli.paths import PLANTS_DIR
 from evoplan_cli.planning.ik import solve_ik, tool_down_pose
 from evoplan_cli.planning.level import JointSubspace
-from evoplan_cli.planning.pool import TransferPlanner
 from evoplan_cli.planning.rrt import dense_samples
 from evoplan_cli.plant import load_plant
 from evoplan_cli.recipe import load_recipe
@@ -69,14 +69,14 @@ def test_ik_in_the_set_is_verified_by_forward_kinematics(ur5):
 def test_rrt_over_the_obstacle_keeps_the_payload_level():
     recipe = load_recipe(PAPER_UR5)
     assert recipe.planning.tool_orientation == "level"
-    planner = TransferPlanner(recipe)
+    planner = Cell.from_recipe(recipe).planner
     transfer = planner.plan(0, 0.8)
     assert transfer.ok, transfer.plan.reason
     path = transfer.plan.path
     _, q = dense_samples(path, planner.workcell.scene(0.8).geometry_lever_arms(), 0.001)
     assert np.max(tool_tilt_rad(planner.plant, q)) < 1e-6
     free = load_recipe(PAPER_UR5, ["planning.tool_orientation=free"])  # the same query in all of joint space
-    tilted = TransferPlanner(free).plan(0, 0.8)
+    tilted = Cell.from_recipe(free).planner.plan(0, 0.8)
     _, q_free = dense_samples(tilted.plan.path, planner.workcell.scene(0.8).geometry_lever_arms(), 0.005)
     assert np.max(tool_tilt_rad(planner.plant, q_free)) > 0.1
 

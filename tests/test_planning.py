@@ -19,11 +19,11 @@ import pyarrow.parquet as pq
 import pytest
 from evoplan_run import evoplan
 
+from evoplan_cli.cell import Cell
 from evoplan_cli.data import io as data_io
 from evoplan_cli.data import read_meta, write_table
 from evoplan_cli.planning.ik import IKError, solve_ik, tool_down_pose
-from evoplan_cli.planning.meander import meander_points, meander_trajectory, meander_waypoints
-from evoplan_cli.planning.pool import TransferPlanner
+from evoplan_cli.planning.meander import meander_points, meander_waypoints
 from evoplan_cli.planning.rrt import verified_spline
 from evoplan_cli.planning.scene import OBJECT, STRUT, adjacent
 from evoplan_cli.plant import load_plant, strut_wrench
@@ -41,7 +41,7 @@ def recipe():
 
 @pytest.fixture(scope="module")
 def planner(recipe):
-    return TransferPlanner(recipe)
+    return Cell.from_recipe(recipe).planner
 
 
 @pytest.fixture(scope="module")
@@ -205,7 +205,7 @@ def test_trajectory_respects_limits_and_is_continuous(planner, transfers):
 
 
 def test_same_seed_same_waypoints(planner, recipe):
-    again = TransferPlanner(recipe).plan(0, 0.3)
+    again = Cell.from_recipe(recipe).planner.plan(0, 0.3)
     first = planner.plan(0, 0.3)
     assert np.array_equal(first.plan.path.waypoints, again.plan.path.waypoints)
 
@@ -234,7 +234,7 @@ def test_blocked_goal_is_a_failed_row_and_the_cli_exits_0(tmp_path):
 
 def test_planner_timeout_is_a_failed_record():
     recipe = load_recipe(QUICKSTART, ["planning.time_limit_s=0.001"])
-    transfer = TransferPlanner(recipe).plan(0, 0.95)  # the tall obstacle needs > 10 ms of RRTConnect
+    transfer = Cell.from_recipe(recipe).planner.plan(0, 0.95)  # the tall obstacle needs > 10 ms of RRTConnect
     assert not transfer.ok and transfer.trajectory is None
     assert transfer.plan.reason.startswith("no path within 0.001 s")
     assert transfer.row()["status"] == "failed" and np.isnan(transfer.row()["duration_s"])
@@ -254,7 +254,7 @@ def test_meander_payload_acceleration_and_strut_force(recipe):
     """Peak horizontal acceleration of the payload's centre of mass per sensor axis, from finite
     differences of its FK position on the 1 kHz samples (independent of the timing's qdd)."""
     plant = load_plant("ur5")
-    trajectory = meander_trajectory(plant, recipe.evaluation_path, recipe.timing)
+    trajectory = Cell.from_recipe(recipe).meander.original()
     dt = 1e-3
     q, qd, qdd = trajectory.sample(np.arange(0.0, trajectory.duration, dt))
     data = plant.model.createData()
@@ -305,7 +305,7 @@ def test_start_and_goal_points_are_drawn_within_the_spread():
             "scene.goal={position_m: [0.40, -0.45, 0.35], spread_m: [0.3, 0.05, 0.02]}",
         ],
     )
-    planner = TransferPlanner(recipe)
+    planner = Cell.from_recipe(recipe).planner
     transfers = [planner.plan(i, 0.2) for i in range(3)]
     assert all(tr.ok for tr in transfers), [tr.plan.reason for tr in transfers]
     for name, pose in (("start_m", recipe.scene.start), ("goal_m", recipe.scene.goal)):

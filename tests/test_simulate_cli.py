@@ -10,6 +10,9 @@ import pandas as pd
 import pytest
 from evoplan_run import evoplan
 
+from evoplan_cli.cell import Cell
+from evoplan_cli.recipe import load_recipe
+
 EPISODE_COLUMNS = {
     "episode_index",
     "robot",
@@ -80,6 +83,24 @@ def test_simulate_rrt_path_with_a_seed(tmp_path: Path) -> None:
     assert row.path == "rrt-3" and 0.0 <= row.obstacle_height_m <= 1.0
     assert not row.dropped and max(row.peak_fx_n, row.peak_fy_n) <= 15.0
     assert "speed-adjust" in proc.stdout and "rrt-3" in proc.stdout
+
+
+def test_simulate_rrt_path_is_timed_under_the_recipes_scaling(tmp_path: Path) -> None:
+    """``timing.acceleration_scaling`` applies to the RRT transfer as to the planned pool: the planned
+    time is the planner's own trajectory duration for the same query (seed 3: plan 3, obstacle height
+    drawn with seed 3)."""
+    args = ["--method", "original", "--path", "rrt", "--seed", "3", "--mass", "1.0", "--json"]
+    times = {}
+    for scaling in (1.0, 0.5):
+        overrides = [f"timing.acceleration_scaling={scaling}"]
+        out = tmp_path / str(scaling)
+        proc = evoplan("simulate", "recipes/quickstart.yaml", *args, "--set", overrides[0], "--out", str(out))
+        assert proc.returncode == 0, proc.stderr
+        times[scaling] = json.loads(proc.stdout)["episodes"][0]["planned_time_s"]
+        cell = Cell.from_recipe(load_recipe("recipes/quickstart.yaml", overrides))
+        planned = cell.planner.plan(3, float(np.random.default_rng(3).uniform(0.0, 1.0)))
+        assert times[scaling] == pytest.approx(planned.trajectory.duration, rel=1e-9)
+    assert times[0.5] > times[1.0]
 
 
 @pytest.mark.parametrize(

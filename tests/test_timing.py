@@ -14,12 +14,13 @@ import pytest
 
 from evoplan_cli.errors import InputError
 from evoplan_cli.timing import JointPath, Retimer, path_grid, time_parameterize
+from evoplan_cli.timing.actions import PAPER_ACTIONS
 
 RATE = 1000.0  # Hz, the executor's sampling
 EXACT = 1e-9
 DENSE_VELOCITY_TOLERANCE = 0.05
 DENSE_ACCELERATION_TOLERANCE = 0.04
-ACTION_SCALES = np.array([1.0, 0.9, 0.8, 0.7, 0.6, 0.5])
+ACTION_SCALES = PAPER_ACTIONS.scales
 
 
 def random_path(seed: int, n_waypoints: int = 30) -> tuple[JointPath, np.ndarray, np.ndarray]:

@@ -8,7 +8,7 @@ fast"). With x = sdot^2 and u = sddot on a grid s_0 < ... < s_N (Verscheure et a
     subject to
                0 <= x_i <= min_j (v_j / |q'_j(s_i)|)^2           (joint velocity)
                |q'(s) u_i + q''(s) x| <= a_max at s_i and s_{i+1}  (joint acceleration)
-               |F0 + F_u u_i + F_x x| <= F_limit at s_i and s_{i+1}  (strut shear, linear: force_model)
+               |a u_i + b x + c| <= F_limit at s_i and s_{i+1}        (strut shear, linear: ShearConstraint)
                x_0 = x_start, x_N = 0.
 
 The objective is convex and every constraint linear, so IPOPT (through CasADi) finds the global optimum.
@@ -24,12 +24,14 @@ from functools import lru_cache
 
 import casadi as ca
 import numpy as np
+import pinocchio as pin
 
-from evoplan_cli.baselines.force_model import ShearCoefficients, shear_coefficients
 from evoplan_cli.errors import RunFailure
 from evoplan_cli.plant import Plant
-from evoplan_cli.timing.parameterize import GRID_PER_SEGMENT, Trajectory, path_grid, time_parameterize
+from evoplan_cli.timing.parameterize import Trajectory, path_grid
 from evoplan_cli.timing.path import JointPath
+from evoplan_cli.timing.shear import ShearConstraint
+from evoplan_cli.timing.transfer import Transfer
 
 _EPS = 1e-9  # (rad/s)^2 added under the square roots: keeps the gradient finite at rest
 PLANNING_MARGIN = 0.01  # the force limit is planned 1 % tight: the grid-point constraints then hold at 1 kHz
@@ -51,7 +53,7 @@ def _solver(n: int, nq: int) -> ca.Function:
     x = ca.SX.sym("x", n + 1)
     ds = ca.SX.sym("ds", n)
     dq, ddq = ca.SX.sym("dq", n + 1, nq), ca.SX.sym("ddq", n + 1, nq)
-    fu, fx = ca.SX.sym("fu", n + 1, 2), ca.SX.sym("fx", n + 1, 2)
+    shear_a, shear_b = ca.SX.sym("shear_a", n + 1, 2), ca.SX.sym("shear_b", n + 1, 2)
     u = (x[1:] - x[:-1]) / (2.0 * ds)
 
     def at_ends(coef_u: ca.SX, coef_x: ca.SX, width: int) -> ca.SX:
@@ -62,9 +64,9 @@ def _solver(n: int, nq: int) -> ca.Function:
     duration = ca.sum1(2.0 * ds / (ca.sqrt(x[:-1] + _EPS) + ca.sqrt(x[1:] + _EPS)))
     nlp = {
         "x": x,
-        "p": ca.vertcat(ds, ca.vec(dq), ca.vec(ddq), ca.vec(fu), ca.vec(fx)),
+        "p": ca.vertcat(ds, ca.vec(dq), ca.vec(ddq), ca.vec(shear_a), ca.vec(shear_b)),
         "f": duration,
-        "g": ca.vertcat(at_ends(dq, ddq, nq), at_ends(fu, fx, 2)),
+        "g": ca.vertcat(at_ends(dq, ddq, nq), at_ends(shear_a, shear_b, 2)),
     }
     options = {
         "ipopt.print_level": 0,
@@ -85,7 +87,7 @@ def solve_oracle(
     s: np.ndarray,
     velocity_limit: np.ndarray,
     acceleration_limit: np.ndarray,
-    shear: ShearCoefficients,
+    shear: ShearConstraint,
     force_limit_n: float,
     x_start: float = 0.0,
     x_guess: np.ndarray | None = None,
@@ -100,13 +102,13 @@ def solve_oracle(
     lbx[0] = ubx[0] = x_start
     lbx[n] = ubx[n] = 0.0
     acc = np.tile(np.repeat(acceleration_limit, n), 2)
-    # shear bounds shifted by the gravity part; a point where gravity alone exceeds the limit is infeasible
-    f0 = np.vstack([shear.f0[:-1], shear.f0[1:]])  # left ends then right ends, (2n, 2)
+    # shear bounds shifted by the gravity part c; a point where gravity alone exceeds the limit is infeasible
+    f0 = np.vstack([shear.c[:-1], shear.c[1:]])  # left ends then right ends, (2n, 2)
     f_upper = np.concatenate([force_limit_n - f0[:n].T.ravel(), force_limit_n - f0[n:].T.ravel()])
     f_lower = np.concatenate([-force_limit_n - f0[:n].T.ravel(), -force_limit_n - f0[n:].T.ravel()])
     lbg = np.concatenate([-acc, f_lower])
     ubg = np.concatenate([acc, f_upper])
-    params = np.concatenate([ds, dq.T.ravel(), ddq.T.ravel(), shear.fu.T.ravel(), shear.fx.T.ravel()])
+    params = np.concatenate([ds, dq.T.ravel(), ddq.T.ravel(), shear.a.T.ravel(), shear.b.T.ravel()])
     if x_guess is None:
         x_guess = np.minimum(x_max, 0.1 * np.ones(n + 1))
         x_guess[0], x_guess[-1] = x_start, 0.0
@@ -128,31 +130,30 @@ def solve_oracle(
 
 
 def oracle_trajectory(
-    plant: Plant,
-    path: JointPath,
-    velocity_limit: np.ndarray,
-    acceleration_limit: np.ndarray,
+    kinematics: Plant,
+    transfer: Transfer,
+    body: pin.Inertia,
     force_limit_n: float,
-    grid_per_segment: int = GRID_PER_SEGMENT,
     margin: float = PLANNING_MARGIN,
 ) -> tuple[Trajectory, OracleSolution]:
-    """The force-limited time-optimal trajectory for the plant's current payload (mass and centre known).
+    """The force-limited time-optimal trajectory of ``transfer`` for a known payload: ``body`` is its
+    spatial inertia with the strut (:meth:`~evoplan_cli.plant.model.Plant.payload_body`), carried by
+    the sensor frame of ``kinematics``.
 
     The limits hold exactly at the grid points; between them the force can overshoot by a fraction of
     a percent, so the problem is solved for ``(1 - margin) * force_limit_n`` and the executed motion
     stays under the limit when re-checked at 1 kHz. Warm-started from half the joint-limited optimum.
     """
-    grid = path_grid(path, grid_per_segment)
-    shear = shear_coefficients(plant, path, grid.s)
-    unconstrained = time_parameterize(path, velocity_limit, acceleration_limit, grid_per_segment=grid_per_segment)
+    path = transfer.path
+    grid = path_grid(path, transfer.grid_per_segment)
     solution = solve_oracle(
         path,
         grid.s,
-        velocity_limit,
-        acceleration_limit,
-        shear,
+        transfer.velocity_limit,
+        transfer.acceleration_limit,
+        ShearConstraint.on_grid(kinematics, grid, body),
         (1.0 - margin) * force_limit_n,
-        x_guess=0.5 * unconstrained.x_grid,
+        x_guess=0.5 * transfer.original().x_grid,
     )
     if solution.status != "Solve_Succeeded":
         raise OracleError(f"oracle: IPOPT returned {solution.status} (is the force limit below the static shear?)")

@@ -10,13 +10,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numpy as np
-
 from evoplan_cli.plant import Payload
 from evoplan_cli.simulation.executor import ExecutionSettings, FixedTiming, execute
 from evoplan_cli.simulation.plant_interface import StrutPlant
-from evoplan_cli.timing.parameterize import GRID_PER_SEGMENT, Trajectory, time_parameterize
-from evoplan_cli.timing.path import JointPath
+from evoplan_cli.timing.parameterize import Trajectory
+from evoplan_cli.timing.transfer import Transfer
 
 MIN_OVERRIDE = 0.01
 
@@ -30,22 +28,13 @@ class SpeedAdjustment:
 
 
 def speed_adjust(
-    path: JointPath,
-    velocity_limit: np.ndarray,
-    acceleration_limit: np.ndarray,
-    plant: StrutPlant,
-    payload: Payload,
-    settings: ExecutionSettings,
-    grid_per_segment: int = GRID_PER_SEGMENT,
-    iterations: int = 14,
+    transfer: Transfer, plant: StrutPlant, payload: Payload, settings: ExecutionSettings, iterations: int = 14
 ) -> SpeedAdjustment:
     """The largest override (to 2^-iterations) whose executed peak |F_x|, |F_y| is <= settings.violation_n."""
 
     def timed(c: float) -> tuple[Trajectory, float]:
-        trajectory = time_parameterize(
-            path, velocity_limit, acceleration_limit, acceleration_scaling=c, grid_per_segment=grid_per_segment
-        )
-        episode = execute(FixedTiming(trajectory), plant, payload, path.waypoints[0], settings)
+        trajectory = transfer.scaled(c)
+        episode = execute(FixedTiming(trajectory), plant, payload, transfer.q_start, settings)
         return trajectory, float(episode.peak_shear.max())
 
     best = timed(1.0)

@@ -2,9 +2,10 @@
 unknown objects the learned policy; compared with "every object at the worst-case manual speed" and
 with the oracle.
 
-Each pick moves one object pallet -> conveyor along one of the recipe's RRT transfers; its cycle is
-the loaded transfer + the empty return (the path's original timing) + the handling time. Throughput
-counts completed picks (a dropped object is a failed pick whose time still elapses).
+Each pick moves one object pallet -> conveyor along one of the recipe's RRT transfers (timed like
+every RRT transfer, under ``timing.*_scaling``: :meth:`~evoplan_cli.cell.Cell.rrt_transfer`); its
+cycle is the loaded transfer + the empty return (the path's original timing) + the handling time.
+Throughput counts completed picks (a dropped object is a failed pick whose time still elapses).
 """
 
 from __future__ import annotations
@@ -18,26 +19,16 @@ import pyarrow as pa
 
 from evoplan_cli.baselines.oracle import oracle_trajectory
 from evoplan_cli.baselines.speed_adjust import speed_adjust
-from evoplan_cli.data import write_meta, write_table
-from evoplan_cli.data.io import atomic_write
+from evoplan_cli.cell import Cell
+from evoplan_cli.data import atomic_write, write_meta, write_table
 from evoplan_cli.depalletize.registry import Registry
 from evoplan_cli.errors import InputError
-from evoplan_cli.fmu.plant import strut_plant_from_recipe
-from evoplan_cli.planning.pool import TransferPlanner
-from evoplan_cli.plant import Payload, Plant, load_plant
+from evoplan_cli.learning.policy import LearnedPolicy
+from evoplan_cli.plant import Payload
 from evoplan_cli.recipe import Recipe
-from evoplan_cli.simulation.executor import (
-    Episode,
-    ExecutionSettings,
-    FixedTiming,
-    RetimedTiming,
-    TimingSource,
-    execute,
-)
-from evoplan_cli.simulation.methods import Transfer
+from evoplan_cli.simulation.executor import Episode, FixedTiming, RetimedTiming, TimingSource, execute
 from evoplan_cli.simulation.plant_interface import StrutPlant
-from evoplan_cli.simulation.simulate import execution_settings
-from evoplan_cli.timing.parameterize import time_parameterize
+from evoplan_cli.timing.transfer import Transfer
 
 STRATEGIES: tuple[str, ...] = ("registry+proposed", "worst-case", "oracle")
 SHIFT_SCHEMA = pa.schema(
@@ -88,46 +79,36 @@ def shift_picks(recipe: Recipe, registry: Registry, n_transfers: int) -> list[Pi
 
 
 @dataclass(frozen=True)
-class CellTransfer:
+class ShiftTransfer:
     """A pallet -> conveyor transfer of the shift, with its worst-case manual timing."""
 
     transfer: Transfer
     worst_case: TimingSource
 
 
-def shift_transfers(
-    plant: Plant, strut: StrutPlant, recipe: Recipe, settings: ExecutionSettings, heaviest: Payload
-) -> list[CellTransfer]:
+def shift_transfers(cell: Cell, strut: StrutPlant, heaviest: Payload) -> list[ShiftTransfer]:
     """The shift's ``depalletize.transfers`` RRT transfers (obstacle heights seeded by the recipe).
 
     A transfer is kept only if one acceleration override keeps the heaviest object under the shear
     limit on it: RRT may tilt the tool so far that gravity alone, which no timing reduces, exceeds the
     limit for a heavy box, and a cell would not route its boxes that way.
     """
-    planner, (low, high) = TransferPlanner(recipe, plant), recipe.scene.obstacle_height_m
+    recipe, settings = cell.recipe, cell.settings
+    low, high = recipe.scene.obstacle_height_m
     rng = np.random.default_rng(recipe.seed)
-    cell = []
+    kept = []
     for plan_id in range(8 * recipe.depalletize.transfers):
-        planned = planner.plan(plan_id, float(rng.uniform(low, high)))
+        planned = cell.planner.plan(plan_id, float(rng.uniform(low, high)))
         if not planned.ok:
             continue
-        tr = Transfer(
-            f"rrt-{plan_id}",
-            planned.plan.path,
-            plant.velocity_limit,
-            plant.acceleration_limit,
-            recipe.timing.grid_per_segment,
-            planned.obstacle_height_m,
-        )
-        worst = speed_adjust(
-            tr.path, tr.velocity_limit, tr.acceleration_limit, strut, heaviest, settings, tr.grid_per_segment
-        )
+        transfer = cell.planned_transfer(planned)
+        worst = speed_adjust(transfer, strut, heaviest, settings)
         if worst.feasible:
-            cell.append(CellTransfer(tr, FixedTiming(worst.trajectory)))
-        if len(cell) == recipe.depalletize.transfers:
-            return cell
+            kept.append(ShiftTransfer(transfer, FixedTiming(worst.trajectory)))
+        if len(kept) == recipe.depalletize.transfers:
+            return kept
     raise InputError(
-        f"{recipe.source}: depalletize.transfers: only {len(cell)} RRT transfers keep the heaviest "
+        f"{recipe.source}: depalletize.transfers: only {len(kept)} RRT transfers keep the heaviest "
         f"object ({heaviest.mass_kg} kg) under {settings.violation_n} N"
     )
 
@@ -135,50 +116,27 @@ def shift_transfers(
 class ShiftRunner:
     """Times and executes the picks of a shift under each strategy."""
 
-    def __init__(
-        self,
-        recipe: Recipe,
-        policy,
-        plant: Plant,
-        strut: StrutPlant,
-        settings: ExecutionSettings,
-        cell: list[CellTransfer],
-    ) -> None:
-        self.recipe, self.policy = recipe, policy
-        self.plant, self.strut, self.settings, self.cell = plant, strut, settings, cell
+    def __init__(self, cell: Cell, policy: LearnedPolicy, strut: StrutPlant, transfers: list[ShiftTransfer]) -> None:
+        self.cell, self.policy, self.strut, self.transfers = cell, policy, strut, transfers
 
     def _timing(self, strategy: str, pick: Pick) -> tuple[TimingSource, str, object]:
-        tr = self.cell[pick.transfer].transfer
+        tr = self.transfers[pick.transfer].transfer
         if strategy == "worst-case":
-            return self.cell[pick.transfer].worst_case, "worst-case override", None
+            return self.transfers[pick.transfer].worst_case, "worst-case override", None
         if strategy == "oracle":
-            self.plant.set_payload(pick.payload.mass_kg, pick.payload.com_offset_m)
-            trajectory, _ = oracle_trajectory(
-                self.plant,
-                tr.path,
-                tr.velocity_limit,
-                tr.acceleration_limit,
-                self.settings.violation_n,
-                tr.grid_per_segment,
-            )
+            body = self.cell.plant.payload_body(pick.payload)
+            trajectory, _ = oracle_trajectory(self.cell.plant, tr, body, self.cell.settings.violation_n)
             return FixedTiming(trajectory), "oracle", None
         if pick.registered:
-            trajectory = time_parameterize(
-                tr.path,
-                tr.velocity_limit,
-                tr.acceleration_limit,
-                acceleration_scaling=pick.override,
-                grid_per_segment=tr.grid_per_segment,
-            )
-            return FixedTiming(trajectory), "hand-tuned", None
-        return RetimedTiming(tr.retimer()), "proposed", self.policy.controller(tr)
+            return FixedTiming(tr.scaled(pick.override)), "hand-tuned", None
+        return RetimedTiming(tr.retimer()), "proposed", self.policy.controller(tr, self.cell.plant)
 
     def run(self, strategy: str, pick: Pick) -> tuple[dict, Episode]:
         timing, label, controller = self._timing(strategy, pick)
-        tr = self.cell[pick.transfer].transfer
+        tr = self.transfers[pick.transfer].transfer
         kwargs = {"controller": controller} if controller is not None else {}
-        episode = execute(timing, self.strut, pick.payload, tr.q_start, self.settings, seed=pick.index, **kwargs)
-        back, handling = tr.original().duration, self.recipe.depalletize.handling_time_s
+        episode = execute(timing, self.strut, pick.payload, tr.q_start, self.cell.settings, seed=pick.index, **kwargs)
+        back, handling = tr.original().duration, self.cell.recipe.depalletize.handling_time_s
         peak = episode.peak_shear
         row = {
             "strategy": strategy,
@@ -215,18 +173,15 @@ def totals(rows: list[dict]) -> dict:
     }
 
 
-def run_depalletize(recipe: Recipe, registry: Registry, model_dir: Path, out: Path) -> dict:
-    """The `evoplan depalletize` command: the shift under every strategy; writes shift.parquet and depalletize.json."""
-    from evoplan_cli.learning.policy import LearnedPolicy  # the learning stage
-
-    policy = LearnedPolicy.load(model_dir)
-    plant = load_plant(recipe.robot)
-    settings = execution_settings(recipe)
-    strut = strut_plant_from_recipe(recipe, plant, settings.dt)
+def run_depalletize(cell: Cell, registry: Registry, policy: LearnedPolicy, model_dir: Path, folder: Path) -> dict:
+    """The shift under every strategy; writes ``shift.parquet``, ``depalletize.json`` and
+    ``meta/info.json`` into ``folder`` and returns the report."""
+    recipe = cell.recipe
+    strut = cell.strut_plant()
     heaviest = Payload(max([recipe.depalletize.unknown_mass_range_kg[1], *(o.mass_kg for o in registry.objects)]))
-    cell = shift_transfers(plant, strut, recipe, settings, heaviest)
-    picks = shift_picks(recipe, registry, len(cell))
-    runner = ShiftRunner(recipe, policy, plant, strut, settings, cell)
+    transfers = shift_transfers(cell, strut, heaviest)
+    picks = shift_picks(recipe, registry, len(transfers))
+    runner = ShiftRunner(cell, policy, strut, transfers)
     rows = [runner.run(strategy, pick)[0] for strategy in STRATEGIES for pick in picks]
     report = {s: totals([r for r in rows if r["strategy"] == s]) for s in STRATEGIES}
     mixed, worst, oracle = (report[s]["picks_per_hour"] for s in STRATEGIES)
@@ -236,10 +191,12 @@ def run_depalletize(recipe: Recipe, registry: Registry, model_dir: Path, out: Pa
         "registered_picks": sum(p.registered for p in picks),
         "unknown_picks": sum(not p.registered for p in picks),
     }
-    write_table(out / "shift.parquet", rows, SHIFT_SCHEMA)
+    write_table(folder / "shift.parquet", rows, SHIFT_SCHEMA)
     text = json.dumps(report, indent=2).encode()
-    atomic_write(out / "depalletize.json", lambda f: f.write(text))
-    write_meta(out, recipe, tables=["shift.parquet"], registry=registry.model_dump(mode="json"), model=str(model_dir))
+    atomic_write(folder / "depalletize.json", lambda f: f.write(text))
+    write_meta(
+        folder, recipe, tables=["shift.parquet"], registry=registry.model_dump(mode="json"), model=str(model_dir)
+    )
     return report
 
 

@@ -16,8 +16,9 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 
-from evoplan_cli.evaluation.runner import METHODS, N_ACTIONS, action_label
+from evoplan_cli.evaluation.runner import METHODS
 from evoplan_cli.evaluation.summary import bin_index
+from evoplan_cli.timing.actions import PAPER_ACTIONS
 
 STYLE = {  # colour and marker per method, the same in every figure
     "original": ("tab:red", "o"),
@@ -52,15 +53,15 @@ def _limit_lines(axis: plt.Axes, violation_n: float, drop_n: float, symmetric: b
 
 def action_rates_figure(summary: dict, path: Path) -> Path:
     """Paper Fig. 7: share of each action (acceleration reduction 0..50 %) per mass bin, stacked."""
-    bins = summary["action_rate_by_mass"]
+    bins, actions = summary["action_rate_by_mass"], PAPER_ACTIONS
     labels = [f"{b['mass_lo_kg']:.1f}–{b['mass_hi_kg']:.1f}\nn={b['episodes']}" for b in bins]
-    rates = np.array([b["rates"] or [0.0] * N_ACTIONS for b in bins])
-    reducing = plt.get_cmap("YlOrRd")(np.linspace(0.25, 1.0, N_ACTIONS - 1))  # darker = stronger reduction
+    rates = np.array([b["rates"] or [0.0] * len(actions) for b in bins])
+    reducing = plt.get_cmap("YlOrRd")(np.linspace(0.25, 1.0, len(actions) - 1))  # darker = stronger reduction
     colours = [(0.82, 0.82, 0.82, 1.0), *reducing]  # grey: the original acceleration
     figure, axis = plt.subplots(figsize=(8, 4.2))
     bottom = np.zeros(len(bins))
-    for k in range(N_ACTIONS):
-        axis.bar(labels, 100 * rates[:, k], bottom=bottom, color=colours[k], label=action_label(k))
+    for k in range(len(actions)):
+        axis.bar(labels, 100 * rates[:, k], bottom=bottom, color=colours[k], label=actions.label(k))
         bottom += 100 * rates[:, k]
     axis.set(
         xlabel="object mass (kg), n = episodes",
@@ -123,7 +124,7 @@ def force_at_case_figure(episodes: pd.DataFrame, ticks: pd.DataFrame, summary: d
     handles, labels = axes[0].get_legend_handles_labels()
     figure.legend(handles, labels, loc="lower center", ncol=3, fontsize=9, bbox_to_anchor=(0.5, -0.06))
     axes[1].set(xlabel="time from motion start (s)")
-    mass = summary["case_4_89kg"]["original"]["mass_kg"]
+    mass = summary["case"]["mass_kg"]
     figure.suptitle(f"Strut force at {mass:g} kg (paper Fig. 9; × marks the drop)")
     return _save(figure, path)
 

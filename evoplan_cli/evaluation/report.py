@@ -1,4 +1,4 @@
-"""The `evoplan report` command: ``report.md`` with the claims checked, the tables and the figures.
+"""The report (`evoplan report`): ``report.md`` with the claims checked, the tables and the figures.
 
 RUN_DIR is a training run folder with an ``eval/`` folder inside (what ``evoplan eval`` writes by
 default), or an evaluation folder itself. Figures go to ``<eval>/figures/``; ``report.md`` to RUN_DIR.
@@ -8,13 +8,11 @@ weights study, :mod:`evoplan_cli.evaluation.transfer_study`) the Section V repor
 
 from __future__ import annotations
 
-import json
 import os
 from pathlib import Path
 
 import pandas as pd
 import pyarrow.parquet as pq
-from pydantic import ValidationError
 
 from evoplan_cli.data import atomic_write
 from evoplan_cli.errors import InputError
@@ -26,9 +24,10 @@ from evoplan_cli.evaluation.figures import (
     transport_time_figure,
     weights_figure,
 )
-from evoplan_cli.evaluation.runner import METHODS, N_ACTIONS, action_label
-from evoplan_cli.evaluation.summary import Summary, summary_bins
-from evoplan_cli.evaluation.transfer_study import STUDY_FILE, TransferStudy
+from evoplan_cli.evaluation.runner import METHODS
+from evoplan_cli.evaluation.summary import SUMMARY_FILE, read_summary, summary_bins
+from evoplan_cli.evaluation.transfer_study import STUDY_FILE, read_study
+from evoplan_cli.timing.actions import PAPER_ACTIONS
 
 FIGURES = {  # file name -> caption
     "fig7_action_rate_by_mass.png": "Selected action rate by mass (paper Fig. 7)",
@@ -41,22 +40,11 @@ FIGURES = {  # file name -> caption
 def eval_folder(run_dir: Path) -> Path:
     """The evaluation folder of ``run_dir`` (``run_dir/eval``, or ``run_dir`` itself)."""
     for folder in (run_dir / "eval", run_dir):
-        if (folder / "summary.json").is_file() or (folder / STUDY_FILE).is_file():
+        if (folder / SUMMARY_FILE).is_file() or (folder / STUDY_FILE).is_file():
             return folder
     raise InputError(
-        f"{run_dir}: no summary.json or {STUDY_FILE} in it or in {run_dir / 'eval'} (run `evoplan eval` first)"
+        f"{run_dir}: no {SUMMARY_FILE} or {STUDY_FILE} in it or in {run_dir / 'eval'} (run `evoplan eval` first)"
     )
-
-
-def _read(path: Path, schema: type[Summary] | type[TransferStudy]) -> dict:
-    try:
-        return schema.model_validate(json.loads(path.read_text())).model_dump(mode="json")
-    except (json.JSONDecodeError, ValidationError) as e:
-        raise InputError(f"{path}: not an evoplan {path.stem.replace('_', ' ')} ({type(e).__name__})") from None
-
-
-def read_summary(folder: Path) -> dict:
-    return _read(folder / "summary.json", Summary)
 
 
 def _value(x: object) -> str:
@@ -85,8 +73,8 @@ def _verdict(passed: bool | None) -> str:
 
 def report_text(summary: dict, figures: dict[str, str]) -> str:
     """The report as Markdown; ``figures`` maps captions to paths relative to the report."""
-    s = summary
-    case_mass = next(iter(s["case_4_89kg"].values()))["mass_kg"]
+    s, actions = summary, PAPER_ACTIONS
+    case_mass = s["case"]["mass_kg"]
     methods = [m for m in METHODS if m in s["methods"]]
     claims = _table(
         ["claim", "paper", "measured", "result"],
@@ -129,13 +117,17 @@ def report_text(summary: dict, figures: dict[str, str]) -> str:
         ["method", "T (s)", "peak abs F_x (N)", "peak abs F_y (N)", "violating waypoints", "dropped"],
         [
             [m, c["time_s"], c["peak_fx_n"], c["peak_fy_n"], c["violations"], c["dropped"]]
-            for m, c in ((m, s["case_4_89kg"][m]) for m in methods)
+            for m, c in ((m, s["case"]["methods"][m]) for m in methods)
         ],
     )
     actions = _table(
-        ["mass (kg)", "episodes", *map(action_label, range(N_ACTIONS))],
+        ["mass (kg)", "episodes", *map(actions.label, range(len(actions)))],
         [
-            [_bin(b), b["episodes"], *([f"{100 * r:.0f} %" for r in b["rates"]] if b["rates"] else [None] * N_ACTIONS)]
+            [
+                _bin(b),
+                b["episodes"],
+                *([f"{100 * r:.0f} %" for r in b["rates"]] if b["rates"] else [None] * len(actions)),
+            ]
             for b in s["action_rate_by_mass"]
         ],
     )
@@ -332,7 +324,7 @@ The proposed method per mass:
 
 def run_study_report(run_dir: Path, folder: Path) -> Path:
     """Draw the weights study's figures into ``folder/figures`` and write ``run_dir/report.md``."""
-    study = _read(folder / STUDY_FILE, TransferStudy)
+    study = read_study(folder)
     episodes = pd.read_parquet(folder / "episodes.parquet")
     drawn = {
         f"Force and transport time by number of weights on the {role} (paper Fig. 11)": weights_figure(
@@ -349,7 +341,7 @@ def run_study_report(run_dir: Path, folder: Path) -> Path:
 
 
 def run_report(run_dir: Path) -> Path:
-    """The ``evoplan report`` command: draw the figures and write ``run_dir/report.md``; returns its path."""
+    """Draw the figures and write ``run_dir/report.md`` (the ``evoplan report`` command); returns its path."""
     run_dir = Path(run_dir)
     folder = eval_folder(run_dir)
     if (folder / STUDY_FILE).is_file():

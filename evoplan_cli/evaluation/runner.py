@@ -1,10 +1,11 @@
-"""The `evoplan eval` command: every method on the evaluation meander (paper IV-A), the same trials for each.
+"""The evaluation (`evoplan eval`): every method on the evaluation meander (paper IV-A), the same trials for each.
 
 Trials: ``eval.trials`` object masses drawn uniformly from ``eval.mass_range_kg`` (seeded with
 ``eval.seed``, default the recipe's seed), then the paper's case ``eval.case_mass_kg`` (Fig. 9) as one
 more trial. Every method runs every trial with the same sensor-noise seed, so methods are compared on
 identical conditions. The centre of mass stays at its nominal place (paper: "fixed"). The episodes
-run on the evaluation plant, ``eval.plant`` (default: the recipe's ``plant``, the training plant).
+run on the evaluation plant, ``eval.plant`` (default: the recipe's ``plant``, the training plant);
+the meander, the settings and the plants come from the :class:`~evoplan_cli.cell.Cell`.
 
 Episodes are independent and seeded, so they run in a process pool and are gathered in task order:
 the output does not depend on the number of workers.
@@ -30,23 +31,19 @@ import pandas as pd
 import pyarrow as pa
 import torch
 
+from evoplan_cli.baselines.methods import baseline_timing
+from evoplan_cli.cell import Cell
 from evoplan_cli.data import atomic_write, write_meta, write_table
 from evoplan_cli.errors import InputError, RunFailure
-from evoplan_cli.fmu.archive import open_fmu
-from evoplan_cli.fmu.plant import resolve_channels, strut_plant_from_recipe
+from evoplan_cli.evaluation.summary import SUMMARY_FILE, summarize
 from evoplan_cli.learning.policy import LearnedPolicy
-from evoplan_cli.plant import FEATURE_NAMES, Payload, load_plant
+from evoplan_cli.plant import FEATURE_NAMES, Payload
 from evoplan_cli.recipe import EvalMethod, PlantSection, Recipe
 from evoplan_cli.simulation.dataset import EPISODES_SCHEMA, EpisodeInfo, episode_row, ticks_table
 from evoplan_cli.simulation.executor import Controller, Episode, RetimedTiming, TimingSource, execute, full_speed
-from evoplan_cli.simulation.methods import baseline_timing
-from evoplan_cli.simulation.simulate import execution_settings, meander_transfer
 
 #: The methods of the evaluation, in table order: the paper's three, the worst-case override, the two oracles.
 METHODS: tuple[str, ...] = get_args(EvalMethod)
-#: Acceleration reduction per action step (DESIGN.md: action k reduces by 10 k %).
-ACTION_STEP = 0.1
-N_ACTIONS = 6
 
 EVAL_EPISODES_SCHEMA = pa.schema(
     [
@@ -82,32 +79,6 @@ def eval_trials(recipe: Recipe) -> list[Trial]:
     return [*trials, Trial(ev.trials, ev.case_mass_kg, int(seeds[-1]), case=True)]
 
 
-def evaluation_plant(recipe: Recipe) -> PlantSection:
-    """The plant the evaluation runs on: ``eval.plant``, default the recipe's (training) ``plant``."""
-    return recipe.eval.plant or recipe.plant
-
-
-def check_eval_plant(recipe: Recipe) -> None:
-    """An FMU evaluation plant must open and map before any episode runs (:class:`InputError` naming ``eval.plant``)."""
-    section = recipe.eval.plant
-    if section is None or section.kind != "fmu":
-        return
-    try:
-        resolve_channels(open_fmu(section.fmu), section.mapping, section.parameters)
-    except InputError as e:
-        raise InputError(f"{recipe.source}: eval.plant: {e}") from None
-
-
-def action_label(k: int) -> str:
-    """How action k changes the acceleration, e.g. "-20 %"."""
-    return f"−{100 * ACTION_STEP * k:.0f} %" if k else "0 %"
-
-
-def actions_from_scales(scales: np.ndarray) -> np.ndarray:
-    """Action k of each acceleration scale: scale = 1 - 0.1 k."""
-    return np.rint((1.0 - np.asarray(scales)) / ACTION_STEP).astype(np.int64)
-
-
 def load_policy(model_dir: Path) -> LearnedPolicy:
     """The trained policy of a run folder (an :class:`InputError` naming the file if it is unusable).
 
@@ -119,15 +90,13 @@ def load_policy(model_dir: Path) -> LearnedPolicy:
 
 
 class MeanderRunner:
-    """Runs any method on the meander for one trial: everything one process needs, built once."""
+    """Runs any method on the cell's meander for one trial, on ``section`` (default the evaluation
+    plant): everything one process needs, built once."""
 
-    def __init__(self, recipe: Recipe, model_dir: Path | None) -> None:
-        self.plant = load_plant(recipe.robot)
-        self.transfer = meander_transfer(self.plant, recipe)
-        self.settings = execution_settings(recipe)
-        evaluated = recipe.model_copy(update={"plant": evaluation_plant(recipe)})
-        self.strut_plant = strut_plant_from_recipe(evaluated, self.plant, self.settings.dt)  # rigid strut or FMU
-        self.worst_case = Payload(self.plant.payload_config.mass_range_kg[1])
+    def __init__(self, cell: Cell, model_dir: Path | None, section: PlantSection | None = None) -> None:
+        self.cell = cell
+        self.transfer = cell.meander
+        self.strut_plant = cell.strut_plant(section if section is not None else cell.evaluation_plant)
         self.planned_time_s = self.transfer.original().duration
         self.policy = load_policy(model_dir) if model_dir is not None else None
         self._retimer = self.transfer.retimer()
@@ -138,18 +107,19 @@ class MeanderRunner:
         if method == "proposed":
             if self.policy is None:
                 raise InputError("--model: method 'proposed' needs a trained model")
-            return RetimedTiming(self._retimer), self.policy.controller(self.transfer), {}
+            return RetimedTiming(self._retimer), self.policy.controller(self.transfer, self.cell.plant), {}
         if method == "speed-adjust-worst-case":  # tuned once for the heaviest object, then used for every trial
             if self._worst_case_timing is None:
-                self._worst_case_timing = self._baseline(method, self.worst_case, seed)
+                self._worst_case_timing = self._baseline(method, self.cell.worst_case, seed)
             timing, found = self._worst_case_timing
         else:
             timing, found = self._baseline(method, payload, seed)
         return timing, full_speed, found
 
     def _baseline(self, method: str, payload: Payload, seed: int) -> tuple[TimingSource, dict]:
+        cell = self.cell
         return baseline_timing(
-            method, self.transfer, self.plant, self.strut_plant, payload, self.settings, self.worst_case, seed
+            method, self.transfer, cell.plant, self.strut_plant, payload, cell.settings, cell.worst_case, seed
         )
 
     def run(self, method: str, trial: Trial, episode_index: int) -> tuple[dict, pa.Table]:
@@ -157,14 +127,14 @@ class MeanderRunner:
         payload = Payload(trial.mass_kg)
         timing, controller, found = self.timing(method, payload, trial.seed)
         episode = execute(
-            timing, self.strut_plant, payload, self.transfer.q_start, self.settings, controller, trial.seed
+            timing, self.strut_plant, payload, self.transfer.q_start, self.cell.settings, controller, trial.seed
         )
         return self.row(method, trial, episode_index, episode, found), ticks_table([(episode_index, episode)])
 
     def row(self, method: str, trial: Trial, episode_index: int, episode: Episode, found: dict) -> dict:
         info = EpisodeInfo(
             episode_index,
-            self.plant.name,
+            self.cell.plant.name,
             method,
             self.transfer.name,
             Payload(trial.mass_kg),
@@ -178,7 +148,7 @@ class MeanderRunner:
             "case": trial.case,
             "peak_ax_mps2": float(accel[0]),
             "peak_ay_mps2": float(accel[1]),
-            "actions": actions_from_scales(episode.scales).tolist() if method == "proposed" else [],
+            "actions": self.policy.actions.index(episode.scales).tolist() if method == "proposed" else [],
             "override": found.get("override", float("nan")),
             "identified_mass_kg": found.get("identified_mass_kg", float("nan")),
         }
@@ -187,9 +157,9 @@ class MeanderRunner:
 _runner: MeanderRunner | None = None  # one per worker process
 
 
-def _start_worker(recipe: Recipe, model_dir: Path | None) -> None:
+def _start_worker(cell: Cell, model_dir: Path | None, section: PlantSection | None) -> None:
     global _runner
-    _runner = MeanderRunner(recipe, model_dir)
+    _runner = MeanderRunner(cell, model_dir, section)
 
 
 def _run_task(task: tuple[str, Trial, int]) -> tuple[dict, pa.Table]:
@@ -198,18 +168,24 @@ def _run_task(task: tuple[str, Trial, int]) -> tuple[dict, pa.Table]:
 
 
 def run_episodes(
-    recipe: Recipe, model_dir: Path | None, methods: tuple[str, ...], trials: list[Trial]
+    cell: Cell,
+    model_dir: Path | None,
+    methods: tuple[str, ...],
+    trials: list[Trial],
+    section: PlantSection | None = None,
 ) -> tuple[list[dict], pa.Table]:
-    """Every method on every trial: (episode rows, all ticks); episode_index numbers method-major."""
+    """Every method on every trial on ``section`` (default the evaluation plant): (episode rows, all
+    ticks); episode_index numbers method-major."""
     tasks = [(method, trial, i * len(trials) + trial.index) for i, method in enumerate(methods) for trial in trials]
-    workers = min(recipe.eval.workers or os.cpu_count() or 1, len(tasks))
+    workers = min(cell.recipe.eval.workers or os.cpu_count() or 1, len(tasks))
     if workers == 1:
-        runner = MeanderRunner(recipe, model_dir)
+        runner = MeanderRunner(cell, model_dir, section)
         results = [runner.run(*task) for task in tasks]
-    else:  # spawn: fresh interpreters, no forked torch / CasADi state
+    else:  # spawn: fresh interpreters, no forked torch / CasADi state; each worker rebuilds the cell
         context = multiprocessing.get_context("spawn")
+        initargs = (cell, model_dir, section)
         try:
-            with ProcessPoolExecutor(workers, context, initializer=_start_worker, initargs=(recipe, model_dir)) as pool:
+            with ProcessPoolExecutor(workers, context, initializer=_start_worker, initargs=initargs) as pool:
                 results = list(pool.map(_run_task, tasks))
         except BrokenProcessPool:
             raise RunFailure(
@@ -220,7 +196,7 @@ def run_episodes(
     return list(rows), pa.concat_tables(ticks)
 
 
-def check_model(recipe: Recipe, model_dir: Path) -> None:
+def check_model(recipe: Recipe, model_dir: Path) -> LearnedPolicy:
     """The model must exist and observe what the recipe's executor gives it (same feature mask)."""
     policy = load_policy(model_dir)
     if policy.robot != recipe.robot:
@@ -232,27 +208,26 @@ def check_model(recipe: Recipe, model_dir: Path) -> None:
             f"--model {model_dir}: trained with feature mask {sorted(policy.feature_mask)}, but "
             f"{recipe.source}: execution.feature_mask is {sorted(recipe.execution.feature_mask)}"
         )
+    return policy
 
 
-def run_eval(recipe: Recipe, model_dir: Path, out: Path | None = None, methods: tuple[str, ...] = METHODS) -> dict:
-    """The ``evoplan eval`` command: run ``methods`` on the meander and write the evaluation folder
-    (default ``model_dir/eval``); returns the summary (see :mod:`evoplan_cli.evaluation.summary`)."""
-    from evoplan_cli.evaluation.summary import summarize
-
+def run_eval(cell: Cell, model_dir: Path, folder: Path, methods: tuple[str, ...] = METHODS) -> dict:
+    """Run ``methods`` on the meander and write the evaluation into ``folder``; returns the summary
+    (see :mod:`evoplan_cli.evaluation.summary`) with ``out``."""
+    recipe = cell.recipe
     unknown = [m for m in methods if m not in METHODS]
     if unknown:
         raise InputError(f"--method: unknown method '{unknown[0]}' (known: {', '.join(METHODS)})")
-    model_dir = Path(model_dir)
-    check_eval_plant(recipe)
+    model_dir, folder = Path(model_dir), Path(folder)
+    cell.check_evaluation_plant()
     if "proposed" in methods:
         check_model(recipe, model_dir)
-    folder = Path(out) if out is not None else model_dir / "eval"
-    rows, ticks = run_episodes(recipe, model_dir if "proposed" in methods else None, methods, eval_trials(recipe))
+    rows, ticks = run_episodes(cell, model_dir if "proposed" in methods else None, methods, eval_trials(recipe))
     write_table(folder / "episodes.parquet", rows, EVAL_EPISODES_SCHEMA)
     write_table(folder / "ticks.parquet", ticks)
-    summary = summarize(pd.DataFrame(rows), recipe, model_dir)
+    summary = summarize(pd.DataFrame(rows), recipe, model_dir, len(cell.actions))
     text = json.dumps(summary, indent=2).encode()
-    atomic_write(folder / "summary.json", lambda file: file.write(text))
+    atomic_write(folder / SUMMARY_FILE, lambda file: file.write(text))
     write_meta(
         folder,
         recipe,

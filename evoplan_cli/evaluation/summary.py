@@ -1,4 +1,4 @@
-"""``summary.json``: the evaluation in numbers, a contract for scripts (schema version 1).
+"""``summary.json``: the evaluation in numbers, a contract for scripts (schema version 2).
 
 The pydantic models below are the schema (``Summary.model_json_schema()`` prints it as JSON Schema).
 Times in s, forces in N (strut shear in the sensor frame), masses in kg. A value that the trials give
@@ -9,12 +9,13 @@ Top level, :class:`Summary`:
 - ``schema_version``, ``robot``, ``path`` ("meander"), ``recipe`` (file), ``model`` (run folder);
   ``trials``: number of random trials; ``planned_time_s``: the original timing's duration;
   ``violation_n``, ``drop_n``: the force limits; ``mass_bin_kg``: width of the mass bins.
-- ``methods``: {method: :class:`MethodStats`} over the random trials (not the paper's case):
-  ``episodes``, ``completed`` (not dropped), ``mean_time_s``/``max_time_s`` (transport time of the
-  completed episodes), ``max_abs_fx_n``/``max_abs_fy_n`` (over all ticks, up to a drop),
-  ``violations`` (violating waypoints, summed), ``violating_episodes``, ``drops``.
-- ``case_4_89kg``: {method: :class:`CaseResult`} the paper's Fig. 9 case: ``mass_kg``, ``time_s``
-  (to the end, or to the drop), ``peak_fx_n``, ``peak_fy_n``, ``violations``, ``dropped``.
+- ``methods``: {method: :class:`~evoplan_cli.evaluation.schema.MethodStats`} over the random trials
+  (not the paper's case): ``episodes``, ``completed`` (not dropped), ``mean_time_s``/``max_time_s``
+  (transport time of the completed episodes), ``max_abs_fx_n``/``max_abs_fy_n`` (over all ticks, up
+  to a drop), ``violations`` (violating waypoints, summed), ``violating_episodes``, ``drops``.
+- ``case``: :class:`Case`, the paper's Fig. 9 case at ``eval.case_mass_kg``: ``mass_kg`` and
+  ``methods`` {method: :class:`CaseResult`}: ``time_s`` (to the end, or to the drop), ``peak_fx_n``,
+  ``peak_fy_n``, ``violations``, ``dropped``. (Version 1 called it ``case_4_89kg``.)
 - ``action_rate_by_mass``: [:class:`ActionRates`] one per bin [``mass_lo_kg``, ``mass_hi_kg``) (the
   last bin includes its upper edge): ``episodes``, ``decisions`` (waypoints), ``rates`` (share of
   actions 0..5 = reductions 0..50 %, summing to 1) of ``proposed``.
@@ -32,43 +33,29 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
-from pydantic import BaseModel, ConfigDict
 
-from evoplan_cli.evaluation.runner import N_ACTIONS
+from evoplan_cli.evaluation.schema import MethodStats, Number, Schema, method_stats, number, read_contract
 from evoplan_cli.recipe import LimitsSection, Recipe
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2  # 2: ``case`` (with its mass) instead of ``case_4_89kg``
+SUMMARY_FILE = "summary.json"
 LIGHT_KG = 2.0  # paper: acceleration kept "until the weight ... is 2.0 kg"
 HEAVY_KG = 2.5  # paper: reduced "when the weight ... exceeds 2.5 kg"
 LIGHT_TOLERANCE = 0.05  # proposed within 5 % of original's time below LIGHT_KG
 ORACLE_TOLERANCE = 0.10  # beyond the paper: proposed within 10 % of the oracle at every mass bin
 
-Number = float | None
-
-
-class Schema(BaseModel):
-    model_config = ConfigDict(extra="forbid")
-
-
-class MethodStats(Schema):
-    episodes: int
-    completed: int
-    mean_time_s: Number
-    max_time_s: Number
-    max_abs_fx_n: float
-    max_abs_fy_n: float
-    violations: int
-    violating_episodes: int
-    drops: int
-
 
 class CaseResult(Schema):
-    mass_kg: float
     time_s: float
     peak_fx_n: float
     peak_fy_n: float
     violations: int
     dropped: bool
+
+
+class Case(Schema):
+    mass_kg: float
+    methods: dict[str, CaseResult]
 
 
 class ActionRates(Schema):
@@ -107,14 +94,10 @@ class Summary(Schema):
     drop_n: float
     mass_bin_kg: float
     methods: dict[str, MethodStats]
-    case_4_89kg: dict[str, CaseResult]
+    case: Case
     action_rate_by_mass: list[ActionRates]
     ratios: list[TimeRatios]
     claims: list[Claim]
-
-
-def _number(x: float) -> Number:
-    return None if x is None or not math.isfinite(x) else float(x)
 
 
 def mass_bins(recipe: Recipe) -> np.ndarray:
@@ -135,25 +118,9 @@ def bin_index(mass_kg: np.ndarray | pd.Series, edges: np.ndarray) -> np.ndarray:
     return np.clip(np.searchsorted(edges, np.asarray(mass_kg), side="right") - 1, 0, len(edges) - 2)
 
 
-def method_stats(episodes: pd.DataFrame) -> MethodStats:
-    done = episodes[~episodes.dropped]
-    return MethodStats(
-        episodes=len(episodes),
-        completed=len(done),
-        mean_time_s=_number(done.executed_time_s.mean()),
-        max_time_s=_number(done.executed_time_s.max()),
-        max_abs_fx_n=float(episodes.peak_fx_n.max()),
-        max_abs_fy_n=float(episodes.peak_fy_n.max()),
-        violations=int(episodes.violations.sum()),
-        violating_episodes=int((episodes.violations > 0).sum()),
-        drops=int(episodes.dropped.sum()),
-    )
-
-
 def case_result(row: tuple) -> CaseResult:
     """The paper's case for one method, from an ``itertuples`` row of the episodes."""
     return CaseResult(
-        mass_kg=row.mass_kg,
         time_s=row.executed_time_s,
         peak_fx_n=row.peak_fx_n,
         peak_fy_n=row.peak_fy_n,
@@ -162,13 +129,14 @@ def case_result(row: tuple) -> CaseResult:
     )
 
 
-def action_rates(proposed: pd.DataFrame, edges: np.ndarray) -> list[ActionRates]:
-    """Share of each action per mass bin (paper Fig. 7), over all waypoints of the bin's episodes."""
+def action_rates(proposed: pd.DataFrame, edges: np.ndarray, n_actions: int) -> list[ActionRates]:
+    """Share of each of the ``n_actions`` actions per mass bin (paper Fig. 7), over all waypoints of the
+    bin's episodes."""
     bins = bin_index(proposed.mass_kg, edges)
     table = []
     for b in range(len(edges) - 1):
         actions = np.concatenate([np.asarray(a, dtype=int) for a in proposed.actions[bins == b]] or [np.zeros(0, int)])
-        counts = np.bincount(actions, minlength=N_ACTIONS)
+        counts = np.bincount(actions, minlength=n_actions)
         rates = (counts / counts.sum()).tolist() if counts.sum() else None
         table.append(
             ActionRates(
@@ -203,8 +171,8 @@ def time_ratios(trials: pd.DataFrame, edges: np.ndarray) -> list[TimeRatios]:
             mass_lo_kg=edges[b],
             mass_hi_kg=edges[b + 1],
             episodes=int((bins == b).sum()),
-            proposed_over_oracle=_number(ratio.oracle[bins == b].mean()),
-            proposed_over_speed_adjust=_number(ratio.speed_adjust[bins == b].mean()),
+            proposed_over_oracle=number(ratio.oracle[bins == b].mean()),
+            proposed_over_speed_adjust=number(ratio.speed_adjust[bins == b].mean()),
         )
         for b in range(len(edges) - 1)
     ]
@@ -218,13 +186,14 @@ def rank_correlation(x: pd.Series, y: pd.Series) -> Number:
     return float(np.corrcoef(rx, ry)[0, 1])
 
 
-def case_claims(case: dict[str, CaseResult], violation_n: float, drop_n: float) -> list[Claim]:
+def case_claims(case: Case, violation_n: float, drop_n: float) -> list[Claim]:
     """Paper Fig. 9: at the case mass, original drops, proposed stays within the limit and beats speed-adjust."""
-    original, proposed, adjusted = case["original"], case["proposed"], case["speed-adjust"]
-    peak = {method: max(c.peak_fx_n, c.peak_fy_n) for method, c in case.items()}
+    methods = case.methods
+    original, proposed, adjusted = methods["original"], methods["proposed"], methods["speed-adjust"]
+    peak = {method: max(c.peak_fx_n, c.peak_fy_n) for method, c in methods.items()}
     stable = peak["proposed"] <= violation_n and not proposed.dropped
     shorter = 1.0 - proposed.time_s / adjusted.time_s
-    mass = f"at {original.mass_kg:g} kg"
+    mass = f"at {case.mass_kg:g} kg"
     return [
         Claim(
             id="original-drops-at-case",
@@ -267,8 +236,8 @@ def reducing_share_claim(policy: pd.DataFrame) -> Claim:
         paper="more reducing actions as the weight increases (Fig. 7)",
         measured={
             "spearman_rho": rho,
-            "share_below_light": _number(light.mean()),
-            "share_above_heavy": _number(heavy.mean()),
+            "share_below_light": number(light.mean()),
+            "share_above_heavy": number(heavy.mean()),
         },
         passed=None if light.empty or heavy.empty else bool(rises),
     )
@@ -285,7 +254,7 @@ def light_claim(trials: pd.DataFrame) -> Claim:
         id="proposed-light-matches-original",
         statement=f"below {LIGHT_KG:g} kg 'proposed' is within {100 * LIGHT_TOLERANCE:g} % of the time of 'original'",
         paper="acceleration unchanged up to 2.0 kg (Fig. 8)",
-        measured={"max_slowdown_pct": _number(100.0 * slowdown.max()), "trials": int(light.sum())},
+        measured={"max_slowdown_pct": number(100.0 * slowdown.max()), "trials": int(light.sum())},
         passed=kept if light.any() else None,
     )
 
@@ -312,7 +281,7 @@ def oracle_claim(bins: list[TimeRatios], proposed: MethodStats) -> Claim:
 
 def claims(
     trials: pd.DataFrame,
-    case: dict[str, CaseResult],
+    case: Case,
     stats: dict[str, MethodStats],
     bins: list[TimeRatios],
     limits: LimitsSection,
@@ -335,12 +304,15 @@ def claims(
     ]
 
 
-def summarize(episodes: pd.DataFrame, recipe: Recipe, model_dir: Path) -> dict:
-    """``summary.json`` from the rows of ``episodes.parquet`` (all six methods)."""
+def summarize(episodes: pd.DataFrame, recipe: Recipe, model_dir: Path, n_actions: int) -> dict:
+    """``summary.json`` from the rows of ``episodes.parquet`` (all six methods; the policy has
+    ``n_actions`` actions)."""
     trials, cases = episodes[~episodes.case], episodes[episodes.case]
     edges = mass_bins(recipe)
     stats = {m: method_stats(group) for m, group in trials.groupby("method", sort=False)}
-    case = {row.method: case_result(row) for row in cases.itertuples()}
+    case = Case(
+        mass_kg=float(cases.mass_kg.iloc[0]), methods={row.method: case_result(row) for row in cases.itertuples()}
+    )
     bins = time_ratios(trials, edges)
     summary = Summary(
         schema_version=SCHEMA_VERSION,
@@ -354,12 +326,17 @@ def summarize(episodes: pd.DataFrame, recipe: Recipe, model_dir: Path) -> dict:
         drop_n=recipe.limits.drop_n,
         mass_bin_kg=recipe.eval.bin_width_kg,
         methods=stats,
-        case_4_89kg=case,
-        action_rate_by_mass=action_rates(trials[trials.method == "proposed"], edges),
+        case=case,
+        action_rate_by_mass=action_rates(trials[trials.method == "proposed"], edges, n_actions),
         ratios=bins,
         claims=claims(trials, case, stats, bins, recipe.limits),
     )
     return summary.model_dump(mode="json")
+
+
+def read_summary(folder: Path) -> dict:
+    """``folder/summary.json``, validated (one :class:`InputError` line for a bad or older file)."""
+    return read_contract(folder / SUMMARY_FILE, Summary, SCHEMA_VERSION)
 
 
 def summary_text(summary: dict) -> str:

@@ -22,7 +22,6 @@ is the same figures side by side. Writes into the output folder (default ``MODEL
 from __future__ import annotations
 
 import json
-import math
 from collections.abc import Callable
 from pathlib import Path
 
@@ -30,19 +29,12 @@ import numpy as np
 import pandas as pd
 import pyarrow as pa
 import pyarrow.compute as pc
-from pydantic import BaseModel, ConfigDict
 
+from evoplan_cli.cell import Cell
 from evoplan_cli.data import atomic_write, write_meta, write_table
 from evoplan_cli.errors import InputError
-from evoplan_cli.evaluation.runner import (
-    EVAL_EPISODES_SCHEMA,
-    Trial,
-    check_eval_plant,
-    check_model,
-    evaluation_plant,
-    run_episodes,
-)
-from evoplan_cli.evaluation.summary import MethodStats, method_stats
+from evoplan_cli.evaluation.runner import EVAL_EPISODES_SCHEMA, Trial, check_model, run_episodes
+from evoplan_cli.evaluation.schema import MethodStats, Number, Schema, method_stats, number, read_contract
 from evoplan_cli.plant import FEATURE_NAMES
 from evoplan_cli.recipe import PlantSection, Recipe, WeightsSection
 
@@ -59,12 +51,6 @@ STUDY_EPISODES_SCHEMA = pa.schema(
         ("n_weights", pa.float64()),  # (mass - lightest mass) / weight_kg: the paper's "number of weights"
     ]
 )
-
-Number = float | None
-
-
-class Schema(BaseModel):
-    model_config = ConfigDict(extra="forbid")
 
 
 class PlantInfo(Schema):
@@ -137,21 +123,17 @@ class TransferStudy(Schema):
     comparisons: list[Comparison]
 
 
-def _number(x: float) -> Number:
-    return None if x is None or not math.isfinite(x) else float(x)
-
-
 def weights_section(recipe: Recipe) -> WeightsSection:
     if recipe.eval.weights is None:
         raise InputError(f"{recipe.source}: eval.weights: not set (the recipe defines no weights study)")
     return recipe.eval.weights
 
 
-def study_plants(recipe: Recipe) -> dict[str, PlantSection]:
+def study_plants(cell: Cell) -> dict[str, PlantSection]:
     """The plants of the study by role: the training plant, then the evaluation plant if it differs."""
-    plants = {"simulator": recipe.plant}
-    if evaluation_plant(recipe) != recipe.plant:
-        plants["machine"] = evaluation_plant(recipe)
+    plants = {"simulator": cell.recipe.plant}
+    if cell.evaluation_plant != cell.recipe.plant:
+        plants["machine"] = cell.evaluation_plant
     return plants
 
 
@@ -169,19 +151,14 @@ def n_weights(mass_kg: float | np.ndarray, weights: WeightsSection) -> float | n
     return (mass_kg - weights.masses_kg[0]) / weights.weight_kg
 
 
-def on_plant(recipe: Recipe, section: PlantSection) -> Recipe:
-    """The recipe evaluated on ``section``."""
-    return recipe.model_copy(update={"eval": recipe.eval.model_copy(update={"plant": section})})
-
-
-def run_plants(recipe: Recipe, model_dir: Path) -> tuple[list[dict], pa.Table]:
+def run_plants(cell: Cell, model_dir: Path) -> tuple[list[dict], pa.Table]:
     """Every method on every trial on every plant of the study: (episode rows, ticks), plant-major."""
-    weights = weights_section(recipe)
-    trials, methods = weight_trials(recipe), tuple(weights.methods)
+    weights = weights_section(cell.recipe)
+    trials, methods = weight_trials(cell.recipe), tuple(weights.methods)
     rows, ticks = [], []
-    for p, (role, section) in enumerate(study_plants(recipe).items()):
+    for p, (role, section) in enumerate(study_plants(cell).items()):
         offset = p * len(methods) * len(trials)
-        plant_rows, plant_ticks = run_episodes(on_plant(recipe, section), model_dir, methods, trials)
+        plant_rows, plant_ticks = run_episodes(cell, model_dir, methods, trials, section)
         rows += [
             row
             | {
@@ -204,7 +181,7 @@ def mass_stats(runs: pd.DataFrame) -> MassStats:
         n_weights=float(runs.n_weights.iloc[0]),
         runs=len(runs),
         completed=len(done),
-        mean_time_s=_number(done.executed_time_s.mean()),
+        mean_time_s=number(done.executed_time_s.mean()),
         mean_peak_fx_n=float(runs.peak_fx_n.mean()),
         mean_peak_fy_n=float(runs.peak_fy_n.mean()),
         max_peak_fx_n=float(runs.peak_fx_n.max()),
@@ -217,7 +194,7 @@ def mass_stats(runs: pd.DataFrame) -> MassStats:
 
 def reduction_pct(proposed: float, original: float) -> Number:
     """How much lower ``proposed`` is than ``original``, %."""
-    return _number(100.0 * (1.0 - proposed / original)) if original > 0 else None
+    return number(100.0 * (1.0 - proposed / original)) if original > 0 else None
 
 
 def weight_row(original: MassStats, proposed: MassStats, planned_time_s: float) -> WeightRow:
@@ -228,7 +205,7 @@ def weight_row(original: MassStats, proposed: MassStats, planned_time_s: float) 
         n_weights=original.n_weights,
         force_reduction_x_pct=reduction_pct(proposed.mean_peak_fx_n, original.mean_peak_fx_n),
         force_reduction_y_pct=reduction_pct(proposed.mean_peak_fy_n, original.mean_peak_fy_n),
-        time_increase_pct=_number(increase),
+        time_increase_pct=number(increase),
         original_time_s=reference,
         original_drops=original.drops,
         proposed_drops=proposed.drops,
@@ -255,7 +232,7 @@ def plant_study(episodes: pd.DataFrame, section: PlantSection, planned_time_s: f
 def _over(rows: list[WeightRow], column: str, statistic: Callable[[list[float]], float]) -> Number:
     """``statistic`` of ``column`` over the rows that have a value."""
     values = [getattr(r, column) for r in rows if getattr(r, column) is not None]
-    return _number(float(statistic(values))) if values else None
+    return number(float(statistic(values))) if values else None
 
 
 def comparisons(plants: dict[str, PlantStudy]) -> list[Comparison]:
@@ -312,13 +289,14 @@ def comparisons(plants: dict[str, PlantStudy]) -> list[Comparison]:
     ]
 
 
-def summarize_study(episodes: pd.DataFrame, recipe: Recipe, model_dir: Path) -> dict:
+def summarize_study(episodes: pd.DataFrame, cell: Cell, model_dir: Path) -> dict:
     """``transfer_study.json`` from the rows of ``episodes.parquet``."""
+    recipe = cell.recipe
     weights = weights_section(recipe)
     planned = float(episodes.planned_time_s.iloc[0])
     plants = {
         role: plant_study(episodes[episodes.plant == role], section, planned)
-        for role, section in study_plants(recipe).items()
+        for role, section in study_plants(cell).items()
     }
     study = TransferStudy(
         schema_version=SCHEMA_VERSION,
@@ -339,18 +317,18 @@ def summarize_study(episodes: pd.DataFrame, recipe: Recipe, model_dir: Path) -> 
     return study.model_dump(mode="json")
 
 
-def run_transfer_study(recipe: Recipe, model_dir: Path, out: Path | None = None) -> dict:
-    """Run the weights study on both plants and write the evaluation folder (default ``model_dir/eval``);
-    returns ``transfer_study.json``'s content with ``out``."""
+def run_transfer_study(cell: Cell, model_dir: Path, folder: Path) -> dict:
+    """Run the weights study on both plants and write the evaluation into ``folder``; returns
+    ``transfer_study.json``'s content with ``out``."""
+    recipe = cell.recipe
     weights = weights_section(recipe)
-    model_dir = Path(model_dir)
-    check_eval_plant(recipe)
+    model_dir, folder = Path(model_dir), Path(folder)
+    cell.check_evaluation_plant()
     check_model(recipe, model_dir)
-    folder = Path(out) if out is not None else model_dir / "eval"
-    rows, ticks = run_plants(recipe, model_dir)
+    rows, ticks = run_plants(cell, model_dir)
     write_table(folder / "episodes.parquet", rows, STUDY_EPISODES_SCHEMA)
     write_table(folder / "ticks.parquet", ticks)
-    study = summarize_study(pd.DataFrame(rows), recipe, model_dir)
+    study = summarize_study(pd.DataFrame(rows), cell, model_dir)
     text = json.dumps(study, indent=2).encode()
     atomic_write(folder / STUDY_FILE, lambda file: file.write(text))
     write_meta(
@@ -363,6 +341,11 @@ def run_transfer_study(recipe: Recipe, model_dir: Path, out: Path | None = None)
         plants=list(study["plants"]),
     )
     return {**study, "out": str(folder)}
+
+
+def read_study(folder: Path) -> dict:
+    """``folder/transfer_study.json``, validated (one :class:`InputError` line for a bad or older file)."""
+    return read_contract(folder / STUDY_FILE, TransferStudy, SCHEMA_VERSION)
 
 
 def _pct(x: Number) -> str:

@@ -2,7 +2,7 @@
 
 from evoplan_cli.fmu.archive import Fmu, open_fmu
 from evoplan_cli.fmu.build import BuildError, build_fmu
-from evoplan_cli.fmu.plant import FmuStrutPlant, fmu_inputs, resolve_channels, strut_plant_from_recipe
+from evoplan_cli.fmu.plant import FmuStrutPlant, fmu_inputs, resolve_channels
 
 __all__ = [
     "BuildError",
@@ -12,5 +12,4 @@ __all__ = [
     "fmu_inputs",
     "open_fmu",
     "resolve_channels",
-    "strut_plant_from_recipe",
 ]

@@ -17,8 +17,8 @@ from fmpy.validation import validate_fmu
 from evoplan_cli.errors import InputError
 from evoplan_cli.fmu.archive import open_fmu
 from evoplan_cli.fmu.plant import FmuStrutPlant
-from evoplan_cli.plant import Payload, Plant, load_plant, strut_wrench
-from evoplan_cli.recipe import PlantSection, Recipe
+from evoplan_cli.plant import Payload, Plant, mount_motion, wrench_from_motion
+from evoplan_cli.recipe import PlantSection
 
 
 def swing(
@@ -37,15 +37,14 @@ def swing(
     return q, qd, qdd
 
 
-def check_fmu(path: str | Path, recipe: Recipe | None = None, mass_kg: float = 2.5, dt: float = 1e-3) -> dict:
-    """Validate ``path`` and simulate it; returns what a user needs to judge whether the FMU plugs in."""
+def check_fmu(path: str | Path, plant: Plant, section: PlantSection, mass_kg: float = 2.5, dt: float = 1e-3) -> dict:
+    """Validate ``path`` and simulate it on ``plant`` (the FMU plant owns it from here) with the
+    mapping and parameters of ``section``; returns what a user needs to judge whether the FMU plugs in."""
     path = Path(path)
     fmu = open_fmu(path)
     problems = validate_fmu(str(path))
     if problems:
         raise InputError(f"{path}: fmpy validation: {problems[0]} ({len(problems)} problem(s))")
-    section = recipe.plant if recipe is not None else PlantSection()
-    plant = load_plant(recipe.robot if recipe is not None else "ur5")
     strut = FmuStrutPlant(plant, fmu, section.mapping, section.parameters, dt)
     q, qd, qdd = swing(plant, dt)
     start = time.perf_counter()
@@ -61,7 +60,7 @@ def check_fmu(path: str | Path, recipe: Recipe | None = None, mass_kg: float = 2
     )
     if not all(np.isfinite(a).all() for a in arrays):
         raise InputError(f"{path}: the short simulation gave non-finite outputs")
-    rigid = strut_wrench(plant, q, qd, qdd)  # set_payload was done by the FMU plant's reset
+    rigid = wrench_from_motion(plant.payload_body(Payload(mass_kg)), mount_motion(plant, q, qd, qdd))
     return {
         "file": str(path),
         "robot": plant.name,

@@ -8,10 +8,8 @@ ON the sensor, DESIGN.md sign), the accelerometer and the seal state. Which FMU 
 role is the recipe's ``plant.mapping`` (:class:`~evoplan_cli.recipe.FmuMapping`), so a third-party
 FMI 2.0 FMU with other names plugs in. At every reset the payload (mass, centre of mass, the object's
 cylinder inertia, the strut) is written into the FMU's parameters and the FMU initializes at rest at
-the start configuration.
-
-``strut_plant_from_recipe`` is the one place that picks the plant: training, simulation and
-evaluation call it.
+the start configuration. :meth:`evoplan_cli.cell.Cell.strut_plant` picks this plant or the rigid
+strut from the recipe.
 """
 
 from __future__ import annotations
@@ -22,12 +20,12 @@ import numpy as np
 from fmpy.model_description import ScalarVariable
 
 from evoplan_cli.errors import InputError
-from evoplan_cli.fmu.archive import Fmu, open_fmu
+from evoplan_cli.fmu.archive import Fmu
 from evoplan_cli.fmu.cosim import CoSimulation
 from evoplan_cli.plant import GRAVITY, MountMotion, Payload, Plant, mount_motion
 from evoplan_cli.plant.payload import solid_cylinder_inertia
-from evoplan_cli.recipe import FmuMapping, Recipe
-from evoplan_cli.simulation.plant_interface import PinocchioStrutPlant, StrutPlant, TickReadings
+from evoplan_cli.recipe import FmuMapping
+from evoplan_cli.simulation.plant_interface import TickReadings
 
 INPUT_ROLES = ("linear_acceleration", "gravity", "angular_velocity", "angular_acceleration")  # set every tick
 OUTPUT_ROLES = ("sensor_force", "sensor_torque", "accelerometer", "strut_force", "strut_torque")  # read every tick
@@ -177,15 +175,3 @@ class FmuStrutPlant:
             velocity=motion.velocity,
             attached=attached,
         )
-
-
-def strut_plant_from_recipe(recipe: Recipe, plant: Plant, dt: float) -> StrutPlant:
-    """The recipe's ``plant`` section as an executor plant: rigid Pinocchio strut, or the FMU plant."""
-    section = recipe.plant
-    if section.kind == "pinocchio":
-        return PinocchioStrutPlant(plant, dt)
-    try:
-        fmu = open_fmu(section.fmu)
-    except InputError as e:
-        raise InputError(f"{recipe.source}: plant.fmu: {e}") from None
-    return FmuStrutPlant(plant, fmu, section.mapping, section.parameters, dt)

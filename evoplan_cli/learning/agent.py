@@ -1,6 +1,7 @@
 """The recurrent DQN (paper III-B): an LSTM action-value function over the episode's observations.
 
-Q(o_0..o_t, a) for the six acceleration reductions a: the observation is normalised with a fixed
+Q(o_0..o_t, a) for the actions a of an :class:`~evoplan_cli.timing.actions.ActionSpace` (the paper's
+six acceleration reductions): the observation is normalised with a fixed
 mean and standard deviation (buffers of the network, saved with it), encoded, passed through an
 LSTM that carries the history of the transfer, and mapped to six action values.
 
@@ -19,8 +20,8 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from evoplan_cli.learning.env import ACTION_SCALES
 from evoplan_cli.recipe import TrainSection
+from evoplan_cli.timing.actions import ActionSpace
 
 
 class QNetwork(nn.Module):
@@ -36,14 +37,13 @@ class QNetwork(nn.Module):
     one mean and deviation for all its actions, to keep them comparable.
     """
 
-    def __init__(
-        self, n_features: int, hidden_size: int, n_actions: int = len(ACTION_SCALES), action_blocks: int = 0
-    ) -> None:
+    def __init__(self, n_features: int, hidden_size: int, actions: ActionSpace, action_blocks: int = 0) -> None:
         super().__init__()
+        n_actions = len(actions)
         self.n_actions, self.action_blocks = n_actions, action_blocks
         self.register_buffer("obs_mean", torch.zeros(n_features))
         self.register_buffer("obs_std", torch.ones(n_features))
-        self.register_buffer("scales", torch.as_tensor(ACTION_SCALES[:n_actions], dtype=torch.float32))
+        self.register_buffer("scales", torch.as_tensor(actions.scales, dtype=torch.float32))
         self.encoder = nn.Sequential(nn.Linear(n_features, hidden_size), nn.ReLU())
         self.lstm = nn.LSTM(hidden_size, hidden_size, batch_first=True)
         inputs, outputs = (2 * hidden_size + action_blocks + 1, 1) if action_blocks else (2 * hidden_size, n_actions)

@@ -2,8 +2,8 @@
 
 An episode draws a payload and a transfer of the RRT pool (:class:`EpisodeSampler`), rests the arm at
 the start and then, at each waypoint k, reads the observation and applies action a_k in {0..5}: the
-acceleration of segment k -> k+1 is reduced by 10 a_k % (scale ``ACTION_SCALES[a_k]``, through the
-windowed retimer). Reward (paper eq. 1), per waypoint k:
+acceleration of segment k -> k+1 is reduced by 10 a_k % (scale ``cell.actions.scale(a_k)``, through
+the windowed retimer). Reward (paper eq. 1), per waypoint k:
 
     r_k = -violation_penalty  if |F_x| or |F_y| exceeded ``limits.violation_n`` during segment k,
     r_K += T_original / T_executed - 1   at the last waypoint,
@@ -12,11 +12,12 @@ and a drop ends the episode with r_k -= drop_penalty (no time term: the transfer
 ``time_reward: per_waypoint`` replaces the final term by -(tau_k - tau_k^original) / T_original per
 segment (tau: segment durations), the first-order expansion of eq. 1 spread over the waypoints.
 
-Observation: the paper's 24 features (DESIGN.md order, masked groups zeroed by the executor) and,
-with ``train.plan_preview``, the 30 values of :mod:`~evoplan_cli.learning.preview` appended: the
-shear the plan predicts for the next segments under each action, for the load read at rest, its
-excess over the limit, and each action's time cost, from the current path velocity (the environment follows the path velocity the way the executor does, by
-re-timing each segment at the chosen scale).
+Observation (:class:`~evoplan_cli.simulation.observation.ObservationBuilder`, as in the evaluation):
+the paper's 24 features (DESIGN.md order, masked groups zeroed) and, with ``train.plan_preview``, the
+30 values of :mod:`~evoplan_cli.learning.preview` appended: the shear the plan predicts for the next
+segments under each action, for the load read at rest, its excess over the limit, and each action's
+time cost, from the current path velocity (the builder follows the path velocity the way the executor
+does, by re-timing each segment at the chosen scale).
 
 Many environments run in lock-step (:class:`VecEnv`): in this process, or spread over worker
 processes that each hold some of them (``train.workers``); results do not depend on the split.
@@ -24,39 +25,20 @@ processes that each hold some of them (``train.workers``); results do not depend
 
 from __future__ import annotations
 
-import functools
 import multiprocessing
-from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
-from evoplan_cli.fmu.plant import strut_plant_from_recipe
-from evoplan_cli.learning.preview import PREVIEW_NAMES, PlanPreview
-from evoplan_cli.learning.transfers import ACTION_SCALES, TransferPool
-from evoplan_cli.plant import FEATURE_NAMES, Payload, Plant, load_plant
-from evoplan_cli.recipe import Recipe, TrainSection
-from evoplan_cli.simulation.executor import Execution, ExecutionSettings, RetimedTiming
+from evoplan_cli.cell import Cell
+from evoplan_cli.learning.preview import PlanPreview
+from evoplan_cli.learning.transfers import TransferPool
+from evoplan_cli.plant import Payload, Plant
+from evoplan_cli.recipe import TrainSection
+from evoplan_cli.simulation.executor import Execution, RetimedTiming
+from evoplan_cli.simulation.observation import ObservationBuilder
 from evoplan_cli.simulation.plant_interface import StrutPlant
-
-
-def feature_names(plan_preview: bool) -> tuple[str, ...]:
-    """Names of the observation vector: the paper's 24, then the preview if enabled."""
-    return FEATURE_NAMES + (PREVIEW_NAMES if plan_preview else ())
-
-
-PlantFactory = Callable[[], StrutPlant]
-
-
-def recipe_strut_plant(recipe: Recipe, dt: float) -> StrutPlant:
-    """A fresh plant of the recipe's ``plant`` section (rigid strut or FMU) with its own Pinocchio
-    model, so that environments never share a payload."""
-    return strut_plant_from_recipe(recipe, load_plant(recipe.robot), dt)
-
-
-def plant_factory(recipe: Recipe, dt: float) -> PlantFactory:
-    """The default plant factory (picklable, for worker processes)."""
-    return functools.partial(recipe_strut_plant, recipe, dt)
+from evoplan_cli.timing.actions import ActionSpace
 
 
 @dataclass(frozen=True)
@@ -131,52 +113,49 @@ class PoolRuntime:
     """What every environment of one process shares about the pool: retimers, planned segment
     durations and, with the preview, one :class:`PlanPreview` per transfer."""
 
-    def __init__(self, pool: TransferPool, kinematics: Plant | None, limit_n: float) -> None:
+    def __init__(self, pool: TransferPool, kinematics: Plant | None, limit_n: float, actions: ActionSpace) -> None:
         self.transfers = pool.transfers
         self.retimers = [tr.retimer() for tr in pool.transfers]
         self.planned_segment_times = [np.diff(r.original.t_grid[r.original.knot_index]) for r in self.retimers]
-        self.previews = [PlanPreview(kinematics, r, limit_n) for r in self.retimers] if kinematics is not None else None
+        self.previews = (
+            [PlanPreview(kinematics, r, limit_n, actions) for r in self.retimers] if kinematics is not None else None
+        )
 
 
 class TransferEnv:
     """One environment: a strut plant executing the pool's transfers one waypoint at a time."""
 
-    def __init__(
-        self, runtime: PoolRuntime, plant: StrutPlant, settings: ExecutionSettings, train: TrainSection
-    ) -> None:
-        self.runtime, self.plant, self.settings, self.train = runtime, plant, settings, train
+    def __init__(self, cell: Cell, runtime: PoolRuntime, plant: StrutPlant) -> None:
+        self.runtime, self.plant = runtime, plant
+        self.settings, self.train, self.actions = cell.settings, cell.recipe.train, cell.actions
         self.run: Execution | None = None
         self.spec: EpisodeSpec | None = None
-        self.sdot = 0.0  # path velocity at the current waypoint, rad/s (for the preview)
-        self.rest_force = np.zeros(3)  # measured force at rest before the motion, N (for the preview)
-        self.actions: list[int] = []
+        self.observer: ObservationBuilder | None = None
+        self.actions_taken: list[int] = []
         self.observations: list[np.ndarray] = []
 
     def observe(self) -> np.ndarray:
         """The observation at the current waypoint: 24 features (+ preview)."""
-        assert self.run is not None and self.spec is not None
-        if self.runtime.previews is None:
-            return self.run.observation
-        preview = self.runtime.previews[self.spec.transfer].features(self.run.k, self.sdot, self.rest_force)
-        return np.concatenate([self.run.observation, preview])
+        assert self.run is not None and self.observer is not None
+        return self.observer.observe(self.run.k, self.run.observation)
 
     def reset(self, spec: EpisodeSpec) -> np.ndarray:
         timing = RetimedTiming(self.runtime.retimers[spec.transfer])
         q_start = self.runtime.transfers[spec.transfer].q_start
-        self.spec, self.actions, self.sdot = spec, [], 0.0
+        previews = self.runtime.previews
+        self.spec, self.actions_taken = spec, []
+        self.observer = ObservationBuilder(self.settings.feature_mask, previews[spec.transfer] if previews else None)
         self.run = Execution(timing, self.plant, spec.payload, q_start, self.settings, spec.seed)
-        self.rest_force = self.run.observation[:3].copy()
         self.observations = [self.observe()]
         return self.observations[-1]
 
     def step(self, action: int) -> tuple[np.ndarray, EpisodeResult | None]:
         """Apply ``action`` at the current waypoint; the next observation, and the result when done."""
-        assert self.run is not None and self.spec is not None
-        scale = float(ACTION_SCALES[action])
-        if self.runtime.previews is not None:
-            self.sdot = self.runtime.previews[self.spec.transfer].advance(self.run.k, self.sdot, scale)
+        assert self.run is not None and self.observer is not None
+        scale = self.actions.scale(action)
+        self.observer.advance(self.run.k, scale)
         self.run.step(scale)
-        self.actions.append(int(action))
+        self.actions_taken.append(int(action))
         if not self.run.done:
             self.observations.append(self.observe())
             return self.observations[-1], None
@@ -194,7 +173,7 @@ class TransferEnv:
         return EpisodeResult(
             spec=self.spec,
             observations=np.array(self.observations, dtype=np.float32),
-            actions=np.array(self.actions, dtype=np.int64),
+            actions=np.array(self.actions_taken, dtype=np.int64),
             rewards=rewards.astype(np.float32),
             violated=episode.segment_violated.copy(),
             waypoint_times=episode.waypoint_times.copy(),
@@ -206,21 +185,18 @@ class TransferEnv:
 
 
 class EnvGroup:
-    """Some environment slots, all in one process, sharing one :class:`PoolRuntime`."""
+    """Some environment slots, all in one process, sharing one :class:`PoolRuntime`; each slot has
+    its own strut plant from the cell."""
 
-    def __init__(
-        self, slots: list[int], make_plant: PlantFactory, settings: ExecutionSettings, train: TrainSection, robot: str
-    ) -> None:
-        self.settings, self.train = settings, train
-        self.kinematics = load_plant(robot) if train.plan_preview else None
-        self.plants = {slot: make_plant() for slot in slots}
+    def __init__(self, slots: list[int], cell: Cell) -> None:
+        self.cell = cell
+        self.kinematics = cell.plant if cell.recipe.train.plan_preview else None
+        self.plants = {slot: cell.strut_plant() for slot in slots}
         self.envs: dict[int, TransferEnv] = {}
 
     def load(self, pool: TransferPool) -> None:
-        runtime = PoolRuntime(pool, self.kinematics, self.settings.violation_n)
-        self.envs = {
-            slot: TransferEnv(runtime, plant, self.settings, self.train) for slot, plant in self.plants.items()
-        }
+        runtime = PoolRuntime(pool, self.kinematics, self.cell.settings.violation_n, self.cell.actions)
+        self.envs = {slot: TransferEnv(self.cell, runtime, plant) for slot, plant in self.plants.items()}
 
     def reset(self, specs: dict[int, EpisodeSpec]) -> dict[int, np.ndarray]:
         return {slot: self.envs[slot].reset(spec) for slot, spec in specs.items()}
@@ -229,9 +205,10 @@ class EnvGroup:
         return {slot: self.envs[slot].step(action) for slot, action in actions.items()}
 
 
-def _worker(connection, slots, make_plant, settings, train, robot) -> None:
-    """A simulation process: runs commands on its :class:`EnvGroup` until told to close."""
-    group = EnvGroup(slots, make_plant, settings, train, robot)
+def _worker(connection, slots: list[int], cell: Cell) -> None:
+    """A simulation process: runs commands on its :class:`EnvGroup` until told to close (the cell
+    arrives as its recipe and is rebuilt here)."""
+    group = EnvGroup(slots, cell)
     while True:
         command, argument = connection.recv()
         if command == "close":
@@ -243,28 +220,18 @@ class VecEnv:
     """``n_envs`` environments stepped in lock-step, in this process (``workers`` = 0) or in worker
     processes (slot i in worker i mod workers). Every call takes and returns dicts keyed by slot."""
 
-    def __init__(
-        self,
-        n_envs: int,
-        make_plant: PlantFactory,
-        settings: ExecutionSettings,
-        train: TrainSection,
-        robot: str,
-        workers: int = 0,
-    ) -> None:
+    def __init__(self, n_envs: int, cell: Cell, workers: int = 0) -> None:
         self.n_envs = n_envs
         self.workers = min(workers, n_envs)
         if self.workers == 0:
-            self.local = EnvGroup(list(range(n_envs)), make_plant, settings, train, robot)
+            self.local = EnvGroup(list(range(n_envs)), cell)
             return
         context = multiprocessing.get_context("spawn")  # fresh interpreters: no forked torch state
         self.connections, self.processes = [], []
         for w in range(self.workers):
             ours, theirs = context.Pipe()
             slots = list(range(w, n_envs, self.workers))
-            process = context.Process(
-                target=_worker, args=(theirs, slots, make_plant, settings, train, robot), daemon=True
-            )
+            process = context.Process(target=_worker, args=(theirs, slots, cell), daemon=True)
             process.start()
             self.connections.append(ours)
             self.processes.append(process)

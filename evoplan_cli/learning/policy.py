@@ -1,13 +1,15 @@
 """The trained policy, as the evaluation uses it (the method ``proposed``).
 
     policy = LearnedPolicy.load(run_dir)                  # InputError if model.pt is missing or unusable
-    controller = policy.controller(transfer)              # a fresh greedy controller for one episode
+    controller = policy.controller(transfer, kinematics)  # a fresh greedy controller for one episode
     execute(RetimedTiming(transfer.retimer()), plant, payload, q_start, settings, controller=controller)
 
-The controller keeps its own LSTM state: one controller per episode. It maps (waypoint k, the
-executor's 24-feature observation) to the acceleration scale of segment k; a model trained with
-``train.plan_preview`` appends the plan preview of ``transfer`` itself, so it needs the transfer.
-The executor must mask the features the model was trained without (``policy.feature_mask``).
+The controller keeps its own LSTM state and observation builder: one controller per episode. It
+maps (waypoint k, the executor's 24 sensor features) to the acceleration scale of segment k through
+the same :class:`~evoplan_cli.simulation.observation.ObservationBuilder` as the training
+environment; a model trained with ``train.plan_preview`` appends the plan preview of ``transfer``
+itself, so it needs the transfer and the arm's kinematics. The executor must mask the features the
+model was trained without (``policy.feature_mask``).
 """
 
 from __future__ import annotations
@@ -19,10 +21,11 @@ import torch
 
 from evoplan_cli.errors import InputError
 from evoplan_cli.learning.agent import QNetwork
-from evoplan_cli.learning.env import feature_names
-from evoplan_cli.learning.preview import PREVIEW_BLOCKS, PlanPreview
-from evoplan_cli.plant import Plant, load_plant
-from evoplan_cli.simulation.methods import Transfer
+from evoplan_cli.learning.preview import PREVIEW_BLOCKS, PlanPreview, feature_names
+from evoplan_cli.plant import Plant
+from evoplan_cli.simulation.observation import ObservationBuilder
+from evoplan_cli.timing.actions import ActionSpace
+from evoplan_cli.timing.transfer import Transfer
 
 MODEL_FILE = "model.pt"
 MODEL_FORMAT = "evoplan-lstm-dqn/2"  # 2: the preview's 30 values and the limit they measure excess against
@@ -40,30 +43,20 @@ MODEL_KEYS = (
 
 
 class GreedyController:
-    """Greedy actions of a Q-network for one episode; ``actions`` records the choices (0..5).
+    """Greedy actions of a Q-network for one episode; ``actions`` records the choices (0..5)."""
 
-    With a :class:`PlanPreview` it follows the path velocity of its own choices, as the executor's
-    retimer does, to preview each next segment.
-    """
-
-    def __init__(self, network: torch.nn.Module, action_scales: np.ndarray, preview: PlanPreview | None) -> None:
-        self.network, self.action_scales, self.preview = network, action_scales, preview
+    def __init__(self, network: torch.nn.Module, action_space: ActionSpace, observer: ObservationBuilder) -> None:
+        self.network, self.action_space, self.observer = network, action_space, observer
         self.state: tuple[torch.Tensor, torch.Tensor] | None = None
         self.actions: list[int] = []
-        self.sdot = 0.0
-        self.rest_force: np.ndarray | None = None  # the force reading at waypoint 0 (at rest)
 
-    def __call__(self, k: int, observation: np.ndarray) -> float:
-        features = observation
-        if self.preview is not None:
-            self.rest_force = observation[:3] if self.rest_force is None else self.rest_force
-            features = np.concatenate([observation, self.preview.features(k, self.sdot, self.rest_force)])
+    def __call__(self, k: int, sensor_features: np.ndarray) -> float:
+        observation = self.observer.observe(k, sensor_features)
         with torch.no_grad():
-            q, self.state = self.network(torch.as_tensor(features, dtype=torch.float32)[None, None], self.state)
+            q, self.state = self.network(torch.as_tensor(observation, dtype=torch.float32)[None, None], self.state)
         self.actions.append(int(q[0, 0].argmax()))
-        scale = float(self.action_scales[self.actions[-1]])
-        if self.preview is not None:
-            self.sdot = self.preview.advance(k, self.sdot, scale)
+        scale = self.action_space.scale(self.actions[-1])
+        self.observer.advance(k, scale)
         return scale
 
 
@@ -78,9 +71,8 @@ class LearnedPolicy:
         self.plan_preview: bool = bool(contents["plan_preview"])
         self.robot: str = contents["robot"]
         self.code_version: str = contents["code_version"]
-        self.action_scales = np.array(contents["action_scales"], dtype=float)
+        self.actions = ActionSpace(contents["action_scales"])
         self.violation_n: float = float(contents["violation_n"])  # the limit the preview measures excess against, N
-        self._kinematics: Plant | None = None
         self._preview: tuple[Transfer, PlanPreview] | None = None  # the last transfer and its preview
 
     @classmethod
@@ -100,30 +92,33 @@ class LearnedPolicy:
             raise InputError(
                 f"{path}: not an evoplan model file ({type(e).__name__}: {str(e).splitlines()[0] if str(e) else ''})"
             ) from None
-        names, expected = tuple(contents["feature_names"]), feature_names(bool(contents["plan_preview"]))
+        actions = ActionSpace(contents["action_scales"])
+        names, expected = tuple(contents["feature_names"]), feature_names(bool(contents["plan_preview"]), actions)
         if names != expected:
             raise InputError(
                 f"{path}: the model observes {len(names)} features ({', '.join(names)}), this code "
                 f"gives {len(expected)} ({', '.join(expected)}): retrain it"
             )
         blocks = PREVIEW_BLOCKS if contents["plan_preview"] else 0
-        network = QNetwork(len(names), int(contents["hidden_size"]), len(contents["action_scales"]), blocks)
+        network = QNetwork(len(names), int(contents["hidden_size"]), actions, blocks)
         try:
             network.load_state_dict(contents["state_dict"])
         except (RuntimeError, KeyError) as e:
             raise InputError(f"{path}: weights do not fit the network ({str(e).splitlines()[0]})") from None
         return cls(network, contents, path)
 
-    def controller(self, transfer: Transfer | None = None) -> GreedyController:
+    def controller(self, transfer: Transfer | None = None, kinematics: Plant | None = None) -> GreedyController:
         """A fresh greedy controller for one episode on ``transfer`` (needed only with the plan
-        preview; the execution must then run ``transfer`` through its windowed retimer)."""
+        preview, with the arm's ``kinematics``; the execution must then run ``transfer`` through its
+        windowed retimer)."""
         if not self.plan_preview:
-            return GreedyController(self.network, self.action_scales, None)
-        if transfer is None:
+            return GreedyController(self.network, self.actions, ObservationBuilder(self.feature_mask))
+        if transfer is None or kinematics is None:
             raise InputError(
-                f"{self.path}: the model was trained with train.plan_preview: pass the transfer to controller()"
+                f"{self.path}: the model was trained with train.plan_preview: pass the transfer and the kinematics"
+                " to controller()"
             )
         if self._preview is None or self._preview[0] is not transfer:
-            self._kinematics = self._kinematics or load_plant(self.robot)
-            self._preview = (transfer, PlanPreview(self._kinematics, transfer.retimer(), self.violation_n))
-        return GreedyController(self.network, self.action_scales, self._preview[1])
+            preview = PlanPreview(kinematics, transfer.retimer(), self.violation_n, self.actions)
+            self._preview = (transfer, preview)
+        return GreedyController(self.network, self.actions, ObservationBuilder(self.feature_mask, self._preview[1]))

@@ -2,18 +2,20 @@
 
 1. Seeds: torch, the episode sampler and the action/replay generator all derive from the training
    seed; torch runs deterministic algorithms on a fixed number of CPU threads.
-2. The RRT pool, planned once and cached in ``<run>/pools`` (:mod:`~evoplan_cli.learning.transfers`).
-3. ``n_envs`` environments (:mod:`~evoplan_cli.learning.env`), in this process or in workers.
-4. The online and target Q-networks (:mod:`~evoplan_cli.learning.agent`), Adam, the episode
-   replay; the observation normaliser fixed from ``normalizer_episodes`` random-policy episodes.
-   With ``--resume`` all of it comes from the last checkpoint instead: networks, optimiser, replay,
-   counters and every generator state, so the run ends with the weights an uninterrupted run has.
-5. Rounds until ``train.episodes``: one episode in each environment, stepped in lock-step with one
-   batched forward pass per waypoint (epsilon-greedy); the episodes go to the replay, the log and the
-   steps dataset; then the gradient steps that ``updates_per_episode`` allows (double DQN,
-   gradient clipping), the target network copied every ``target_update_every`` steps; a checkpoint
-   once ``checkpoint_every`` more episodes are done.
-6. Outputs in the run folder: ``model.pt`` (weights with the normaliser, feature names and mask,
+2. The :class:`TrainingState`: the online and target Q-networks (:mod:`~evoplan_cli.learning.agent`),
+   Adam, the episode replay, the counters and every generator. With ``--resume`` all of it comes from
+   the last checkpoint (:meth:`TrainingState.load_state_dict`), so the run ends with the weights an
+   uninterrupted run has.
+3. The RRT pool, planned once and cached in ``<run>/pools`` (:mod:`~evoplan_cli.learning.transfers`),
+   and ``n_envs`` environments (:mod:`~evoplan_cli.learning.env`), in this process or in workers.
+   A fresh run fixes the observation normaliser from ``normalizer_episodes`` random-policy episodes.
+4. Rounds until ``train.episodes``: :func:`collect` one episode in each environment, stepped in
+   lock-step with one batched forward pass per waypoint (epsilon-greedy); :func:`update` adds them
+   to the replay and takes the gradient steps that ``updates_per_episode`` allows (double DQN,
+   gradient clipping), the target network copied every ``target_update_every`` steps; the episodes
+   go to the log and the steps dataset; :func:`checkpoint` once ``checkpoint_every`` more episodes
+   are done.
+5. Outputs in the run folder: ``model.pt`` (weights with the normaliser, feature names and mask,
    recipe, code version), ``train_log.parquet`` (one row per episode), ``steps.parquet`` (one row per
    decision, LeRobot columns), ``meta/info.json``, ``checkpoints/``.
 """
@@ -33,43 +35,19 @@ import pyarrow.parquet as pq
 import torch
 
 from evoplan_cli import __version__
+from evoplan_cli.cell import Cell
 from evoplan_cli.data import atomic_write, table_from_columns, write_meta, write_table
 from evoplan_cli.errors import InputError
 from evoplan_cli.learning.agent import EpisodeReplay, QNetwork, epsilon_at, td_loss
-from evoplan_cli.learning.env import (
-    ACTION_SCALES,
-    EpisodeResult,
-    EpisodeSampler,
-    PlantFactory,
-    VecEnv,
-    feature_names,
-    plant_factory,
-)
+from evoplan_cli.learning.env import EpisodeResult, EpisodeSampler, VecEnv
 from evoplan_cli.learning.policy import MODEL_FILE, MODEL_FORMAT
-from evoplan_cli.learning.preview import PREVIEW_BLOCKS
+from evoplan_cli.learning.preview import PREVIEW_BLOCKS, feature_names
 from evoplan_cli.learning.transfers import TransferPool, load_pool
-from evoplan_cli.plant import load_plant
-from evoplan_cli.recipe import Recipe
-from evoplan_cli.simulation.simulate import execution_settings
+from evoplan_cli.recipe import Recipe, TrainSection
+from evoplan_cli.timing.actions import ActionSpace
 
 CHECKPOINTS = "checkpoints"
 KEEP_CHECKPOINTS = 2
-CHECKPOINT_KEYS = (
-    "episodes",
-    "updates",
-    "pool_index",
-    "wall_time_s",
-    "online",
-    "target",
-    "optimizer",
-    "replay",
-    "sampler_rng",
-    "rng",
-    "torch_rng",
-    "recipe",
-    "feature_names",
-    "code_version",
-)
 TRAIN_LOG_SCHEMA = pa.schema(
     [
         ("episode_index", pa.int64()),
@@ -108,19 +86,84 @@ STEPS_SCHEMA = pa.schema(
 RoundCallback = Callable[[int], None]
 
 
-def default_run_dir(recipe: Recipe) -> Path:
-    """``runs/<recipe stem>`` (relative to the working directory)."""
-    return Path("runs") / recipe.source.stem
-
-
 def training_seed(recipe: Recipe) -> int:
     return recipe.train.seed if recipe.train.seed is not None else recipe.seed
 
 
-# --- one round of lock-step episodes -------------------------------------------------------------
+def _rng_state(rng: np.random.Generator) -> str:
+    return json.dumps(rng.bit_generator.state)
 
 
-def run_round(
+def _set_rng_state(rng: np.random.Generator, text: str) -> None:
+    rng.bit_generator.state = json.loads(text)
+
+
+def _recipe_json(recipe: Recipe) -> str:
+    return json.dumps(recipe.model_dump(mode="json"), sort_keys=True)
+
+
+def _first_difference(old: object, new: object, where: str = "") -> str | None:
+    """The dotted key of the first difference between two recipe dumps (None if equal)."""
+    if isinstance(old, dict) and isinstance(new, dict):
+        for key in sorted(set(old) | set(new)):
+            found = _first_difference(old.get(key), new.get(key), f"{where}.{key}" if where else key)
+            if found:
+                return found
+        return None
+    return None if old == new else where
+
+
+# --- the training state --------------------------------------------------------------------------
+
+
+class TrainingState:
+    """Everything a checkpoint restores: networks, optimiser, replay, counters and every generator
+    (the episode sampler's, the epsilon-greedy and replay generator, torch's)."""
+
+    def __init__(self, cell: Cell, names: tuple[str, ...], seed: int) -> None:
+        cfg = cell.recipe.train
+        blocks = PREVIEW_BLOCKS if cfg.plan_preview else 0
+        self.online, self.target = (QNetwork(len(names), cfg.hidden_size, cell.actions, blocks) for _ in range(2))
+        self.optimizer = torch.optim.Adam(self.online.parameters(), lr=cfg.lr)
+        self.replay = EpisodeReplay(cfg.replay_episodes)
+        self.sampler = EpisodeSampler(cfg, cell.settings.violation_n, seed)
+        self.rng = np.random.default_rng([seed, 1])  # epsilon-greedy and replay sampling
+        self.episodes = self.updates = self.pool_index = 0
+        self.wall_time_s = 0.0  # training time so far, over every resumed part of the run
+
+    def state_dict(self) -> dict:
+        return {
+            "episodes": self.episodes,
+            "updates": self.updates,
+            "pool_index": self.pool_index,
+            "wall_time_s": self.wall_time_s,
+            "online": self.online.state_dict(),
+            "target": self.target.state_dict(),
+            "optimizer": self.optimizer.state_dict(),
+            "replay": self.replay.state_dict(),
+            "sampler_rng": _rng_state(self.sampler.rng),
+            "rng": _rng_state(self.rng),
+            "torch_rng": torch.get_rng_state(),
+        }
+
+    def load_state_dict(self, state: dict) -> None:
+        """Restore a :meth:`state_dict`; KeyError if a key is missing, RuntimeError or ValueError if
+        the weights do not fit the networks."""
+        self.online.load_state_dict(state["online"])
+        self.target.load_state_dict(state["target"])
+        self.optimizer.load_state_dict(state["optimizer"])
+        self.replay.load_state_dict(state["replay"])
+        self.episodes, self.updates = int(state["episodes"]), int(state["updates"])
+        self.pool_index, self.wall_time_s = int(state["pool_index"]), float(state["wall_time_s"])
+        _set_rng_state(self.sampler.rng, state["sampler_rng"])
+        _set_rng_state(self.rng, state["rng"])
+        torch.set_rng_state(state["torch_rng"])
+
+
+# --- collect and update --------------------------------------------------------------------------
+
+
+def collect(
     envs: VecEnv,
     online: QNetwork,
     sampler: EpisodeSampler,
@@ -128,6 +171,7 @@ def run_round(
     n: int,
     epsilon: float,
     rng: np.random.Generator,
+    actions: ActionSpace,
 ) -> list[EpisodeResult]:
     """One episode in each of the first ``n`` environments, one batched forward pass per waypoint.
 
@@ -142,13 +186,48 @@ def run_round(
             q, state = online(torch.from_numpy(batch)[:, None, :], state)
         greedy = q[:, 0].argmax(dim=1).numpy()
         explore = rng.random(n) < epsilon
-        actions = np.where(explore, rng.integers(len(ACTION_SCALES), size=n), greedy)
-        stepped = envs.step({slot: int(actions[slot]) for slot in range(n) if slot not in results})
+        chosen = np.where(explore, rng.integers(len(actions), size=n), greedy)
+        stepped = envs.step({slot: int(chosen[slot]) for slot in range(n) if slot not in results})
         for slot, (observation, result) in stepped.items():
             batch[slot] = observation
             if result is not None:
                 results[slot] = result
     return [results[slot] for slot in range(n)]
+
+
+def fix_normalizer(
+    state: TrainingState, envs: VecEnv, pool: TransferPool, cfg: TrainSection, actions: ActionSpace
+) -> None:
+    """The observation normaliser from ``normalizer_episodes`` random-policy episodes; the target
+    network starts as a copy of the online one."""
+    rounds: list[list[EpisodeResult]] = []
+    while sum(len(r) for r in rounds) < cfg.normalizer_episodes:
+        n = min(cfg.n_envs, cfg.normalizer_episodes - sum(len(r) for r in rounds))
+        rounds.append(collect(envs, state.online, state.sampler, pool, n, 1.0, state.rng, actions))
+    state.online.set_normalizer(np.concatenate([r.observations for batch in rounds for r in batch]))
+    state.target.load_state_dict(state.online.state_dict())
+
+
+def update(state: TrainingState, results: list[EpisodeResult], cfg: TrainSection) -> float:
+    """Add a round's episodes to the replay, then take the gradient steps that ``updates_per_episode``
+    allows once they count (double DQN, gradient clipping, target copies); the mean loss (nan: none)."""
+    for result in results:
+        state.replay.add(result.observations, result.actions, result.rewards)
+    due = int(cfg.updates_per_episode * max(0, state.episodes + len(results) - cfg.learning_starts)) - state.updates
+    losses = []
+    for _ in range(max(0, due)):
+        loss = td_loss(
+            state.online, state.target, state.replay.sample(state.rng, cfg.batch_size), cfg.gamma, cfg.n_step
+        )
+        state.optimizer.zero_grad()
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(state.online.parameters(), cfg.grad_clip)
+        state.optimizer.step()
+        state.updates += 1
+        if state.updates % cfg.target_update_every == 0:
+            state.target.load_state_dict(state.online.state_dict())
+        losses.append(loss.item())
+    return float(np.mean(losses)) if losses else float("nan")
 
 
 # --- datasets ------------------------------------------------------------------------------------
@@ -162,7 +241,9 @@ def log_row(
     epsilon: float,
     loss: float,
     wall_time_s: float,
+    actions: ActionSpace,
 ) -> dict:
+    """The episode's row of ``train_log.parquet``."""
     transfer = pool.transfers[result.spec.transfer]
     return {
         "episode_index": index,
@@ -179,7 +260,7 @@ def log_row(
         "planned_time_s": result.planned_time_s,
         "peak_fx_n": float(result.peak_shear_n[0]),
         "peak_fy_n": float(result.peak_shear_n[1]),
-        "mean_scale": float(ACTION_SCALES[result.actions].mean()),
+        "mean_scale": float(actions.scales[result.actions].mean()),
         "epsilon": epsilon,
         "loss": loss,
         "wall_time_s": wall_time_s,
@@ -218,14 +299,6 @@ def _read_prefix(path: Path, schema: pa.Schema, episodes: int) -> pa.Table:
 # --- checkpoints ---------------------------------------------------------------------------------
 
 
-def _rng_state(rng: np.random.Generator) -> str:
-    return json.dumps(rng.bit_generator.state)
-
-
-def _set_rng_state(rng: np.random.Generator, text: str) -> None:
-    rng.bit_generator.state = json.loads(text)
-
-
 def _recipe_json(recipe: Recipe) -> str:
     return json.dumps(recipe.model_dump(mode="json"), sort_keys=True)
 
@@ -246,43 +319,52 @@ def latest_checkpoint(run_dir: Path) -> Path | None:
     return paths[-1] if paths else None
 
 
-def read_checkpoint(path: Path, recipe: Recipe, names: tuple[str, ...]) -> dict:
-    """A checkpoint of a run of this recipe (``train.episodes`` may differ: a run can be extended)
-    whose networks observe ``names``."""
+def restore(state: TrainingState, path: Path, recipe: Recipe, names: tuple[str, ...]) -> None:
+    """Restore ``state`` from the checkpoint ``path`` of a run of this recipe (``train.episodes`` may
+    differ: a run can be extended) whose networks observe ``names``."""
+    corrupt = f"{path}: corrupt checkpoint ({{}}); delete it or train without --resume"
     try:
-        checkpoint = torch.load(path, weights_only=True)
-        missing = set(CHECKPOINT_KEYS) - set(checkpoint)
-        if missing:
-            raise KeyError(sorted(missing)[0])
-        stored = json.loads(checkpoint["recipe"])
+        contents = torch.load(path, weights_only=True)
+        stored, stored_names = json.loads(contents["recipe"]), tuple(contents["feature_names"])
     except Exception as e:
-        raise InputError(
-            f"{path}: corrupt checkpoint ({type(e).__name__}); delete it or train without --resume"
-        ) from None
+        raise InputError(corrupt.format(type(e).__name__)) from None
     current = json.loads(_recipe_json(recipe))
     for dump in (stored, current):
         dump["train"].pop("episodes")
     key = _first_difference(stored, current)
     if key is not None:
         raise InputError(f"{recipe.source}: {key}: differs from the run being resumed ({path})")
-    if tuple(checkpoint["feature_names"]) != names:
+    if stored_names != names:
         raise InputError(
-            f"{path}: the checkpoint observes {len(checkpoint['feature_names'])} features, this code "
-            f"gives {len(names)}: train without --resume"
+            f"{path}: the checkpoint observes {len(stored_names)} features, this code gives {len(names)}: "
+            "train without --resume"
         )
-    return checkpoint
+    try:
+        state.load_state_dict(contents)
+    except KeyError:
+        raise InputError(corrupt.format("KeyError")) from None
+    except (RuntimeError, ValueError) as e:
+        raise InputError(f"{path}: does not fit this network ({str(e).splitlines()[0]})") from None
 
 
-def save_checkpoint(run_dir: Path, contents: dict) -> Path:
-    path = run_dir / CHECKPOINTS / f"episode-{contents['episodes']:07d}.pt"
+def checkpoint(run_dir: Path, state: TrainingState, recipe: Recipe, names: tuple[str, ...]) -> Path:
+    """Save ``state`` with the run's recipe and feature names; keep the last ``KEEP_CHECKPOINTS``."""
+    contents = {
+        **state.state_dict(),
+        "recipe": _recipe_json(recipe),
+        "feature_names": list(names),
+        "code_version": __version__,
+    }
+    path = run_dir / CHECKPOINTS / f"episode-{state.episodes:07d}.pt"
     atomic_write(path, lambda file: torch.save(contents, file))
     for old in sorted((run_dir / CHECKPOINTS).glob("episode-*.pt"))[:-KEEP_CHECKPOINTS]:
         old.unlink()
     return path
 
 
-def model_contents(online: QNetwork, recipe: Recipe, names: tuple[str, ...]) -> dict:
+def model_contents(online: QNetwork, cell: Cell, names: tuple[str, ...]) -> dict:
     """What ``model.pt`` holds (read back by :class:`~evoplan_cli.learning.policy.LearnedPolicy`)."""
+    recipe = cell.recipe
     return {
         "format": MODEL_FORMAT,
         "code_version": __version__,
@@ -291,7 +373,7 @@ def model_contents(online: QNetwork, recipe: Recipe, names: tuple[str, ...]) -> 
         "feature_mask": list(recipe.execution.feature_mask),
         "plan_preview": recipe.train.plan_preview,
         "hidden_size": recipe.train.hidden_size,
-        "action_scales": ACTION_SCALES.tolist(),
+        "action_scales": cell.actions.scales.tolist(),
         "robot": recipe.robot,
         "recipe": _recipe_json(recipe),
         "violation_n": recipe.limits.violation_n,
@@ -329,148 +411,81 @@ class Progress:
 
 
 def train(
-    recipe: Recipe,
-    out: Path | None = None,
+    cell: Cell,
+    run_dir: Path,
     resume: bool = False,
     progress: bool | None = None,
-    make_plant: PlantFactory | None = None,
     on_round: RoundCallback | None = None,
 ) -> dict:
-    """Train the recipe's policy into ``out`` (default ``runs/<recipe stem>``); returns the summary.
+    """Train the cell's policy into ``run_dir``; returns the summary.
 
-    ``progress``: the status line (default: when stderr is a terminal); ``make_plant``: a factory of
-    strut plants (default the recipe's ``plant``: rigid strut or FMU); ``on_round(episodes_done)`` is called after
-    every round (after its checkpoint, if any).
+    ``progress``: the status line (default: when stderr is a terminal); ``on_round(episodes_done)`` is
+    called after every round (after its checkpoint, if any).
     """
-    cfg = recipe.train
-    run_dir = Path(out) if out is not None else default_run_dir(recipe)
-    started = time.perf_counter()
+    recipe, cfg, actions = cell.recipe, cell.recipe.train, cell.actions
+    run_dir, started = Path(run_dir), time.perf_counter()
 
     # 1. seeds and determinism
     seed = training_seed(recipe)
     torch.manual_seed(seed)
     torch.use_deterministic_algorithms(True)
     torch.set_num_threads(cfg.threads)
-    sampler = EpisodeSampler(cfg, recipe.limits.violation_n, seed)
-    rng = np.random.default_rng([seed, 1])  # epsilon-greedy and replay sampling
 
-    # 2. the transfer pool
-    plant = load_plant(recipe.robot)
-    settings = execution_settings(recipe)
-    pool_index = 0
-    names = feature_names(cfg.plan_preview)
-    checkpoint_path = latest_checkpoint(run_dir) if resume else None
-    checkpoint = read_checkpoint(checkpoint_path, recipe, names) if checkpoint_path is not None else None
-    if checkpoint is not None:
-        pool_index = int(checkpoint["pool_index"])
-    pool = load_pool(run_dir, recipe, plant, seed, pool_index)
+    # 2. the training state: fresh, or restored from the last checkpoint
+    names = feature_names(cfg.plan_preview, actions)
+    state = TrainingState(cell, names, seed)
+    resumed_from = latest_checkpoint(run_dir) if resume else None
+    if resumed_from is not None:
+        restore(state, resumed_from, recipe, names)
+    wall_before = state.wall_time_s
 
-    # 3. environments
-    make_plant = make_plant if make_plant is not None else plant_factory(recipe, settings.dt)
-    envs = VecEnv(cfg.n_envs, make_plant, settings, cfg, recipe.robot, cfg.workers)
+    # 3. the transfer pool and the environments
+    pool = load_pool(run_dir, cell, seed, state.pool_index)
+    envs = VecEnv(cfg.n_envs, cell, cfg.workers)
     envs.load(pool)
-
-    # 4. networks, optimiser, replay: fresh or restored
-    blocks = PREVIEW_BLOCKS if cfg.plan_preview else 0
-    online, target = (QNetwork(len(names), cfg.hidden_size, action_blocks=blocks) for _ in range(2))
-    optimizer = torch.optim.Adam(online.parameters(), lr=cfg.lr)
-    replay = EpisodeReplay(cfg.replay_episodes)
-    episodes = updates = 0
-    wall_before = 0.0
-    logs: list[dict] = []
-    steps_parts: list[pa.Table] = []
-    if checkpoint is not None:
-        try:
-            online.load_state_dict(checkpoint["online"])
-            target.load_state_dict(checkpoint["target"])
-            optimizer.load_state_dict(checkpoint["optimizer"])
-            replay.load_state_dict(checkpoint["replay"])
-        except (RuntimeError, ValueError, KeyError) as e:
-            raise InputError(f"{checkpoint_path}: does not fit this network ({str(e).splitlines()[0]})") from None
-        episodes, updates, wall_before = (
-            int(checkpoint["episodes"]),
-            int(checkpoint["updates"]),
-            float(checkpoint["wall_time_s"]),
-        )
-        _set_rng_state(sampler.rng, checkpoint["sampler_rng"])
-        _set_rng_state(rng, checkpoint["rng"])
-        torch.set_rng_state(checkpoint["torch_rng"])
-        logs = _read_prefix(run_dir / "train_log.parquet", TRAIN_LOG_SCHEMA, episodes).to_pylist()
-        steps_parts = [_read_prefix(run_dir / "steps.parquet", STEPS_SCHEMA, episodes)]
+    if resumed_from is not None:
+        logs = _read_prefix(run_dir / "train_log.parquet", TRAIN_LOG_SCHEMA, state.episodes).to_pylist()
+        steps_parts = [_read_prefix(run_dir / "steps.parquet", STEPS_SCHEMA, state.episodes)]
     else:
         for stale in (run_dir / CHECKPOINTS).glob("episode-*.pt"):
             stale.unlink()
-        random_rounds = []
-        while sum(len(r) for r in random_rounds) < cfg.normalizer_episodes:
-            n = min(cfg.n_envs, cfg.normalizer_episodes - sum(len(r) for r in random_rounds))
-            random_rounds.append(run_round(envs, online, sampler, pool, n, 1.0, rng))
-        online.set_normalizer(np.concatenate([r.observations for batch in random_rounds for r in batch]))
-        target.load_state_dict(online.state_dict())
+        logs, steps_parts = [], []
+        fix_normalizer(state, envs, pool, cfg, actions)
 
-    # 5. rounds
+    # 4. rounds
     bar = Progress(cfg.episodes, sys.stderr.isatty() if progress is None else progress)
-    next_checkpoint = (episodes // cfg.checkpoint_every + 1) * cfg.checkpoint_every
-    while episodes < cfg.episodes:
-        if cfg.replan_every_episodes and episodes // cfg.replan_every_episodes != pool_index:
-            pool_index = episodes // cfg.replan_every_episodes
-            pool = load_pool(run_dir, recipe, plant, seed, pool_index)
+    next_checkpoint = (state.episodes // cfg.checkpoint_every + 1) * cfg.checkpoint_every
+    while state.episodes < cfg.episodes:
+        if cfg.replan_every_episodes and state.episodes // cfg.replan_every_episodes != state.pool_index:
+            state.pool_index = state.episodes // cfg.replan_every_episodes
+            pool = load_pool(run_dir, cell, seed, state.pool_index)
             envs.load(pool)
-        n = min(cfg.n_envs, cfg.episodes - episodes)
-        epsilon = epsilon_at(episodes, cfg)
-        results = run_round(envs, online, sampler, pool, n, epsilon, rng)
-        for result in results:
-            replay.add(result.observations, result.actions, result.rewards)
+        n, epsilon = min(cfg.n_envs, cfg.episodes - state.episodes), epsilon_at(state.episodes, cfg)
+        results = collect(envs, state.online, state.sampler, pool, n, epsilon, state.rng, actions)
+        loss = update(state, results, cfg)
+        state.wall_time_s = wall_before + time.perf_counter() - started
 
-        losses = []
-        due = int(cfg.updates_per_episode * max(0, episodes + n - cfg.learning_starts)) - updates
-        for _ in range(max(0, due)):
-            loss = td_loss(online, target, replay.sample(rng, cfg.batch_size), cfg.gamma, cfg.n_step)
-            optimizer.zero_grad()
-            loss.backward()
-            torch.nn.utils.clip_grad_norm_(online.parameters(), cfg.grad_clip)
-            optimizer.step()
-            updates += 1
-            if updates % cfg.target_update_every == 0:
-                target.load_state_dict(online.state_dict())
-            losses.append(loss.item())
+        first = state.episodes
+        steps_parts.append(steps_table(sum(len(t) for t in steps_parts), first, results))
+        logs.extend(
+            log_row(first + i, r, state.pool_index, pool, epsilon, loss, state.wall_time_s, actions)
+            for i, r in enumerate(results)
+        )
+        state.episodes += n
+        bar.update(state.episodes, logs[-100:])
 
-        wall = wall_before + time.perf_counter() - started
-        loss = float(np.mean(losses)) if losses else float("nan")
-        steps_parts.append(steps_table(sum(len(t) for t in steps_parts), episodes, results))
-        logs.extend(log_row(episodes + i, r, pool_index, pool, epsilon, loss, wall) for i, r in enumerate(results))
-        episodes += n
-        bar.update(episodes, logs[-100:])
-
-        if episodes >= next_checkpoint or episodes == cfg.episodes:
-            next_checkpoint = (episodes // cfg.checkpoint_every + 1) * cfg.checkpoint_every
+        if state.episodes >= next_checkpoint or state.episodes == cfg.episodes:
+            next_checkpoint = (state.episodes // cfg.checkpoint_every + 1) * cfg.checkpoint_every
             steps_parts = [pa.concat_tables(steps_parts)]
             write_table(run_dir / "train_log.parquet", logs, TRAIN_LOG_SCHEMA)
             write_table(run_dir / "steps.parquet", steps_parts[0])
-            save_checkpoint(
-                run_dir,
-                {
-                    "episodes": episodes,
-                    "updates": updates,
-                    "pool_index": pool_index,
-                    "wall_time_s": wall,
-                    "online": online.state_dict(),
-                    "target": target.state_dict(),
-                    "optimizer": optimizer.state_dict(),
-                    "replay": replay.state_dict(),
-                    "sampler_rng": _rng_state(sampler.rng),
-                    "rng": _rng_state(rng),
-                    "torch_rng": torch.get_rng_state(),
-                    "recipe": _recipe_json(recipe),
-                    "feature_names": list(names),
-                    "code_version": __version__,
-                },
-            )
+            checkpoint(run_dir, state, recipe, names)
         if on_round is not None:
-            on_round(episodes)
+            on_round(state.episodes)
     envs.close()
 
-    # 6. outputs (the datasets were written with the last checkpoint)
-    contents = model_contents(online, recipe, names)
+    # 5. outputs (the datasets were written with the last checkpoint)
+    contents = model_contents(state.online, cell, names)
     atomic_write(run_dir / MODEL_FILE, lambda file: torch.save(contents, file))
     write_meta(
         run_dir,
@@ -478,11 +493,12 @@ def train(
         names,
         tables=["train_log.parquet", "steps.parquet"],
         model=MODEL_FILE,
-        episodes=episodes,
-        updates=updates,
-        action_scales=ACTION_SCALES.tolist(),
+        episodes=state.episodes,
+        updates=state.updates,
+        action_scales=actions.scales.tolist(),
     )
-    return summarize(run_dir, logs, updates, wall_before + time.perf_counter() - started, checkpoint_path is not None)
+    wall = wall_before + time.perf_counter() - started
+    return summarize(run_dir, logs, state.updates, wall, resumed_from is not None)
 
 
 def summarize(run_dir: Path, logs: list[dict], updates: int, wall_time_s: float, resumed: bool) -> dict:

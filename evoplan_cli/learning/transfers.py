@@ -10,11 +10,13 @@ Feasible payloads. With ``planning.tool_orientation: free`` RRT plans in all of 
 high obstacle it tilts the tool (by up to 90 degrees), so part of the shear is gravity (``level``
 keeps the tool down, see :mod:`~evoplan_cli.planning.level`); and at the plant's joint velocities
 the payload's centripetal acceleration is large. Neither shrinks with the acceleration scale. For every transfer
-:func:`shear_profile` gives the peak shear per kg of payload in each segment at a constant scale;
+:func:`shear_profile` gives the peak shear per kg of payload in each segment at a constant scale
+(the transfer's :class:`~evoplan_cli.timing.shear.ShearConstraint` for a nominal 1 kg object);
 an episode draws only transfers on which its payload stays under ``train.feasible_shear_fraction``
 of the violation limit at the largest reduction (so some action sequence avoids every violation).
-``train.velocity_scalings`` times every path once per factor on the joint velocity limits: slower
-paths whose shear comes mostly from acceleration, like the evaluation meander's.
+``train.velocity_scalings`` times every path once per factor on the joint velocity limits (on top of
+``timing.velocity_scaling``, :meth:`~evoplan_cli.cell.Cell.rrt_transfer`): slower paths whose shear
+comes mostly from acceleration, like the evaluation meander's.
 """
 
 from __future__ import annotations
@@ -25,19 +27,19 @@ from pathlib import Path
 import numpy as np
 import pyarrow.parquet as pq
 
-from evoplan_cli.baselines.force_model import shear_coefficients
+from evoplan_cli.cell import Cell
 from evoplan_cli.data import read_meta
 from evoplan_cli.errors import InputError
 from evoplan_cli.planning.pool import TransferPlanner, write_plans
-from evoplan_cli.plant import Plant
+from evoplan_cli.plant import Payload, Plant
 from evoplan_cli.recipe import Recipe
-from evoplan_cli.simulation.methods import Transfer
-from evoplan_cli.timing.parameterize import Trajectory
+from evoplan_cli.timing.parameterize import PathGrid
 from evoplan_cli.timing.path import JointPath
-from evoplan_cli.timing.retime import Retimer, Segment
+from evoplan_cli.timing.shear import ShearConstraint
+from evoplan_cli.timing.transfer import Transfer
 
-ACTION_SCALES = 1.0 - 0.1 * np.arange(6)  # the policy's choices: action k reduces the acceleration by 10 k %
 PLANNING_KEYS = ("robot", "scene", "planning", "timing")  # the recipe sections a pool depends on
+PER_KG = Payload(1.0)  # shears "per kg of payload" are those of a nominal 1 kg object on the strut
 
 
 def pool_seed(train_seed: int, index: int) -> int:
@@ -50,41 +52,16 @@ def pool_recipe(recipe: Recipe, train_seed: int, index: int) -> Recipe:
     return recipe if index == 0 else recipe.model_copy(update={"seed": pool_seed(train_seed, index)})
 
 
-class PathShear:
-    """Shear per kg of payload along one path's grid as a function of the timing (the oracle's force
-    model): at grid point i, F_xy = f0_i + fu_i u + fx_i x for a nominal 1 kg payload on the rigid
-    strut, exact at the grid points. Each interval is checked at both ends (its u with x_i and with
-    x_{i+1}), where the joint accelerations, hence the forces, peak."""
-
-    def __init__(self, kinematics: Plant, retimer: Retimer) -> None:
-        kinematics.set_payload(1.0)
-        model = shear_coefficients(kinematics, retimer.path, retimer.grid.s)
-        self.f0, self.fu, self.fx = model.f0, model.fu, model.fx
-        self.knot_index = retimer.grid.knot_index
-
-    def interval_peaks(self, start: int, x: np.ndarray, u: np.ndarray) -> np.ndarray:
-        """(n,) peak max(|F_x|, |F_y|) per kg (N/kg) on the n intervals from grid index ``start``,
-        with path states x (n+1,) (rad/s)^2 and controls u (n,) rad/s^2."""
-        i = start + np.arange(len(u))
-        begin = self.f0[i] + self.fu[i] * u[:, None] + self.fx[i] * x[:-1, None]
-        end = self.f0[i + 1] + self.fu[i + 1] * u[:, None] + self.fx[i + 1] * x[1:, None]
-        return np.maximum(np.abs(begin).max(axis=1), np.abs(end).max(axis=1))
-
-    def segment_peak(self, segment: Segment) -> float:
-        """Peak shear per kg of one retimed segment, N/kg."""
-        return float(self.interval_peaks(int(self.knot_index[segment.knot]), segment.x_grid, segment.u_grid).max())
-
-    def profile(self, trajectory: Trajectory) -> np.ndarray:
-        """(K-1,) peak shear per kg in each path segment of a whole-path trajectory, N/kg."""
-        peaks = self.interval_peaks(0, trajectory.x_grid, trajectory.u_grid)
-        return np.maximum.reduceat(peaks, self.knot_index[:-1])
+def shear_per_kg(kinematics: Plant, grid: PathGrid) -> ShearConstraint:
+    """The shear constraint on ``grid`` per kg of payload (of :data:`PER_KG`), N/kg."""
+    return ShearConstraint.on_grid(kinematics, grid, kinematics.payload_body(PER_KG))
 
 
-def shear_profile(plant: Plant, transfer: Transfer, scale: float) -> np.ndarray:
+def shear_profile(kinematics: Plant, transfer: Transfer, scale: float) -> np.ndarray:
     """(K-1,) peak shear per kg of payload (N/kg) in each segment of ``transfer`` run at the constant
-    acceleration ``scale`` (``plant``: kinematics only; its payload is set to 1 kg)."""
+    acceleration ``scale`` (``kinematics``: the arm model, forward kinematics only)."""
     retimer = transfer.retimer()
-    return PathShear(plant, retimer).profile(retimer.run(np.full(retimer.n_segments, scale)))
+    return shear_per_kg(kinematics, retimer.grid).profile(retimer.run(np.full(retimer.n_segments, scale)))
 
 
 @dataclass(frozen=True)
@@ -105,24 +82,17 @@ class TransferPool:
         return fits if len(fits) else np.array([int(np.argmin(self.slowest_peak))])
 
 
-def _transfers_from_folder(folder: Path, recipe: Recipe, plant: Plant) -> list[Transfer]:
+def _transfers_from_folder(folder: Path, cell: Cell) -> list[Transfer]:
     plans = pq.read_table(folder / "plans.parquet").to_pandas()
     waypoints = pq.read_table(folder / "trajectories.parquet").to_pandas()
-    timing = recipe.timing
-    velocity = plant.velocity_limit * timing.velocity_scaling
-    acceleration = plant.acceleration_limit * timing.acceleration_scaling
-    scalings = recipe.train.velocity_scalings
+    scalings = cell.recipe.train.velocity_scalings
     transfers = []
     for plan in plans[plans.status == "success"].itertuples():
         rows = waypoints[waypoints.plan_id == plan.plan_id].sort_values("waypoint_index")
         path = JointPath(np.stack(rows.q.to_numpy()))
         for factor in scalings:
             name = f"rrt-{plan.plan_id}" + (f"-v{factor:g}" if len(scalings) > 1 else "")
-            transfers.append(
-                Transfer(
-                    name, path, velocity * factor, acceleration, timing.grid_per_segment, float(plan.obstacle_height_m)
-                )
-            )
+            transfers.append(cell.rrt_transfer(name, path, float(plan.obstacle_height_m), factor))
     return transfers
 
 
@@ -137,16 +107,17 @@ def _cached(folder: Path, recipe: Recipe) -> bool:
     return files and all(stored.get(key) == current[key] for key in (*PLANNING_KEYS, "seed"))
 
 
-def load_pool(run_dir: Path, recipe: Recipe, plant: Plant, train_seed: int, index: int) -> TransferPool:
+def load_pool(run_dir: Path, cell: Cell, train_seed: int, index: int) -> TransferPool:
     """Pool ``index`` of the run: read from ``run_dir/pools`` if planned before, else planned and cached."""
-    planning = pool_recipe(recipe, train_seed, index)
+    planning = pool_recipe(cell.recipe, train_seed, index)
     folder = Path(run_dir) / "pools" / f"{index:03d}"
     if not _cached(folder, planning):
-        write_plans(folder, planning, TransferPlanner(planning, plant).pool())
+        write_plans(folder, planning, TransferPlanner(planning, cell.plant).pool())
     try:
-        transfers = _transfers_from_folder(folder, planning, plant)
+        transfers = _transfers_from_folder(folder, cell)
     except (OSError, ValueError, KeyError) as e:
         raise InputError(f"{folder}: unreadable transfer pool ({e}); delete the folder to re-plan") from None
     if not transfers:
-        raise InputError(f"{recipe.source}: planning.queries: no transfer of pool {index} could be planned")
-    return TransferPool(transfers, [shear_profile(plant, tr, ACTION_SCALES[-1]) for tr in transfers])
+        raise InputError(f"{cell.recipe.source}: planning.queries: no transfer of pool {index} could be planned")
+    slowest = cell.actions.scale(len(cell.actions) - 1)
+    return TransferPool(transfers, [shear_profile(cell.plant, tr, slowest) for tr in transfers])

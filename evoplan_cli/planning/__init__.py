@@ -2,13 +2,8 @@
 of the executed spline, the pool of pallet -> conveyor transfers, and the evaluation meander."""
 
 from evoplan_cli.planning.ik import IKError, solve_ik, tool_down_pose
-from evoplan_cli.planning.meander import (
-    meander_trajectory,
-    meander_waypoints,
-    payload_acceleration,
-    peak_horizontal_acceleration,
-)
-from evoplan_cli.planning.pool import PlannedTransfer, TransferPlanner, run_plan
+from evoplan_cli.planning.meander import meander_waypoints, payload_acceleration, peak_horizontal_acceleration
+from evoplan_cli.planning.pool import PlannedTransfer, TransferPlanner
 from evoplan_cli.planning.rrt import GeometricPlan, plan_joint_path
 from evoplan_cli.planning.scene import Scene, Workcell, build_scene, robot_geometry
 
@@ -20,13 +15,11 @@ __all__ = [
     "TransferPlanner",
     "Workcell",
     "build_scene",
-    "meander_trajectory",
     "meander_waypoints",
     "payload_acceleration",
     "peak_horizontal_acceleration",
     "plan_joint_path",
     "robot_geometry",
-    "run_plan",
     "solve_ik",
     "tool_down_pose",
 ]

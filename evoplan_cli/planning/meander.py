@@ -3,7 +3,7 @@
 Never used in training: it tests whether a policy transfers to a path it has not seen. The joint
 path is the spline through the IK solutions of the recipe's Cartesian points, each IK seeded with the
 previous solution so that the arm stays on one continuous branch; it is timed with the meander's own
-joint limits (recipe ``evaluation_path``), chosen so that the horizontal acceleration of the payload's
+joint limits (recipe ``evaluation_path``, see :attr:`evoplan_cli.cell.Cell.meander`), chosen so that the horizontal acceleration of the payload's
 centre of mass, per sensor axis (the axes of the shear forces F_x, F_y), peaks near 6 m/s^2: about
 15 N at 2.5 kg and 30 N at 4.89 kg (DESIGN.md calibration). Measured for ``paper-ur5.yaml``
 (pi rad/s, 8 rad/s^2): 3.12 s, 5.8 m/s^2 per axis (6.8 m/s^2 for the horizontal vector), peak
@@ -17,9 +17,8 @@ import numpy as np
 from evoplan_cli.planning.ik import solve_ik, tool_down_pose
 from evoplan_cli.plant.model import Plant
 from evoplan_cli.plant.strut_wrench import mount_motion
-from evoplan_cli.recipe import EvaluationPathSection, TimingSection
-from evoplan_cli.timing.parameterize import Trajectory, time_parameterize
-from evoplan_cli.timing.path import JointPath
+from evoplan_cli.recipe import EvaluationPathSection
+from evoplan_cli.timing.parameterize import Trajectory
 
 
 def meander_points(config: EvaluationPathSection) -> np.ndarray:
@@ -38,32 +37,6 @@ def meander_waypoints(plant: Plant, config: EvaluationPathSection) -> np.ndarray
         seed = solve_ik(plant, tool_down_pose(point, config.yaw_rad), seeds=[seed], restarts=0)
         waypoints.append(seed)
     return np.array(waypoints)
-
-
-def meander_limits(plant: Plant, config: EvaluationPathSection) -> tuple[np.ndarray, np.ndarray]:
-    """The meander's joint velocity (rad/s) and acceleration (rad/s^2) limits; default the plant's."""
-    velocity = (
-        plant.velocity_limit if config.velocity_limit_rad_s is None else np.full(plant.nq, config.velocity_limit_rad_s)
-    )
-    acceleration = (
-        plant.acceleration_limit
-        if config.acceleration_limit_rad_s2 is None
-        else np.full(plant.nq, config.acceleration_limit_rad_s2)
-    )
-    return velocity, acceleration
-
-
-def meander_trajectory(plant: Plant, config: EvaluationPathSection, timing: TimingSection) -> Trajectory:
-    """The meander's "original" trajectory: time-optimal under its limits and the recipe's scaling."""
-    velocity, acceleration = meander_limits(plant, config)
-    return time_parameterize(
-        JointPath(meander_waypoints(plant, config)),
-        velocity,
-        acceleration,
-        timing.velocity_scaling,
-        timing.acceleration_scaling,
-        timing.grid_per_segment,
-    )
 
 
 def payload_acceleration(plant: Plant, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:

@@ -24,7 +24,7 @@ from evoplan_cli.planning.ik import IKError, solve_ik, tool_down_pose
 from evoplan_cli.planning.level import JointSubspace
 from evoplan_cli.planning.rrt import GeometricPlan, plan_joint_path
 from evoplan_cli.planning.scene import Workcell
-from evoplan_cli.plant.model import Plant, load_plant
+from evoplan_cli.plant.model import Plant
 from evoplan_cli.recipe import Recipe, ToolPose
 from evoplan_cli.timing.parameterize import Trajectory, time_parameterize
 
@@ -124,19 +124,12 @@ def obstacle_heights(recipe: Recipe) -> np.ndarray:
     return np.random.default_rng(recipe.seed).uniform(low, high, recipe.planning.queries)
 
 
-def _recipe_plant(recipe: Recipe) -> Plant:
-    try:
-        return load_plant(recipe.robot)
-    except InputError as e:
-        raise InputError(f"{recipe.source}: robot: {e}") from None
-
-
 class TransferPlanner:
-    """Plans pallet -> conveyor transfers for one recipe (collision models loaded once)."""
+    """Plans pallet -> conveyor transfers for one recipe on ``plant`` (collision models loaded once)."""
 
-    def __init__(self, recipe: Recipe, plant: Plant | None = None) -> None:
+    def __init__(self, recipe: Recipe, plant: Plant) -> None:
         self.recipe = recipe
-        self.plant = plant if plant is not None else _recipe_plant(recipe)
+        self.plant = plant
         self.lower, self.upper = planning_box(self.plant, recipe)
         self.space = planning_space(self.plant, recipe)
         self.workcell = Workcell(self.plant, recipe.scene, 0.5 * recipe.planning.max_motion_step_m)
@@ -222,19 +215,6 @@ def summarize(transfers: list[PlannedTransfer]) -> dict:
         "median_solve_time_s": statistics.median(tr.plan.solve_time_s for tr in solved) if solved else None,
         "median_duration_s": statistics.median(tr.trajectory.duration for tr in solved) if solved else None,
     }
-
-
-def default_out(recipe: Recipe) -> Path:
-    """``datasets/plan-<recipe stem>`` (relative to the working directory)."""
-    return Path("datasets") / f"plan-{recipe.source.stem}"
-
-
-def run_plan(recipe: Recipe, out: Path | None = None) -> dict:
-    """The ``evoplan plan`` command: plan the recipe's pool and write it to ``out``; returns the summary."""
-    folder = Path(out) if out is not None else default_out(recipe)
-    transfers = TransferPlanner(recipe).pool()
-    write_plans(folder, recipe, transfers)
-    return {**summarize(transfers), "out": str(folder)}
 
 
 def summary_text(summary: dict) -> str:

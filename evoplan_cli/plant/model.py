@@ -64,11 +64,15 @@ class Plant:
     ) -> None:
         """Attach a payload of ``mass_kg`` with its centre moved by ``com_offset_m`` (sensor frame)."""
         payload = Payload(float(mass_kg), tuple(float(c) for c in com_offset_m))  # type: ignore[arg-type]
-        body = payload_inertia(self.payload_config, payload)
+        body = self.payload_body(payload)
         sensor_in_joint = self.model.frames[self.sensor_frame_id].placement
         self.model.inertias[self.flange_joint_id] = self._arm_inertia + sensor_in_joint.act(body)
         self.payload = payload
         self._payload_inertia = body
+
+    def payload_body(self, payload: Payload) -> pin.Inertia:
+        """Strut + ``payload`` about the sensor origin, sensor frame (the plant's own payload unchanged)."""
+        return payload_inertia(self.payload_config, payload)
 
     def payload_spatial_inertia(self) -> pin.Inertia:
         """Strut + object about the sensor origin, sensor frame."""

@@ -18,21 +18,39 @@ from typing import Callable, Protocol
 
 import numpy as np
 
-from evoplan_cli.plant import FEATURE_GROUPS, Payload
+from evoplan_cli.plant import Payload
+from evoplan_cli.recipe import ExecutionSection, LimitsSection, ServoSection
+from evoplan_cli.simulation.observation import ObservationBuilder
 from evoplan_cli.simulation.plant_interface import StrutPlant, TickReadings
-from evoplan_cli.simulation.servo import ServoModel
+from evoplan_cli.simulation.servo import ServoState
 from evoplan_cli.timing.parameterize import Trajectory
 from evoplan_cli.timing.retime import Retimer
 
 
 @dataclass(frozen=True)
 class ExecutionSettings:
-    rate_hz: float = 1000.0
-    violation_n: float = 15.0  # |F_x| or |F_y| above this is a violation (paper: +-15 N)
-    drop_n: float = 25.0  # above this the object falls (paper: -25 N)
-    settle_s: float = 0.1  # rest before the motion: static readings for observation 0 / identification
-    feature_mask: tuple[str, ...] = ()  # feature groups zeroed in the observation (e.g. ("accel",))
-    servo: ServoModel | None = None  # None: ideal tracking
+    """How the executor runs a transfer: the recipe's ``execution`` and ``limits`` sections (their
+    defaults are the only ones), built with :meth:`from_sections`."""
+
+    rate_hz: float  # control rate
+    violation_n: float  # |F_x| or |F_y| above this is a violation (paper: +-15 N)
+    drop_n: float  # above this the object falls (paper: -25 N)
+    settle_s: float  # rest before the motion: static readings for observation 0 / identification
+    feature_mask: tuple[str, ...]  # feature groups zeroed in the observation (e.g. ("accel",))
+    servo: ServoSection | None  # None: ideal tracking
+
+    @classmethod
+    def from_sections(
+        cls, execution: ExecutionSection = ExecutionSection(), limits: LimitsSection = LimitsSection()
+    ) -> "ExecutionSettings":
+        return cls(
+            rate_hz=execution.rate_hz,
+            violation_n=limits.violation_n,
+            drop_n=limits.drop_n,
+            settle_s=execution.settle_s,
+            feature_mask=tuple(execution.feature_mask),
+            servo=execution.servo,
+        )
 
     @property
     def dt(self) -> float:
@@ -120,23 +138,6 @@ def _slice(readings: TickReadings, stop: int) -> TickReadings:
     return TickReadings(*(getattr(readings, f)[:stop] for f in TickReadings.__dataclass_fields__))
 
 
-def observation(readings: TickReadings, q: np.ndarray, qd: np.ndarray, mask: tuple[str, ...]) -> np.ndarray:
-    """The 24 features (DESIGN.md order) at the last tick of ``readings``: measured F, T, mount V, measured A, q, qd."""
-    features = np.concatenate(
-        [
-            readings.measured_force[-1],
-            readings.measured_torque[-1],
-            readings.velocity[-1],
-            readings.measured_accel[-1],
-            q[-1],
-            qd[-1],
-        ]
-    )
-    for group in mask:
-        features[list(FEATURE_GROUPS[group])] = 0.0
-    return features
-
-
 def rest_readings(
     plant: StrutPlant, payload: Payload, q_start: np.ndarray, settings: ExecutionSettings, seed: int
 ) -> TickReadings:
@@ -151,8 +152,8 @@ def rest_readings(
 class Execution:
     """One transfer in progress, advanced one waypoint at a time (what a learning environment steps).
 
-    After construction the arm has rested at ``q_start``; ``observation`` is the 24-feature vector at
-    the current waypoint ``k``. ``step(scale)`` runs segment k -> k+1 at that acceleration scale and
+    After construction the arm has rested at ``q_start``; ``observation`` is the 24 sensor features
+    (:class:`~evoplan_cli.simulation.observation.ObservationBuilder`) at the current waypoint ``k``. ``step(scale)`` runs segment k -> k+1 at that acceleration scale and
     returns whether it violated the force limit; ``done`` is set at the last waypoint or on a drop.
     """
 
@@ -162,19 +163,20 @@ class Execution:
         plant: StrutPlant,
         payload: Payload,
         q_start: np.ndarray,
-        settings: ExecutionSettings = ExecutionSettings(),
+        settings: ExecutionSettings,
         seed: int = 0,
     ) -> None:
         self.timing, self.plant, self.settings = timing, plant, settings
         self.rest = rest_readings(plant, payload, q_start, settings, seed)
         self.rest_q = np.repeat(np.asarray(q_start, dtype=float)[None], len(self.rest.force), axis=0)
-        self.servo = settings.servo.start(q_start, settings.dt) if settings.servo is not None else None
+        self.servo = ServoState(settings.servo, q_start, settings.dt) if settings.servo is not None else None
+        self.features = ObservationBuilder(settings.feature_mask)
         self.k, self.dropped = 0, False
         self._tick, self._t_knot, self._sdot = 0, 0.0, 0.0
         self._parts: list[TickReadings] = []
         self._states: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []  # t, q, qd, qdd
         self._decisions: list[tuple[np.ndarray, float, bool, float]] = []  # observation, scale, violated, time
-        self.observation = observation(self.rest, self.rest_q, np.zeros_like(self.rest_q), settings.feature_mask)
+        self.observation = self.features.sensor_features(self.rest, self.rest_q, np.zeros_like(self.rest_q))
 
     @property
     def done(self) -> bool:
@@ -205,7 +207,7 @@ class Execution:
         self._parts.append(readings)
         self._states.append((t, q, qd, qdd))
         if len(t):
-            self.observation = observation(readings, q, qd, settings.feature_mask)
+            self.observation = self.features.sensor_features(readings, q, qd)
         self.k += 1
         self._tick, self._t_knot, self._sdot = n_end, t_end, float(piece.sdot_grid[-1])
         return violated
@@ -240,7 +242,7 @@ def execute(
     plant: StrutPlant,
     payload: Payload,
     q_start: np.ndarray,
-    settings: ExecutionSettings = ExecutionSettings(),
+    settings: ExecutionSettings,
     controller: Controller = full_speed,
     seed: int = 0,
 ) -> Episode:

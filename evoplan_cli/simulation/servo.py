@@ -7,33 +7,27 @@ Each joint follows the reference as a critically damped (by default) second-orde
 
 integrated with semi-implicit Euler at the control period. ``feedforward`` k_ff in [0, 1] sets how
 much of the reference acceleration the drive knows in advance (1: no lag for a reference that starts
-on the arm's state).
+on the arm's state). The parameters are the recipe's ``execution.servo`` section
+(:class:`~evoplan_cli.recipe.ServoSection`: ``bandwidth_hz``, the natural frequency of the position
+loop, ``damping`` and ``feedforward``).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
+from evoplan_cli.recipe import ServoSection
 
-@dataclass(frozen=True)
-class ServoModel:
-    bandwidth_hz: float = 8.0  # natural frequency of the position loop
-    damping: float = 1.0
-    feedforward: float = 0.0
-    settle_tolerance_rad: float = 1e-3
-    max_settle_s: float = 1.0
-
-    def start(self, q0: np.ndarray, dt: float) -> "ServoState":
-        return ServoState(self, np.array(q0, dtype=float), dt)
+SETTLE_TOLERANCE_RAD = 1e-3  # after the reference stops, the arm has settled within this of it
+MAX_SETTLE_S = 1.0  # and waits at most this long for it
 
 
 class ServoState:
-    """The arm's actual joint state under the servo, advanced tick by tick."""
+    """The arm's actual joint state under the servo, advanced tick by tick from rest at ``q0``."""
 
-    def __init__(self, model: ServoModel, q0: np.ndarray, dt: float) -> None:
+    def __init__(self, model: ServoSection, q0: np.ndarray, dt: float) -> None:
         self.model, self.dt = model, dt
+        q0 = np.array(q0, dtype=float)
         self.q, self.qd = q0.copy(), np.zeros_like(q0)
         self.omega = 2.0 * np.pi * model.bandwidth_hz
         self._last_ref = q0.copy()
@@ -58,12 +52,12 @@ class ServoState:
         return q, qd, qdd
 
     def settle(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Ticks after the reference stopped, until the error is within tolerance (at most max_settle_s)."""
+        """Ticks after the reference stopped, until the error is within tolerance (at most MAX_SETTLE_S)."""
         zero = np.zeros_like(self.q)
         rows: list[np.ndarray] = []
-        for _ in range(int(self.model.max_settle_s / self.dt)):
+        for _ in range(int(MAX_SETTLE_S / self.dt)):
             at_rest = np.max(np.abs(self.qd)) < 1e-2
-            if at_rest and np.max(np.abs(self._last_ref - self.q)) < self.model.settle_tolerance_rad:
+            if at_rest and np.max(np.abs(self._last_ref - self.q)) < SETTLE_TOLERANCE_RAD:
                 break
             qdd = self._tick(self._last_ref, zero, zero)
             rows.append(np.concatenate([self.q, self.qd, qdd]))

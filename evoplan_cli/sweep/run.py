@@ -23,8 +23,10 @@ import pandas as pd
 import pyarrow as pa
 import pyarrow.dataset as ds
 
+from evoplan_cli.cell import Cell
 from evoplan_cli.data import atomic_write, write_table
 from evoplan_cli.errors import InputError
+from evoplan_cli.evaluation.pipeline import train_and_evaluate
 from evoplan_cli.recipe import load_recipe
 from evoplan_cli.sweep.grid import RunSpec
 
@@ -37,12 +39,10 @@ def run_folder(sweep_dir: Path, spec: RunSpec) -> Path:
 
 def execute_run(recipe_path: str, spec: RunSpec, sweep_dir: str) -> dict:
     """One run of the grid, in whatever process or Ray worker it lands: train, evaluate, mark done."""
-    from evoplan_cli.evaluation.pipeline import train_and_evaluate
-
     folder = run_folder(Path(sweep_dir), spec)
     try:
         recipe = load_recipe(recipe_path, spec.overrides())
-        summary = train_and_evaluate(recipe, folder)
+        summary = train_and_evaluate(Cell.from_recipe(recipe), folder)
     except Exception as e:  # a failed run is a row of the sweep report, never the end of the sweep
         last = traceback.format_exception_only(type(e), e)[-1].strip()
         return {"run_id": spec.run_id, "status": "failed", "error": last}

@@ -1,0 +1,166 @@
+"""The composition root: what every stage of a run shares, built once from a recipe.
+
+    cell = Cell.from_recipe(recipe)
+
+- ``cell.plant``: the arm's Pinocchio model (kinematics; nobody attaches a payload to it);
+- ``cell.settings``: the executor's settings (``execution`` and ``limits``);
+- ``cell.actions``: the action space of the per-waypoint policy (the paper's six reductions);
+- ``cell.worst_case``: the heaviest payload of the plant's payload definition (``speed-adjust-worst-case``);
+- ``cell.strut_plant(section)``: a fresh executor plant (the rigid Pinocchio strut or the FMU, each with
+  its own Pinocchio model, so that no two share a payload) of ``plant`` or ``eval.plant``;
+- ``cell.meander`` and ``cell.rrt_transfer(...)``: the evaluation meander and the RRT transfers as
+  :class:`~evoplan_cli.timing.transfer.Transfer`, timed under the limits below;
+- ``cell.planner``: the pallet -> conveyor planner (collision models loaded once).
+
+Transfer limits (``timing``): ``velocity_scaling`` and ``acceleration_scaling`` are fractions of the
+plant's joint limits and apply to every RRT transfer (the planned pool, the training transfers,
+``simulate --path rrt``, the depalletizing shift). The meander is timed under ``evaluation_path``'s
+own limits: ``velocity_limit_rad_s`` and ``acceleration_limit_rad_s2`` are absolute (not scaled);
+where they are left out, the plant's limits times the scaling.
+
+A cell pickles as its recipe and is rebuilt on the other side, so worker processes build their own.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from functools import cached_property, partial
+
+import numpy as np
+
+from evoplan_cli.errors import InputError
+from evoplan_cli.fmu.archive import open_fmu
+from evoplan_cli.fmu.plant import FmuStrutPlant, resolve_channels
+from evoplan_cli.planning.meander import meander_waypoints
+from evoplan_cli.planning.pool import PlannedTransfer, TransferPlanner
+from evoplan_cli.plant import Payload, Plant, load_plant
+from evoplan_cli.recipe import PlantSection, Recipe
+from evoplan_cli.simulation.executor import ExecutionSettings
+from evoplan_cli.simulation.plant_interface import PinocchioStrutPlant, StrutPlant
+from evoplan_cli.timing.actions import PAPER_ACTIONS, ActionSpace
+from evoplan_cli.timing.path import JointPath
+from evoplan_cli.timing.transfer import Transfer
+
+#: Makes a fresh executor plant (picklable: worker processes call it).
+PlantFactory = Callable[[], StrutPlant]
+
+
+def recipe_plant(recipe: Recipe) -> Plant:
+    """The recipe's robot, or an :class:`InputError` naming ``robot``."""
+    try:
+        return load_plant(recipe.robot)
+    except InputError as e:
+        raise InputError(f"{recipe.source}: robot: {e}") from None
+
+
+class Cell:
+    """The shared objects of one recipe (module docstring)."""
+
+    def __init__(
+        self, recipe: Recipe, plant: Plant, settings: ExecutionSettings, actions: ActionSpace, worst_case: Payload
+    ) -> None:
+        self.recipe = recipe
+        self.plant = plant
+        self.settings = settings
+        self.actions = actions
+        self.worst_case = worst_case
+
+    @classmethod
+    def from_recipe(cls, recipe: Recipe) -> "Cell":
+        """The cell of ``recipe``: every shared object is built here (or, the costly ones, on first use)."""
+        plant = recipe_plant(recipe)
+        return cls(
+            recipe,
+            plant,
+            ExecutionSettings.from_sections(recipe.execution, recipe.limits),
+            PAPER_ACTIONS,
+            Payload(plant.payload_config.mass_range_kg[1]),
+        )
+
+    def __reduce__(self) -> tuple:
+        return Cell.from_recipe, (self.recipe,)
+
+    # --- the plant that carries the payload --------------------------------------------------------
+
+    @property
+    def evaluation_plant(self) -> PlantSection:
+        """The plant the evaluation runs on: ``eval.plant``, default the recipe's (training) ``plant``."""
+        return self.recipe.eval.plant or self.recipe.plant
+
+    def strut_plant(self, section: PlantSection | None = None) -> StrutPlant:
+        """A fresh executor plant of ``section`` (default the recipe's ``plant``) on its own arm model."""
+        section = section if section is not None else self.recipe.plant
+        plant = recipe_plant(self.recipe)
+        if section.kind == "pinocchio":
+            return PinocchioStrutPlant(plant, self.settings.dt)
+        try:
+            fmu = open_fmu(section.fmu)
+        except InputError as e:
+            raise InputError(f"{self.recipe.source}: plant.fmu: {e}") from None
+        return FmuStrutPlant(plant, fmu, section.mapping, section.parameters, self.settings.dt)
+
+    def strut_plants(self, section: PlantSection | None = None) -> PlantFactory:
+        """A factory of fresh executor plants of ``section`` (picklable, for worker processes)."""
+        return partial(Cell.strut_plant, self, section)
+
+    def check_evaluation_plant(self) -> None:
+        """An FMU ``eval.plant`` must open and map before any work starts (:class:`InputError` naming it)."""
+        section = self.recipe.eval.plant
+        if section is None or section.kind != "fmu":
+            return
+        try:
+            resolve_channels(open_fmu(section.fmu), section.mapping, section.parameters)
+        except InputError as e:
+            raise InputError(f"{self.recipe.source}: eval.plant: {e}") from None
+
+    # --- transfers -------------------------------------------------------------------------------
+
+    @cached_property
+    def planner(self) -> TransferPlanner:
+        """The planner of the recipe's pallet -> conveyor transfers."""
+        return TransferPlanner(self.recipe, self.plant)
+
+    def rrt_transfer(
+        self, name: str, path: JointPath, obstacle_height_m: float, velocity_factor: float = 1.0
+    ) -> Transfer:
+        """An RRT path timed under the plant's limits times ``timing.*_scaling`` (and ``velocity_factor``
+        on the velocity: ``train.velocity_scalings``)."""
+        timing = self.recipe.timing
+        return Transfer(
+            name,
+            path,
+            self.plant.velocity_limit * timing.velocity_scaling * velocity_factor,
+            self.plant.acceleration_limit * timing.acceleration_scaling,
+            timing.grid_per_segment,
+            obstacle_height_m,
+        )
+
+    def planned_transfer(self, planned: PlannedTransfer, name: str | None = None) -> Transfer:
+        """The transfer of a successful planning query (default name ``rrt-<plan_id>``)."""
+        assert planned.plan.path is not None, "a failed query has no path"
+        return self.rrt_transfer(name or f"rrt-{planned.plan_id}", planned.plan.path, planned.obstacle_height_m)
+
+    def meander_limits(self) -> tuple[np.ndarray, np.ndarray]:
+        """The meander's joint velocity (rad/s) and acceleration (rad/s^2) limits (module docstring)."""
+        path, timing, plant = self.recipe.evaluation_path, self.recipe.timing, self.plant
+        assert path is not None
+        velocity = (
+            plant.velocity_limit * timing.velocity_scaling
+            if path.velocity_limit_rad_s is None
+            else np.full(plant.nq, path.velocity_limit_rad_s)
+        )
+        acceleration = (
+            plant.acceleration_limit * timing.acceleration_scaling
+            if path.acceleration_limit_rad_s2 is None
+            else np.full(plant.nq, path.acceleration_limit_rad_s2)
+        )
+        return velocity, acceleration
+
+    @cached_property
+    def meander(self) -> Transfer:
+        """The evaluation meander (paper Fig. 6); :class:`InputError` if the recipe defines none."""
+        if self.recipe.evaluation_path is None:
+            raise InputError(f"{self.recipe.source}: evaluation_path: the recipe defines no evaluation path")
+        velocity, acceleration = self.meander_limits()
+        path = JointPath(meander_waypoints(self.plant, self.recipe.evaluation_path))
+        return Transfer("meander", path, velocity, acceleration, self.recipe.timing.grid_per_segment)

@@ -1,0 +1,21 @@
+"""`evoplan export`: the executed trajectories of a simulate or eval output for ROS / MoveIt replay."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from evoplan_cli.export.ros import export_ros
+
+
+def default_out(run_dir: Path, fmt: str) -> Path:
+    """``RUN_DIR/export-<format>``."""
+    return Path(run_dir) / f"export-{fmt}"
+
+
+def run(run_dir: Path, fmt: str, encoding: str, rate_hz: float, out: Path | None) -> tuple[dict, str]:
+    folder = Path(out) if out is not None else default_out(run_dir, fmt)
+    files = export_ros(run_dir, folder, encoding, rate_hz)
+    return {
+        "out": str(folder),
+        "files": [str(f) for f in files],
+    }, f"wrote {len(files)} JointTrajectory messages to {folder}"

@@ -1,0 +1,21 @@
+"""`evoplan train`: train the recipe's LSTM-Q policy into a run folder."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from evoplan_cli.cell import Cell
+from evoplan_cli.learning.train import summary_text, train
+from evoplan_cli.recipe import Recipe, load_recipe
+
+
+def default_run_dir(recipe: Recipe) -> Path:
+    """``runs/<recipe stem>`` (relative to the working directory)."""
+    return Path("runs") / recipe.source.stem
+
+
+def run(recipe_path: str, overrides: list[str], out: Path | None, resume: bool, quiet: bool) -> tuple[dict, str]:
+    recipe = load_recipe(recipe_path, overrides)
+    run_dir = Path(out) if out is not None else default_run_dir(recipe)
+    summary = train(Cell.from_recipe(recipe), run_dir, resume=resume, progress=False if quiet else None)
+    return summary, summary_text(summary)

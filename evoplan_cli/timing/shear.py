@@ -1,0 +1,70 @@
+"""The strut shear along a path as a constraint in canonical form, linear in the path timing.
+
+Along a path q(s) with the path velocity sdot and acceleration sddot, qd = q' sdot and
+qdd = q' sddot + q'' sdot^2. The strut wrench is affine in qdd and quadratic in qd, so at every grid
+point s_i the shear (F_x, F_y) of a rigid payload is
+
+    F_xy(s_i) = a_i sddot + b_i sdot^2 + c_i,
+
+with c = F(q, 0, 0) (gravity), a = F(q, 0, q') - c and b = F(q, q', q'') - c: three batched
+strut-wrench evaluations give the exact coefficients (no linearisation). Every consumer reduces to
+this one form, as TOPP-RA's constraints do: the oracle imposes |F_xy| <= F_limit as linear rows in
+(sddot, sdot^2), the plan preview and the training pool's feasibility filter evaluate it on retimed
+segments. The payload's spatial inertia is an argument (the plant's kinematics only move the mount).
+
+Like the joint acceleration rows of :mod:`~evoplan_cli.timing.parameterize`, an interval's shear is
+checked at both of its ends (its sddot with sdot^2 at s_i and at s_{i+1}), where the joint
+accelerations, hence the forces, peak.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from evoplan_cli.plant import Plant, mount_motion, wrench_from_motion
+from evoplan_cli.timing.parameterize import PathGrid, Trajectory
+from evoplan_cli.timing.retime import Segment
+
+
+@dataclass(frozen=True)
+class ShearConstraint:
+    """F_xy = a sddot + b sdot^2 + c at the N+1 points of a path grid: a, b, c (N+1, 2) in N per
+    (rad/s^2), N per (rad/s)^2 and N; ``knot_index`` (K,) the grid index of each path knot."""
+
+    a: np.ndarray
+    b: np.ndarray
+    c: np.ndarray
+    knot_index: np.ndarray
+
+    @classmethod
+    def on_grid(cls, kinematics: Plant, grid: PathGrid, body: pin.Inertia) -> "ShearConstraint":
+        """The shear of ``body`` (strut + payload about the sensor origin, sensor frame) on ``grid``;
+        ``kinematics``: the arm model whose sensor frame carries it."""
+        q, dq, ddq = grid.path.evaluate(grid.s)
+        zero = np.zeros_like(q)
+
+        def shear(v: np.ndarray, a: np.ndarray) -> np.ndarray:
+            return wrench_from_motion(body, mount_motion(kinematics, q, v, a)).shear
+
+        c = shear(zero, zero)
+        return cls(a=shear(zero, dq) - c, b=shear(dq, ddq) - c, c=c, knot_index=grid.knot_index)
+
+    def interval_peaks(self, start: int, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """(n,) peak max(|F_x|, |F_y|) (N) on the n intervals from grid index ``start``, with path
+        states x = sdot^2 (n+1,) (rad/s)^2 and controls u = sddot (n,) rad/s^2."""
+        i = start + np.arange(len(u))
+        begin = self.c[i] + self.a[i] * u[:, None] + self.b[i] * x[:-1, None]
+        end = self.c[i + 1] + self.a[i + 1] * u[:, None] + self.b[i + 1] * x[1:, None]
+        return np.maximum(np.abs(begin).max(axis=1), np.abs(end).max(axis=1))
+
+    def segment_peak(self, segment: Segment) -> float:
+        """Peak shear of one retimed segment, N."""
+        return float(self.interval_peaks(int(self.knot_index[segment.knot]), segment.x_grid, segment.u_grid).max())
+
+    def profile(self, trajectory: Trajectory) -> np.ndarray:
+        """(K-1,) peak shear in each path segment of a whole-path trajectory on the grid, N."""
+        peaks = self.interval_peaks(0, trajectory.x_grid, trajectory.u_grid)
+        return np.maximum.reduceat(peaks, self.knot_index[:-1])
