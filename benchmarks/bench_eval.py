@@ -16,8 +16,9 @@ import tempfile
 import time
 from pathlib import Path
 
+from evoplan_cli.cell import Cell
 from evoplan_cli.evaluation.runner import METHODS, MeanderRunner, eval_trials, run_eval
-from evoplan_cli.learning import train
+from evoplan_cli.learning.train import train
 from evoplan_cli.recipe import load_recipe
 
 STAND_IN = ["train.episodes=64", "train.learning_starts=16", "train.n_envs=8", "planning.queries=4"]
@@ -25,7 +26,7 @@ STAND_IN = ["train.episodes=64", "train.learning_starts=16", "train.n_envs=8", "
 
 def per_episode(recipe_path: str, model: Path, trials: int) -> dict[str, float]:
     recipe = load_recipe(recipe_path)
-    runner = MeanderRunner(recipe, model)
+    runner = MeanderRunner(Cell.from_recipe(recipe), model)
     chosen = eval_trials(recipe)[:trials]
     seconds = {}
     for method in METHODS:
@@ -41,7 +42,7 @@ def whole_eval(recipe_path: str, model: Path, workers: int) -> dict[str, float]:
     recipe = load_recipe(recipe_path, [f"eval.workers={workers}"])
     with tempfile.TemporaryDirectory() as out:
         start = time.perf_counter()
-        run_eval(recipe, model, Path(out))
+        run_eval(Cell.from_recipe(recipe), model, Path(out))
         wall = time.perf_counter() - start
     episodes = len(METHODS) * (recipe.eval.trials + 1)
     return {
@@ -62,7 +63,7 @@ def main() -> None:
         model = args.model
         if model is None:
             model = Path(scratch)
-            train(load_recipe(args.recipe, STAND_IN), model, progress=False)
+            train(Cell.from_recipe(load_recipe(args.recipe, STAND_IN)), model, progress=False)
         print(
             json.dumps(
                 {

@@ -23,8 +23,7 @@ A cell pickles as its recipe and is rebuilt on the other side, so worker process
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from functools import cached_property, partial
+from functools import cached_property
 
 import numpy as np
 
@@ -40,9 +39,6 @@ from evoplan_cli.simulation.plant_interface import PinocchioStrutPlant, StrutPla
 from evoplan_cli.timing.actions import PAPER_ACTIONS, ActionSpace
 from evoplan_cli.timing.path import JointPath
 from evoplan_cli.timing.transfer import Transfer
-
-#: Makes a fresh executor plant (picklable: worker processes call it).
-PlantFactory = Callable[[], StrutPlant]
 
 
 def recipe_plant(recipe: Recipe) -> Plant:
@@ -78,6 +74,7 @@ class Cell:
         )
 
     def __reduce__(self) -> tuple:
+        """Pickled as its recipe (a cell built otherwise than by :meth:`from_recipe` does not travel)."""
         return Cell.from_recipe, (self.recipe,)
 
     # --- the plant that carries the payload --------------------------------------------------------
@@ -98,10 +95,6 @@ class Cell:
         except InputError as e:
             raise InputError(f"{self.recipe.source}: plant.fmu: {e}") from None
         return FmuStrutPlant(plant, fmu, section.mapping, section.parameters, self.settings.dt)
-
-    def strut_plants(self, section: PlantSection | None = None) -> PlantFactory:
-        """A factory of fresh executor plants of ``section`` (picklable, for worker processes)."""
-        return partial(Cell.strut_plant, self, section)
 
     def check_evaluation_plant(self) -> None:
         """An FMU ``eval.plant`` must open and map before any work starts (:class:`InputError` naming it)."""

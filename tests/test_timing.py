@@ -306,3 +306,14 @@ def test_segment_rejects_bad_requests(retimed):
         retimer.segment(0, 0.0, 0.0)
     with pytest.raises(ValueError, match="scales"):
         retimer.run(np.ones(3))
+
+
+def test_the_paper_action_space() -> None:
+    """DESIGN.md: action k reduces the acceleration by 10 k %, scale 1.0 ... 0.5."""
+    actions = PAPER_ACTIONS
+    assert len(actions) == 6 and actions.scales.tolist() == [1.0, 0.9, 0.8, 0.7, 0.6, 0.5]
+    assert [actions.label(k) for k in (0, 1, 5)] == ["0 %", "−10 %", "−50 %"]
+    assert [actions.percent(k) for k in range(6)] == [100, 90, 80, 70, 60, 50]
+    np.testing.assert_array_equal(actions.index(actions.scales[[3, 0, 5, 5]]), [3, 0, 5, 5])
+    with pytest.raises(ValueError, match="action scales"):
+        type(actions)(np.array([1.0, 1.5]))

@@ -223,17 +223,35 @@ def run_eval(cell: Cell, model_dir: Path, folder: Path, methods: tuple[str, ...]
     if "proposed" in methods:
         check_model(recipe, model_dir)
     rows, ticks = run_episodes(cell, model_dir if "proposed" in methods else None, methods, eval_trials(recipe))
-    write_table(folder / "episodes.parquet", rows, EVAL_EPISODES_SCHEMA)
-    write_table(folder / "ticks.parquet", ticks)
     summary = summarize(pd.DataFrame(rows), recipe, model_dir, len(cell.actions))
-    text = json.dumps(summary, indent=2).encode()
-    atomic_write(folder / SUMMARY_FILE, lambda file: file.write(text))
-    write_meta(
+    write_evaluation(
         folder,
         recipe,
-        FEATURE_NAMES,
-        tables=["episodes.parquet", "ticks.parquet"],
+        rows,
+        ticks,
+        EVAL_EPISODES_SCHEMA,
+        SUMMARY_FILE,
+        summary,
         model=str(model_dir),
         methods=list(methods),
     )
     return {**summary, "out": str(folder)}
+
+
+def write_evaluation(
+    folder: Path,
+    recipe: Recipe,
+    rows: list[dict],
+    ticks: pa.Table,
+    schema: pa.Schema,
+    contract_file: str,
+    contract: dict,
+    **meta: object,
+) -> None:
+    """An evaluation folder: ``episodes.parquet`` (``rows`` in ``schema``), ``ticks.parquet``, the JSON
+    ``contract`` (``summary.json`` or ``transfer_study.json``) and ``meta/info.json`` with ``meta``."""
+    write_table(folder / "episodes.parquet", rows, schema)
+    write_table(folder / "ticks.parquet", ticks)
+    text = json.dumps(contract, indent=2).encode()
+    atomic_write(folder / contract_file, lambda file: file.write(text))
+    write_meta(folder, recipe, FEATURE_NAMES, tables=["episodes.parquet", "ticks.parquet"], **meta)

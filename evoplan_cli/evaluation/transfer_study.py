@@ -21,7 +21,6 @@ is the same figures side by side. Writes into the output folder (default ``MODEL
 
 from __future__ import annotations
 
-import json
 from collections.abc import Callable
 from pathlib import Path
 
@@ -31,11 +30,9 @@ import pyarrow as pa
 import pyarrow.compute as pc
 
 from evoplan_cli.cell import Cell
-from evoplan_cli.data import atomic_write, write_meta, write_table
 from evoplan_cli.errors import InputError
-from evoplan_cli.evaluation.runner import EVAL_EPISODES_SCHEMA, Trial, check_model, run_episodes
+from evoplan_cli.evaluation.runner import EVAL_EPISODES_SCHEMA, Trial, check_model, run_episodes, write_evaluation
 from evoplan_cli.evaluation.schema import MethodStats, Number, Schema, method_stats, number, read_contract
-from evoplan_cli.plant import FEATURE_NAMES
 from evoplan_cli.recipe import PlantSection, Recipe, WeightsSection
 
 SCHEMA_VERSION = 1
@@ -326,20 +323,9 @@ def run_transfer_study(cell: Cell, model_dir: Path, folder: Path) -> dict:
     cell.check_evaluation_plant()
     check_model(recipe, model_dir)
     rows, ticks = run_plants(cell, model_dir)
-    write_table(folder / "episodes.parquet", rows, STUDY_EPISODES_SCHEMA)
-    write_table(folder / "ticks.parquet", ticks)
     study = summarize_study(pd.DataFrame(rows), cell, model_dir)
-    text = json.dumps(study, indent=2).encode()
-    atomic_write(folder / STUDY_FILE, lambda file: file.write(text))
-    write_meta(
-        folder,
-        recipe,
-        FEATURE_NAMES,
-        tables=["episodes.parquet", "ticks.parquet"],
-        model=str(model_dir),
-        methods=list(weights.methods),
-        plants=list(study["plants"]),
-    )
+    meta = {"model": str(model_dir), "methods": list(weights.methods), "plants": list(study["plants"])}
+    write_evaluation(folder, recipe, rows, ticks, STUDY_EPISODES_SCHEMA, STUDY_FILE, study, **meta)
     return {**study, "out": str(folder)}
 
 

@@ -13,8 +13,8 @@
    lock-step with one batched forward pass per waypoint (epsilon-greedy); :func:`update` adds them
    to the replay and takes the gradient steps that ``updates_per_episode`` allows (double DQN,
    gradient clipping), the target network copied every ``target_update_every`` steps; the episodes
-   go to the log and the steps dataset; :func:`checkpoint` once ``checkpoint_every`` more episodes
-   are done.
+   go to the :class:`TrainingLog` (log and steps datasets); :func:`checkpoint` (datasets and state)
+   once ``checkpoint_every`` more episodes are done.
 5. Outputs in the run folder: ``model.pt`` (weights with the normaliser, feature names and mask,
    recipe, code version), ``train_log.parquet`` (one row per episode), ``steps.parquet`` (one row per
    decision, LeRobot columns), ``meta/info.json``, ``checkpoints/``.
@@ -98,21 +98,6 @@ def _set_rng_state(rng: np.random.Generator, text: str) -> None:
     rng.bit_generator.state = json.loads(text)
 
 
-def _recipe_json(recipe: Recipe) -> str:
-    return json.dumps(recipe.model_dump(mode="json"), sort_keys=True)
-
-
-def _first_difference(old: object, new: object, where: str = "") -> str | None:
-    """The dotted key of the first difference between two recipe dumps (None if equal)."""
-    if isinstance(old, dict) and isinstance(new, dict):
-        for key in sorted(set(old) | set(new)):
-            found = _first_difference(old.get(key), new.get(key), f"{where}.{key}" if where else key)
-            if found:
-                return found
-        return None
-    return None if old == new else where
-
-
 # --- the training state --------------------------------------------------------------------------
 
 
@@ -128,6 +113,7 @@ class TrainingState:
         self.replay = EpisodeReplay(cfg.replay_episodes)
         self.sampler = EpisodeSampler(cfg, cell.settings.violation_n, seed)
         self.rng = np.random.default_rng([seed, 1])  # epsilon-greedy and replay sampling
+        self.actions = cell.actions
         self.episodes = self.updates = self.pool_index = 0
         self.wall_time_s = 0.0  # training time so far, over every resumed part of the run
 
@@ -296,6 +282,36 @@ def _read_prefix(path: Path, schema: pa.Schema, episodes: int) -> pa.Table:
     return kept
 
 
+class TrainingLog:
+    """The run's datasets as they grow: ``train_log.parquet`` (one row per episode) and
+    ``steps.parquet`` (one row per decision), written with every checkpoint."""
+
+    def __init__(self, rows: list[dict] | None = None, steps: list[pa.Table] | None = None) -> None:
+        self.rows, self.steps = rows or [], steps or []
+
+    @classmethod
+    def resumed(cls, run_dir: Path, episodes: int) -> "TrainingLog":
+        """The datasets of the first ``episodes`` episodes, as the last checkpoint wrote them."""
+        rows = _read_prefix(run_dir / "train_log.parquet", TRAIN_LOG_SCHEMA, episodes).to_pylist()
+        return cls(rows, [_read_prefix(run_dir / "steps.parquet", STEPS_SCHEMA, episodes)])
+
+    def record(
+        self, state: TrainingState, results: list[EpisodeResult], pool: TransferPool, epsilon: float, loss: float
+    ) -> None:
+        """A round's episodes, numbered from ``state.episodes`` (the episodes before the round)."""
+        first, actions = state.episodes, state.actions
+        self.steps.append(steps_table(sum(len(t) for t in self.steps), first, results))
+        self.rows.extend(
+            log_row(first + i, r, state.pool_index, pool, epsilon, loss, state.wall_time_s, actions)
+            for i, r in enumerate(results)
+        )
+
+    def write(self, run_dir: Path) -> None:
+        self.steps = [pa.concat_tables(self.steps)]
+        write_table(run_dir / "train_log.parquet", self.rows, TRAIN_LOG_SCHEMA)
+        write_table(run_dir / "steps.parquet", self.steps[0])
+
+
 # --- checkpoints ---------------------------------------------------------------------------------
 
 
@@ -347,8 +363,16 @@ def restore(state: TrainingState, path: Path, recipe: Recipe, names: tuple[str, 
         raise InputError(f"{path}: does not fit this network ({str(e).splitlines()[0]})") from None
 
 
-def checkpoint(run_dir: Path, state: TrainingState, recipe: Recipe, names: tuple[str, ...]) -> Path:
-    """Save ``state`` with the run's recipe and feature names; keep the last ``KEEP_CHECKPOINTS``."""
+def clear_checkpoints(run_dir: Path) -> None:
+    """Remove the checkpoints of an earlier run in ``run_dir`` (a fresh run starts here)."""
+    for stale in (run_dir / CHECKPOINTS).glob("episode-*.pt"):
+        stale.unlink()
+
+
+def checkpoint(run_dir: Path, state: TrainingState, log: TrainingLog, recipe: Recipe, names: tuple[str, ...]) -> Path:
+    """Write the datasets, then save ``state`` with the run's recipe and feature names; keep the last
+    ``KEEP_CHECKPOINTS``."""
+    log.write(run_dir)
     contents = {
         **state.state_dict(),
         "recipe": _recipe_json(recipe),
@@ -360,6 +384,22 @@ def checkpoint(run_dir: Path, state: TrainingState, recipe: Recipe, names: tuple
     for old in sorted((run_dir / CHECKPOINTS).glob("episode-*.pt"))[:-KEEP_CHECKPOINTS]:
         old.unlink()
     return path
+
+
+def write_model(run_dir: Path, state: TrainingState, cell: Cell, names: tuple[str, ...]) -> None:
+    """``model.pt`` and ``meta/info.json`` of the finished run."""
+    contents = model_contents(state.online, cell, names)
+    atomic_write(run_dir / MODEL_FILE, lambda file: torch.save(contents, file))
+    write_meta(
+        run_dir,
+        cell.recipe,
+        names,
+        tables=["train_log.parquet", "steps.parquet"],
+        model=MODEL_FILE,
+        episodes=state.episodes,
+        updates=state.updates,
+        action_scales=cell.actions.scales.tolist(),
+    )
 
 
 def model_contents(online: QNetwork, cell: Cell, names: tuple[str, ...]) -> dict:
@@ -439,20 +479,18 @@ def train(
         restore(state, resumed_from, recipe, names)
     wall_before = state.wall_time_s
 
-    # 3. the transfer pool and the environments
+    # 3. the transfer pool and the environments; a fresh run fixes the observation normaliser
     pool = load_pool(run_dir, cell, seed, state.pool_index)
     envs = VecEnv(cfg.n_envs, cell, cfg.workers)
     envs.load(pool)
     if resumed_from is not None:
-        logs = _read_prefix(run_dir / "train_log.parquet", TRAIN_LOG_SCHEMA, state.episodes).to_pylist()
-        steps_parts = [_read_prefix(run_dir / "steps.parquet", STEPS_SCHEMA, state.episodes)]
+        log = TrainingLog.resumed(run_dir, state.episodes)
     else:
-        for stale in (run_dir / CHECKPOINTS).glob("episode-*.pt"):
-            stale.unlink()
-        logs, steps_parts = [], []
+        clear_checkpoints(run_dir)
+        log = TrainingLog()
         fix_normalizer(state, envs, pool, cfg, actions)
 
-    # 4. rounds
+    # 4. rounds: collect, update, log; a checkpoint every checkpoint_every episodes and at the end
     bar = Progress(cfg.episodes, sys.stderr.isatty() if progress is None else progress)
     next_checkpoint = (state.episodes // cfg.checkpoint_every + 1) * cfg.checkpoint_every
     while state.episodes < cfg.episodes:
@@ -464,41 +502,20 @@ def train(
         results = collect(envs, state.online, state.sampler, pool, n, epsilon, state.rng, actions)
         loss = update(state, results, cfg)
         state.wall_time_s = wall_before + time.perf_counter() - started
-
-        first = state.episodes
-        steps_parts.append(steps_table(sum(len(t) for t in steps_parts), first, results))
-        logs.extend(
-            log_row(first + i, r, state.pool_index, pool, epsilon, loss, state.wall_time_s, actions)
-            for i, r in enumerate(results)
-        )
+        log.record(state, results, pool, epsilon, loss)
         state.episodes += n
-        bar.update(state.episodes, logs[-100:])
-
+        bar.update(state.episodes, log.rows[-100:])
         if state.episodes >= next_checkpoint or state.episodes == cfg.episodes:
             next_checkpoint = (state.episodes // cfg.checkpoint_every + 1) * cfg.checkpoint_every
-            steps_parts = [pa.concat_tables(steps_parts)]
-            write_table(run_dir / "train_log.parquet", logs, TRAIN_LOG_SCHEMA)
-            write_table(run_dir / "steps.parquet", steps_parts[0])
-            checkpoint(run_dir, state, recipe, names)
+            checkpoint(run_dir, state, log, recipe, names)
         if on_round is not None:
             on_round(state.episodes)
     envs.close()
 
     # 5. outputs (the datasets were written with the last checkpoint)
-    contents = model_contents(state.online, cell, names)
-    atomic_write(run_dir / MODEL_FILE, lambda file: torch.save(contents, file))
-    write_meta(
-        run_dir,
-        recipe,
-        names,
-        tables=["train_log.parquet", "steps.parquet"],
-        model=MODEL_FILE,
-        episodes=state.episodes,
-        updates=state.updates,
-        action_scales=actions.scales.tolist(),
-    )
+    write_model(run_dir, state, cell, names)
     wall = wall_before + time.perf_counter() - started
-    return summarize(run_dir, logs, state.updates, wall, resumed_from is not None)
+    return summarize(run_dir, log.rows, state.updates, wall, resumed_from is not None)
 
 
 def summarize(run_dir: Path, logs: list[dict], updates: int, wall_time_s: float, resumed: bool) -> dict:

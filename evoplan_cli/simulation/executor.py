@@ -170,13 +170,13 @@ class Execution:
         self.rest = rest_readings(plant, payload, q_start, settings, seed)
         self.rest_q = np.repeat(np.asarray(q_start, dtype=float)[None], len(self.rest.force), axis=0)
         self.servo = ServoState(settings.servo, q_start, settings.dt) if settings.servo is not None else None
-        self.features = ObservationBuilder(settings.feature_mask)
+        self.observer = ObservationBuilder(settings.feature_mask)
         self.k, self.dropped = 0, False
         self._tick, self._t_knot, self._sdot = 0, 0.0, 0.0
         self._parts: list[TickReadings] = []
         self._states: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []  # t, q, qd, qdd
         self._decisions: list[tuple[np.ndarray, float, bool, float]] = []  # observation, scale, violated, time
-        self.observation = self.features.sensor_features(self.rest, self.rest_q, np.zeros_like(self.rest_q))
+        self.observation = self.observer.sensor_features(self.rest, self.rest_q, np.zeros_like(self.rest_q))
 
     @property
     def done(self) -> bool:
@@ -207,7 +207,7 @@ class Execution:
         self._parts.append(readings)
         self._states.append((t, q, qd, qdd))
         if len(t):
-            self.observation = self.features.sensor_features(readings, q, qd)
+            self.observation = self.observer.sensor_features(readings, q, qd)
         self.k += 1
         self._tick, self._t_knot, self._sdot = n_end, t_end, float(piece.sdot_grid[-1])
         return violated

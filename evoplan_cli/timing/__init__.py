@@ -1,6 +1,9 @@
-"""Timing: the joint path spline, its time-optimal parameterization under joint limits, and the
-per-waypoint retimer that streams the trajectory segment by segment (paper III-C, Fig. 4)."""
+"""Timing: the joint path spline, its time-optimal parameterization under joint limits, the
+per-waypoint retimer that streams the trajectory segment by segment (paper III-C, Fig. 4), the
+:class:`Transfer` every method times, the policy's :class:`ActionSpace`, and the strut shear along a
+path as a constraint in canonical form (:mod:`~evoplan_cli.timing.shear`)."""
 
+from evoplan_cli.timing.actions import PAPER_ACTIONS, ActionSpace
 from evoplan_cli.timing.parameterize import (
     PathConstraints,
     PathGrid,
@@ -12,8 +15,11 @@ from evoplan_cli.timing.parameterize import (
 )
 from evoplan_cli.timing.path import JointPath
 from evoplan_cli.timing.retime import Retimer, Segment
+from evoplan_cli.timing.transfer import Transfer
 
 __all__ = [
+    "PAPER_ACTIONS",
+    "ActionSpace",
     "JointPath",
     "PathConstraints",
     "PathGrid",
@@ -21,6 +27,7 @@ __all__ = [
     "ScaledLimits",
     "Segment",
     "Trajectory",
+    "Transfer",
     "box_constraints",
     "path_grid",
     "time_parameterize",
