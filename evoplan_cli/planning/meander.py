@@ -3,9 +3,10 @@
 Never used in training: it tests whether a policy transfers to a path it has not seen. The joint
 path is the spline through the IK solutions of the recipe's Cartesian points, each IK seeded with the
 previous solution so that the arm stays on one continuous branch; it is timed with the meander's own
-joint limits (recipe ``evaluation_path``, see :attr:`evoplan_cli.cell.Cell.meander`), chosen so that the horizontal acceleration of the payload's
-centre of mass, per sensor axis (the axes of the shear forces F_x, F_y), peaks near 6 m/s^2: about
-15 N at 2.5 kg and 30 N at 4.89 kg (DESIGN.md calibration). Measured for ``paper-ur5.yaml``
+joint limits (recipe ``evaluation_path``, :attr:`evoplan_cli.cell.Cell.meander`), chosen so that the
+horizontal acceleration of the payload's centre of mass, per sensor axis (the axes of the shear
+forces F_x, F_y), peaks near 6 m/s^2: about 15 N at 2.5 kg and 30 N at 4.89 kg (DESIGN.md
+calibration). Measured for ``paper-ur5.yaml``
 (pi rad/s, 8 rad/s^2): 3.12 s, 5.8 m/s^2 per axis (6.8 m/s^2 for the horizontal vector), peak
 |F_x|, |F_y| 14.6 N at 2.5 kg and 28.5 N at 4.89 kg.
 """

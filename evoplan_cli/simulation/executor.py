@@ -153,8 +153,9 @@ class Execution:
     """One transfer in progress, advanced one waypoint at a time (what a learning environment steps).
 
     After construction the arm has rested at ``q_start``; ``observation`` is the 24 sensor features
-    (:class:`~evoplan_cli.simulation.observation.ObservationBuilder`) at the current waypoint ``k``. ``step(scale)`` runs segment k -> k+1 at that acceleration scale and
-    returns whether it violated the force limit; ``done`` is set at the last waypoint or on a drop.
+    (:class:`~evoplan_cli.simulation.observation.ObservationBuilder`) at the current waypoint ``k``.
+    ``step(scale)`` runs segment k -> k+1 at that acceleration scale and returns whether it violated
+    the force limit; ``done`` is set at the last waypoint or on a drop.
     """
 
     def __init__(
