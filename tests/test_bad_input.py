@@ -1,7 +1,7 @@
 """Bad input is refused before any work, in one line naming the field or file (issue 15, items 7-9).
 
 Each case here was a traceback, a silently wrong run, or an error after minutes of work, before the
-checks of :mod:`evoplan_cli.inputs` and :mod:`evoplan_cli.preflight`. The commands run in this
+checks of :mod:`evoplan_cli.inputs` and :mod:`evoplan_cli.commands.preflight`. The commands run in this
 interpreter (``evoplan_main``) through the console entry point, so a traceback fails the test.
 """
 
@@ -15,11 +15,12 @@ import pytest
 import yaml
 from evoplan_run import evoplan_main
 
+from evoplan_cli.cell import Cell
+from evoplan_cli.commands.preflight import check_output_folder, preflight
 from evoplan_cli.depalletize.registry import load_registry
 from evoplan_cli.errors import InputError
 from evoplan_cli.inputs import MAX_INPUT_BYTES, SEED_MAX, Ordered, read_yaml
 from evoplan_cli.plant.config import load_payload_config, load_plant_config
-from evoplan_cli.preflight import check_output_folder, preflight
 from evoplan_cli.recipe import load_recipe
 from evoplan_cli.sweep.grid import MAX_RUNS, expand, parse_grid, parse_seeds
 
@@ -150,7 +151,7 @@ def test_registered_masses_lie_in_the_payload_definition(tmp_path) -> None:
     ]
     path.write_text(yaml.safe_dump({"objects": objects}))
     with pytest.raises(InputError, match=r"registry.yaml: objects.1.mass_kg: must be within the payload's mass range"):
-        preflight(load_recipe(QUICKSTART), registry_file=path)
+        preflight(Cell.from_recipe(load_recipe(QUICKSTART)), registry_file=path)
 
 
 def test_sweep_seeds_are_bounded() -> None:

@@ -12,7 +12,7 @@ from pydantic import Field, ValidationError, model_validator
 
 from evoplan_cli.errors import InputError, validation_error
 from evoplan_cli.inputs import InputModel, Interval, Ordered, Real, read_yaml
-from evoplan_cli.paths import PLANTS_DIR, cmeel_share
+from evoplan_cli.paths import PLANTS_DIR, cmeel_share, find_data
 
 #: A range of object masses, kg (at least 0 kg)
 MassRange = Annotated[Interval, Ordered("kg")]
@@ -175,14 +175,15 @@ class PayloadConfig(InputModel):
 
 
 def resolve_plant_path(robot: str) -> Path:
-    """``ur5`` / ``rv7fl`` name a file in ``plants/``; anything else is a path to a plant YAML."""
-    candidate = PLANTS_DIR / f"{robot}.yaml"
+    """``ur5`` / ``rv7fl`` name a packaged plant (``plants/``); anything else is a path to a plant YAML, and a
+    relative ``plants/NAME.yaml`` that the working directory lacks is the packaged one."""
     if "/" not in robot and not robot.endswith((".yaml", ".yml")):
+        candidate = PLANTS_DIR / f"{robot}.yaml"
         if not candidate.is_file():
             known = sorted(p.stem for p in PLANTS_DIR.glob("*.yaml") if p.stem != "payload")
             raise InputError(f"unknown robot '{robot}' (known: {', '.join(known)}, or a path to a plant YAML)")
         return candidate
-    return Path(robot)
+    return find_data(robot)
 
 
 def load_plant_config(robot: str) -> PlantConfig:

@@ -4,32 +4,29 @@ Each command calls one of these at its top, so that bad input is one
 :class:`~evoplan_cli.errors.InputError` line (exit 2) before the first stage runs, not a traceback or
 an error after minutes of planning and training:
 
-- :func:`preflight`: a loaded recipe against everything a run reads: the plant YAML, its URDF and
-  meshes, the payload definition, the planning box and the level-tool set, the FMU plants and their
-  mapping, the evaluation meander (reachable by IK), every mass against the payload definition; and,
-  where the command has them, the trained model, the registry, the ``--mass`` values and ``--out``;
+- :func:`preflight`: a cell built from a recipe against everything a run reads: the plant YAML, its
+  URDF and meshes, the payload definition, the planning box and the level-tool set (the cell's
+  planner), the FMU plants and their mapping, the evaluation meander (reachable by IK), every mass
+  against the payload definition; and, where the command has them, the trained model, the registry,
+  the ``--mass`` values and ``--out``;
 - :func:`check_output_folder`: an output folder that is not a file and can be created and written;
 - :func:`check_sweep`: every run of a sweep's grid, each loaded and checked.
 
-They build the same objects the stages build (a :class:`~evoplan_cli.planning.pool.TransferPlanner`,
-the meander's waypoints) and throw them away: a check cannot drift from what the stage needs.
+They build the objects the stages use (the cell's planner and meander, cached on the cell): a check
+cannot drift from what the stage needs.
 """
 
 from __future__ import annotations
 
-import math
 import tempfile
 from collections.abc import Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING
 
+from evoplan_cli.cell import Cell
 from evoplan_cli.errors import InputError
+from evoplan_cli.plant.checks import check_com_offset, check_mass
 from evoplan_cli.recipe import PlantSection, Recipe, load_recipe
-
-if TYPE_CHECKING:
-    from evoplan_cli.plant import Plant
-    from evoplan_cli.plant.config import PayloadConfig
-    from evoplan_cli.sweep.grid import RunSpec
+from evoplan_cli.sweep.grid import RunSpec
 
 
 def check_output_folder(path: str | Path, option: str = "--out") -> None:
@@ -51,53 +48,6 @@ def check_output_folder(path: str | Path, option: str = "--out") -> None:
         raise InputError(f"{option}: {path}: cannot write in {existing} ({e.strerror or type(e).__name__})") from None
 
 
-def check_mass(where: str, mass_kg: float, payload: PayloadConfig) -> None:
-    """A mass (kg) within the payload definition's ``mass_range_kg``."""
-    low, high = payload.mass_range_kg
-    if not math.isfinite(mass_kg) or not low <= mass_kg <= high:
-        raise InputError(
-            f"{where}: must be within the payload's mass range {low:g}-{high:g} kg ({payload.source}), got {mass_kg:g}"
-        )
-
-
-def check_com_offset(where: str, offset_m: Sequence[float], payload: PayloadConfig) -> None:
-    """A centre-of-mass offset (m, sensor frame, from the object's centre) inside the object: a mass
-    centre lies within its body, here the payload's cylinder (radius in x-y, half the height in z)."""
-    x, y, z = offset_m
-    radius, half_height = 0.5 * payload.object.diameter_m, 0.5 * payload.object.height_m
-    if not all(math.isfinite(c) for c in offset_m) or math.hypot(x, y) > radius + 1e-12 or abs(z) > half_height + 1e-12:
-        raise InputError(
-            f"{where}: must lie inside the object (|(x, y)| <= {radius:g} m, |z| <= {half_height:g} m, "
-            f"{payload.source}), got [{x:g}, {y:g}, {z:g}]"
-        )
-
-
-def check_wrench_state(
-    plant: Plant,
-    mass_kg: float,
-    com_offset_m: Sequence[float],
-    q: Sequence[float],
-    v: Sequence[float],
-    a: Sequence[float],
-) -> None:
-    """The state ``plant wrench`` evaluates: a payload the plant's payload definition allows (``--mass``,
-    ``--com``), joint angles (rad) within the position limits, velocities (rad/s) and accelerations
-    (rad/s^2) within the plant's limits (``--q``, ``--v``, ``--a``)."""
-    check_mass("--mass", mass_kg, plant.payload_config)
-    check_com_offset("--com", com_offset_m, plant.payload_config)
-    rows = (
-        ("--q", q, plant.lower, plant.upper, "rad"),
-        ("--v", v, -plant.velocity_limit, plant.velocity_limit, "rad/s"),
-        ("--a", a, -plant.acceleration_limit, plant.acceleration_limit, "rad/s^2"),
-    )
-    for option, values, lower, upper, unit in rows:
-        for name, value, lo, hi in zip(plant.joint_names, values, lower, upper):
-            if not lo - 1e-9 <= value <= hi + 1e-9:
-                raise InputError(
-                    f"{option}: {name} must be within [{lo:g}, {hi:g}] {unit} ({plant.config.source}), got {value:g}"
-                )
-
-
 def _check_fmu_plant(recipe: Recipe, section: PlantSection, key: str, builds_fmus: bool) -> None:
     """An FMU plant opens and its mapping resolves (or, with ``builds_fmus``, its source folder will build it)."""
     from evoplan_cli.fmu.archive import open_fmu
@@ -115,7 +65,7 @@ def _check_fmu_plant(recipe: Recipe, section: PlantSection, key: str, builds_fmu
 
 
 def preflight(
-    recipe: Recipe,
+    cell: Cell,
     *,
     out: str | Path | None = None,
     evaluation_path: bool = False,
@@ -124,7 +74,7 @@ def preflight(
     masses_kg: Sequence[float] = (),
     builds_fmus: bool = False,
 ) -> None:
-    """Check ``recipe`` and a command's other inputs against everything the command will read.
+    """Check ``cell`` (its recipe) and a command's other inputs against everything the command will read.
 
     ``evaluation_path``: the command runs the evaluation meander (``eval``, ``run``, ``simulate``);
     ``model_dir``: a run folder whose ``model.pt`` the command loads; ``registry_file``: the
@@ -132,13 +82,12 @@ def preflight(
     ``builds_fmus``: the command builds stale FMUs from their source folders first (``run``).
     """
     from evoplan_cli.planning.ik import IKError
-    from evoplan_cli.planning.meander import meander_waypoints
-    from evoplan_cli.planning.pool import TransferPlanner
 
+    recipe = cell.recipe
     if out is not None:
         check_output_folder(out)
-    planner = TransferPlanner(recipe)  # plant, URDF, meshes, payload, planning box, level-tool set, scene
-    payload = planner.plant.payload_config
+    cell.planner
+    payload = cell.plant.payload_config
     masses = {
         "train.mass_range_kg": recipe.train.mass_range_kg,
         "eval.mass_range_kg": recipe.eval.mass_range_kg,
@@ -159,7 +108,7 @@ def preflight(
         if recipe.evaluation_path is None:
             raise InputError(f"{recipe.source}: evaluation_path: the recipe defines no evaluation path")
         try:
-            meander_waypoints(planner.plant, recipe.evaluation_path)
+            cell.meander
         except IKError as e:
             raise InputError(f"{recipe.source}: evaluation_path: {e}") from None
     if registry_file is not None:
@@ -181,7 +130,6 @@ def check_sweep(recipe_path: str | Path, specs: Sequence[RunSpec], out: str | Pa
         check_output_folder(out)
     checked: set[tuple] = set()
     for spec in specs:
-        recipe = load_recipe(recipe_path, spec.overrides())
         if spec.settings not in checked:
-            preflight(recipe, evaluation_path=True)
+            preflight(Cell.from_recipe(load_recipe(recipe_path, spec.overrides())), evaluation_path=True)
             checked.add(spec.settings)
