@@ -70,11 +70,18 @@ def test_rerun_after_a_kill_completes_only_the_missing_run(
 
 
 def test_a_failed_run_is_reported_and_the_others_finish(recipe: Path, tmp_path: Path) -> None:
-    report = _sweep(recipe, tmp_path, "--seeds", "0", "--set", "train.episodes=24,-5", "--workers", "1")
-    assert report["executed"] == ["seed=0,train.episodes=-5", "seed=0,train.episodes=24"]
-    assert [f["run_id"] for f in report["failed"]] == ["seed=0,train.episodes=-5"]
-    assert "train.episodes" in report["failed"][0]["error"]
-    assert set(_dataset(tmp_path)["run"]) == {"seed=0,train.episodes=24"}
+    """A run that fails while it runs (no transfer can be planned in 0.1 ms) is reported; the other finishes."""
+    report = _sweep(recipe, tmp_path, "--seeds", "0", "--set", "planning.time_limit_s=1.0,0.0001", "--workers", "1")
+    assert report["executed"] == ["seed=0,planning.time_limit_s=0.0001", "seed=0,planning.time_limit_s=1.0"]
+    assert [f["run_id"] for f in report["failed"]] == ["seed=0,planning.time_limit_s=0.0001"]
+    assert "no transfer of pool 0 could be planned" in report["failed"][0]["error"]
+    assert set(_dataset(tmp_path)["run"]) == {"seed=0,planning.time_limit_s=1.0"}
+
+
+def test_a_bad_setting_anywhere_in_the_grid_is_refused_before_any_run(recipe: Path, tmp_path: Path) -> None:
+    proc = evoplan("sweep", str(recipe), "--out", str(tmp_path / "s"), "--seeds", "0", "--set", "train.episodes=24,-5")
+    assert proc.returncode == 2 and "train.episodes" in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "s").exists()
 
 
 @pytest.mark.parametrize(

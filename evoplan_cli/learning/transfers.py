@@ -100,7 +100,7 @@ def _cached(folder: Path, recipe: Recipe) -> bool:
     """Whether ``folder`` holds a pool planned from the same planning sections and seed."""
     try:
         stored = read_meta(folder)["recipe"]
-    except (OSError, ValueError, KeyError):
+    except (InputError, OSError, ValueError, KeyError):  # not planned yet, or unreadable: plan again
         return False
     current = recipe.model_dump(mode="json")
     files = all((folder / name).is_file() for name in ("plans.parquet", "trajectories.parquet"))
