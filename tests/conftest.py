@@ -1,4 +1,4 @@
-"""Shared fixtures: plants are loaded once per test session (URDF parsing is the slow part)."""
+"""Shared fixtures. A plant is mutable (``set_payload``), so every test gets its own (loading one takes ~20 ms)."""
 
 from __future__ import annotations
 
@@ -20,8 +20,9 @@ def user_cache(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Path]:
         yield folder
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture
 def ur5() -> Plant:
+    """A fresh UR5 without payload: tests attach payloads to it."""
     return load_plant("ur5")
 
 

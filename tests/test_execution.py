@@ -28,8 +28,9 @@ WORST = Payload(5.0)
 LIMIT_TOLERANCE = 0.01  # joint limits between grid points at 20 intervals per segment (timing module)
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture
 def plant() -> Plant:
+    """A fresh UR5 per test: the strut plant and the identification attach payloads to it."""
     return load_plant("ur5")
 
 

@@ -22,13 +22,13 @@ from evoplan_cli.plant import (
     torque_limit_exceeded,
 )
 
-RNG = np.random.default_rng(42)
 
-
-def _random_state(p: Plant, n: int = 1) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    q = RNG.uniform(-np.pi, np.pi, size=(n, p.nq))
-    v = RNG.uniform(-2.0, 2.0, size=(n, p.nq))
-    a = RNG.uniform(-6.0, 6.0, size=(n, p.nq))
+def _random_state(p: Plant, n: int = 1, seed: int = 42) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """n random joint states (rad, rad/s, rad/s^2), from their own seeded generator."""
+    rng = np.random.default_rng(seed)
+    q = rng.uniform(-np.pi, np.pi, size=(n, p.nq))
+    v = rng.uniform(-2.0, 2.0, size=(n, p.nq))
+    a = rng.uniform(-6.0, 6.0, size=(n, p.nq))
     return q, v, a
 
 
@@ -82,8 +82,9 @@ def test_rotation_about_joint1_gives_centripetal_force(ur5: Plant) -> None:
 @pytest.mark.parametrize("trial", range(5))
 def test_force_matches_finite_differences_of_com(ur5: Plant, trial: int) -> None:
     """F = R^T m (g - a_com), a_com from central differences of the FK com position along q + v t + a t^2/2."""
-    ur5.set_payload(RNG.uniform(0.5, 5.0), tuple(RNG.uniform(-0.02, 0.02, 3)))
-    q, v, a = (x[0] for x in _random_state(ur5))
+    rng = np.random.default_rng(trial)
+    ur5.set_payload(rng.uniform(0.5, 5.0), tuple(rng.uniform(-0.02, 0.02, 3)))
+    q, v, a = (x[0] for x in _random_state(ur5, seed=100 + trial))
     h = 1e-4
     path = [_com_world(ur5, q + v * t + 0.5 * a * t**2) for t in (-h, 0.0, h)]
     a_com = (path[2] - 2 * path[1] + path[0]) / h**2
