@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import numpy as np
+import pinocchio as pin
 import pytest
 
 from evoplan_cli.baselines.identify import identify_payload
 from evoplan_cli.baselines.methods import run_baseline
 from evoplan_cli.cell import Cell
 from evoplan_cli.plant import Payload, Plant, load_plant, mount_motion, strut_wrench
-from evoplan_cli.recipe import ExecutionSection, ServoSection, load_recipe
+from evoplan_cli.recipe import ExecutionSection, LimitsSection, ServoSection, load_recipe
 from evoplan_cli.simulation.executor import (
     Episode,
     ExecutionSettings,
@@ -21,10 +22,12 @@ from evoplan_cli.simulation.executor import (
 from evoplan_cli.simulation.plant_interface import PinocchioStrutPlant
 from evoplan_cli.simulation.sensors import Delay, LowPass
 from evoplan_cli.simulation.servo import SETTLE_TOLERANCE_RAD
+from evoplan_cli.timing.path import JointPath
 from evoplan_cli.timing.transfer import Transfer
 
 SETTINGS = ExecutionSettings.from_sections()
 WORST = Payload(5.0)
+G_WORLD = np.array([0.0, 0.0, -9.81])  # m/s^2, world z up
 LIMIT_TOLERANCE = 0.01  # joint limits between grid points at 20 intervals per segment (timing module)
 
 
@@ -117,8 +120,94 @@ def test_retimed_execution_has_continuous_velocity_and_stays_in_limits(plant: Pl
     assert np.allclose(episode.q[-1], meander.path.waypoints[-1], atol=1e-9)
     assert episode.executed_time_s > meander.original().duration
     np.testing.assert_array_equal(episode.scales, scales)
-    # the observation at each waypoint is the 24-feature vector with q at that waypoint's tick
-    assert episode.observations.shape == (meander.retimer().n_segments, 24)
+
+
+def noise_free(plant: Plant, ideal: bool) -> Plant:
+    """The plant's sensor without noise; ``ideal`` also without the F/T low-pass and the accelerometer lag."""
+    update = {"force_noise_std_n": 0.0, "torque_noise_std_nm": 0.0, "accel_noise_std_mps2": 0.0}
+    if ideal:
+        update |= {"ft_cutoff_hz": 1e12, "accel_lag_s": 0.0}  # alpha = 1 - exp(-2 pi 1e9) = 1: no filtering
+    plant.config = plant.config.model_copy(update={"sensor": plant.config.sensor.model_copy(update=update)})
+    return plant
+
+
+def payload_centre(plant: Plant, payload: Payload) -> tuple[float, np.ndarray]:
+    """Mass (kg) and centre (m, sensor frame) of strut + object: strut centre L/2 along z, object L + h/2
+    along z moved by the payload's offset."""
+    cfg = plant.payload_config
+    strut_centre = np.array([0.0, 0.0, 0.5 * cfg.strut.length_m])
+    object_centre = np.array([0.0, 0.0, cfg.strut.length_m + 0.5 * cfg.object.height_m]) + payload.com_offset_m
+    mass = cfg.strut.mass_kg + payload.mass_kg
+    return mass, (cfg.strut.mass_kg * strut_centre + payload.mass_kg * object_centre) / mass
+
+
+def test_observation_at_rest_is_the_static_wrench(plant: Plant, meander: Transfer) -> None:
+    """Waypoint 0 (after the rest, with the plant's F/T low-pass and accelerometer lag, noise off): the payload's
+    weight and its moment about the sensor, zero velocity and acceleration, q_start, zero qd."""
+    payload = Payload(3.0, (0.015, -0.02, 0.0))
+    strut = PinocchioStrutPlant(noise_free(plant, ideal=False))
+    episode = execute(FixedTiming(meander.original()), strut, payload, meander.q_start, SETTINGS)
+    data = plant.model.createData()
+    pin.framesForwardKinematics(plant.model, data, meander.q_start)
+    rotation = data.oMf[plant.sensor_frame_id].rotation
+    mass, centre = payload_centre(plant, payload)
+    force = rotation.T @ (mass * G_WORLD)  # the weight in the sensor frame, and its moment about the sensor
+    rest = episode.observations[0]
+    np.testing.assert_allclose(rest[0:3], force, atol=1e-9)
+    np.testing.assert_allclose(rest[3:6], np.cross(centre, force), atol=1e-9)
+    np.testing.assert_allclose(rest[6:9], 0.0, atol=1e-12)
+    np.testing.assert_allclose(rest[9:12], 0.0, atol=1e-12)  # the accelerometer excludes gravity (DESIGN.md)
+    np.testing.assert_allclose(rest[12:18], meander.q_start, atol=0)
+    np.testing.assert_allclose(rest[18:24], 0.0, atol=0)
+
+
+def swinging_transfer(plant: Plant, seed: int) -> Transfer:
+    """Eight waypoints of a random walk from home moving every joint (the meander keeps the tool's
+    orientation, so its rotation terms vanish); 2 rad/s and 6 rad/s^2 on every joint."""
+    steps = np.random.default_rng(seed).normal(0.0, 0.3, (7, plant.nq))
+    waypoints = plant.home + np.vstack([np.zeros(plant.nq), np.cumsum(steps, axis=0)])
+    return Transfer("swing", JointPath(waypoints), np.full(plant.nq, 2.0), np.full(plant.nq, 6.0))
+
+
+def test_observation_at_each_waypoint_is_the_motion_at_its_last_tick(plant: Plant) -> None:
+    """With an ideal sensor the observation at waypoint k >= 1 is the state of the last tick before the waypoint:
+    q, qd from the executed ticks; the mount's velocity J(q) qd and classical acceleration (Pinocchio, sensor
+    frame); the force m R^T (g - a_c) with the centre's acceleration a_c = a + alpha x c + omega x (omega x c);
+    the torque by Pinocchio's spatial algebra, -(Y (a - g) + v x* (Y v))."""
+    payload, transfer = Payload(4.0, (0.01, 0.02, 0.0)), swinging_transfer(plant, 5)
+    scales = np.random.default_rng(4).choice([0.5, 0.6, 0.7, 0.8, 0.9, 1.0], size=transfer.retimer().n_segments)
+    strut = PinocchioStrutPlant(noise_free(plant, ideal=True))
+    controller = lambda k, observation: scales[k]
+    no_drop = ExecutionSettings.from_sections(limits=LimitsSection(drop_n=1e9))  # the tilted tool shears the strut
+    episode = execute(RetimedTiming(transfer.retimer()), strut, payload, transfer.q_start, no_drop, controller)
+    assert not episode.dropped and len(episode.observations) == transfer.retimer().n_segments
+    model, fid, body = plant.model, plant.sensor_frame_id, plant.payload_body(payload)
+    mass, centre = payload_centre(plant, payload)
+    data = model.createData()
+    rotations = 0.0
+    for k in range(1, len(episode.observations)):
+        tick = int(np.searchsorted(episode.t, episode.waypoint_times[k] - 1e-6 * SETTINGS.dt)) - 1
+        q, qd, qdd = episode.q[tick], episode.qd[tick], episode.qdd[tick]
+        velocity = (pin.computeFrameJacobian(model, data, q, fid, pin.LOCAL) @ qd)[:3]
+        pin.forwardKinematics(model, data, q, qd, qdd)
+        rotation = pin.updateFramePlacement(model, data, fid).rotation
+        world = pin.getFrameClassicalAcceleration(model, data, fid, pin.LOCAL_WORLD_ALIGNED).linear
+        omega = pin.getFrameVelocity(model, data, fid, pin.LOCAL_WORLD_ALIGNED).angular
+        alpha = pin.getFrameAcceleration(model, data, fid, pin.LOCAL_WORLD_ALIGNED).angular
+        lever = rotation @ centre
+        a_centre = world + np.cross(alpha, lever) + np.cross(omega, np.cross(omega, lever))
+        v = pin.getFrameVelocity(model, data, fid, pin.LOCAL)
+        a = pin.getFrameAcceleration(model, data, fid, pin.LOCAL) - pin.Motion(rotation.T @ G_WORLD, np.zeros(3))
+        spatial = body * a + v.cross(body * v)
+        observation = episode.observations[k]
+        np.testing.assert_allclose(observation[0:3], rotation.T @ (mass * (G_WORLD - a_centre)), rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(observation[3:6], -spatial.angular, rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(observation[6:9], velocity, rtol=1e-9, atol=1e-10)
+        np.testing.assert_allclose(observation[9:12], rotation.T @ world, rtol=1e-9, atol=1e-9)
+        np.testing.assert_array_equal(observation[12:18], q)
+        np.testing.assert_array_equal(observation[18:24], qd)
+        rotations = max(rotations, float(np.linalg.norm(omega)))
+    assert rotations > 1.0  # rad/s: the rotation terms are exercised
 
 
 def test_identification_noise_free_recovers_mass_and_lateral_centre(plant: Plant) -> None:
