@@ -22,7 +22,16 @@ from evoplan_run import evoplan, evoplan_main
 
 from evoplan_cli.errors import InputError
 from evoplan_cli.evaluation.runner import METHODS, eval_trials
-from evoplan_cli.evaluation.summary import Summary, rank_correlation, read_summary, summarize
+from evoplan_cli.evaluation.summary import (
+    HEAVY_KG,
+    LIGHT_KG,
+    LIGHT_TOLERANCE,
+    ORACLE_TOLERANCE,
+    Summary,
+    rank_correlation,
+    read_summary,
+    summarize,
+)
 from evoplan_cli.recipe import load_recipe
 from evoplan_cli.timing.actions import PAPER_ACTIONS
 
@@ -193,6 +202,7 @@ def test_summary_matches_hand_computation(tmp_path: Path) -> None:
     assert near["passed"] is False and near["measured"]["worst_bin_ratio"] == pytest.approx(
         high["proposed_over_oracle"]
     )
+    assert {k: c["passed"] for k, c in claims.items()} == claims_from_episodes(_episodes(), recipe)  # the helper
 
 
 def test_claims_fail_when_the_policy_misbehaves(tmp_path: Path) -> None:
@@ -204,6 +214,7 @@ def test_claims_fail_when_the_policy_misbehaves(tmp_path: Path) -> None:
     assert claims["proposed-within-limit-at-case"] is False
     assert claims["proposed-faster-than-speed-adjust-at-case"] is False  # 1.1 s, but dropped
     assert claims["proposed-no-drops"] is True  # the case is not one of the trials
+    assert claims == claims_from_episodes(episodes, recipe)
 
 
 def test_a_summary_of_schema_version_1_is_one_line_naming_the_file(tmp_path: Path) -> None:
@@ -315,7 +326,44 @@ def test_summary_is_the_episodes_recomputed(run: tuple[Path, Path]) -> None:
     assert sum(b["decisions"] for b in summary["action_rate_by_mass"]) == decisions
     for b in summary["action_rate_by_mass"]:
         assert b["rates"] is None or sum(b["rates"]) == pytest.approx(1.0)
-    assert len(summary["claims"]) == 7 and all(c["passed"] in (True, False, None) for c in summary["claims"])
+    recipe = load_recipe(run[0])
+    assert {c["id"]: c["passed"] for c in summary["claims"]} == claims_from_episodes(episodes, recipe)
+
+
+def claims_from_episodes(episodes: pd.DataFrame, recipe) -> dict[str, bool | None]:
+    """Each claim's verdict recomputed from the episodes rows with plain pandas (None: the trials cannot decide)."""
+    limits = recipe.limits
+    case = episodes[episodes.case].set_index("method")
+    peak = np.maximum(case.peak_fx_n, case.peak_fy_n)
+    stable = bool(peak["proposed"] <= limits.violation_n and not case.dropped["proposed"])
+    trials = episodes[~episodes.case]
+    by = {method: rows.set_index("trial") for method, rows in trials.groupby("method")}
+    proposed, original, oracle = by["proposed"], by["original"], by["oracle"]
+    reducing = proposed.actions.map(lambda a: float(np.mean(np.asarray(a) > 0)) if len(a) else 0.0)
+    light, heavy = proposed.mass_kg < LIGHT_KG, proposed.mass_kg >= HEAVY_KG
+    rho = rank_correlation(proposed.mass_kg, reducing)
+    completed = ~(original.dropped | proposed.dropped)
+    slowdown = proposed.executed_time_s / original.executed_time_s - 1.0
+    lo, hi = recipe.eval.mass_range_kg
+    width = recipe.eval.bin_width_kg
+    done = proposed[~proposed.dropped]
+    bin_of = np.minimum(((done.mass_kg - lo) // width).astype(int), int(np.ceil((hi - lo) / width - 1e-9)) - 1)
+    bin_ratios = (done.executed_time_s / oracle.executed_time_s[done.index]).groupby(bin_of).mean()
+    safe = proposed.violations.sum() == 0 and not proposed.dropped.any()
+    return {
+        "original-drops-at-case": bool(peak["original"] > limits.drop_n and case.dropped["original"]),
+        "proposed-within-limit-at-case": stable,
+        "proposed-faster-than-speed-adjust-at-case": stable
+        and bool(case.executed_time_s["proposed"] < case.executed_time_s["speed-adjust"]),
+        "proposed-no-drops": not proposed.dropped.any(),
+        "reducing-actions-rise-with-mass": None
+        if not light.any() or not heavy.any()
+        else bool(rho is not None and rho > 0 and reducing[heavy].mean() > reducing[light].mean()),
+        "proposed-light-matches-original": None
+        if not light.any()
+        else bool(completed[light].all() and slowdown[light & completed].max() <= LIGHT_TOLERANCE),
+        "proposed-near-oracle": None if bin_ratios.empty else bool(bin_ratios.max() <= 1 + ORACLE_TOLERANCE and safe),
+    }
 
 
 @pytest.mark.slow

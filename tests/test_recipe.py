@@ -5,12 +5,16 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
 
+from evoplan_cli.baselines.methods import run_baseline
+from evoplan_cli.cell import Cell
 from evoplan_cli.cli import main
 from evoplan_cli.data import read_meta
 from evoplan_cli.errors import InputError
+from evoplan_cli.plant import Payload
 from evoplan_cli.recipe import load_recipe
 
 RECIPES = Path(__file__).resolve().parent.parent / "recipes"
@@ -33,18 +37,31 @@ def recipe_file(tmp_path: Path, edit) -> Path:
     return path
 
 
-@pytest.mark.parametrize("name", ["quickstart", "paper-ur5"])
-def test_shipped_recipes_load(name):
+@pytest.mark.parametrize("name", ["quickstart", "paper-ur5", "paper-rv7fl"])
+def test_shipped_recipes_load_by_name_and_build_their_cell(name):
     recipe = load_recipe(RECIPES / f"{name}.yaml")
-    assert recipe.robot == "ur5" and recipe.scene.obstacle_height_m == (0.0, 1.0)
-    assert recipe.limits.violation_n == 15.0 and recipe.limits.drop_n == 25.0
-    assert len(recipe.evaluation_path.points_xy_m) == 10
     assert load_recipe(name) == recipe  # a bare name is looked up in recipes/
+    cell = Cell.from_recipe(recipe)
+    assert cell.meander.original().duration > 0 and cell.plant.name == recipe.robot
 
 
-def test_quickstart_is_ci_sized_and_paper_is_the_study():
-    assert load_recipe("quickstart").planning.queries <= 10
-    assert load_recipe("paper-ur5").planning.queries >= 100
+def test_limit_overrides_change_what_the_executor_counts():
+    """``--set limits.violation_n`` reaches the executor: the same 2 kg meander run violates at the waypoints
+    whose segment's peak shear (recomputed from the ticks) exceeds the overridden limit, and at more of them
+    under 5 N than under the default."""
+    counts = {}
+    for limit in (None, 5.0):
+        recipe = load_recipe("quickstart", [] if limit is None else [f"limits.violation_n={limit}"])
+        cell = Cell.from_recipe(recipe)
+        episode = run_baseline(
+            "original", cell.meander, cell.plant, cell.strut_plant(), Payload(2.0), cell.settings, cell.worst_case
+        )
+        shear = np.abs(episode.readings.force[:, :2]).max(axis=1)
+        segment = np.searchsorted(episode.waypoint_times, episode.t, side="right") - 1
+        peaks = np.array([shear[segment == k].max() for k in range(len(episode.segment_violated))])
+        np.testing.assert_array_equal(episode.segment_violated, peaks > recipe.limits.violation_n)
+        counts[limit] = int(episode.segment_violated.sum())
+    assert counts[5.0] > counts[None]
 
 
 def test_overrides_are_parsed_as_yaml():

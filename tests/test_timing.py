@@ -3,8 +3,9 @@
 Checks against independent computations: analytic bang-bang and trapezoid durations, finite
 differences, a dense 1 kHz re-check of the joint limits, IPOPT on the same discretized problem.
 Tolerances: limits hold to 1e-9 (relative) at grid points; between grid points velocity and
-acceleration may overshoot by O(Delta^2): DENSE_*_TOLERANCE at the default 10 intervals per segment
-(measured worst cases 4.6 % and 2.8 % on random paths, see ``timing.parameterize``).
+acceleration may overshoot by O(Delta^2): DENSE_TOLERANCE, the README's "within 2 %", at the default
+20 intervals per segment (measured worst cases 1.6 % velocity and 1.1 % acceleration over 200 random
+paths of ``random_path``).
 """
 
 from __future__ import annotations
@@ -18,8 +19,7 @@ from evoplan_cli.timing.actions import PAPER_ACTIONS
 
 RATE = 1000.0  # Hz, the executor's sampling
 EXACT = 1e-9
-DENSE_VELOCITY_TOLERANCE = 0.05
-DENSE_ACCELERATION_TOLERANCE = 0.04
+DENSE_TOLERANCE = 0.02  # README: the limits hold "within 2 %" between grid points on a 1 kHz re-check
 ACTION_SCALES = PAPER_ACTIONS.scales
 
 
@@ -154,8 +154,8 @@ def test_limits_hold_on_grid_and_on_a_dense_1khz_recheck(seed):
     _, dq, _ = path.evaluate(trajectory.s_grid)
     assert np.max(np.abs(dq) * trajectory.sdot_grid[:, None] / v) <= 1.0 + EXACT
     velocity, acceleration = dense_ratios(trajectory, v, a)
-    assert velocity <= 1.0 + DENSE_VELOCITY_TOLERANCE
-    assert acceleration <= 1.0 + DENSE_ACCELERATION_TOLERANCE
+    assert velocity <= 1.0 + DENSE_TOLERANCE
+    assert acceleration <= 1.0 + DENSE_TOLERANCE
     assert velocity > 0.5 and acceleration > 0.99  # time-optimal: the limits are reached
     assert trajectory.x_grid[0] == 0.0 and trajectory.x_grid[-1] == 0.0
 
@@ -250,10 +250,10 @@ def test_random_reductions_are_slower_feasible_and_stop_at_the_end(retimed, seed
     assert np.all(trajectory.x_grid <= retimer.controllable(1.0) * (1.0 + EXACT))
     assert grid_acceleration_ratio(trajectory, a) <= 1.0 + EXACT
     velocity, acceleration = dense_ratios(trajectory, v, a)
-    assert velocity <= 1.0 + DENSE_VELOCITY_TOLERANCE and acceleration <= 1.0 + DENSE_ACCELERATION_TOLERANCE
+    assert velocity <= 1.0 + DENSE_TOLERANCE and acceleration <= 1.0 + DENSE_TOLERANCE
     times = np.arange(0.0, trajectory.duration, 1.0 / RATE)  # velocity continuous: steps bounded by qdd dt
     _, qd, _ = trajectory.sample(times)
-    assert np.max(np.abs(np.diff(qd, axis=0)) / a) <= (1.0 + DENSE_ACCELERATION_TOLERANCE) / RATE
+    assert np.max(np.abs(np.diff(qd, axis=0)) / a) <= (1.0 + DENSE_TOLERANCE) / RATE
 
 
 def test_streamed_segments_honour_their_scale_and_chain_into_run(retimed):

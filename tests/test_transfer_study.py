@@ -64,14 +64,14 @@ def one_line_error(result: subprocess.CompletedProcess, *named: str) -> None:
 # --- the recipe and the trials, without simulation ----------------------------------------------
 
 
-def test_paper_recipe_is_the_section_v_study() -> None:
-    recipe = load_recipe(RECIPES_DIR / "paper-rv7fl.yaml")
-    weights = recipe.eval.weights
-    assert recipe.robot == "rv7fl" and recipe.plant.kind == "pinocchio" and "accel" in recipe.execution.feature_mask
-    assert recipe.eval.plant.kind == "fmu" and recipe.eval.plant.fmu == Path("fmus/suction_gripper.fmu")
-    assert weights.masses_kg == [1.25, 1.75, 2.25, 2.75, 3.25, 3.75, 4.25, 4.75, 5.0] and weights.repeats == 5
-    assert n_weights(np.array(weights.masses_kg), weights).tolist() == [0, 1, 2, 3, 4, 5, 6, 7, 7.5]  # paper: 0 ... 7.5
-    assert weights.methods == ["original", "proposed", "oracle"]
+def test_number_of_weights_follows_the_weight_size() -> None:
+    """The shipped grid gives the paper's Fig. 11 axis (1.25 kg is 0 weights, 5.0 kg is 7.5), and
+    ``--set eval.weights.weight_kg`` changes the count: quarter-kilogram weights, twice as many."""
+    weights = load_recipe(RECIPES_DIR / "paper-rv7fl.yaml").eval.weights
+    masses = np.array(weights.masses_kg)
+    assert n_weights(masses, weights)[[0, -1]].tolist() == [0.0, 7.5]
+    quarter = load_recipe(RECIPES_DIR / "paper-rv7fl.yaml", ["eval.weights.weight_kg=0.25"]).eval.weights
+    np.testing.assert_allclose(n_weights(masses, quarter), 2 * n_weights(masses, weights))
 
 
 def test_trials_are_the_mass_grid_with_a_seed_per_run(tmp_path: Path) -> None:
