@@ -6,6 +6,7 @@ hundred episodes at most.
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -23,7 +24,7 @@ from evoplan_cli.learning.policy import LearnedPolicy
 from evoplan_cli.learning.preview import PlanPreview, feature_names, preview_names
 from evoplan_cli.learning.train import train
 from evoplan_cli.learning.transfers import TransferPool, load_pool, shear_profile
-from evoplan_cli.plant import FEATURE_NAMES, Payload, Plant, load_plant
+from evoplan_cli.plant import FEATURE_GROUPS, FEATURE_NAMES, Payload, Plant, load_plant
 from evoplan_cli.recipe import Recipe, load_recipe
 from evoplan_cli.simulation.executor import Execution, RetimedTiming, execute
 from evoplan_cli.simulation.plant_interface import PinocchioStrutPlant
@@ -236,6 +237,27 @@ def test_plan_preview_predicts_the_segments_the_executor_then_runs(cell: Cell, p
         previews[:, PREVIEW_NAMES.index("plan_time_cost_at_50")],
     )
     assert cost == pytest.approx((executed_times - planned) / original.duration, abs=1.5e-3 / original.duration)
+
+
+def test_a_masked_force_hides_the_sensor_but_the_preview_still_reads_the_rest_load(
+    cell: Cell, pool: TransferPool
+) -> None:
+    """With ``feature_mask: [force]`` the observation's F features are zero and the preview (which reads the
+    load at rest before masking) equals the unmasked environment's: the shear for the load of 3 kg, not zeros."""
+    observations = {}
+    for mask in ((), ("force",)):
+        settings = replace(cell.settings, feature_mask=mask)
+        runtime = PoolRuntime(pool, load_plant("ur5"), settings.violation_n, cell.actions)
+        env = TransferEnv(cell, runtime, PinocchioStrutPlant(load_plant("ur5")))
+        env.settings = settings
+        result = _play(env, EpisodeSpec(1, Payload(3.0), seed=2), lambda k, o: 2)
+        observations[mask] = result.observations
+    plain, masked = observations[()], observations[("force",)]
+    force, preview = list(FEATURE_GROUPS["force"]), slice(len(FEATURE_NAMES), None)
+    assert np.all(masked[:, force] == 0.0) and np.abs(plain[:, force]).max() > 20.0  # >= 3 kg of load, N
+    shear_now = [len(FEATURE_NAMES) + PREVIEW_NAMES.index(f"plan_shear_at_{c}_n") for c in (100, 50)]
+    assert plain[:, shear_now].max() > 1.0
+    np.testing.assert_array_equal(masked[:, preview], plain[:, preview])
 
 
 def test_sampler_draws_only_transfers_on_which_the_payload_can_avoid_violations(

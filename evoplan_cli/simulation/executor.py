@@ -20,7 +20,7 @@ import numpy as np
 
 from evoplan_cli.plant import Payload
 from evoplan_cli.recipe import ExecutionSection, LimitsSection, ServoSection
-from evoplan_cli.simulation.observation import ObservationBuilder
+from evoplan_cli.simulation.observation import sensor_features
 from evoplan_cli.simulation.plant_interface import StrutPlant, TickReadings
 from evoplan_cli.simulation.servo import ServoState
 from evoplan_cli.timing.parameterize import Trajectory
@@ -36,7 +36,7 @@ class ExecutionSettings:
     violation_n: float  # |F_x| or |F_y| above this is a violation (paper: +-15 N)
     drop_n: float  # above this the object falls (paper: -25 N)
     settle_s: float  # rest before the motion: static readings for observation 0 / identification
-    feature_mask: tuple[str, ...]  # feature groups zeroed in the observation (e.g. ("accel",))
+    feature_mask: tuple[str, ...]  # feature groups zeroed in the policy's observation (e.g. ("accel",))
     servo: ServoSection | None  # None: ideal tracking
 
     @classmethod
@@ -90,7 +90,7 @@ class RetimedTiming:
         return self.retimer.segment(k, sdot_k, scale)
 
 
-#: A controller maps (waypoint index, 24-feature observation) to the acceleration scale of the next segment.
+#: A controller maps (waypoint index, the 24 unmasked sensor features there) to the acceleration scale of the next segment.
 Controller = Callable[[int, np.ndarray], float]
 
 
@@ -107,7 +107,7 @@ class Episode:
     qd: np.ndarray
     qdd: np.ndarray
     readings: TickReadings
-    observations: np.ndarray  # (K_decided, 24) at each waypoint where a scale was chosen
+    observations: np.ndarray  # (K_decided, 24) unmasked sensor features at each waypoint where a scale was chosen
     scales: np.ndarray  # (K_decided,) acceleration scale applied to segment k
     segment_violated: np.ndarray  # (K_decided,) bool
     waypoint_times: np.ndarray  # (K_decided,) s, time each decision was taken
@@ -152,8 +152,8 @@ def rest_readings(
 class Execution:
     """One transfer in progress, advanced one waypoint at a time (what a learning environment steps).
 
-    After construction the arm has rested at ``q_start``; ``observation`` is the 24 sensor features
-    (:class:`~evoplan_cli.simulation.observation.ObservationBuilder`) at the current waypoint ``k``.
+    After construction the arm has rested at ``q_start``; ``observation`` is the 24 unmasked sensor features
+    (:func:`~evoplan_cli.simulation.observation.sensor_features`) at the current waypoint ``k``.
     ``step(scale)`` runs segment k -> k+1 at that acceleration scale and returns whether it violated
     the force limit; ``done`` is set at the last waypoint or on a drop.
     """
@@ -171,13 +171,12 @@ class Execution:
         self.rest = rest_readings(plant, payload, q_start, settings, seed)
         self.rest_q = np.repeat(np.asarray(q_start, dtype=float)[None], len(self.rest.force), axis=0)
         self.servo = ServoState(settings.servo, q_start, settings.dt) if settings.servo is not None else None
-        self.observer = ObservationBuilder(settings.feature_mask)
         self.k, self.dropped = 0, False
         self._tick, self._t_knot, self._sdot = 0, 0.0, 0.0
         self._parts: list[TickReadings] = []
         self._states: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []  # t, q, qd, qdd
         self._decisions: list[tuple[np.ndarray, float, bool, float]] = []  # observation, scale, violated, time
-        self.observation = self.observer.sensor_features(self.rest, self.rest_q, np.zeros_like(self.rest_q))
+        self.observation = sensor_features(self.rest, self.rest_q, np.zeros_like(self.rest_q))
 
     @property
     def done(self) -> bool:
@@ -208,7 +207,7 @@ class Execution:
         self._parts.append(readings)
         self._states.append((t, q, qd, qdd))
         if len(t):
-            self.observation = self.observer.sensor_features(readings, q, qd)
+            self.observation = sensor_features(readings, q, qd)
         self.k += 1
         self._tick, self._t_knot, self._sdot = n_end, t_end, float(piece.sdot_grid[-1])
         return violated
