@@ -20,8 +20,9 @@ import pandas as pd
 import pytest
 from evoplan_run import evoplan, evoplan_main
 
+from evoplan_cli.cell import Cell
 from evoplan_cli.errors import InputError
-from evoplan_cli.evaluation.runner import METHODS, eval_trials
+from evoplan_cli.evaluation.runner import METHODS, eval_trials, run_eval
 from evoplan_cli.evaluation.summary import Summary, rank_correlation, read_summary, summarize
 from evoplan_cli.recipe import load_recipe
 from evoplan_cli.timing.actions import PAPER_ACTIONS
@@ -204,6 +205,54 @@ def test_claims_fail_when_the_policy_misbehaves(tmp_path: Path) -> None:
     assert claims["proposed-within-limit-at-case"] is False
     assert claims["proposed-faster-than-speed-adjust-at-case"] is False  # 1.1 s, but dropped
     assert claims["proposed-no-drops"] is True  # the case is not one of the trials
+
+
+#: the methods each claim is about
+CLAIM_METHODS = {
+    "original-drops-at-case": {"original"},
+    "proposed-within-limit-at-case": {"proposed"},
+    "proposed-faster-than-speed-adjust-at-case": {"proposed", "speed-adjust"},
+    "proposed-no-drops": {"proposed"},
+    "reducing-actions-rise-with-mass": {"proposed"},
+    "proposed-light-matches-original": {"proposed", "original"},
+    "proposed-near-oracle": {"proposed", "oracle"},
+}
+
+
+@pytest.mark.parametrize(
+    "methods",
+    [("original",), ("proposed",), ("oracle", "speed-adjust"), ("proposed", "oracle"), METHODS[:-1]],
+)
+def test_a_summary_of_some_methods_is_the_full_one_restricted_to_them(tmp_path: Path, methods: tuple) -> None:
+    """Every claim about evaluated methods as in the full summary, the others left out; ratios null without
+    their methods."""
+    recipe = load_recipe(write_recipe(tmp_path, MEANDER + "eval: {trials: 4, bin_width_kg: 2.5}\n"))
+    episodes = _episodes()
+    full = summarize(episodes, recipe, tmp_path, len(PAPER_ACTIONS))
+    part = summarize(episodes[episodes.method.isin(methods)], recipe, tmp_path, len(PAPER_ACTIONS))
+    Summary.model_validate(part)
+    json.dumps(part, allow_nan=False)
+    assert part["methods"] == {m: full["methods"][m] for m in methods}
+    assert part["case"]["methods"] == {m: full["case"]["methods"][m] for m in methods}
+    expected = [c for c in full["claims"] if CLAIM_METHODS[c["id"]] <= set(methods)]
+    assert part["claims"] == expected
+    for ours, theirs in zip(part["ratios"], full["ratios"]):
+        for ratio, other in (("proposed_over_oracle", "oracle"), ("proposed_over_speed_adjust", "speed-adjust")):
+            wanted = theirs[ratio] if {"proposed", other} <= set(methods) else None
+            assert ours[ratio] == wanted
+    if "proposed" not in methods:
+        assert all(b["rates"] is None and b["episodes"] == 0 for b in part["action_rate_by_mass"])
+
+
+def test_run_eval_of_some_methods_writes_their_evaluation(tiny_recipe: Path, tmp_path: Path) -> None:
+    """``run_eval(methods=...)`` without ``proposed`` needs no model: only those methods' episodes, summary
+    and claims."""
+    recipe = load_recipe(tiny_recipe, ["eval.trials=1"])
+    summary = run_eval(Cell.from_recipe(recipe), tmp_path / "no-model", tmp_path / "eval", ("original", "oracle"))
+    episodes = pd.read_parquet(tmp_path / "eval" / "episodes.parquet")
+    assert sorted(set(episodes.method)) == ["oracle", "original"] and len(episodes) == 4  # 1 trial + the case each
+    assert list(summary["methods"]) == ["original", "oracle"] == list(read_summary(tmp_path / "eval")["methods"])
+    assert [c["id"] for c in summary["claims"]] == ["original-drops-at-case"]
 
 
 def test_a_summary_of_schema_version_1_is_one_line_naming_the_file(tmp_path: Path) -> None:

@@ -3,19 +3,24 @@
 from __future__ import annotations
 
 import json
+import shutil
+from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
 import pytest
+import yaml
 from click.testing import CliRunner
 from evoplan_run import evoplan
 
 from evoplan_cli.cli import cli
+from evoplan_cli.errors import InputError
 from evoplan_cli.plant import (
     FEATURE_NAMES,
     GRAVITY,
     Plant,
     joint_torques,
+    load_plant,
     mount_motion,
     sensor_features,
     strut_wrench,
@@ -202,3 +207,45 @@ def test_bad_plant_yaml_exits_2(tmp_path, text: str, fragment: str) -> None:
     assert proc.returncode == 2 and "Traceback" not in proc.stderr
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and fragment in lines[0] and "robot.yaml" in lines[0], proc.stderr
+
+
+def _chain_plant(folder: Path, joints: int, kind: str = "revolute") -> Path:
+    """A plant YAML on a hand-written URDF: a chain of ``joints`` joints of ``kind`` (links of 1 kg, 0.1 m)."""
+    links = "".join(
+        f'<link name="l{i}"><inertial><mass value="1"/><origin xyz="0 0 0.05"/>'
+        f'<inertia ixx="0.01" iyy="0.01" izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial></link>'
+        for i in range(joints + 1)
+    )
+    limit = '<limit lower="-3" upper="3" effort="100" velocity="3"/>' if kind == "revolute" else ""
+    chain = "".join(
+        f'<joint name="j{i}" type="{kind}"><parent link="l{i - 1}"/><child link="l{i}"/>'
+        f'<origin xyz="0 0 0.1"/><axis xyz="0 {i % 2} {1 - i % 2}"/>{limit}</joint>'
+        for i in range(1, joints + 1)
+    )
+    (folder / "chain.urdf").write_text(f'<robot name="chain">{links}{chain}</robot>')
+    shutil.copy(Path(__file__).parents[1] / "plants" / "payload.yaml", folder / "payload.yaml")
+    config = {
+        "name": "chain",
+        "urdf": {"file": "chain.urdf"},
+        "joints": [f"j{i}" for i in range(1, joints + 1)],
+        "flange_frame": f"l{joints}",
+        "limits": {"velocity": [3.0] * joints, "acceleration": [8.0] * joints},
+        "home": [0.3] * joints,
+    }
+    path = folder / f"chain{joints}.yaml"
+    path.write_text(yaml.safe_dump(config))
+    return path
+
+
+@pytest.mark.parametrize("joints, kind", [(5, "revolute"), (7, "revolute"), (6, "continuous")])
+def test_arms_without_six_joint_coordinates_are_refused_naming_the_plant_file(
+    tmp_path: Path, joints: int, kind: str
+) -> None:
+    """The observation has six q and six qd: other arms exit 2 at load (the six-joint chain loads)."""
+    assert load_plant(_chain_plant(tmp_path, 6)).nq == 6
+    path = _chain_plant(tmp_path, joints, kind)
+    with pytest.raises(InputError, match=f"{path.name}: (joints|urdf): "):
+        load_plant(path)
+    proc = evoplan("plant", "info", str(path))
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1 and path.name in proc.stderr

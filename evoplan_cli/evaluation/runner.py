@@ -216,6 +216,8 @@ def run_eval(cell: Cell, model_dir: Path, folder: Path, methods: tuple[str, ...]
     (see :mod:`evoplan_cli.evaluation.summary`) with ``out``."""
     recipe = cell.recipe
     unknown = [m for m in methods if m not in METHODS]
+    if not methods:
+        raise InputError(f"--method: no method given (known: {', '.join(METHODS)})")
     if unknown:
         raise InputError(f"--method: unknown method '{unknown[0]}' (known: {', '.join(METHODS)})")
     model_dir, folder = Path(model_dir), Path(folder)

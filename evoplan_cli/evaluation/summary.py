@@ -23,7 +23,8 @@ Top level, :class:`Summary`:
   ``proposed_over_oracle`` and ``proposed_over_speed_adjust`` (trials where ``proposed`` completed).
 - ``claims``: [:class:`Claim`] the paper's claims (Section IV-B) and one beyond it: ``id``,
   ``statement``, ``paper`` (what the paper reports), ``measured`` {name: value}, ``passed``
-  (``null`` where the trials cannot decide, e.g. no trial below 2 kg).
+  (``null`` where the trials cannot decide, e.g. no trial below 2 kg); a claim about a method that was
+  not evaluated (``run_eval(methods=...)``) is left out, its ratios are ``null``.
 """
 
 from __future__ import annotations
@@ -158,13 +159,15 @@ def paired(trials: pd.DataFrame, column: str) -> pd.DataFrame:
 def time_ratios(trials: pd.DataFrame, edges: np.ndarray) -> list[TimeRatios]:
     """Per-trial proposed/oracle and proposed/speed-adjust time ratios (completed proposed runs), per bin."""
     time, dropped, mass = paired(trials, "executed_time_s"), paired(trials, "dropped"), paired(trials, "mass_kg")
+    missing = pd.Series(np.nan, index=time.index)  # a method that was not evaluated
+    proposed = time.get("proposed", missing)
     ratio = pd.DataFrame(
         {
-            "mass_kg": mass["proposed"],
-            "oracle": time["proposed"] / time["oracle"],
-            "speed_adjust": time["proposed"] / time["speed-adjust"],
+            "mass_kg": mass.max(axis=1),  # the trial's mass, the same for every method
+            "oracle": proposed / time.get("oracle", missing),
+            "speed_adjust": proposed / time.get("speed-adjust", missing),
         }
-    )[~dropped["proposed"].astype(bool)]
+    )[~dropped.get("proposed", pd.Series(True, index=time.index)).astype(bool)]  # completed proposed runs
     bins = bin_index(ratio.mass_kg, edges)
     return [
         TimeRatios(
@@ -187,40 +190,53 @@ def rank_correlation(x: pd.Series, y: pd.Series) -> Number:
 
 
 def case_claims(case: Case, violation_n: float, drop_n: float) -> list[Claim]:
-    """Paper Fig. 9: at the case mass, original drops, proposed stays within the limit and beats speed-adjust."""
+    """Paper Fig. 9: at the case mass, original drops, proposed stays within the limit and beats
+    speed-adjust (each claim only if its methods were evaluated)."""
     methods = case.methods
-    original, proposed, adjusted = methods["original"], methods["proposed"], methods["speed-adjust"]
     peak = {method: max(c.peak_fx_n, c.peak_fy_n) for method, c in methods.items()}
-    stable = peak["proposed"] <= violation_n and not proposed.dropped
-    shorter = 1.0 - proposed.time_s / adjusted.time_s
     mass = f"at {case.mass_kg:g} kg"
-    return [
-        Claim(
-            id="original-drops-at-case",
-            statement=f"{mass} 'original' exceeds {drop_n:g} N and drops",
-            paper="-25 N crossed at 0.4 s, the object falls",
-            measured={"peak_shear_n": peak["original"], "dropped": original.dropped, "time_s": original.time_s},
-            passed=peak["original"] > drop_n and original.dropped,
-        ),
+    found = []
+    if "original" in methods:
+        original = methods["original"]
+        found.append(
+            Claim(
+                id="original-drops-at-case",
+                statement=f"{mass} 'original' exceeds {drop_n:g} N and drops",
+                paper="-25 N crossed at 0.4 s, the object falls",
+                measured={"peak_shear_n": peak["original"], "dropped": original.dropped, "time_s": original.time_s},
+                passed=peak["original"] > drop_n and original.dropped,
+            )
+        )
+    if "proposed" not in methods:
+        return found
+    proposed = methods["proposed"]
+    stable = peak["proposed"] <= violation_n and not proposed.dropped
+    found.append(
         Claim(
             id="proposed-within-limit-at-case",
             statement=f"{mass} 'proposed' stays within +-{violation_n:g} N and does not drop",
             paper="within +-15 N, no fall",
             measured={"peak_fx_n": proposed.peak_fx_n, "peak_fy_n": proposed.peak_fy_n, "dropped": proposed.dropped},
             passed=stable,
-        ),
-        Claim(
-            id="proposed-faster-than-speed-adjust-at-case",
-            statement=f"{mass} 'proposed' completes within the limit and faster than 'speed-adjust'",
-            paper="1.7 s vs 2.6 s, 35 % shorter",
-            measured={
-                "proposed_time_s": proposed.time_s,
-                "speed_adjust_time_s": adjusted.time_s,
-                "shorter_pct": 100.0 * shorter,
-            },
-            passed=stable and shorter > 0,
-        ),
-    ]
+        )
+    )
+    if "speed-adjust" in methods:
+        adjusted = methods["speed-adjust"]
+        shorter = 1.0 - proposed.time_s / adjusted.time_s
+        found.append(
+            Claim(
+                id="proposed-faster-than-speed-adjust-at-case",
+                statement=f"{mass} 'proposed' completes within the limit and faster than 'speed-adjust'",
+                paper="1.7 s vs 2.6 s, 35 % shorter",
+                measured={
+                    "proposed_time_s": proposed.time_s,
+                    "speed_adjust_time_s": adjusted.time_s,
+                    "shorter_pct": 100.0 * shorter,
+                },
+                passed=stable and shorter > 0,
+            )
+        )
+    return found
 
 
 def reducing_share_claim(policy: pd.DataFrame) -> Claim:
@@ -286,7 +302,11 @@ def claims(
     bins: list[TimeRatios],
     limits: LimitsSection,
 ) -> list[Claim]:
-    """The paper's claims of Section IV-B and one beyond it, each with its measured values."""
+    """The paper's claims of Section IV-B and one beyond it, each with its measured values: those whose
+    methods were evaluated."""
+    case_found = case_claims(case, limits.violation_n, limits.drop_n)
+    if "proposed" not in stats:
+        return case_found
     proposed = stats["proposed"]
     no_drops = Claim(
         id="proposed-no-drops",
@@ -296,16 +316,16 @@ def claims(
         passed=proposed.drops == 0,
     )
     return [
-        *case_claims(case, limits.violation_n, limits.drop_n),
+        *case_found,
         no_drops,
         reducing_share_claim(trials[trials.method == "proposed"]),
-        light_claim(trials),
-        oracle_claim(bins, proposed),
+        *([light_claim(trials)] if "original" in stats else []),
+        *([oracle_claim(bins, proposed)] if "oracle" in stats else []),
     ]
 
 
 def summarize(episodes: pd.DataFrame, recipe: Recipe, model_dir: Path, n_actions: int) -> dict:
-    """``summary.json`` from the rows of ``episodes.parquet`` (all six methods; the policy has
+    """``summary.json`` from the rows of ``episodes.parquet`` (any of the six methods; the policy has
     ``n_actions`` actions)."""
     trials, cases = episodes[~episodes.case], episodes[episodes.case]
     edges = mass_bins(recipe)

@@ -18,6 +18,7 @@ from evoplan_cli.plant.config import PayloadConfig, PlantConfig, load_payload_co
 from evoplan_cli.plant.payload import Payload, payload_inertia
 
 SENSOR_FRAME = "sensor"
+ARM_JOINTS = 6  # joints of every supported arm: the observation's q and qd groups hold six values each
 GRAVITY = np.array([0.0, 0.0, -9.81])  # m/s^2, world = robot base frame, z up
 
 
@@ -123,6 +124,11 @@ def _joint_values(config: PlantConfig, model: pin.Model, attr: str, urdf_values:
 def load_plant(robot: str | Path, payload_file: Path | None = None) -> Plant:
     """Load ``robot`` (``ur5``, ``rv7fl`` or a path to a plant YAML) with an empty payload attached."""
     config = load_plant_config(str(robot))
+    if len(config.joints) != ARM_JOINTS:
+        raise InputError(
+            f"{config.source}: joints: {len(config.joints)} joints, evoplan supports arms of {ARM_JOINTS} "
+            "(the observation holds q1..q6 and qd1..qd6, paper III-D)"
+        )
     try:
         model = pin.buildModelFromUrdf(str(config.urdf_path()))
     except (RuntimeError, ValueError) as e:
@@ -130,6 +136,11 @@ def load_plant(robot: str | Path, payload_file: Path | None = None) -> Plant:
     names = list(model.names)[1:]
     if names != list(config.joints):
         raise InputError(f"{config.source}: joints: {config.joints} do not match the URDF's joints {names}")
+    if model.nq != ARM_JOINTS or model.nv != ARM_JOINTS:
+        raise InputError(
+            f"{config.source}: urdf: {model.nq} position and {model.nv} velocity coordinates, evoplan supports "
+            f"{ARM_JOINTS} of each (revolute or prismatic joints, not continuous, floating or planar ones)"
+        )
     if not model.existFrame(config.flange_frame):
         raise InputError(f"{config.source}: flange_frame: no frame '{config.flange_frame}' in the URDF")
     model.gravity.linear = GRAVITY

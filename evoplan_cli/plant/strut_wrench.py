@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from evoplan_cli.plant.model import GRAVITY, Plant
+from evoplan_cli.plant.model import ARM_JOINTS, GRAVITY, Plant
 
 FEATURE_NAMES: tuple[str, ...] = (
     "F_x",
@@ -31,8 +31,8 @@ FEATURE_NAMES: tuple[str, ...] = (
     "A_x",
     "A_y",
     "A_z",
-    *(f"q{i}" for i in range(1, 7)),
-    *(f"qd{i}" for i in range(1, 7)),
+    *(f"q{i}" for i in range(1, ARM_JOINTS + 1)),
+    *(f"qd{i}" for i in range(1, ARM_JOINTS + 1)),
 )
 FEATURE_GROUPS: dict[str, tuple[int, ...]] = {
     "force": (0, 1, 2),
