@@ -16,6 +16,7 @@ import click
 from evoplan_cli import __version__
 from evoplan_cli.errors import InputError, RunFailure
 from evoplan_cli.inputs import SEED_MAX
+from evoplan_cli.processes import Interrupted, signals_raise
 
 
 def _floats(text: str | None, name: str) -> list[float] | None:
@@ -299,7 +300,12 @@ def depalletize_cmd(
 @click.option("--set", "grid", multiple=True, metavar="KEY=V1,V2", help="A swept setting (repeatable).")
 @click.option("--executor", type=click.Choice(["local", "ray"]), default="local", show_default=True)
 @click.option("--address", default=None, help="Ray cluster to join (default: start a local one).")
-@click.option("--workers", type=click.IntRange(min=0), default=0, help="Parallel runs (0: one per CPU core).")
+@click.option(
+    "--workers",
+    type=click.IntRange(min=0),
+    default=0,
+    help="Runs at once (0: as many as the cores allow, each with the cores it uses).",
+)
 @click.option(
     "--out", type=click.Path(path_type=Path), default=None, help="Sweep folder (default runs/sweep-<recipe stem>)."
 )
@@ -404,9 +410,18 @@ def _one_line(message: str) -> str:
 
 
 def main() -> None:
-    """Console entry point: turns :class:`InputError` and usage errors into exit code 2 with one line."""
+    """Console entry point: turns :class:`InputError` and usage errors into exit code 2 with one line,
+    SIGINT and SIGTERM (:class:`Interrupted`) into exit code 128 + signal with one line."""
+    with signals_raise():
+        _main()
+
+
+def _main() -> None:
     try:
         cli.main(standalone_mode=False)
+    except Interrupted as e:
+        click.echo(f"interrupted ({e})", err=True)
+        sys.exit(e.exit_code)
     except InputError as e:
         click.echo(f"error: {_one_line(str(e))}", err=True)
         sys.exit(2)

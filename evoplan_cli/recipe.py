@@ -404,7 +404,7 @@ class EvalSection(Section):
     bin_width_kg: Real = Field(0.5, gt=0)
     """Width of the mass bins of the tables, kg."""
     workers: Integer = Field(0, ge=0)
-    """Processes (0: one per CPU core)."""
+    """Processes (0: one per CPU core the command may use; in a sweep, the cores of the run's share)."""
     plant: PlantSection | None = None
     """The evaluation plant (null: the recipe's ``plant``, the one training uses)."""
     weights: WeightsSection | None = None

@@ -18,9 +18,6 @@ Writes into the output folder: ``episodes.parquet`` (:data:`EVAL_EPISODES_SCHEMA
 from __future__ import annotations
 
 import json
-import multiprocessing
-import os
-from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from pathlib import Path
@@ -38,6 +35,7 @@ from evoplan_cli.errors import InputError, RunFailure
 from evoplan_cli.evaluation.summary import SUMMARY_FILE, summarize
 from evoplan_cli.learning.policy import LearnedPolicy
 from evoplan_cli.plant import FEATURE_NAMES, Payload
+from evoplan_cli.processes import WorkerPool, cores
 from evoplan_cli.recipe import EvalMethod, PlantSection, Recipe
 from evoplan_cli.simulation.dataset import EPISODES_SCHEMA, EpisodeInfo, episode_row, ticks_table
 from evoplan_cli.simulation.executor import Controller, Episode, RetimedTiming, TimingSource, execute, full_speed
@@ -177,15 +175,13 @@ def run_episodes(
     """Every method on every trial on ``section`` (default the evaluation plant): (episode rows, all
     ticks); episode_index numbers method-major."""
     tasks = [(method, trial, i * len(trials) + trial.index) for i, method in enumerate(methods) for trial in trials]
-    workers = min(cell.recipe.eval.workers or os.cpu_count() or 1, len(tasks))
+    workers = min(cell.recipe.eval.workers or cores(), len(tasks))
     if workers == 1:
         runner = MeanderRunner(cell, model_dir, section)
         results = [runner.run(*task) for task in tasks]
-    else:  # spawn: fresh interpreters, no forked torch / CasADi state; each worker rebuilds the cell
-        context = multiprocessing.get_context("spawn")
-        initargs = (cell, model_dir, section)
+    else:  # fresh interpreters (no forked torch / CasADi state) that die with this one; each rebuilds the cell
         try:
-            with ProcessPoolExecutor(workers, context, initializer=_start_worker, initargs=initargs) as pool:
+            with WorkerPool(workers, _start_worker, (cell, model_dir, section)) as pool:
                 results = list(pool.map(_run_task, tasks))
         except BrokenProcessPool:
             raise RunFailure(

@@ -26,14 +26,19 @@ processes that each hold some of them (``train.workers``); results do not depend
 from __future__ import annotations
 
 import multiprocessing
+import os
+import pickle
+import weakref
 from dataclasses import dataclass
 
 import numpy as np
 
 from evoplan_cli.cell import Cell
+from evoplan_cli.errors import RunFailure
 from evoplan_cli.learning.preview import PlanPreview
 from evoplan_cli.learning.transfers import TransferPool
 from evoplan_cli.plant import Payload, Plant
+from evoplan_cli.processes import die_with_parent, sigint_ignored_by_children
 from evoplan_cli.recipe import TrainSection
 from evoplan_cli.simulation.executor import Execution, RetimedTiming
 from evoplan_cli.simulation.observation import ObservationBuilder
@@ -205,20 +210,50 @@ class EnvGroup:
         return {slot: self.envs[slot].step(action) for slot, action in actions.items()}
 
 
-def _worker(connection, slots: list[int], cell: Cell) -> None:
+def _worker(connection, slots: list[int], cell: Cell, parent_pid: int) -> None:
     """A simulation process: runs commands on its :class:`EnvGroup` until told to close (the cell
-    arrives as its recipe and is rebuilt here)."""
-    group = EnvGroup(slots, cell)
-    while True:
-        command, argument = connection.recv()
-        if command == "close":
-            break
-        connection.send(getattr(group, command)(argument))
+    arrives as its recipe and is rebuilt here). Replies ``("ok", value)``, or ``("error", exception)``
+    once and ends: the parent raises it (an exception that does not pickle as a :class:`RunFailure`)."""
+    die_with_parent(parent_pid)
+    try:
+        group = EnvGroup(slots, cell)
+        while True:
+            command, argument = connection.recv()
+            if command == "close":
+                return
+            connection.send(("ok", getattr(group, command)(argument)))
+    except EOFError:  # the parent closed its end: nothing to report to
+        return
+    except Exception as e:
+        try:
+            pickle.loads(pickle.dumps(e))
+        except Exception:
+            e = RunFailure(f"a training environment worker failed: {type(e).__name__}: {e}")
+        connection.send(("error", e))
+
+
+def _stop_workers(connections: list, processes: list) -> None:
+    """Tell every worker to close; kill those still running a second later."""
+    for connection in connections:
+        try:
+            connection.send(("close", None))
+        except OSError:  # a dead worker
+            pass
+    for connection, process in zip(connections, processes):
+        process.join(timeout=1)
+        if process.is_alive():
+            process.kill()
+            process.join()
+        connection.close()
 
 
 class VecEnv:
     """``n_envs`` environments stepped in lock-step, in this process (``workers`` = 0) or in worker
-    processes (slot i in worker i mod workers). Every call takes and returns dicts keyed by slot."""
+    processes (slot i in worker i mod workers). Every call takes and returns dicts keyed by slot.
+
+    An exception in a worker is raised here as itself (the same one line and exit code as with
+    ``workers`` = 0); a worker that dies is a :class:`RunFailure`; either way the others are stopped.
+    The workers stop at :meth:`close`, or when this object is collected (an exception on the way)."""
 
     def __init__(self, n_envs: int, cell: Cell, workers: int = 0) -> None:
         self.n_envs = n_envs
@@ -231,19 +266,50 @@ class VecEnv:
         for w in range(self.workers):
             ours, theirs = context.Pipe()
             slots = list(range(w, n_envs, self.workers))
-            process = context.Process(target=_worker, args=(theirs, slots, cell), daemon=True)
-            process.start()
+            process = context.Process(target=_worker, args=(theirs, slots, cell, os.getpid()), daemon=True)
+            with sigint_ignored_by_children():
+                process.start()
+            theirs.close()  # the worker's end lives in the worker only: its death ends our recv()
             self.connections.append(ours)
             self.processes.append(process)
+        self._stop = weakref.finalize(self, _stop_workers, self.connections, self.processes)
+
+    def _gather(self) -> list:
+        """Every worker's reply, in worker order; the first failure raised after stopping the workers."""
+        replies = []
+        for connection, process in zip(self.connections, self.processes):
+            try:
+                replies.append(connection.recv())
+            except (EOFError, OSError):
+                process.join(timeout=1)
+                replies.append(("died", process.exitcode))
+        for status, value in replies:
+            if status != "ok":
+                self.close()
+                if status == "error":
+                    raise value
+                raise RunFailure(
+                    f"a training environment worker process died (exit code {value}: killed, or out of memory);"
+                    " rerun, or with --set train.workers=0 (in-process)"
+                )
+        return [value for _, value in replies]
+
+    def _send(self, messages: list[tuple[str, object]]) -> None:
+        for connection, message in zip(self.connections, messages):
+            try:
+                connection.send(message)
+            except OSError:  # a dead worker: _gather reports it
+                pass
 
     def _call(self, command: str, argument: dict) -> dict:
         if self.workers == 0:
             return getattr(self.local, command)(argument)
-        for w, connection in enumerate(self.connections):
-            connection.send((command, {s: v for s, v in argument.items() if s % self.workers == w}))
+        self._send(
+            [(command, {s: v for s, v in argument.items() if s % self.workers == w}) for w in range(self.workers)]
+        )
         merged: dict = {}
-        for connection in self.connections:
-            merged |= connection.recv()
+        for part in self._gather():
+            merged |= part
         return merged
 
     def load(self, pool: TransferPool) -> None:
@@ -251,10 +317,8 @@ class VecEnv:
         if self.workers == 0:
             self.local.load(pool)
             return
-        for connection in self.connections:
-            connection.send(("load", pool))
-        for connection in self.connections:
-            connection.recv()
+        self._send([("load", pool)] * self.workers)
+        self._gather()
 
     def reset(self, specs: dict[int, EpisodeSpec]) -> dict[int, np.ndarray]:
         return self._call("reset", specs)
@@ -263,8 +327,6 @@ class VecEnv:
         return self._call("step", actions)
 
     def close(self) -> None:
-        if self.workers == 0:
-            return
-        for connection, process in zip(self.connections, self.processes):
-            connection.send(("close", None))
-            process.join(timeout=10)
+        """Stop the workers (those that do not end within a second are killed); idempotent."""
+        if self.workers:
+            self._stop()

@@ -11,12 +11,10 @@ combination of swept settings, the mean and standard deviation across seeds of t
 from __future__ import annotations
 
 import json
-import multiprocessing
 import os
 import shutil
 import tempfile
 import traceback
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import pandas as pd
@@ -27,7 +25,8 @@ from evoplan_cli.cell import Cell
 from evoplan_cli.data import atomic_write, write_table
 from evoplan_cli.errors import InputError
 from evoplan_cli.evaluation.pipeline import train_and_evaluate
-from evoplan_cli.recipe import load_recipe
+from evoplan_cli.processes import WorkerPool, cores
+from evoplan_cli.recipe import Recipe, load_recipe
 from evoplan_cli.sweep.grid import RunSpec
 
 DONE = "done.json"
@@ -37,11 +36,35 @@ def run_folder(sweep_dir: Path, spec: RunSpec) -> Path:
     return Path(sweep_dir) / "runs" / spec.folder_name
 
 
-def execute_run(recipe_path: str, spec: RunSpec, sweep_dir: str) -> dict:
-    """One run of the grid, in whatever process or Ray worker it lands: train, evaluate, mark done."""
+def run_cpus(recipe: Recipe) -> int:
+    """The cores one run keeps busy at once (training, then evaluation): the training's simulation
+    workers or torch threads, the evaluation's workers (0, one per core, counts as 1: it takes the share
+    it is given)."""
+    return max(recipe.train.workers, recipe.train.threads, recipe.eval.workers, 1)
+
+
+def sweep_budget(recipes: list[Recipe], runs: int, workers: int, available: int) -> tuple[int, int]:
+    """(runs at once, cores per run) for ``runs`` runs of ``recipes`` on ``available`` cores, ``workers``
+    runs at once (0: as many as fit): runs x cores per run never exceeds the cores when more than one
+    run goes at once (an :class:`InputError` naming the settings if ``workers`` asks for more)."""
+    need = max(run_cpus(recipe) for recipe in recipes)
+    parallel = min(workers or max(1, available // need), max(runs, 1))
+    if parallel > 1 and parallel * need > available:
+        raise InputError(
+            f"--workers {parallel}: {parallel} runs at once x {need} cores each (train.workers, train.threads, "
+            f"eval.workers) exceed the {available} cores; lower --workers or those settings"
+        )
+    return parallel, max(need, available // parallel)
+
+
+def execute_run(recipe_path: str, spec: RunSpec, sweep_dir: str, cpus: int = 1) -> dict:
+    """One run of the grid, in whatever process or Ray worker it lands: train, evaluate, mark done;
+    ``eval.workers: 0`` becomes ``cpus``, the cores the run was given."""
     folder = run_folder(Path(sweep_dir), spec)
     try:
         recipe = load_recipe(recipe_path, spec.overrides())
+        if recipe.eval.workers == 0:
+            recipe = recipe.model_copy(update={"eval": recipe.eval.model_copy(update={"workers": cpus})})
         summary = train_and_evaluate(Cell.from_recipe(recipe), folder)
     except Exception as e:  # a failed run is a row of the sweep report, never the end of the sweep
         last = traceback.format_exception_only(type(e), e)[-1].strip()
@@ -58,25 +81,30 @@ def execute_run(recipe_path: str, spec: RunSpec, sweep_dir: str) -> dict:
     return record
 
 
-def _run_local(recipe_path: str, specs: list[RunSpec], sweep_dir: Path, workers: int) -> list[dict]:
+def _run_local(recipe_path: str, specs: list[RunSpec], sweep_dir: Path, workers: int, cpus: int) -> list[dict]:
     if workers <= 1:
-        return [execute_run(recipe_path, spec, str(sweep_dir)) for spec in specs]
-    with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as pool:
-        return list(pool.map(execute_run, [recipe_path] * len(specs), specs, [str(sweep_dir)] * len(specs)))
+        return [execute_run(recipe_path, spec, str(sweep_dir), cpus) for spec in specs]
+    with WorkerPool(workers) as pool:
+        n = len(specs)
+        return list(pool.map(execute_run, [recipe_path] * n, specs, [str(sweep_dir)] * n, [cpus] * n))
 
 
-def _run_ray(recipe_path: str, specs: list[RunSpec], sweep_dir: Path, address: str | None, workers: int) -> list[dict]:
+def _run_ray(
+    recipe_path: str, specs: list[RunSpec], sweep_dir: Path, address: str | None, workers: int, cpus: int
+) -> list[dict]:
+    """The runs as Ray tasks of ``cpus`` cores each: on a fresh local cluster of ``workers`` x ``cpus``
+    cores, or on the cluster at ``address`` (which has its own cores)."""
     try:
         import ray
     except ImportError:
         raise InputError('--executor ray: Ray is not installed (pip install -e ".[ray]")') from None
     started_here = not ray.is_initialized()
-    if started_here:
-        options = {"address": address} if address else {"num_cpus": max(workers, 1), "include_dashboard": False}
-        ray.init(log_to_driver=False, configure_logging=False, **options)
+    if started_here:  # never whatever cluster RAY_ADDRESS or Ray's last `ray start` names
+        options = {"address": address} if address else {"address": "local", "num_cpus": workers * cpus}
+        ray.init(log_to_driver=False, configure_logging=False, include_dashboard=False, **options)
     try:
-        task = ray.remote(num_cpus=1)(execute_run)
-        return ray.get([task.remote(recipe_path, spec, str(sweep_dir)) for spec in specs])
+        task = ray.remote(num_cpus=cpus)(execute_run)
+        return ray.get([task.remote(recipe_path, spec, str(sweep_dir), cpus) for spec in specs])
     finally:
         if started_here:
             ray.shutdown()
@@ -142,7 +170,7 @@ def run_sweep(
     workers: int = 0,
 ) -> dict:
     """Run the missing runs of the grid, merge, summarise; returns the sweep report (also ``sweep.json``)."""
-    load_recipe(recipe_path, specs[0].overrides())  # a bad recipe or setting fails here, before any run starts
+    recipes = {spec.settings: load_recipe(recipe_path, spec.overrides()) for spec in specs}  # bad ones fail here
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     finished = {
@@ -151,11 +179,14 @@ def run_sweep(
         if (run_folder(out, s) / DONE).is_file()
     }
     missing = [s for s in specs if s.run_id not in finished]
-    workers = workers or os.cpu_count() or 1
-    if executor == "ray":
-        results = _run_ray(recipe_path, missing, out, address, workers)
+    if executor == "ray" and address:  # the cluster's cores are its own: a run takes what it needs
+        parallel, cpus = 0, max(run_cpus(recipe) for recipe in recipes.values())
     else:
-        results = _run_local(recipe_path, missing, out, min(workers, len(missing)))
+        parallel, cpus = sweep_budget(list(recipes.values()), len(missing), workers, cores())
+    if executor == "ray":
+        results = _run_ray(recipe_path, missing, out, address, parallel, cpus)
+    else:
+        results = _run_local(recipe_path, missing, out, parallel, cpus)
     done = [*finished.values(), *(r for r in results if r["status"] == "done")]
     rows = merge_dataset(out, done)
     table = summary_table(done)
