@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -19,8 +20,11 @@ import pytest
 import yaml
 
 from evoplan_cli.cell import Cell
+from evoplan_cli.errors import InputError
 from evoplan_cli.learning.train import train
+from evoplan_cli.processes import cores
 from evoplan_cli.recipe import load_recipe
+from evoplan_cli.sweep.run import run_cpus, sweep_budget
 
 pytestmark = pytest.mark.skipif(not Path("/proc/self/environ").is_file(), reason="reads /proc")
 
@@ -135,53 +139,63 @@ FAILING_TRAINING = """
 import json, os, signal, sys, multiprocessing
 from pathlib import Path
 from evoplan_cli.cell import Cell
+from evoplan_cli.errors import InputError
 from evoplan_cli.errors import InputError, RunFailure
 from evoplan_cli.learning.train import train
+from evoplan_cli.processes import cores
 from evoplan_cli.recipe import load_recipe
+from evoplan_cli.sweep.run import run_cpus, sweep_budget
 
 def kill_a_worker(episodes):
     os.kill(multiprocessing.active_children()[0].pid, signal.SIGKILL)
 
 if __name__ == "__main__":
-    recipe, out, failure = sys.argv[1], Path(sys.argv[2]), sys.argv[3]
+    recipe, out = sys.argv[1], Path(sys.argv[2])
+    bad_fmu = ["plant.kind=fmu", f"plant.fmu={out / 'bad.fmu'}"]  # no FMU: fails where the environments are built
     found = {}
-    for workers in (0, 2):
-        overrides = [f"train.workers={workers}"]
-        if failure == "fmu":  # a file that is no FMU: the plant fails where the environments are built
-            overrides += ["plant.kind=fmu", f"plant.fmu={out / 'bad.fmu'}"]
-        hook = kill_a_worker if failure == "killed" and workers else None
+    for case, workers, overrides, hook in [
+        ("fmu", 0, bad_fmu, None), ("fmu", 2, bad_fmu, None), ("killed", 2, [], kill_a_worker)
+    ]:
+        cell = Cell.from_recipe(load_recipe(recipe, [f"train.workers={workers}", *overrides]))
         try:
-            train(Cell.from_recipe(load_recipe(recipe, overrides)), out / "run", progress=False, on_round=hook)
-            found[workers] = ["finished", ""]
+            train(cell, out / "run", progress=False, on_round=hook)
+            found[f"{case}-{workers}"] = ["finished", ""]
         except (InputError, RunFailure) as e:
-            found[workers] = [type(e).__name__, str(e)]
+            found[f"{case}-{workers}"] = [type(e).__name__, str(e)]
     print(json.dumps(found))
 """
 
 
-def _failing_training(tiny_recipe: Path, tmp_path: Path, failure: str) -> dict:
+def test_a_failing_or_dying_training_worker_fails_the_run_as_it_would_without_workers(
+    tiny_recipe: Path, model: Path, tmp_path: Path
+) -> None:
+    """A worker's exception is raised in the parent as itself (the same as with train.workers: 0); a
+    worker killed mid-run is a RunFailure. A hanging parent fails at the subprocess timeout."""
     (tmp_path / "bad.fmu").write_text("not an FMU")
+    shutil.copytree(model / "pools", tmp_path / "run" / "pools")  # planned already
     script = tmp_path / "failing.py"
     script.write_text(FAILING_TRAINING)
     proc = subprocess.run(
-        [sys.executable, str(script), str(tiny_recipe), str(tmp_path), failure],
-        capture_output=True,
-        text=True,
-        timeout=300,  # a hanging parent fails the test here
+        [sys.executable, str(script), str(tiny_recipe), str(tmp_path)], capture_output=True, text=True, timeout=300
     )
     assert proc.returncode == 0, proc.stderr
-    return {int(k): v for k, v in json.loads(proc.stdout).items()}
+    found = json.loads(proc.stdout)
+    assert found["fmu-0"][0] == "InputError" and "bad.fmu: not an FMU" in found["fmu-0"][1]
+    assert found["fmu-2"] == found["fmu-0"]
+    assert found["killed-2"][0] == "RunFailure" and "worker process died (exit code -9" in found["killed-2"][1]
 
 
-def test_an_error_in_a_training_worker_is_raised_in_the_parent_as_without_workers(
-    tiny_recipe: Path, tmp_path: Path
-) -> None:
-    found = _failing_training(tiny_recipe, tmp_path, "fmu")
-    assert found[0][0] == "InputError" and "bad.fmu: not an FMU" in found[0][1]
-    assert found[2] == found[0]
-
-
-def test_a_training_worker_that_dies_is_a_run_failure(tiny_recipe: Path, tmp_path: Path) -> None:
-    found = _failing_training(tiny_recipe, tmp_path, "killed")
-    assert found[0] == ["finished", ""]
-    assert found[2][0] == "RunFailure" and "worker process died (exit code -9" in found[2][1]
+def test_a_sweep_splits_the_cores_among_its_runs(tiny_recipe: Path) -> None:
+    """Runs at once x cores per run never exceeds the cores; 0 takes as many runs as fit; eval.workers 0
+    counts as one core (it gets the run's share); asking for more is refused naming the settings."""
+    assert cores() == len(os.sched_getaffinity(0))
+    plain = load_recipe(tiny_recipe, ["eval.workers=0"])  # training in-process, one torch thread
+    two = load_recipe(tiny_recipe, ["train.workers=2", "eval.workers=0"])
+    assert run_cpus(plain) == 1 and run_cpus(two) == 2 and run_cpus(load_recipe(tiny_recipe, ["eval.workers=3"])) == 3
+    assert sweep_budget([plain], runs=10, workers=0, available=8) == (8, 1)
+    assert sweep_budget([plain, two], runs=10, workers=0, available=8) == (4, 2)
+    assert sweep_budget([plain], runs=3, workers=0, available=8) == (3, 2)  # fewer runs: more cores each
+    assert sweep_budget([plain], runs=10, workers=2, available=8) == (2, 4)
+    assert sweep_budget([two], runs=10, workers=0, available=1) == (1, 2)  # one run at a time: as `evoplan run`
+    with pytest.raises(InputError, match=r"--workers 3: 3 runs at once x 2 cores each .* exceed the 4 cores"):
+        sweep_budget([two], runs=10, workers=3, available=4)

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import shutil
+import tempfile
 from pathlib import Path
 
 import pandas as pd
@@ -47,9 +49,20 @@ def test_local_sweep_merges_every_run(local_sweep: tuple[Path, dict]) -> None:
     assert mean_time == pytest.approx(per_run.mean(), abs=1e-3)  # summary.json rounds times to 1 ms
 
 
-def test_ray_local_mode_gives_the_same_dataset(recipe: Path, local_sweep: tuple[Path, dict], tmp_path: Path) -> None:
+def test_ray_local_mode_gives_the_same_dataset(
+    recipe: Path, local_sweep: tuple[Path, dict], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """On a fresh local cluster, even where Ray's current-cluster file names a cluster stopped without
+    `ray stop` (Ray would join it, and refuse the local cluster's num_cpus)."""
     pytest.importorskip("ray", reason="the ray extra is not installed")
-    report = _sweep(recipe, tmp_path, "--seeds", "0-1", "--executor", "ray", "--workers", "2")
+    ray_tmp = Path(tempfile.mkdtemp(prefix="ray", dir="/tmp"))  # short: Ray's socket paths have a length limit
+    (ray_tmp / "ray" / "ray_current_cluster").parent.mkdir()
+    (ray_tmp / "ray" / "ray_current_cluster").write_text("127.0.0.1:1\n")  # nothing listens there
+    monkeypatch.setenv("RAY_TMPDIR", str(ray_tmp))
+    try:
+        report = _sweep(recipe, tmp_path, "--seeds", "0-1", "--executor", "ray", "--workers", "2")
+    finally:
+        shutil.rmtree(ray_tmp, ignore_errors=True)
     assert report["executed"] == ["seed=0", "seed=1"] and report["executor"] == "ray"
     pd.testing.assert_frame_equal(_dataset(tmp_path), _dataset(local_sweep[0]))
 
@@ -57,8 +70,6 @@ def test_ray_local_mode_gives_the_same_dataset(recipe: Path, local_sweep: tuple[
 def test_rerun_after_a_kill_completes_only_the_missing_run(
     recipe: Path, local_sweep: tuple[Path, dict], tmp_path: Path
 ) -> None:
-    import shutil
-
     shutil.copytree(local_sweep[0], tmp_path, dirs_exist_ok=True)
     # a sweep killed while seed=1 was running: its folder exists, its done marker does not
     (tmp_path / "runs" / "seed=1" / "done.json").unlink()
