@@ -11,30 +11,40 @@ fast"). With x = sdot^2 and u = sddot on a grid s_0 < ... < s_N (Verscheure et a
                |a u_i + b x + c| <= F_limit at s_i and s_{i+1}        (strut shear, linear: ShearConstraint)
                x_0 = x_start, x_N = 0.
 
-The objective is convex and every constraint linear, so IPOPT (through CasADi) finds the global optimum.
-The CasADi problem is built once per grid size with the path data as parameters, so a solve costs only
-IPOPT's iterations.
+The objective is convex and every constraint linear, so the optimum is global. Two solvers find it:
+
+- ``topp`` (the default): the TOPP-RA passes of :mod:`~evoplan_cli.timing.reachability` (every row is
+  linear in (u, x) at a grid point: closed-form controllable sets, greedy forward pass), certified
+  optimal when no falling line bounds a step, else polished by an interior point method on the same
+  problem (tridiagonal Newton systems); IPOPT from the greedy profile where the polish cannot run. About 10 x faster than IPOPT, the same time within 1e-8
+  (``python benchmarks/bench_oracle.py``).
+- ``ipopt``: IPOPT through CasADi, the cross-check. The CasADi problem is built once per grid size with
+  the path data as parameters, so a solve costs only IPOPT's iterations.
 """
 
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import lru_cache
 
 import casadi as ca
 import numpy as np
 import pinocchio as pin
 
-from evoplan_cli.errors import RunFailure
+from evoplan_cli.errors import InputError, RunFailure
 from evoplan_cli.plant import Plant
 from evoplan_cli.timing.parameterize import Trajectory, path_grid
 from evoplan_cli.timing.path import JointPath
+from evoplan_cli.timing.reachability import InfeasiblePath, IntervalRows, profile_duration, time_optimal_profile
 from evoplan_cli.timing.shear import ShearConstraint
 from evoplan_cli.timing.transfer import Transfer
 
 _EPS = 1e-9  # (rad/s)^2 added under the square roots: keeps the gradient finite at rest
 PLANNING_MARGIN = 0.01  # the force limit is planned 1 % tight: the grid-point constraints then hold at 1 kHz
+SOLVERS: tuple[str, ...] = ("topp", "ipopt")
+#: the statuses of a solved problem: IPOPT's, and the TOPP-RA profile certified or polished to optimality
+SOLVED = ("Solve_Succeeded", "greedy", "polished")
 
 
 @dataclass(frozen=True)
@@ -44,7 +54,13 @@ class OracleSolution:
     u: np.ndarray  # (N,) sddot
     duration_s: float
     solve_time_s: float
-    status: str
+    status: str  # IPOPT's return status, or the TOPP-RA profile's method (reachability.Profile)
+    solver: str
+
+    @property
+    def solved(self) -> bool:
+        """The optimum was found (a ``greedy-uncertified`` profile is feasible but possibly slower)."""
+        return self.status in SOLVED
 
 
 @lru_cache(maxsize=8)
@@ -82,6 +98,11 @@ def _solver(n: int, nq: int) -> ca.Function:
     return ca.nlpsol("oracle", "ipopt", nlp, options)
 
 
+def _velocity_bound(dq: np.ndarray, velocity_limit: np.ndarray) -> np.ndarray:
+    """(N+1,) the largest x = sdot^2 under the joint velocity limits at each grid point."""
+    return np.min((velocity_limit / np.maximum(np.abs(dq), 1e-12)) ** 2, axis=1)
+
+
 def solve_oracle(
     path: JointPath,
     s: np.ndarray,
@@ -91,13 +112,78 @@ def solve_oracle(
     force_limit_n: float,
     x_start: float = 0.0,
     x_guess: np.ndarray | None = None,
+    solver: str = "topp",
 ) -> OracleSolution:
-    """Solve the force-limited time-optimal problem on grid ``s`` (rad); ``shear`` is given on ``s``."""
-    n, nq = len(s) - 1, path.nq
+    """Solve the force-limited time-optimal problem on grid ``s`` (rad); ``shear`` is given on ``s``.
+    ``solver``: ``topp`` or ``ipopt`` (module docstring); ``x_guess`` warm-starts IPOPT only."""
     _, dq, ddq = path.evaluate(s)
+    if solver == "topp":
+        fast = _solve_topp(s, dq, ddq, velocity_limit, acceleration_limit, shear, force_limit_n, x_start)
+        if fast.status != "greedy-uncertified":
+            return fast
+        # the polish could not run: IPOPT from the feasible greedy profile
+        slow = _solve_ipopt(s, dq, ddq, velocity_limit, acceleration_limit, shear, force_limit_n, x_start, fast.x)
+        return replace(slow, solve_time_s=fast.solve_time_s + slow.solve_time_s)
+    if solver == "ipopt":
+        return _solve_ipopt(s, dq, ddq, velocity_limit, acceleration_limit, shear, force_limit_n, x_start, x_guess)
+    raise InputError(f"solver: unknown oracle solver '{solver}' (known: {', '.join(SOLVERS)})")
+
+
+def _solve_topp(
+    s: np.ndarray,
+    dq: np.ndarray,
+    ddq: np.ndarray,
+    velocity_limit: np.ndarray,
+    acceleration_limit: np.ndarray,
+    shear: ShearConstraint,
+    force_limit_n: float,
+    x_start: float,
+) -> OracleSolution:
+    """The TOPP-RA passes (and the polish) over the joint acceleration and strut shear rows at both ends."""
+    start = time.perf_counter()
+    acceleration = np.broadcast_to(acceleration_limit, dq.shape)
+    rows = IntervalRows.at_both_ends(
+        np.diff(s),
+        np.hstack([dq, shear.a]),
+        np.hstack([ddq, shear.b]),
+        np.hstack([-acceleration, -force_limit_n - shear.c]),
+        np.hstack([acceleration, force_limit_n - shear.c]),
+    )
+    try:
+        profile = time_optimal_profile(rows, _velocity_bound(dq, velocity_limit), x_start)
+    except InfeasiblePath as e:
+        nan = np.full(len(s), np.nan)
+        return OracleSolution(
+            np.asarray(s, dtype=float), nan, nan[:-1], np.inf, time.perf_counter() - start, f"infeasible: {e}", "topp"
+        )
+    solve_time = time.perf_counter() - start
+    x = profile.x
+    return OracleSolution(
+        s=np.asarray(s, dtype=float),
+        x=x,
+        u=np.diff(x) / (2.0 * np.diff(s)),
+        duration_s=profile_duration(s, x),
+        solve_time_s=solve_time,
+        status=profile.method,
+        solver="topp",
+    )
+
+
+def _solve_ipopt(
+    s: np.ndarray,
+    dq: np.ndarray,
+    ddq: np.ndarray,
+    velocity_limit: np.ndarray,
+    acceleration_limit: np.ndarray,
+    shear: ShearConstraint,
+    force_limit_n: float,
+    x_start: float,
+    x_guess: np.ndarray | None,
+) -> OracleSolution:
+    """IPOPT over x with u eliminated (the cross-check)."""
+    n, nq = len(s) - 1, dq.shape[1]
     ds = np.diff(s)
-    with np.errstate(divide="ignore"):
-        x_max = np.min((velocity_limit / np.maximum(np.abs(dq), 1e-12)) ** 2, axis=1)
+    x_max = _velocity_bound(dq, velocity_limit)
     lbx, ubx = np.zeros(n + 1), x_max.copy()
     lbx[0] = ubx[0] = x_start
     lbx[n] = ubx[n] = 0.0
@@ -123,9 +209,10 @@ def solve_oracle(
         s=np.asarray(s, dtype=float),
         x=x,
         u=np.diff(x) / (2.0 * ds),
-        duration_s=float(np.sum(2.0 * ds / (np.sqrt(x[:-1]) + np.sqrt(x[1:])))),
+        duration_s=profile_duration(s, x),
         solve_time_s=solve_time,
         status=str(stats["return_status"]),
+        solver="ipopt",
     )
 
 
@@ -135,6 +222,7 @@ def oracle_trajectory(
     body: pin.Inertia,
     force_limit_n: float,
     margin: float = PLANNING_MARGIN,
+    solver: str = "topp",
 ) -> tuple[Trajectory, OracleSolution]:
     """The force-limited time-optimal trajectory of ``transfer`` for a known payload: ``body`` is its
     spatial inertia with the strut (:meth:`~evoplan_cli.plant.model.Plant.payload_body`), carried by
@@ -142,7 +230,8 @@ def oracle_trajectory(
 
     The limits hold exactly at the grid points; between them the force can overshoot by a fraction of
     a percent, so the problem is solved for ``(1 - margin) * force_limit_n`` and the executed motion
-    stays under the limit when re-checked at 1 kHz. Warm-started from half the joint-limited optimum.
+    stays under the limit when re-checked at 1 kHz. ``solver``: ``topp`` or ``ipopt`` (IPOPT is
+    warm-started from half the joint-limited optimum).
     """
     path = transfer.path
     grid = path_grid(path, transfer.grid_per_segment)
@@ -153,10 +242,11 @@ def oracle_trajectory(
         transfer.acceleration_limit,
         ShearConstraint.on_grid(kinematics, grid, body),
         (1.0 - margin) * force_limit_n,
-        x_guess=0.5 * transfer.original().x_grid,
+        x_guess=0.5 * transfer.original().x_grid if solver == "ipopt" else None,
+        solver=solver,
     )
-    if solution.status != "Solve_Succeeded":
-        raise OracleError(f"oracle: IPOPT returned {solution.status} (is the force limit below the static shear?)")
+    if not solution.solved:
+        raise OracleError(f"oracle: {solver} returned {solution.status} (is the force limit below the static shear?)")
     x = solution.x
     return Trajectory(path, grid.s, x, np.diff(x) / (2.0 * np.diff(grid.s))), solution
 
