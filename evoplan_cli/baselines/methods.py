@@ -3,7 +3,8 @@
 - ``original``: the planned time-optimal timing, as is.
 - ``speed-adjust``: one acceleration override per known mass, tuned by bisection (paper Fig. 9).
 - ``speed-adjust-worst-case``: the override tuned once for the heaviest payload, used for every mass.
-- ``oracle``: force-limited time-optimal timing with the true mass and centre of mass (CasADi).
+- ``oracle``: force-limited time-optimal timing with the true mass and centre of mass (TOPP-RA; IPOPT as the
+  cross-check).
 - ``identify-oracle``: mass and centre of mass identified from the F/T reading at rest, then ``oracle``.
 
 The learned policy (``proposed``) is a controller on the windowed retimer and is added by the
