@@ -98,9 +98,30 @@ def _solver(n: int, nq: int) -> ca.Function:
     return ca.nlpsol("oracle", "ipopt", nlp, options)
 
 
-def _velocity_bound(dq: np.ndarray, velocity_limit: np.ndarray) -> np.ndarray:
-    """(N+1,) the largest x = sdot^2 under the joint velocity limits at each grid point."""
+def velocity_bound(dq: np.ndarray, velocity_limit: np.ndarray) -> np.ndarray:
+    """(N+1,) the largest x = sdot^2 under the joint velocity limits (nq,) rad/s at each grid point,
+    ``dq`` (N+1, nq) = q'(s) there."""
     return np.min((velocity_limit / np.maximum(np.abs(dq), 1e-12)) ** 2, axis=1)
+
+
+def oracle_rows(
+    s: np.ndarray,
+    dq: np.ndarray,
+    ddq: np.ndarray,
+    acceleration_limit: np.ndarray,
+    shear: ShearConstraint,
+    force_limit_n: float,
+) -> IntervalRows:
+    """The rows of the problem on grid ``s`` (N+1,): |q' u + q'' x| <= a_max (rad/s^2) and
+    |a u + b x + c| <= F_limit (N) at both ends of every interval, (N, 2 (nq + 2))."""
+    acceleration = np.broadcast_to(acceleration_limit, dq.shape)
+    return IntervalRows.at_both_ends(
+        np.diff(s),
+        np.hstack([dq, shear.a]),
+        np.hstack([ddq, shear.b]),
+        np.hstack([-acceleration, -force_limit_n - shear.c]),
+        np.hstack([acceleration, force_limit_n - shear.c]),
+    )
 
 
 def solve_oracle(
@@ -141,16 +162,9 @@ def _solve_topp(
 ) -> OracleSolution:
     """The TOPP-RA passes (and the polish) over the joint acceleration and strut shear rows at both ends."""
     start = time.perf_counter()
-    acceleration = np.broadcast_to(acceleration_limit, dq.shape)
-    rows = IntervalRows.at_both_ends(
-        np.diff(s),
-        np.hstack([dq, shear.a]),
-        np.hstack([ddq, shear.b]),
-        np.hstack([-acceleration, -force_limit_n - shear.c]),
-        np.hstack([acceleration, force_limit_n - shear.c]),
-    )
+    rows = oracle_rows(s, dq, ddq, acceleration_limit, shear, force_limit_n)
     try:
-        profile = time_optimal_profile(rows, _velocity_bound(dq, velocity_limit), x_start)
+        profile = time_optimal_profile(rows, velocity_bound(dq, velocity_limit), x_start)
     except InfeasiblePath as e:
         nan = np.full(len(s), np.nan)
         return OracleSolution(
@@ -183,7 +197,7 @@ def _solve_ipopt(
     """IPOPT over x with u eliminated (the cross-check)."""
     n, nq = len(s) - 1, dq.shape[1]
     ds = np.diff(s)
-    x_max = _velocity_bound(dq, velocity_limit)
+    x_max = velocity_bound(dq, velocity_limit)
     lbx, ubx = np.zeros(n + 1), x_max.copy()
     lbx[0] = ubx[0] = x_start
     lbx[n] = ubx[n] = 0.0
