@@ -155,12 +155,32 @@ class _Tridiagonal:
         return np.array(z)
 
 
+def _may_bind(rows: IntervalRows, x_max: np.ndarray) -> np.ndarray:
+    """(N, 2M) whether each upper, then each lower, row bound can be reached by a feasible (u_i, x_i).
+
+    Every feasible point lies in the box 0 <= x_i <= X_i (the controllable bounds ``x_max``) and
+    U_i^- <= u_i <= U_i^+, with U_i the intersection over the rows of the u each allows for some x in
+    [0, X_i]; a bound that the row's extreme over that box does not reach never binds."""
+    x = x_max[:-1, None]
+    moving = np.abs(rows.alpha) >= ALPHA_MIN
+    with np.errstate(divide="ignore", invalid="ignore"):
+        alpha = np.where(moving, rows.alpha, 1.0)
+        ends = [(bound - rows.beta * at) / alpha for bound in (rows.lower, rows.upper) for at in (0.0, x)]
+    low = np.where(moving, np.minimum.reduce(ends), -np.inf).max(axis=1, keepdims=True)
+    high = np.where(moving, np.maximum.reduce(ends), np.inf).min(axis=1, keepdims=True)
+    linear = [rows.alpha * low, rows.alpha * high]
+    state = [np.zeros_like(rows.beta), rows.beta * x]
+    top = np.maximum(*linear) + np.maximum(*state)
+    bottom = np.minimum(*linear) + np.minimum(*state)
+    slack = 1e-9 * (np.abs(rows.upper) + np.abs(rows.lower))
+    return np.hstack([top >= rows.upper - slack, bottom <= rows.lower + slack])
+
+
 class _ConvexProblem:
     """The problem on the grid with x_0 = x_start and x_N = 0 fixed: minimise
     T(x) = sum 2 Delta / (sqrt(x_i + EPS) + sqrt(x_{i+1} + EPS)) subject to ``e0 x_i + e1 x_{i+1} <= h``
     (K,) on interval ``index`` (K,): every interval row with u eliminated, as an upper and a negated
-    lower row, and the bounds 0 <= x_i <= x_bound_i, less the rows that no x <= X (the controllable
-    bounds) can make active."""
+    lower row, and the bounds 0 <= x_i <= x_bound_i, less the rows that cannot bind (:func:`_may_bind`)."""
 
     def __init__(self, rows: IntervalRows, x_bound: np.ndarray, x_max: np.ndarray, x_start: float) -> None:
         n, m = rows.alpha.shape
@@ -171,9 +191,8 @@ class _ConvexProblem:
         e0 = np.concatenate([np.hstack([c0, -c0]).ravel(), -np.ones(n - 1), np.ones(n - 1)])
         e1 = np.concatenate([np.hstack([c1, -c1]).ravel(), np.zeros(2 * (n - 1))])
         h = np.concatenate([np.hstack([rows.upper, -rows.lower]).ravel(), np.zeros(n - 1), x_bound[1:-1]])
-        box = np.asarray(x_max, dtype=float)
-        reach = np.maximum(e0, 0.0) * box[index] + np.maximum(e1, 0.0) * box[index + 1]
-        keep = (reach >= h - 1e-9 * np.abs(h)) | (h == 0.0)  # the x >= 0 rows stay: they keep sqrt(x) defined
+        keep = np.concatenate([_may_bind(rows, np.asarray(x_max, dtype=float)).ravel(), np.ones(n - 1, bool)])
+        keep = np.concatenate([keep, x_max[1:-1] >= x_bound[1:-1] * (1.0 - 1e-9)])
         self.index, self.e0, self.e1, self.h = index[keep], e0[keep], e1[keep], h[keep]
         self.n, self.delta, self.x_start = n, rows.delta, x_start
 
