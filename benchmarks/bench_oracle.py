@@ -2,12 +2,13 @@
 
 Prints JSON. The force-limited time-optimal problem of the paper-ur5 meander (181 grid points) at seven
 masses, solved by both solvers in turn, ``--repeats`` times each: median solve time (the solver call,
-from the path data to x), the TOPP-RA passes alone (without the polish: what toppra computes) and
-median wall time of the whole ``oracle_trajectory`` (shear coefficients included), their ratios, and
-the largest relative difference of the optimal times. The agreement is also
-measured on ``--queries`` RRT transfers of paper-ur5 and paper-rv7fl at the same masses. Where the
-``toppra`` package imports (a peer, not a dependency: ``pip install toppra`` in a private venv), it
-solves the meander with the same grid, rows and discretization (constraints at both interval ends).
+from the path data to x), the TOPP-RA passes alone (without the polish: what toppra computes), median
+wall time of the whole ``oracle_trajectory`` (shear coefficients included), the process CPU time of a
+solve (less sensitive to a loaded machine), their ratios, and the largest relative difference of the
+optimal times. The agreement is also measured on ``--queries`` RRT transfers of paper-ur5 and
+paper-rv7fl at the same masses. Where the ``toppra`` package imports (a peer, not a dependency:
+``pip install toppra`` in a private venv), it solves the meander with the same grid, rows and
+discretization (constraints at both interval ends).
     python benchmarks/bench_oracle.py [--repeats 20] [--queries 4]
 """
 
@@ -97,7 +98,7 @@ def meander_figures(repeats: int) -> dict:
     solve_ms = {"topp": [], "ipopt": [], "toppra": [], "greedy": []}
     _, dq, ddq = transfer.path.evaluate(grid.s)
     x_bound = velocity_bound(dq, transfer.velocity_limit)
-    wall_ms = {"topp": [], "ipopt": []}
+    wall_ms, cpu_ms = {"topp": [], "ipopt": []}, {"topp": [], "ipopt": []}
     table = []
     for mass in MASSES_KG:
         body = cell.plant.payload_body(Payload(mass))
@@ -108,6 +109,7 @@ def meander_figures(repeats: int) -> dict:
                 start = time.perf_counter()
                 _, solution = oracle_trajectory(cell.plant, transfer, body, limit, solver=solver)
                 wall_ms[solver].append(1e3 * (time.perf_counter() - start))
+                cpu = time.process_time()
                 solved = solve_oracle(
                     transfer.path,
                     grid.s,
@@ -118,6 +120,7 @@ def meander_figures(repeats: int) -> dict:
                     x_guess=0.5 * transfer.original().x_grid,
                     solver=solver,
                 )
+                cpu_ms[solver].append(1e3 * (time.process_time() - cpu))  # path evaluation included
                 solve_ms[solver].append(1e3 * solved.solve_time_s)
                 row[solver] = {"time_s": solution.duration_s, "status": solution.status}
             start = time.perf_counter()  # the TOPP-RA passes alone, rows included (what toppra computes)
@@ -141,6 +144,8 @@ def meander_figures(repeats: int) -> dict:
         "ipopt_solve_median_ms": round(median["ipopt"], 3),
         "ipopt_over_topp_solve": round(median["ipopt"] / median["topp"], 2),
         "topp_passes_only_median_ms": round(median["greedy"], 3),
+        "topp_solve_cpu_median_ms": round(statistics.median(cpu_ms["topp"]), 3),
+        "ipopt_solve_cpu_median_ms": round(statistics.median(cpu_ms["ipopt"]), 3),
         "topp_oracle_trajectory_median_ms": round(statistics.median(wall_ms["topp"]), 3),
         "ipopt_oracle_trajectory_median_ms": round(statistics.median(wall_ms["ipopt"]), 3),
         "max_abs_relative_time_difference": max(abs(r["topp_over_ipopt_time"]) for r in table),
