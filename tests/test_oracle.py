@@ -14,7 +14,7 @@ from evoplan_cli.errors import InputError
 from evoplan_cli.plant import Payload, mount_motion, wrench_from_motion
 from evoplan_cli.recipe import load_recipe
 from evoplan_cli.timing.parameterize import Trajectory, path_grid
-from evoplan_cli.timing.reachability import IntervalRows, profile_duration, time_optimal_profile
+from evoplan_cli.timing.reachability import IntervalRows, _Tridiagonal, profile_duration, time_optimal_profile
 from evoplan_cli.timing.shear import ShearConstraint
 from evoplan_cli.timing.transfer import Transfer
 
@@ -186,3 +186,11 @@ def test_the_oracle_falls_back_to_ipopt_where_the_polish_cannot_start(cases: lis
     reference = solve_oracle(*args, solver="ipopt")
     assert fallback.solver == "ipopt" and fallback.solved
     assert fallback.duration_s == pytest.approx(reference.duration_s, rel=SAME_TIME)
+
+
+def test_the_tridiagonal_solve_equals_a_dense_solve() -> None:
+    rng = np.random.default_rng(0)
+    diagonal, off, rhs = 3.0 + rng.random(50), rng.normal(size=49), rng.normal(size=50)
+    dense = np.diag(diagonal) + np.diag(off, 1) + np.diag(off, -1)
+    solution = _Tridiagonal(diagonal.tolist(), off.tolist()).solve(rhs.tolist())
+    np.testing.assert_allclose(solution, np.linalg.solve(dense, rhs), rtol=1e-12, atol=1e-12)

@@ -135,24 +135,27 @@ def reachability_profile(
 
 
 class _Tridiagonal:
-    """LU factors of a symmetric positive definite tridiagonal matrix (Thomas algorithm, Python floats)."""
+    """LU factors of a symmetric positive definite tridiagonal matrix (Thomas algorithm, Python floats):
+    ``diagonal`` (n,), ``off`` (n-1,) the entries beside it."""
 
     def __init__(self, diagonal: list[float], off: list[float]) -> None:
-        self.off, self.pivot, self.ratio = off, [diagonal[0]], []
-        for k in range(1, len(diagonal)):
-            ratio = off[k - 1] / self.pivot[-1]
-            self.ratio.append(ratio)
-            self.pivot.append(diagonal[k] - ratio * off[k - 1])
+        self.off, self.ratio, inverse = off, [0.0] * len(off), [1.0 / diagonal[0]]
+        for k, coupling in enumerate(off):
+            ratio = coupling * inverse[k]
+            self.ratio[k] = ratio
+            inverse.append(1.0 / (diagonal[k + 1] - ratio * coupling))
+        self.inverse = inverse
 
     def solve(self, rhs: list[float]) -> np.ndarray:
-        y = [rhs[0]]
+        """The solution (n,) for ``rhs`` (n,), which is overwritten."""
+        y = rhs
         for k, ratio in enumerate(self.ratio):
-            y.append(rhs[k + 1] - ratio * y[k])
-        z = [0.0] * len(y)
-        z[-1] = y[-1] / self.pivot[-1]
+            y[k + 1] -= ratio * y[k]
+        y[-1] *= self.inverse[-1]
+        off, inverse = self.off, self.inverse
         for k in range(len(y) - 2, -1, -1):
-            z[k] = (y[k] - self.off[k] * z[k + 1]) / self.pivot[k]
-        return np.array(z)
+            y[k] = (y[k] - off[k] * y[k + 1]) * inverse[k]
+        return np.array(y)
 
 
 def _may_bind(rows: IntervalRows, x_max: np.ndarray) -> np.ndarray:
@@ -282,7 +285,7 @@ def polish(
         a_p, a_d = 0.99 * _fraction_to_boundary(slack, ds), 0.99 * _fraction_to_boundary(dual, dl)
         current, slope = merit(z, mu), -float(rhs @ dz)
         while merit(z + a_p * dz, mu) > current + 1e-4 * a_p * slope and a_p > 1e-12:
-            a_p *= 0.5
+            a_p *= 0.5  # the Newton step of the nonlinear time overshoots: backtrack
         z, slack, dual = z + a_p * dz, slack + a_p * ds, dual + a_d * dl
     return problem.full(z), MAX_ITERATIONS, False
 
