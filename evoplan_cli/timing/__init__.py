@@ -1,7 +1,8 @@
 """Timing: the joint path spline, its time-optimal parameterization under joint limits, the
 per-waypoint retimer that streams the trajectory segment by segment (paper III-C, Fig. 4), the
-:class:`Transfer` every method times, the policy's :class:`ActionSpace`, and the strut shear along a
-path as a constraint in canonical form (:mod:`~evoplan_cli.timing.shear`)."""
+:class:`Transfer` every method times, the policy's :class:`ActionSpace`, the strut shear along a
+path as a constraint in canonical form (:mod:`~evoplan_cli.timing.shear`), and the time-optimal
+profile under any such linear rows (TOPP-RA, :mod:`~evoplan_cli.timing.reachability`)."""
 
 from evoplan_cli.timing.actions import PAPER_ACTIONS, ActionSpace
 from evoplan_cli.timing.parameterize import (

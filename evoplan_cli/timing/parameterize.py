@@ -28,7 +28,8 @@ in s while q'(s) is quadratic, so |qd| and |qdd| can overshoot their end-point v
 on a dense (1 kHz) re-check of random 6-axis random-walk paths, at most 5 % (velocity) and 3 %
 (acceleration) with the default 10 intervals per path segment, 2 % and 0.6 % with 20; paths that
 bend less overshoot less (the UR5 meander: 2.4 % acceleration). This is the grid that the oracle
-(CasADi) uses too, so both solve the same discretized problem.
+(:mod:`~evoplan_cli.timing.reachability`, IPOPT as its cross-check) uses too, so both solve the same
+discretized problem.
 
 The greedy forward pass is time-optimal when every one-step reach g_m x + p_m grows with x. A row
 with g_m < 0 (a joint reversing within about 2 Delta, its q'' x term dominating) breaks this
