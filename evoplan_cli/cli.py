@@ -244,28 +244,36 @@ def run_cmd(recipe: str, out: Path | None, overrides: tuple[str, ...]) -> None:
 @click.option(
     "--format",
     "fmt",
-    type=click.Choice(["ros"]),
+    type=click.Choice(["ros", "rosbag2"]),
     default="ros",
     show_default=True,
-    help="ros: trajectory_msgs/JointTrajectory, one message per episode.",
+    help="ros: trajectory_msgs/JointTrajectory, one YAML/JSON message per episode; rosbag2: one ROS 2 bag "
+    "(JointTrajectory per episode, JointState and strut WrenchStamped at 1 kHz).",
 )
 @click.option("--encoding", type=click.Choice(["yaml", "json"]), default="yaml", show_default=True)
+@click.option(
+    "--storage",
+    type=click.Choice(["mcap", "sqlite3"]),
+    default="mcap",
+    show_default=True,
+    help="Bag storage (rosbag2 only).",
+)
 @click.option(
     "--rate",
     "rate_hz",
     type=Finite(positive=True),
     default=100.0,
     show_default=True,
-    help="Points per second of motion.",
+    help="Points per second of motion in the JointTrajectory messages.",
 )
 @click.option(
-    "--out", type=click.Path(path_type=Path), default=None, help="Output folder (default RUN_DIR/export-ros)."
+    "--out", type=click.Path(path_type=Path), default=None, help="Output folder (default RUN_DIR/export-FORMAT)."
 )
-def export_cmd(run_dir: Path, fmt: str, encoding: str, rate_hz: float, out: Path | None) -> None:
+def export_cmd(run_dir: Path, fmt: str, encoding: str, storage: str, rate_hz: float, out: Path | None) -> None:
     """Write the executed trajectories of RUN_DIR (a simulate or eval output) for ROS / MoveIt replay."""
     from evoplan_cli.commands import export as command
 
-    _emit(command.run(run_dir, fmt, encoding, rate_hz, out), as_json=False)
+    _emit(command.run(run_dir, fmt, encoding, rate_hz, out, storage), as_json=False)
 
 
 @cli.command("depalletize")

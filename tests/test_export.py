@@ -96,3 +96,45 @@ def test_export_of_a_truncated_or_undescribed_dataset_exits_2(simulated: Path, t
     (undescribed / "meta" / "info.json").unlink()
     code, _, err = evoplan_main("export", str(undescribed), "--out", str(tmp_path / "b"))
     assert code == 2 and err.count("\n") == 1 and "meta/info.json: no such file" in err, err  # a FileNotFoundError
+
+
+@pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
+def test_rosbag2_reads_back_with_rosbags_to_the_ticks(simulated: Path, tmp_path: Path, storage: str) -> None:
+    """The bag, read with rosbags' own Reader and type store, holds every tick of every episode."""
+    from rosbags.rosbag2 import Reader
+    from rosbags.typesys import Stores, get_typestore
+
+    bag = tmp_path / "bag"
+    proc = evoplan("export", str(simulated), "--format", "rosbag2", "--storage", storage, "--out", str(bag))
+    assert proc.returncode == 0, proc.stderr
+    ticks = pd.read_parquet(simulated / "ticks.parquet")
+    store = get_typestore(Stores.ROS2_HUMBLE)
+    with Reader(bag) as reader:
+        counts = {c.topic: c.msgcount for c in reader.connections}
+        assert counts == {
+            "/evoplan/joint_trajectory": 2,
+            "/joint_states": len(ticks),
+            "/evoplan/strut_wrench": len(ticks),
+            "/evoplan/strut_wrench_measured": len(ticks),
+        }
+        states = [c for c in reader.connections if c.topic == "/joint_states"]
+        wrenches = [c for c in reader.connections if c.topic == "/evoplan/strut_wrench"]
+        positions, stamps = [], []
+        for connection, stamp, raw in reader.messages(connections=states):
+            positions.append(store.deserialize_cdr(raw, connection.msgtype).position)
+            stamps.append(stamp)
+        forces = [
+            store.deserialize_cdr(raw, c.msgtype).wrench.force.x for c, _, raw in reader.messages(connections=wrenches)
+        ]
+    np.testing.assert_allclose(np.stack(positions), np.stack(ticks["q"].to_numpy()), atol=0)
+    np.testing.assert_allclose(forces, np.stack(ticks["force"].to_numpy())[:, 0], atol=0)
+    # the second episode starts one gap after the first ends, each on its own 1 kHz clock
+    first = ticks["episode_index"].to_numpy() == ticks["episode_index"].iloc[0]
+    gaps = np.diff(np.asarray(stamps, np.int64)) / 1e9
+    np.testing.assert_allclose(gaps[: first.sum() - 1], np.diff(ticks["timestamp"].to_numpy()[first]), atol=1e-9)
+    assert gaps[first.sum() - 1] == pytest.approx(1.0, abs=2e-3)
+
+
+def test_rosbag2_bad_storage_is_a_usage_error(simulated: Path, tmp_path: Path) -> None:
+    proc = evoplan("export", str(simulated), "--format", "rosbag2", "--storage", "zip", "--out", str(tmp_path / "b"))
+    assert proc.returncode == 2 and "--storage" in proc.stderr and "Traceback" not in proc.stderr

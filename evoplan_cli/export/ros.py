@@ -13,6 +13,7 @@ The 1 kHz ticks are decimated to ``rate_hz`` (the last tick, at rest at the goal
 from __future__ import annotations
 
 import json
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -21,7 +22,7 @@ import yaml
 
 from evoplan_cli.data import META_FILE, atomic_write, read_meta, read_table
 from evoplan_cli.errors import InputError
-from evoplan_cli.plant import load_plant
+from evoplan_cli.plant import Plant, load_plant
 
 
 def _duration(t: float) -> dict:
@@ -64,23 +65,45 @@ def dataset_folder(run_dir: Path) -> Path:
     raise InputError(f"{run_dir}: no episodes.parquet + ticks.parquet here or in eval/ (a simulate or eval output)")
 
 
-def export_ros(run_dir: Path, out: Path, encoding: str = "yaml", rate_hz: float = 100.0) -> list[Path]:
-    """Write ``out/episode_<i>.<encoding>`` for every executed episode of ``run_dir``; returns the files."""
+@dataclass(frozen=True)
+class ExecutedDataset:
+    """The executed episodes of a simulate or eval output: the arm, and its episode and tick rows."""
+
+    folder: Path
+    plant: Plant
+    episodes: pd.DataFrame
+    ticks: pd.DataFrame
+
+    def episode_ticks(self, index: int) -> pd.DataFrame:
+        return self.ticks[self.ticks["episode_index"] == index]
+
+
+def read_executed(run_dir: Path) -> ExecutedDataset:
+    """Read the episodes and ticks of ``run_dir`` (or its ``eval/``) and the arm its recipe names."""
     folder = dataset_folder(run_dir)
-    if encoding not in ("yaml", "json"):
-        raise InputError(f"--encoding: unknown encoding '{encoding}' (yaml, json)")
-    if not np.isfinite(rate_hz) or rate_hz <= 0:
-        raise InputError(f"--rate: must be a finite number > 0 Hz, got {rate_hz}")
     recipe = read_meta(folder).get("recipe")
     robot = recipe.get("robot") if isinstance(recipe, dict) else None
     if not isinstance(robot, str):
         raise InputError(f"{folder / META_FILE}: recipe.robot: missing, not a simulate or eval output")
-    joint_names = load_plant(robot).joint_names
     episodes = read_table(folder / "episodes.parquet").to_pandas()
     ticks = read_table(folder / "ticks.parquet").to_pandas()
+    return ExecutedDataset(folder, load_plant(robot), episodes, ticks)
+
+
+def check_rate(rate_hz: float) -> None:
+    if not np.isfinite(rate_hz) or rate_hz <= 0:
+        raise InputError(f"--rate: must be a finite number > 0 Hz, got {rate_hz}")
+
+
+def export_ros(run_dir: Path, out: Path, encoding: str = "yaml", rate_hz: float = 100.0) -> list[Path]:
+    """Write ``out/episode_<i>.<encoding>`` for every executed episode of ``run_dir``; returns the files."""
+    if encoding not in ("yaml", "json"):
+        raise InputError(f"--encoding: unknown encoding '{encoding}' (yaml, json)")
+    check_rate(rate_hz)
+    data = read_executed(run_dir)
     written = []
-    for index in episodes["episode_index"]:
-        message = joint_trajectory(joint_names, ticks[ticks["episode_index"] == index], rate_hz)
+    for index in data.episodes["episode_index"]:
+        message = joint_trajectory(data.plant.joint_names, data.episode_ticks(index), rate_hz)
         text = json.dumps(message) if encoding == "json" else yaml.safe_dump(message, sort_keys=False)
         written.append(
             atomic_write(Path(out) / f"episode_{index:04d}.{encoding}", lambda f, b=text.encode(): f.write(b))
