@@ -223,6 +223,44 @@ def report_cmd(run_dir: Path) -> None:
     _emit(command.run(run_dir), as_json=False)
 
 
+@cli.command("compare")
+@click.argument("run_a", type=click.Path(path_type=Path))
+@click.argument("run_b", type=click.Path(path_type=Path))
+@click.option(
+    "--tolerance",
+    "tolerances",
+    multiple=True,
+    metavar="METRIC=VALUE",
+    help="Allowed worsening: time (relative, default 0.02), violations and drops (runs, default 0). Repeatable.",
+)
+@click.option(
+    "--fail-on",
+    "fail_on",
+    multiple=True,
+    type=click.Choice(["time", "violations", "drops", "claims"]),
+    help="Metrics whose regression fails the command (repeatable; default all).",
+)
+@click.option("--markdown", type=click.Path(path_type=Path), default=None, help="Also write a Markdown summary.")
+@click.option("--junit", type=click.Path(path_type=Path), default=None, help="Also write a JUnit XML summary.")
+@click.option("--json", "as_json", is_flag=True, help="Machine-readable output.")
+def compare_cmd(
+    run_a: Path,
+    run_b: Path,
+    tolerances: tuple[str, ...],
+    fail_on: tuple[str, ...],
+    markdown: Path | None,
+    junit: Path | None,
+    as_json: bool,
+) -> None:
+    """Compare the evaluation of RUN_B with RUN_A per path, method and mass bin; exit 1 if RUN_B regressed."""
+    from evoplan_cli.commands import compare as command
+
+    payload, text = command.run(run_a, run_b, list(tolerances), list(fail_on), markdown, junit)
+    _emit((payload, text), as_json)
+    if payload["regressions"]:
+        raise RunFailure(f"{payload['regressions']} regression(s) of {run_b} against {run_a}")
+
+
 @cli.command("run")
 @click.argument("recipe")
 @click.option(
