@@ -224,6 +224,44 @@ def report_cmd(run_dir: Path) -> None:
     _emit(command.run(run_dir), as_json=False)
 
 
+@cli.command("compare")
+@click.argument("run_a", type=click.Path(path_type=Path))
+@click.argument("run_b", type=click.Path(path_type=Path))
+@click.option(
+    "--tolerance",
+    "tolerances",
+    multiple=True,
+    metavar="METRIC=VALUE",
+    help="Allowed worsening: time (relative, default 0.02), violations and drops (runs, default 0). Repeatable.",
+)
+@click.option(
+    "--fail-on",
+    "fail_on",
+    multiple=True,
+    type=click.Choice(["time", "violations", "drops", "claims"]),
+    help="Metrics whose regression fails the command (repeatable; default all).",
+)
+@click.option("--markdown", type=click.Path(path_type=Path), default=None, help="Also write a Markdown summary.")
+@click.option("--junit", type=click.Path(path_type=Path), default=None, help="Also write a JUnit XML summary.")
+@click.option("--json", "as_json", is_flag=True, help="Machine-readable output.")
+def compare_cmd(
+    run_a: Path,
+    run_b: Path,
+    tolerances: tuple[str, ...],
+    fail_on: tuple[str, ...],
+    markdown: Path | None,
+    junit: Path | None,
+    as_json: bool,
+) -> None:
+    """Compare the evaluation of RUN_B with RUN_A per path, method and mass bin; exit 1 if RUN_B regressed."""
+    from evoplan_cli.commands import compare as command
+
+    payload, text = command.run(run_a, run_b, list(tolerances), list(fail_on), markdown, junit)
+    _emit((payload, text), as_json)
+    if payload["regressions"]:
+        raise RunFailure(f"{payload['regressions']} regression(s) of {run_b} against {run_a}")
+
+
 @cli.command("run")
 @click.argument("recipe")
 @click.option(
@@ -245,28 +283,36 @@ def run_cmd(recipe: str, out: Path | None, overrides: tuple[str, ...]) -> None:
 @click.option(
     "--format",
     "fmt",
-    type=click.Choice(["ros"]),
+    type=click.Choice(["ros", "rosbag2"]),
     default="ros",
     show_default=True,
-    help="ros: trajectory_msgs/JointTrajectory, one message per episode.",
+    help="ros: trajectory_msgs/JointTrajectory, one YAML/JSON message per episode; rosbag2: one ROS 2 bag "
+    "(JointTrajectory per episode, JointState and strut WrenchStamped at 1 kHz).",
 )
 @click.option("--encoding", type=click.Choice(["yaml", "json"]), default="yaml", show_default=True)
+@click.option(
+    "--storage",
+    type=click.Choice(["mcap", "sqlite3"]),
+    default="mcap",
+    show_default=True,
+    help="Bag storage (rosbag2 only).",
+)
 @click.option(
     "--rate",
     "rate_hz",
     type=Finite(positive=True),
     default=100.0,
     show_default=True,
-    help="Points per second of motion.",
+    help="Points per second of motion in the JointTrajectory messages.",
 )
 @click.option(
-    "--out", type=click.Path(path_type=Path), default=None, help="Output folder (default RUN_DIR/export-ros)."
+    "--out", type=click.Path(path_type=Path), default=None, help="Output folder (default RUN_DIR/export-FORMAT)."
 )
-def export_cmd(run_dir: Path, fmt: str, encoding: str, rate_hz: float, out: Path | None) -> None:
+def export_cmd(run_dir: Path, fmt: str, encoding: str, storage: str, rate_hz: float, out: Path | None) -> None:
     """Write the executed trajectories of RUN_DIR (a simulate or eval output) for ROS / MoveIt replay."""
     from evoplan_cli.commands import export as command
 
-    _emit(command.run(run_dir, fmt, encoding, rate_hz, out), as_json=False)
+    _emit(command.run(run_dir, fmt, encoding, rate_hz, out, storage), as_json=False)
 
 
 @cli.command("depalletize")
