@@ -47,6 +47,37 @@ class OracleSolution:
     status: str
 
 
+IPOPT_OPTIONS = {
+    "ipopt.print_level": 0,
+    "print_time": False,
+    "ipopt.sb": "yes",
+    "ipopt.tol": 1e-8,
+    "ipopt.mu_strategy": "adaptive",
+    "ipopt.max_iter": 500,
+    "ipopt.bound_relax_factor": 0.0,
+}
+
+
+def duration_of(x: ca.SX, ds: ca.SX) -> ca.SX:
+    """T = sum_i 2 ds_i / (sqrt(x_i) + sqrt(x_{i+1})), s, with x = sdot^2 on the grid."""
+    return ca.sum1(2.0 * ds / (ca.sqrt(x[:-1] + _EPS) + ca.sqrt(x[1:] + _EPS)))
+
+
+def at_ends(coef_u: ca.SX, coef_x: ca.SX, u: ca.SX, x: ca.SX) -> ca.SX:
+    """The rows coef_u u_i + coef_x x of every interval i at both of its ends (x_i, then x_{i+1}):
+    ``coef_*`` (N+1, width) on the grid, u (N,), x (N+1,); returns (2 N width,), left ends first."""
+    width = coef_u.shape[1]
+    left = coef_u[:-1, :] * ca.repmat(u, 1, width) + coef_x[:-1, :] * ca.repmat(x[:-1], 1, width)
+    right = coef_u[1:, :] * ca.repmat(u, 1, width) + coef_x[1:, :] * ca.repmat(x[1:], 1, width)
+    return ca.vertcat(ca.vec(left), ca.vec(right))
+
+
+def velocity_bound(dq: np.ndarray, velocity_limit: np.ndarray) -> np.ndarray:
+    """(N+1,) the largest x = sdot^2 at each grid point under the joint velocity limits (rad/s)."""
+    with np.errstate(divide="ignore"):
+        return np.min((velocity_limit / np.maximum(np.abs(dq), 1e-12)) ** 2, axis=1)
+
+
 @lru_cache(maxsize=8)
 def _solver(n: int, nq: int) -> ca.Function:
     """IPOPT over x (N+1,) alone: u_i = (x_{i+1} - x_i) / (2 ds_i) is eliminated, every row stays linear."""
@@ -55,30 +86,13 @@ def _solver(n: int, nq: int) -> ca.Function:
     dq, ddq = ca.SX.sym("dq", n + 1, nq), ca.SX.sym("ddq", n + 1, nq)
     shear_a, shear_b = ca.SX.sym("shear_a", n + 1, 2), ca.SX.sym("shear_b", n + 1, 2)
     u = (x[1:] - x[:-1]) / (2.0 * ds)
-
-    def at_ends(coef_u: ca.SX, coef_x: ca.SX, width: int) -> ca.SX:
-        left = coef_u[:-1, :] * ca.repmat(u, 1, width) + coef_x[:-1, :] * ca.repmat(x[:-1], 1, width)
-        right = coef_u[1:, :] * ca.repmat(u, 1, width) + coef_x[1:, :] * ca.repmat(x[1:], 1, width)
-        return ca.vertcat(ca.vec(left), ca.vec(right))
-
-    duration = ca.sum1(2.0 * ds / (ca.sqrt(x[:-1] + _EPS) + ca.sqrt(x[1:] + _EPS)))
     nlp = {
         "x": x,
         "p": ca.vertcat(ds, ca.vec(dq), ca.vec(ddq), ca.vec(shear_a), ca.vec(shear_b)),
-        "f": duration,
-        "g": ca.vertcat(at_ends(dq, ddq, nq), at_ends(shear_a, shear_b, 2)),
+        "f": duration_of(x, ds),
+        "g": ca.vertcat(at_ends(dq, ddq, u, x), at_ends(shear_a, shear_b, u, x)),
     }
-    options = {
-        "ipopt.print_level": 0,
-        "print_time": False,
-        "ipopt.sb": "yes",
-        "ipopt.tol": 1e-8,
-        "ipopt.mu_strategy": "adaptive",
-        "ipopt.max_iter": 500,
-        "ipopt.bound_relax_factor": 0.0,
-        "ipopt.jac_c_constant": "yes",
-        "ipopt.jac_d_constant": "yes",
-    }
+    options = IPOPT_OPTIONS | {"ipopt.jac_c_constant": "yes", "ipopt.jac_d_constant": "yes"}
     return ca.nlpsol("oracle", "ipopt", nlp, options)
 
 
@@ -96,8 +110,7 @@ def solve_oracle(
     n, nq = len(s) - 1, path.nq
     _, dq, ddq = path.evaluate(s)
     ds = np.diff(s)
-    with np.errstate(divide="ignore"):
-        x_max = np.min((velocity_limit / np.maximum(np.abs(dq), 1e-12)) ** 2, axis=1)
+    x_max = velocity_bound(dq, velocity_limit)
     lbx, ubx = np.zeros(n + 1), x_max.copy()
     lbx[0] = ubx[0] = x_start
     lbx[n] = ubx[n] = 0.0

@@ -29,6 +29,19 @@ from evoplan_cli.timing.parameterize import PathGrid, Trajectory
 from evoplan_cli.timing.retime import Segment
 
 
+def path_force(kinematics: Plant, grid: PathGrid, body: pin.Inertia) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """a, b, c (N+1, 3) of the whole force F = a sddot + b sdot^2 + c (sensor frame, N) that the rigid
+    ``body`` (spatial inertia about the sensor origin) exerts on the sensor at the points of ``grid``."""
+    q, dq, ddq = grid.path.evaluate(grid.s)
+    zero = np.zeros_like(q)
+
+    def force(v: np.ndarray, a: np.ndarray) -> np.ndarray:
+        return wrench_from_motion(body, mount_motion(kinematics, q, v, a)).force
+
+    c = force(zero, zero)
+    return force(zero, dq) - c, force(dq, ddq) - c, c
+
+
 @dataclass(frozen=True)
 class ShearConstraint:
     """F_xy = a sddot + b sdot^2 + c at the N+1 points of a path grid: a, b, c (N+1, 2) in N per
@@ -43,14 +56,8 @@ class ShearConstraint:
     def on_grid(cls, kinematics: Plant, grid: PathGrid, body: pin.Inertia) -> "ShearConstraint":
         """The shear of ``body`` (strut + payload about the sensor origin, sensor frame) on ``grid``;
         ``kinematics``: the arm model whose sensor frame carries it."""
-        q, dq, ddq = grid.path.evaluate(grid.s)
-        zero = np.zeros_like(q)
-
-        def shear(v: np.ndarray, a: np.ndarray) -> np.ndarray:
-            return wrench_from_motion(body, mount_motion(kinematics, q, v, a)).shear
-
-        c = shear(zero, zero)
-        return cls(a=shear(zero, dq) - c, b=shear(dq, ddq) - c, c=c, knot_index=grid.knot_index)
+        a, b, c = path_force(kinematics, grid, body)
+        return cls(a=a[:, :2], b=b[:, :2], c=c[:, :2], knot_index=grid.knot_index)
 
     def interval_peaks(self, start: int, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         """(n,) peak max(|F_x|, |F_y|) (N) on the n intervals from grid index ``start``, with path
