@@ -74,9 +74,7 @@ class FixedTiming:
         self.n_segments = len(self._knots) - 1
 
     def segment(self, k: int, sdot_k: float, scale: float) -> Trajectory:
-        a, b = self._knots[k], self._knots[k + 1]
-        tr = self.trajectory
-        return Trajectory(tr.path, tr.s_grid[a : b + 1], tr.x_grid[a : b + 1], tr.u_grid[a:b])
+        return self.trajectory.piece(int(self._knots[k]), int(self._knots[k + 1]))
 
 
 class RetimedTiming:

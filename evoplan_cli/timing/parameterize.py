@@ -206,6 +206,10 @@ class Trajectory:
         """Grid indices of the path knots that lie on this grid."""
         return self._knots()[1]
 
+    def piece(self, a: int, b: int) -> "Trajectory":
+        """The part between grid indices a < b, its time starting at 0."""
+        return Trajectory(self.path, self.s_grid[a : b + 1], self.x_grid[a : b + 1], self.u_grid[a:b])
+
     def _state(self, s: np.ndarray, sdot: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         q, dq_ds, d2q_ds2 = self.path.evaluate(s)
         return q, dq_ds * sdot[:, None], dq_ds * u[:, None] + d2q_ds2 * (sdot**2)[:, None]

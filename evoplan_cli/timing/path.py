@@ -91,3 +91,9 @@ class JointPath:
         dq_ds = c1 + t * (2.0 * c2 + 3.0 * t * c3)
         d2q_ds2 = 2.0 * c2 + 6.0 * t * c3
         return q, dq_ds, d2q_ds2
+
+    def third_derivative(self, s: np.ndarray | float) -> np.ndarray:
+        """d3q/ds3 (1/rad^2), constant on each segment (the segment that starts at or before s)."""
+        s = np.clip(np.asarray(s, dtype=float), 0.0, self.knots[-1])
+        segment = np.clip(np.searchsorted(self.knots, s, side="right") - 1, 0, len(self._h) - 1)
+        return 6.0 * self._c3[segment]
