@@ -27,6 +27,7 @@ from functools import cached_property
 
 import numpy as np
 
+from evoplan_cli.baselines.compliant_oracle import CupModel
 from evoplan_cli.errors import InputError
 from evoplan_cli.fmu.archive import open_fmu
 from evoplan_cli.fmu.plant import FmuStrutPlant, resolve_channels
@@ -96,6 +97,19 @@ class Cell:
             raise InputError(f"{self.recipe.source}: plant.fmu: {e}") from None
         return FmuStrutPlant(plant, fmu, section.mapping, section.parameters, self.settings.dt)
 
+    def cup_model(self, section: PlantSection | None = None) -> CupModel | None:
+        """The compliant cup of ``section`` (default the recipe's ``plant``) for ``oracle-compliant``: the
+        FMU's start values of its cup parameters, overridden by ``parameters``; None for the rigid strut."""
+        section = section if section is not None else self.recipe.plant
+        if section.kind == "pinocchio":
+            return None
+        try:
+            variables = open_fmu(section.fmu).variables
+        except InputError as e:
+            raise InputError(f"{self.recipe.source}: plant.fmu: {e}") from None
+        values = {name: float(v.start) for name, v in variables.items() if v.start is not None}
+        return CupModel.from_parameters(values | section.parameters, f"{self.recipe.source}: plant.fmu")
+
     def check_evaluation_plant(self) -> None:
         """An FMU ``eval.plant`` must open and map before any work starts (:class:`InputError` naming it)."""
         section = self.recipe.eval.plant
@@ -126,6 +140,7 @@ class Cell:
             self.plant.acceleration_limit * timing.acceleration_scaling,
             timing.grid_per_segment,
             obstacle_height_m,
+            timing.jerk_limit_rad_s3,
         )
 
     def planned_transfer(self, planned: PlannedTransfer, name: str | None = None) -> Transfer:
@@ -156,4 +171,7 @@ class Cell:
             raise InputError(f"{self.recipe.source}: evaluation_path: the recipe defines no evaluation path")
         velocity, acceleration = self.meander_limits()
         path = JointPath(meander_waypoints(self.plant, self.recipe.evaluation_path))
-        return Transfer("meander", path, velocity, acceleration, self.recipe.timing.grid_per_segment)
+        timing = self.recipe.timing
+        return Transfer(
+            "meander", path, velocity, acceleration, timing.grid_per_segment, jerk_limit=timing.jerk_limit_rad_s3
+        )

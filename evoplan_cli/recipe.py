@@ -118,11 +118,15 @@ class PlanningSection(Section):
 
 
 class TimingSection(Section):
-    """Time parameterization of the planned path: fractions of the plant's joint limits."""
+    """Time parameterization of the planned path: fractions of the plant's joint limits, and the joint
+    jerk limit of the ``jerk-limited`` baseline (rad/s^3, the same for every joint and every transfer,
+    meander included: absolute, not scaled; 100 rad/s^3 ramps the meander's 8 rad/s^2 in 80 ms, about
+    one period of the FMU cup's 14-28 Hz mode)."""
 
     velocity_scaling: float = Field(1.0, gt=0, le=1)
     acceleration_scaling: float = Field(1.0, gt=0, le=1)
     grid_per_segment: int = Field(GRID_PER_SEGMENT, ge=2)  # joint limits within 1 % between grid points
+    jerk_limit_rad_s3: float = Field(100.0, gt=0, allow_inf_nan=False)
 
 
 class EvaluationPathSection(Section):
@@ -311,7 +315,16 @@ class PlantSection(Section):
         return self
 
 
-EvalMethod = Literal["original", "proposed", "speed-adjust", "speed-adjust-worst-case", "oracle", "identify-oracle"]
+EvalMethod = Literal[
+    "original",
+    "proposed",
+    "speed-adjust",
+    "speed-adjust-worst-case",
+    "oracle",
+    "identify-oracle",
+    "oracle-compliant",
+    "jerk-limited",
+]
 
 
 class WeightsSection(Section):

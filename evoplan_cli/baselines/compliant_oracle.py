@@ -59,7 +59,9 @@ from evoplan_cli.timing.parameterize import Trajectory, path_grid
 from evoplan_cli.timing.shear import path_force
 from evoplan_cli.timing.transfer import Transfer
 
-COMPLIANT_MARGIN = 0.03  # planned 3 % under the force limit and the seal: covers the step points and the FMU's held inputs
+COMPLIANT_MARGIN = (
+    0.03  # planned 3 % under the force limit and the seal: covers the step points and the FMU's held inputs
+)
 STEP_S = 0.0025  # s: the longest time step planned (the cup rings at 14-28 Hz: 18-36 steps per period)
 STEP_SLACK = 1.2  # steps are counted on the warm start's interval times, which the optimum may stretch
 
@@ -81,7 +83,9 @@ class CupModel:
         (the plant section) if one is missing or a stiffness is not positive."""
         missing = [f.name for f in fields(cls) if f.name not in values]
         if missing:
-            raise InputError(f"{where}: oracle-compliant needs the cup parameter '{missing[0]}' of fmus/suction_gripper")
+            raise InputError(
+                f"{where}: oracle-compliant needs the cup parameter '{missing[0]}' of fmus/suction_gripper"
+            )
         model = cls(**{f.name: float(values[f.name]) for f in fields(cls)})
         if not (model.stiffness_lateral > 0 and model.stiffness_axial > 0):
             raise InputError(f"{where}: oracle-compliant needs positive cup stiffnesses")
@@ -142,7 +146,9 @@ class Modes:
         decays as exp(-zeta omega t): omega sqrt(1 + 4 zeta^2) / sqrt(1 - zeta^2) (without the root when
         overdamped)."""
         omega, zeta = self.omega[0], self.zeta[0]
-        return omega * math.sqrt(1.0 + 4.0 * zeta**2) / math.sqrt(max(1.0 - zeta**2, 1.0) if zeta >= 1 else 1.0 - zeta**2)
+        return (
+            omega * math.sqrt(1.0 + 4.0 * zeta**2) / math.sqrt(max(1.0 - zeta**2, 1.0) if zeta >= 1 else 1.0 - zeta**2)
+        )
 
     @property
     def parameters(self) -> np.ndarray:
@@ -191,9 +197,7 @@ def _interval(steps: int, underdamped: tuple[bool, bool]) -> ca.Function:
     force = ca.vertcat(*forces)
     shear = force[:, 0:2] + ca.vertcat(*(strut for _, strut in forcing))
     times = h * ca.DM(np.arange(steps + 1))
-    return ca.Function(
-        "cup_interval", [y0, x0, x1, delta, coef, modes], [ca.vertcat(*y), force, shear, times]
-    )
+    return ca.Function("cup_interval", [y0, x0, x1, delta, coef, modes], [ca.vertcat(*y), force, shear, times])
 
 
 @dataclass(frozen=True)
@@ -399,7 +403,9 @@ def solve_compliant(
     solver = _solver(tr.path.nq, steps, modes.underdamped)
     start = time.perf_counter()
     e_guess = np.zeros(4 * (n + 1))
-    result = solver(x0=np.concatenate([x_guess, y_guess.T.ravel(), e_guess]), p=params, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+    result = solver(
+        x0=np.concatenate([x_guess, y_guess.T.ravel(), e_guess]), p=params, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg
+    )
     solve_time = time.perf_counter() - start
     x = np.clip(np.asarray(result["x"]).ravel()[: n + 1], 0.0, x_max)
     ds = np.diff(path.s)

@@ -47,7 +47,9 @@ class JerkTrajectory(Trajectory):
         self.jerk = np.diff(self.sddot) / self.tau
 
     def piece(self, a: int, b: int) -> "JerkTrajectory":
-        return JerkTrajectory(self.path, self.s_grid[a : b + 1], self.sdot[a : b + 1], self.sddot[a : b + 1], self.tau[a:b])
+        return JerkTrajectory(
+            self.path, self.s_grid[a : b + 1], self.sdot[a : b + 1], self.sddot[a : b + 1], self.tau[a:b]
+        )
 
     def sample(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         t = np.clip(np.atleast_1d(np.asarray(times, dtype=float)), 0.0, self.t_grid[-1])
@@ -63,7 +65,12 @@ class JerkTrajectory(Trajectory):
 @lru_cache(maxsize=8)
 def _solver(n: int, nq: int) -> ca.Function:
     v, a, tau = ca.SX.sym("v", n + 1), ca.SX.sym("a", n + 1), ca.SX.sym("tau", n)
-    ds, dq, ddq, dddq = ca.SX.sym("ds", n), ca.SX.sym("dq", n + 1, nq), ca.SX.sym("ddq", n + 1, nq), ca.SX.sym("dddq", n, nq)
+    ds, dq, ddq, dddq = (
+        ca.SX.sym("ds", n),
+        ca.SX.sym("dq", n + 1, nq),
+        ca.SX.sym("ddq", n + 1, nq),
+        ca.SX.sym("dddq", n, nq),
+    )
     j = (a[1:] - a[:-1]) / tau
     rows_v = dq * ca.repmat(v, 1, nq)
     rows_a = dq * ca.repmat(a, 1, nq) + ddq * ca.repmat(v**2, 1, nq)

@@ -5,6 +5,9 @@
 - ``speed-adjust-worst-case``: the override tuned once for the heaviest payload, used for every mass.
 - ``oracle``: force-limited time-optimal timing with the true mass and centre of mass (CasADi).
 - ``identify-oracle``: mass and centre of mass identified from the F/T reading at rest, then ``oracle``.
+- ``oracle-compliant``: the same with the compliant cup's dynamics in the problem (the FMU plant's
+  limit, :mod:`~evoplan_cli.baselines.compliant_oracle`); on the rigid strut it is ``oracle``.
+- ``jerk-limited``: time-optimal under the joint velocity, acceleration and jerk limits (``timing.jerk_limit_rad_s3``).
 
 The learned policy (``proposed``) is a controller on the windowed retimer and is added by the
 evaluation stage. This module is the registry of the baselines: the simulation stage only executes.
@@ -14,7 +17,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from evoplan_cli.baselines.compliant_oracle import CupModel, compliant_oracle_trajectory
 from evoplan_cli.baselines.identify import identify_payload
+from evoplan_cli.baselines.jerk_limited import jerk_limited_trajectory
 from evoplan_cli.baselines.oracle import oracle_trajectory
 from evoplan_cli.baselines.speed_adjust import speed_adjust
 from evoplan_cli.errors import InputError
@@ -30,7 +35,15 @@ from evoplan_cli.simulation.executor import (
 from evoplan_cli.simulation.plant_interface import StrutPlant
 from evoplan_cli.timing.transfer import Transfer
 
-BASELINES: tuple[str, ...] = ("original", "speed-adjust", "speed-adjust-worst-case", "oracle", "identify-oracle")
+BASELINES: tuple[str, ...] = (
+    "original",
+    "speed-adjust",
+    "speed-adjust-worst-case",
+    "oracle",
+    "identify-oracle",
+    "oracle-compliant",
+    "jerk-limited",
+)
 
 
 def baseline_timing(
@@ -42,13 +55,22 @@ def baseline_timing(
     settings: ExecutionSettings,
     worst_case: Payload,
     seed: int = 0,
+    cup: CupModel | None = None,
 ) -> tuple[TimingSource, dict]:
     """The timing that ``method`` gives ``transfer`` for ``payload``, and what it found (override, estimate).
 
     ``kinematics``: the arm model (forward kinematics only); ``strut_plant``: the plant the tuning runs
-    and the identification reads at rest.
+    and the identification reads at rest; ``cup``: its compliant cup (None: the rigid strut).
     """
     tr = transfer
+    if method == "oracle-compliant":
+        trajectory, found = compliant_oracle_trajectory(kinematics, tr, payload, cup, settings.violation_n, settings.dt)
+        return FixedTiming(trajectory), found
+    if method == "jerk-limited":
+        if tr.jerk_limit is None:
+            raise InputError(f"jerk-limited: transfer '{tr.name}' has no jerk limit (timing.jerk_limit_rad_s3)")
+        jerk_trajectory, found = jerk_limited_trajectory(tr, np.full(kinematics.nq, tr.jerk_limit))
+        return FixedTiming(jerk_trajectory), found
     if method == "original":
         return FixedTiming(tr.original()), {}
     if method in ("speed-adjust", "speed-adjust-worst-case"):
@@ -80,9 +102,10 @@ def run_baseline(
     settings: ExecutionSettings,
     worst_case: Payload,
     seed: int = 0,
+    cup: CupModel | None = None,
 ) -> Episode:
     """Time ``transfer`` with ``method`` and execute it; the episode's ``extra`` says what the method found."""
-    timing, found = baseline_timing(method, transfer, kinematics, strut_plant, payload, settings, worst_case, seed)
+    timing, found = baseline_timing(method, transfer, kinematics, strut_plant, payload, settings, worst_case, seed, cup)
     episode = execute(timing, strut_plant, payload, transfer.q_start, settings, seed=seed)
     episode.extra.update(found)
     return episode

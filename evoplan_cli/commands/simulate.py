@@ -73,7 +73,9 @@ def run(
     rows, episodes = [], []
     for index, mass in enumerate(masses):
         payload = Payload(mass)
-        episode = run_baseline(method, transfer, cell.plant, strut, payload, cell.settings, cell.worst_case, seed)
+        episode = run_baseline(
+            method, transfer, cell.plant, strut, payload, cell.settings, cell.worst_case, seed, cell.cup_model()
+        )
         info = EpisodeInfo(
             index, cell.plant.name, method, transfer.name, payload, transfer.obstacle_height_m, seed, planned
         )

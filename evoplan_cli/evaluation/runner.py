@@ -96,7 +96,9 @@ class MeanderRunner:
     def __init__(self, cell: Cell, model_dir: Path | None, section: PlantSection | None = None) -> None:
         self.cell = cell
         self.transfer = cell.meander
-        self.strut_plant = cell.strut_plant(section if section is not None else cell.evaluation_plant)
+        section = section if section is not None else cell.evaluation_plant
+        self.strut_plant = cell.strut_plant(section)
+        self.cup = cell.cup_model(section)
         self.planned_time_s = self.transfer.original().duration
         self.policy = load_policy(model_dir) if model_dir is not None else None
         self._retimer = self.transfer.retimer()
@@ -119,7 +121,7 @@ class MeanderRunner:
     def _baseline(self, method: str, payload: Payload, seed: int) -> tuple[TimingSource, dict]:
         cell = self.cell
         return baseline_timing(
-            method, self.transfer, cell.plant, self.strut_plant, payload, cell.settings, cell.worst_case, seed
+            method, self.transfer, cell.plant, self.strut_plant, payload, cell.settings, cell.worst_case, seed, self.cup
         )
 
     def run(self, method: str, trial: Trial, episode_index: int) -> tuple[dict, pa.Table]:

@@ -18,7 +18,8 @@ from evoplan_cli.timing.retime import Retimer
 
 @dataclass(frozen=True)
 class Transfer:
-    """A geometric path and the joint limits (rad/s, rad/s^2) it is timed under."""
+    """A geometric path and the joint limits (rad/s, rad/s^2) it is timed under; ``jerk_limit`` (rad/s^3,
+    every joint) only for the ``jerk-limited`` baseline."""
 
     name: str
     path: JointPath
@@ -26,6 +27,7 @@ class Transfer:
     acceleration_limit: np.ndarray
     grid_per_segment: int = GRID_PER_SEGMENT
     obstacle_height_m: float = float("nan")
+    jerk_limit: float | None = None
 
     @property
     def q_start(self) -> np.ndarray:
