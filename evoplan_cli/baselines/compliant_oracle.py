@@ -140,15 +140,14 @@ class Modes:
     def underdamped(self) -> tuple[bool, bool]:
         return self.zeta[0] < 1.0, self.zeta[1] < 1.0
 
-    @property
-    def hold_gain(self) -> float:
-        """1/s: the lateral mode's cup force rings up to hold_gain * I after a force impulse I (N s), then
-        decays as exp(-zeta omega t): omega sqrt(1 + 4 zeta^2) / sqrt(1 - zeta^2) (without the root when
-        overdamped)."""
+    def hold_factor(self, tick_s: float) -> float:
+        """How much of a jump of the rigid lateral force the executor's held inputs can add to the cup
+        force: a jump applied up to ``tick_s`` early is a pulse of that width, to which the mode rings
+        with at most min(omega tick, 2) sqrt(1 + 4 zeta^2) / sqrt(1 - zeta^2) of its height (the root
+        only when underdamped), decaying as exp(-zeta omega t)."""
         omega, zeta = self.omega[0], self.zeta[0]
-        return (
-            omega * math.sqrt(1.0 + 4.0 * zeta**2) / math.sqrt(max(1.0 - zeta**2, 1.0) if zeta >= 1 else 1.0 - zeta**2)
-        )
+        damped = math.sqrt(1.0 - zeta**2) if zeta < 1.0 else 1.0
+        return min(omega * tick_s, 2.0) * math.sqrt(1.0 + 4.0 * zeta**2) / damped
 
     @property
     def parameters(self) -> np.ndarray:
@@ -257,31 +256,45 @@ class CompliantPath:
 @dataclass(frozen=True)
 class CupResponse:
     """The planned force along a timing: at the M+1 points of every interval (interval-major, the grid
-    points twice), the time (P,) s, the shear F_xy of strut + cup (P, 2) and the cup's force F_o (P, 3),
-    N; ``states`` (N+1, 6) the cup states Y_i at the grid points."""
+    points twice), the time (P,) s, the shear F_xy of strut + cup (P, 2), the cup's force F_o (P, 3) and
+    the bound (P, 2) on what the executor's held inputs may add to the shear, N; ``states`` (N+1, 6) the
+    cup states Y_i at the grid points."""
 
     t: np.ndarray
     shear: np.ndarray
     cup_force: np.ndarray
+    hold_bound: np.ndarray
     states: np.ndarray
 
+    def peak_with_hold(self) -> float:
+        """max over the points and axes of |F_xy| + the hold bound, N."""
+        return float((np.abs(self.shear) + self.hold_bound).max())
 
-def cup_response(path: CompliantPath, modes: Modes, x: np.ndarray, steps: tuple[int, ...]) -> CupResponse:
+
+def cup_response(
+    path: CompliantPath, modes: Modes, x: np.ndarray, steps: tuple[int, ...], tick_s: float = 0.0
+) -> CupResponse:
     """Simulate the cup along x = sdot^2 (N+1,) on the grid with the model of the OCP (module docstring),
-    in ``steps`` time steps per interval."""
+    in ``steps`` time steps per interval, with the hold bound of an executor ticking at ``tick_s``."""
     coefficients, ds = path.coefficients(), np.diff(path.s)
-    states, t0 = [path.rest_state()], 0.0
-    times, forces, shears = [], [], []
+    u = np.diff(x) / (2.0 * ds)
+    jumps = modes.hold_factor(tick_s) * np.abs(path.jump_coefficients() * np.diff(u, prepend=0.0, append=0.0)[:, None])
+    sigma = modes.omega[0] * modes.zeta[0]
+    states, t0, envelope = [path.rest_state()], 0.0, jumps[0]
+    times, forces, shears, bounds = [], [], [], []
     for i in range(path.n):
         interval = _interval(steps[i], modes.underdamped)
         values = interval(states[-1], x[i], x[i + 1], ds[i], coefficients[i], modes.parameters)
         y, force, shear, tau = (np.asarray(v) for v in values)
-        times.append(t0 + tau.ravel())
+        tau = tau.ravel()
+        decayed = np.exp(-sigma * tau)[:, None] * envelope
+        times.append(t0 + tau)
         forces.append(force)
         shears.append(shear)
+        bounds.append(decayed)
         states.append(y.ravel())
-        t0 += float(tau[-1, 0])
-    return CupResponse(np.concatenate(times), np.vstack(shears), np.vstack(forces), np.array(states))
+        t0, envelope = t0 + float(tau[-1]), decayed[-1] + jumps[i + 1]
+    return CupResponse(np.concatenate(times), np.vstack(shears), np.vstack(forces), np.vstack(bounds), np.array(states))
 
 
 @lru_cache(maxsize=4)
@@ -397,7 +410,7 @@ def solve_compliant(
             [(1.0 - margin) * cup.friction_coefficient, cup.suction_force],
             path.rest_state(end=True),
             path.jump_coefficients().T.ravel(),
-            [modes.hold_gain * tick_s],
+            [modes.hold_factor(tick_s)],
         ]
     )
     solver = _solver(tr.path.nq, steps, modes.underdamped)
@@ -416,7 +429,7 @@ def solve_compliant(
         solve_time_s=solve_time,
         status=str(solver.stats()["return_status"]),
         iterations=int(solver.stats()["iter_count"]),
-        response=cup_response(path, modes, x, steps),
+        response=cup_response(path, modes, x, steps, tick_s),
     )
 
 
@@ -452,5 +465,7 @@ def compliant_oracle_trajectory(
         "oracle_solve_time_s": rigid_solution.solve_time_s + solution.solve_time_s,
         "cup": "compliant",
         "planned_peak_shear_n": float(np.abs(solution.response.shear).max()),
+        "planned_peak_with_hold_n": solution.response.peak_with_hold(),
+        "ipopt_iterations": solution.iterations,
     }
     return trajectory, found
