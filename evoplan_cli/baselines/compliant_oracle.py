@@ -15,22 +15,31 @@ error against the FMU). Each axis is one mode, in force units y = (k d, sqrt(k m
 F_o = y_1 + 2 zeta y_2.
 
 The optimal-control problem (multiple shooting over the path parameter): on the path grid s_i the
-decision variables are x_i = sdot^2 and the cup states Y_i (6,); u_i = sddot is constant on each
-interval, so x is linear in s there. Each interval is cut into M equal steps in s; over a step the
-time is h = 2 ds / (sqrt(x_a) + sqrt(x_b)) exactly and F_r is held linear in time between its exact
-values at the step's ends (first-order hold), which the mode integrates in closed form
-(:func:`mode_transition`: exact for any h, however long the slow intervals at rest are). Then
+decision variables are x_i = sdot^2, the cup states Y_i (6,) and a hold envelope E_i (2,); u_i = sddot
+is constant on each interval, so sdot is linear in time there. Each interval is cut into equal time
+steps (at most :data:`STEP_S`, counted on the joint-limited timing, so every payload on a path shares
+one CasADi build); F_r is exact at the interval's ends and middle, interpolated quadratically in s
+between, and held linear in time over a step (first-order hold), which the mode integrates in closed
+form (:func:`mode_transition`: exact for any step, however long the slow intervals at rest are).
+
+The executor holds its inputs over each 1 ms tick, so a jump of u reaches the cup up to a tick early:
+a pulse that rings the mode with at most ``hold_factor`` times the jump of the rigid shear
+(:meth:`Modes.hold_factor`), decaying with the mode's damping. E carries the sum of those bounds
+(jumps J_i >= |jump| as slack variables). Then
 
     minimise   T = sum_i 2 Delta_i / (sqrt(x_i) + sqrt(x_{i+1}))
     subject to Y_{i+1} = the mode's response over interval i,  Y_0 = at rest (quasi-static, as the FMU starts)
+               E_{i+1} = E_i exp(-zeta omega tau_i) + hold_factor J_{i+1},  E_0 = hold_factor J_0
                the joint velocity and acceleration rows of the rigid ``oracle``
-               |F_strut,x + F_o,x|, |F_strut,y + F_o,y| <= (1 - margin) F_limit   at every step point
-               |F_o,xy| <= (1 - margin) mu (F_suction - F_o,z)                     (the seal, every step point)
-               the ring-down after the stop stays under F_limit: |F_xy(rest)| + sqrt(1 + 4 zeta^2) |Y_N - Y_rest| <= F_limit
+               |F_strut,x + F_o,x| + E_x, |F_strut,y + F_o,y| + E_y <= (1 - margin) F_limit   at every step point
+               |F_o,xy| <= (1 - margin) mu (F_suction - F_o,z)                               (the seal, every step point)
+               the ring-down after the stop: |F_xy(rest)| + sqrt(1 + 4 zeta^2) |Y_N - Y_rest| + E_N <= F_limit
 
-(the last because y's norm, the mode's energy, only decays once the arm rests). IPOPT (CasADi) is
-warm-started from the rigid oracle's timing with the cup states simulated along it. The problem is
-not convex: its optimum is local, a bound that the tests check against known feasible timings.
+(the last because y's norm, the mode's energy, only decays once the arm rests; the executor stops
+measuring at the last tick, a real cup would not). The margin (:data:`COMPLIANT_MARGIN`) covers the
+peaks between step points and the FMU's smooth half-tick lag. IPOPT (CasADi) is warm-started from the
+rigid oracle's timing with the cup states simulated along it. The problem is not convex: its optimum
+is local, a bound that the tests check against known feasible timings.
 """
 
 from __future__ import annotations
