@@ -27,6 +27,8 @@ STYLE = {  # colour and marker per method, the same in every figure
     "speed-adjust-worst-case": ("tab:olive", "v"),
     "oracle": ("black", "D"),
     "identify-oracle": ("tab:purple", "x"),
+    "oracle-compliant": ("tab:gray", "P"),
+    "jerk-limited": ("tab:orange", "*"),
 }
 DPI = 120
 

@@ -102,7 +102,7 @@ class MeanderRunner:
         self.planned_time_s = self.transfer.original().duration
         self.policy = load_policy(model_dir) if model_dir is not None else None
         self._retimer = self.transfer.retimer()
-        self._worst_case_timing: tuple[TimingSource, dict] | None = None
+        self._once: dict[str, tuple[TimingSource, dict]] = {}  # the methods whose timing ignores the trial
 
     def timing(self, method: str, payload: Payload, seed: int) -> tuple[TimingSource, Controller, dict]:
         """The timing source, controller and findings of ``method`` for ``payload``."""
@@ -110,10 +110,10 @@ class MeanderRunner:
             if self.policy is None:
                 raise InputError("--model: method 'proposed' needs a trained model")
             return RetimedTiming(self._retimer), self.policy.controller(self.transfer, self.cell.plant), {}
-        if method == "speed-adjust-worst-case":  # tuned once for the heaviest object, then used for every trial
-            if self._worst_case_timing is None:
-                self._worst_case_timing = self._baseline(method, self.cell.worst_case, seed)
-            timing, found = self._worst_case_timing
+        if method in ("speed-adjust-worst-case", "jerk-limited"):  # timed once (for the heaviest object)
+            if method not in self._once:
+                self._once[method] = self._baseline(method, self.cell.worst_case, seed)
+            timing, found = self._once[method]
         else:
             timing, found = self._baseline(method, payload, seed)
         return timing, full_speed, found
