@@ -74,7 +74,7 @@ def main() -> None:
     parser.add_argument("--masses", type=float, nargs="*")
     args = parser.parse_args()
     cases = ((args.recipe, tuple(args.masses) if args.masses else None),) if args.recipe else DEFAULT_CASES
-    print(json.dumps([measure(recipe, masses) for recipe, masses in cases], indent=1))
+    print(json.dumps({"cases": [measure(recipe, masses) for recipe, masses in cases]}, indent=1))
 
 
 if __name__ == "__main__":
