@@ -121,14 +121,19 @@ class PlanningSection(Section):
 
 
 class TimingSection(Section):
-    """Time parameterization of the planned path under the plant's joint limits."""
+    """Time parameterization of the planned path under the plant's joint limits, and the jerk bound of the
+    ``jerk-limited`` baseline."""
 
     velocity_scaling: Fraction = 1.0
     """Fraction of the plant's joint velocity limits."""
     acceleration_scaling: Fraction = 1.0
     """Fraction of the plant's joint acceleration limits."""
     grid_per_segment: Integer = Field(GRID_PER_SEGMENT, ge=2, le=1000)
-    """Grid intervals per path segment (the joint limits hold within 1 % between grid points)."""
+    """Grid intervals per path segment (the joint limits hold within 2 % between grid points)."""
+    jerk_limit_rad_s3: Positive = 100.0
+    """Joint jerk limit of the ``jerk-limited`` baseline, rad/s^3, the same for every joint and every transfer
+    (meander included: absolute, not scaled); 100 rad/s^3 ramps the meander's 8 rad/s^2 in 80 ms, about
+    one period of the FMU cup's 14-28 Hz mode."""
 
 
 class EvaluationPathSection(Section):
@@ -356,7 +361,16 @@ class PlantSection(Section):
         return self
 
 
-EvalMethod = Literal["original", "proposed", "speed-adjust", "speed-adjust-worst-case", "oracle", "identify-oracle"]
+EvalMethod = Literal[
+    "original",
+    "proposed",
+    "speed-adjust",
+    "speed-adjust-worst-case",
+    "oracle",
+    "identify-oracle",
+    "oracle-compliant",
+    "jerk-limited",
+]
 
 
 class WeightsSection(Section):
