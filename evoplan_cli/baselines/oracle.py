@@ -88,12 +88,6 @@ def at_ends(coef_u: ca.SX, coef_x: ca.SX, u: ca.SX, x: ca.SX) -> ca.SX:
     return ca.vertcat(ca.vec(left), ca.vec(right))
 
 
-def velocity_bound(dq: np.ndarray, velocity_limit: np.ndarray) -> np.ndarray:
-    """(N+1,) the largest x = sdot^2 at each grid point under the joint velocity limits (rad/s)."""
-    with np.errstate(divide="ignore"):
-        return np.min((velocity_limit / np.maximum(np.abs(dq), 1e-12)) ** 2, axis=1)
-
-
 @lru_cache(maxsize=8)
 def _solver(n: int, nq: int) -> ca.Function:
     """IPOPT over x (N+1,) alone: u_i = (x_{i+1} - x_i) / (2 ds_i) is eliminated, every row stays linear."""
