@@ -10,6 +10,7 @@ import pandas as pd
 import pytest
 from evoplan_run import evoplan, evoplan_main
 
+from evoplan_cli.data import write_manifest
 from evoplan_cli.export.ros import read_joint_trajectory
 
 
@@ -89,6 +90,9 @@ def test_export_of_a_truncated_or_undescribed_dataset_exits_2(simulated: Path, t
     shutil.copytree(simulated, truncated)
     data = (truncated / "ticks.parquet").read_bytes()
     (truncated / "ticks.parquet").write_bytes(data[: len(data) // 2])
+    code, _, err = evoplan_main("export", str(truncated), "--out", str(tmp_path / "a"))
+    assert code == 2 and err.count("\n") == 1 and "ticks.parquet: does not match meta/manifest.json" in err, err
+    write_manifest(truncated)  # a manifest that agrees: the Parquet reader itself must refuse it
     code, _, err = evoplan_main("export", str(truncated), "--out", str(tmp_path / "a"))
     assert code == 2 and err.count("\n") == 1 and "ticks.parquet: not a readable Parquet file" in err, err
     undescribed = tmp_path / "undescribed"

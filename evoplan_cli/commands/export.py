@@ -4,8 +4,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from evoplan_cli.commands.preflight import check_output_folder
-from evoplan_cli.export.ros import export_ros
+from evoplan_cli.commands.preflight import claim_output
+from evoplan_cli.data import publish
+from evoplan_cli.errors import InputError
+from evoplan_cli.export.ros import dataset_folder, export_ros
 
 
 def default_out(run_dir: Path, fmt: str) -> Path:
@@ -15,8 +17,10 @@ def default_out(run_dir: Path, fmt: str) -> Path:
 
 def run(run_dir: Path, fmt: str, encoding: str, rate_hz: float, out: Path | None) -> tuple[dict, str]:
     folder = Path(out) if out is not None else default_out(run_dir, fmt)
-    check_output_folder(folder)
-    files = export_ros(run_dir, folder, encoding, rate_hz)
+    if Path(folder).resolve() in (Path(run_dir).resolve(), dataset_folder(run_dir).resolve()):
+        raise InputError(f"--out: {folder}: is the folder being exported; give another")
+    with claim_output(folder), publish(folder) as staging:
+        files = [folder / f.relative_to(staging) for f in export_ros(run_dir, staging, encoding, rate_hz)]
     return {
         "out": str(folder),
         "files": [str(f) for f in files],

@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from evoplan_cli.cell import Cell
-from evoplan_cli.commands.preflight import preflight
+from evoplan_cli.commands.preflight import claim_output, preflight
 from evoplan_cli.planning.pool import summarize, summary_text, write_plans
 from evoplan_cli.recipe import Recipe, load_recipe
 
@@ -25,7 +25,8 @@ def plan_pool(cell: Cell, folder: Path) -> dict:
 def run(recipe_path: str, overrides: list[str], out: Path | None) -> tuple[dict, str]:
     recipe = load_recipe(recipe_path, overrides)
     folder = Path(out) if out is not None else default_out(recipe)
-    cell = Cell.from_recipe(recipe)
-    preflight(cell, out=folder)
-    summary = plan_pool(cell, folder)
+    with claim_output(folder):
+        cell = Cell.from_recipe(recipe)
+        preflight(cell, out=folder)
+        summary = plan_pool(cell, folder)
     return summary, summary_text(summary)

@@ -10,6 +10,7 @@ an error after minutes of planning and training:
   against the payload definition; and, where the command has them, the trained model, the registry,
   the ``--mass`` values and ``--out``;
 - :func:`check_output_folder`: an output folder that is not a file and can be created and written;
+  :func:`claim_output` checks it and gives its exclusive lock, held for the whole command;
 - :func:`check_sweep`: every run of a sweep's grid, each loaded and checked.
 
 They build the objects the stages use (the cell's planner and meander, cached on the cell): a check
@@ -23,6 +24,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from evoplan_cli.cell import Cell
+from evoplan_cli.data import FolderLock
 from evoplan_cli.errors import InputError
 from evoplan_cli.plant.checks import check_com_offset, check_mass
 from evoplan_cli.recipe import PlantSection, Recipe, load_recipe
@@ -46,6 +48,13 @@ def check_output_folder(path: str | Path, option: str = "--out") -> None:
             pass
     except OSError as e:
         raise InputError(f"{option}: {path}: cannot write in {existing} ({e.strerror or type(e).__name__})") from None
+
+
+def claim_output(path: str | Path, option: str = "--out") -> FolderLock:
+    """``path`` checked as an output folder, and its exclusive lock (a context manager), to hold for the
+    whole command: a second command on the folder is refused at once, naming this one."""
+    check_output_folder(path, option)
+    return FolderLock(path)
 
 
 def _check_fmu_plant(recipe: Recipe, section: PlantSection, key: str, builds_fmus: bool) -> None:

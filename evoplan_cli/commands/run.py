@@ -7,6 +7,9 @@ planned transfer pool, where training reads it back), the training run, ``eval/`
 An FMU plant (``plant`` or ``eval.plant``) whose ``.fmu`` is missing, or older than its source folder's
 ``modelDescription.xml`` or ``sources/`` (the folder is the ``.fmu`` path without its suffix, as for
 ``evoplan fmu build``), is built first.
+
+The command holds the run folder's lock throughout; each part (the pool, the training run, ``eval/``,
+the figures) is published whole with its manifest (:mod:`evoplan_cli.data.folder`).
 """
 
 from __future__ import annotations
@@ -16,7 +19,7 @@ from pathlib import Path
 
 from evoplan_cli.cell import Cell
 from evoplan_cli.commands.plan import plan_pool
-from evoplan_cli.commands.preflight import preflight
+from evoplan_cli.commands.preflight import claim_output, preflight
 from evoplan_cli.commands.train import default_run_dir
 from evoplan_cli.evaluation.pipeline import train_and_evaluate
 from evoplan_cli.evaluation.report import run_report
@@ -48,14 +51,15 @@ def run(recipe_path: str, overrides: list[str], out: Path | None, echo: Callable
     """Plan, train, evaluate and report into the run folder, echoing each stage's lines; the report's path."""
     recipe = load_recipe(recipe_path, overrides)
     run_dir = Path(out) if out is not None else default_run_dir(recipe)
-    cell = Cell.from_recipe(recipe)
-    preflight(cell, out=run_dir, evaluation_path=True, builds_fmus=True)
-    build_plant_fmus(recipe, echo)
-    cell.check_evaluation_plant()  # a bad evaluation plant fails here, before training
-    pool = run_dir / "pools" / "000"  # pool 0 where training caches it (evoplan_cli.learning.transfers)
-    echo(f"[1/4] plan -> {pool}")
-    echo(plan_text(plan_pool(cell, pool)))
-    train_and_evaluate(cell, run_dir, echo)
-    report = run_report(run_dir)
+    with claim_output(run_dir):
+        cell = Cell.from_recipe(recipe)
+        preflight(cell, out=run_dir, evaluation_path=True, builds_fmus=True)
+        build_plant_fmus(recipe, echo)
+        cell.check_evaluation_plant()  # a bad evaluation plant fails here, before training
+        pool = run_dir / "pools" / "000"  # pool 0 where training caches it (evoplan_cli.learning.transfers)
+        echo(f"[1/4] plan -> {pool}")
+        echo(plan_text(plan_pool(cell, pool)))
+        train_and_evaluate(cell, run_dir, echo)
+        report = run_report(run_dir)
     echo(f"[4/4] report -> {report}")
     return report

@@ -12,8 +12,8 @@ import numpy as np
 
 from evoplan_cli.baselines.methods import BASELINES, run_baseline
 from evoplan_cli.cell import Cell
-from evoplan_cli.commands.preflight import preflight
-from evoplan_cli.data import write_meta, write_table
+from evoplan_cli.commands.preflight import claim_output, preflight
+from evoplan_cli.data import publish, write_meta, write_table
 from evoplan_cli.errors import InputError
 from evoplan_cli.plant import FEATURE_NAMES, Payload
 from evoplan_cli.recipe import load_recipe
@@ -64,8 +64,16 @@ def run(
         raise InputError(f"--method: unknown method '{method}' (known: {', '.join(BASELINES)})")
     masses = masses or [DEFAULT_MASS_KG]
     folder = Path(out) if out is not None else default_out(method)
-    cell = Cell.from_recipe(recipe)
-    preflight(cell, out=folder, evaluation_path=path_kind == "meander", masses_kg=masses)
+    with claim_output(folder):
+        cell = Cell.from_recipe(recipe)
+        preflight(cell, out=folder, evaluation_path=path_kind == "meander", masses_kg=masses)
+        rows = simulate(cell, method, masses, path_kind, seed, folder)
+    text = "\n".join([*map(episode_line, rows), f"wrote {folder}"])
+    return {"out": str(folder), "episodes": rows}, text
+
+
+def simulate(cell: Cell, method: str, masses: list[float], path_kind: str, seed: int, folder: Path) -> list[dict]:
+    """Run ``method`` once per mass and publish the episodes into ``folder``; the episode rows."""
     transfer = cell.meander if path_kind == "meander" else rrt_transfer(cell, seed)
     strut = cell.strut_plant()
     planned = transfer.original().duration
@@ -78,8 +86,10 @@ def run(
         )
         rows.append(episode_row(info, episode) | episode.extra)
         episodes.append((index, episode))
-    write_table(folder / "episodes.parquet", [{k: r[k] for k in EPISODES_SCHEMA.names} for r in rows], EPISODES_SCHEMA)
-    write_table(folder / "ticks.parquet", ticks_table(episodes))
-    write_meta(folder, recipe, FEATURE_NAMES, tables=["episodes.parquet", "ticks.parquet"], method=method)
-    text = "\n".join([*map(episode_line, rows), f"wrote {folder}"])
-    return {"out": str(folder), "episodes": rows}, text
+    with publish(folder) as staging:
+        episode_rows = [{k: r[k] for k in EPISODES_SCHEMA.names} for r in rows]
+        write_table(staging / "episodes.parquet", episode_rows, EPISODES_SCHEMA)
+        write_table(staging / "ticks.parquet", ticks_table(episodes))
+        tables = ["episodes.parquet", "ticks.parquet"]
+        write_meta(staging, cell.recipe, FEATURE_NAMES, tables=tables, method=method)
+    return rows

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from evoplan_cli.commands.preflight import check_sweep
+from evoplan_cli.commands.preflight import check_sweep, claim_output
 from evoplan_cli.recipe import resolve_recipe_path
 from evoplan_cli.sweep.grid import expand, parse_grid, parse_seeds
 from evoplan_cli.sweep.run import report_text, run_sweep
@@ -26,6 +26,7 @@ def run(
 ) -> tuple[dict, str]:
     specs = expand(parse_seeds(seeds), parse_grid(grid))
     folder = Path(out) if out is not None else default_out(recipe_path)
-    check_sweep(recipe_path, specs, folder)
-    report = run_sweep(recipe_path, specs, folder, executor, address, workers)
+    with claim_output(folder):
+        check_sweep(recipe_path, specs, folder)
+        report = run_sweep(recipe_path, specs, folder, executor, address, workers)
     return report, report_text(report, folder)

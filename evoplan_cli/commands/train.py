@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from evoplan_cli.cell import Cell
-from evoplan_cli.commands.preflight import preflight
+from evoplan_cli.commands.preflight import claim_output, preflight
 from evoplan_cli.learning.train import summary_text, train
 from evoplan_cli.recipe import Recipe, load_recipe
 
@@ -18,7 +18,8 @@ def default_run_dir(recipe: Recipe) -> Path:
 def run(recipe_path: str, overrides: list[str], out: Path | None, resume: bool, quiet: bool) -> tuple[dict, str]:
     recipe = load_recipe(recipe_path, overrides)
     run_dir = Path(out) if out is not None else default_run_dir(recipe)
-    cell = Cell.from_recipe(recipe)
-    preflight(cell, out=run_dir)
-    summary = train(cell, run_dir, resume=resume, progress=False if quiet else None)
+    with claim_output(run_dir):
+        cell = Cell.from_recipe(recipe)
+        preflight(cell, out=run_dir)
+        summary = train(cell, run_dir, resume=resume, progress=False if quiet else None)
     return summary, summary_text(summary)

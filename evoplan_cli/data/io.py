@@ -10,7 +10,9 @@ from __future__ import annotations
 
 import json
 import os
+import sys
 import tempfile
+import time
 from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
 from typing import IO, Any
@@ -25,6 +27,27 @@ from evoplan_cli.inputs import read_text
 
 SCHEMA_VERSION = 1
 META_FILE = Path("meta") / "info.json"
+PAUSE_ENV = "EVOPLAN_TEST_PAUSE_AT"  # the test hook of :func:`pause_point`
+
+
+def pause_point(name: str) -> None:
+    """Test hook for the fault-injection tests: when ``$EVOPLAN_TEST_PAUSE_AT`` is ``name``, say so on
+    stderr and wait there for good (for the test to kill the process). Points: ``wrote:<file name>``
+    after each file written (:func:`atomic_write`), ``locked``, ``committed`` and ``replaced:<path>``
+    (:mod:`evoplan_cli.data.folder`)."""
+    if os.environ.get(PAUSE_ENV) == name:
+        print(f"evoplan: paused at {name} (pid {os.getpid()})", file=sys.stderr, flush=True)
+        while True:
+            time.sleep(60)
+
+
+def fsync_dir(folder: str | Path) -> None:
+    """Make the entries of ``folder`` (renames, new files) durable."""
+    directory = os.open(folder, os.O_RDONLY)
+    try:
+        os.fsync(directory)
+    finally:
+        os.close(directory)
 
 
 def _umask() -> int:
@@ -48,11 +71,8 @@ def atomic_write(path: str | Path, write: Callable[[IO[bytes]], None]) -> Path:
     except BaseException:
         Path(temporary).unlink(missing_ok=True)
         raise
-    directory = os.open(path.parent, os.O_RDONLY)
-    try:
-        os.fsync(directory)  # make the rename itself durable
-    finally:
-        os.close(directory)
+    fsync_dir(path.parent)  # make the rename itself durable
+    pause_point(f"wrote:{path.name}")
     return path
 
 

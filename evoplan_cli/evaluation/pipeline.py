@@ -5,7 +5,10 @@ Run folder layout:
 - the training run: ``model.pt``, ``train_log.parquet``, ``steps.parquet``, ``checkpoints/``,
   ``meta/``, and the cached transfer pools ``pools/`` (:mod:`~evoplan_cli.learning.transfers`);
 - ``eval/``: ``episodes.parquet``, ``ticks.parquet``, ``summary.json`` (or ``transfer_study.json``
-  for a recipe with ``eval.weights``, paper Section V), ``figures/`` once reported.
+  for a recipe with ``eval.weights``, paper Section V), ``meta/``, ``figures/`` once reported.
+
+Each is a result of its own with its ``meta/manifest.json`` (:mod:`evoplan_cli.data.folder`): the
+training run's files, each pool, ``eval/`` and ``eval/figures/``.
 """
 
 from __future__ import annotations
@@ -14,6 +17,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from evoplan_cli.cell import Cell
+from evoplan_cli.data import publish
 from evoplan_cli.evaluation.runner import run_eval
 from evoplan_cli.evaluation.summary import summary_text
 from evoplan_cli.evaluation.transfer_study import run_transfer_study, study_text
@@ -27,12 +31,13 @@ def _quiet(line: str) -> None:
 
 def evaluate(cell: Cell, model_dir: Path, folder: Path) -> tuple[dict, str]:
     """The recipe's evaluation of ``model_dir`` into ``folder``: the weights study (Section V) if it has
-    ``eval.weights``, else the random trials (Section IV); returns its JSON content and its terminal text."""
-    if cell.recipe.eval.weights is not None:
-        study = run_transfer_study(cell, model_dir, folder)
-        return study, study_text(study)
-    summary = run_eval(cell, model_dir, folder)
-    return summary, summary_text(summary)
+    ``eval.weights``, else the random trials (Section IV); returns its JSON content (with ``out``) and its
+    terminal text. The folder's files are published together (:func:`~evoplan_cli.data.publish`)."""
+    study = cell.recipe.eval.weights is not None
+    with publish(folder) as staging:
+        result = run_transfer_study(cell, model_dir, staging) if study else run_eval(cell, model_dir, staging)
+    result = {**result, "out": str(folder)}
+    return result, study_text(result) if study else summary_text(result)
 
 
 def train_and_evaluate(cell: Cell, run_dir: Path, echo: Callable[[str], None] = _quiet) -> dict:

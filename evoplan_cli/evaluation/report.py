@@ -3,7 +3,9 @@
 RUN_DIR is a training run folder with an ``eval/`` folder inside (what ``evoplan eval`` writes by
 default), or an evaluation folder itself. Figures go to ``<eval>/figures/``; ``report.md`` to RUN_DIR.
 An evaluation with ``summary.json`` gets the Section IV report; one with ``transfer_study.json`` (the
-weights study, :mod:`evoplan_cli.evaluation.transfer_study`) the Section V report.
+weights study, :mod:`evoplan_cli.evaluation.transfer_study`) the Section V report. The evaluation
+folder must match its ``meta/manifest.json`` (:func:`~evoplan_cli.data.verify_manifest`); the figures
+are published as a result of their own (``figures/meta/manifest.json``).
 """
 
 from __future__ import annotations
@@ -11,7 +13,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from evoplan_cli.data import atomic_write, read_table
+from evoplan_cli.data import atomic_write, publish, read_manifest, read_table, settle, verify_manifest
 from evoplan_cli.errors import InputError
 from evoplan_cli.evaluation.figures import (
     action_rates_figure,
@@ -34,14 +36,24 @@ FIGURES = {  # file name -> caption
 }
 
 
-def eval_folder(run_dir: Path) -> Path:
-    """The evaluation folder of ``run_dir`` (``run_dir/eval``, or ``run_dir`` itself)."""
+def eval_folder(run_dir: Path) -> tuple[Path, str]:
+    """The evaluation folder of ``run_dir`` (``run_dir/eval``, or ``run_dir`` itself) and its contract
+    file (``summary.json`` or ``transfer_study.json``), checked against the folder's manifest."""
     for folder in (run_dir / "eval", run_dir):
-        if (folder / SUMMARY_FILE).is_file() or (folder / STUDY_FILE).is_file():
-            return folder
+        settle(folder)
+        listed = read_manifest(folder) or {}
+        for contract in (SUMMARY_FILE, STUDY_FILE):
+            if contract in listed or (folder / contract).is_file():
+                verify_manifest(folder, (contract, "episodes.parquet", "ticks.parquet"), remedy="re-run `evoplan eval`")
+                return folder, contract
     raise InputError(
         f"{run_dir}: no {SUMMARY_FILE} or {STUDY_FILE} in it or in {run_dir / 'eval'} (run `evoplan eval` first)"
     )
+
+
+def _final(path: Path, staging: Path, folder: Path) -> Path:
+    """Where a file drawn into ``staging`` lies once published in ``folder``."""
+    return folder / path.relative_to(staging)
 
 
 def _value(x: object) -> str:
@@ -323,16 +335,19 @@ def run_study_report(run_dir: Path, folder: Path) -> Path:
     """Draw the weights study's figures into ``folder/figures`` and write ``run_dir/report.md``."""
     study = read_study(folder)
     episodes = read_table(folder / "episodes.parquet").to_pandas()
-    drawn = {
-        f"Force and transport time by number of weights on the {role} (paper Fig. 11)": weights_figure(
-            episodes, study, role, folder / "figures" / f"fig11_{role}.png"
+    with publish(folder / "figures") as staging:
+        drawn = {
+            f"Force and transport time by number of weights on the {role} (paper Fig. 11)": weights_figure(
+                episodes, study, role, staging / f"fig11_{role}.png"
+            )
+            for role in study["plants"]
+        }
+        drawn["Sim-to-real gap: every method on every plant"] = gap_figure(
+            episodes, study, staging / "sim_to_real_gap.png"
         )
-        for role in study["plants"]
+    figures = {
+        caption: os.path.relpath(_final(path, staging, folder / "figures"), run_dir) for caption, path in drawn.items()
     }
-    drawn["Sim-to-real gap: every method on every plant"] = gap_figure(
-        episodes, study, folder / "figures" / "sim_to_real_gap.png"
-    )
-    figures = {caption: os.path.relpath(path, run_dir) for caption, path in drawn.items()}
     text = study_report_text(study, figures).encode()
     return atomic_write(run_dir / "report.md", lambda file: file.write(text))
 
@@ -340,8 +355,8 @@ def run_study_report(run_dir: Path, folder: Path) -> Path:
 def run_report(run_dir: Path) -> Path:
     """Draw the figures and write ``run_dir/report.md`` (the ``evoplan report`` command); returns its path."""
     run_dir = Path(run_dir)
-    folder = eval_folder(run_dir)
-    if (folder / STUDY_FILE).is_file():
+    folder, contract = eval_folder(run_dir)
+    if contract == STUDY_FILE:
         return run_study_report(run_dir, folder)
     summary = read_summary(folder)
     episodes = read_table(folder / "episodes.parquet").to_pandas()
@@ -352,13 +367,13 @@ def run_report(run_dir: Path) -> Path:
         filters=[("episode_index", "in", case_ids)],
     ).to_pandas()
     paths = list(FIGURES)
-    figure_dir = folder / "figures"
-    drawn = [
-        action_rates_figure(summary, figure_dir / paths[0]),
-        sensor_by_mass_figure(episodes, summary, summary_bins(summary), figure_dir / paths[1]),
-        force_at_case_figure(episodes, ticks, summary, figure_dir / paths[2]),
-        transport_time_figure(episodes, summary, figure_dir / paths[3]),
-    ]
-    figures = {FIGURES[p.name]: os.path.relpath(p, run_dir) for p in drawn}
+    with publish(folder / "figures") as staging:
+        drawn = [
+            action_rates_figure(summary, staging / paths[0]),
+            sensor_by_mass_figure(episodes, summary, summary_bins(summary), staging / paths[1]),
+            force_at_case_figure(episodes, ticks, summary, staging / paths[2]),
+            transport_time_figure(episodes, summary, staging / paths[3]),
+        ]
+    figures = {FIGURES[p.name]: os.path.relpath(_final(p, staging, folder / "figures"), run_dir) for p in drawn}
     text = report_text(summary, figures).encode()
     return atomic_write(run_dir / "report.md", lambda file: file.write(text))

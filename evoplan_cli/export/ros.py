@@ -19,7 +19,7 @@ import numpy as np
 import pandas as pd
 import yaml
 
-from evoplan_cli.data import META_FILE, atomic_write, read_meta, read_table
+from evoplan_cli.data import META_FILE, atomic_write, read_meta, read_table, verify_manifest
 from evoplan_cli.errors import InputError
 from evoplan_cli.plant import load_plant
 
@@ -65,12 +65,16 @@ def dataset_folder(run_dir: Path) -> Path:
 
 
 def export_ros(run_dir: Path, out: Path, encoding: str = "yaml", rate_hz: float = 100.0) -> list[Path]:
-    """Write ``out/episode_<i>.<encoding>`` for every executed episode of ``run_dir``; returns the files."""
+    """Write ``out/episode_<i>.<encoding>`` for every executed episode of ``run_dir`` (checked against its
+    manifest); returns the files."""
     folder = dataset_folder(run_dir)
     if encoding not in ("yaml", "json"):
         raise InputError(f"--encoding: unknown encoding '{encoding}' (yaml, json)")
     if not np.isfinite(rate_hz) or rate_hz <= 0:
         raise InputError(f"--rate: must be a finite number > 0 Hz, got {rate_hz}")
+    verify_manifest(
+        folder, ("episodes.parquet", "ticks.parquet", META_FILE.as_posix()), remedy="re-run the simulate or eval"
+    )
     recipe = read_meta(folder).get("recipe")
     robot = recipe.get("robot") if isinstance(recipe, dict) else None
     if not isinstance(robot, str):

@@ -23,6 +23,7 @@ from typing import IO
 import fmpy
 from fmpy.build import build_platform_binary
 
+from evoplan_cli.data.folder import FileLock
 from evoplan_cli.data.io import atomic_write
 from evoplan_cli.errors import InputError, RunFailure
 from evoplan_cli.fmu.archive import check_interface, first_line
@@ -86,7 +87,9 @@ def build_fmu(source: str | Path, target: str | Path | None = None) -> Path:
     A relative ``fmus/NAME`` that the working directory lacks is the packaged source folder
     (:func:`~evoplan_cli.paths.find_data`); the default target is still ``fmus/NAME.fmu`` relative to
     the working directory, where recipes name it (``plant.fmu``), never inside the installed package.
-    The CMake and compiler output goes to ``<target>.build.log`` (kept only when the build fails).
+    The CMake and compiler output goes to ``<target>.build.log`` (kept only when the build fails). The
+    build holds the target's :class:`~evoplan_cli.data.FileLock` (a second build of it is refused) and
+    replaces the target in one rename.
     """
     target = Path(target) if target is not None else Path(source).with_suffix(".fmu")
     source = find_data(source)
@@ -96,7 +99,7 @@ def build_fmu(source: str | Path, target: str | Path | None = None) -> Path:
         target.parent.mkdir(parents=True, exist_ok=True)
     except OSError as e:
         raise InputError(f"{target.parent}: cannot create the FMU's folder ({e.strerror}); give --out") from None
-    with tempfile.TemporaryDirectory(prefix="evoplan-fmu-build-") as scratch:
+    with FileLock(target), tempfile.TemporaryDirectory(prefix="evoplan-fmu-build-") as scratch:
         staging, build = Path(scratch) / "fmu", Path(scratch) / "build"
         staging.mkdir()
         build.mkdir()

@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from evoplan_cli.data import read_manifest, verify_manifest
 from evoplan_cli.errors import InputError, shown
 from evoplan_cli.learning.agent import QNetwork
 from evoplan_cli.learning.preview import PREVIEW_BLOCKS, PlanPreview, feature_names
@@ -78,10 +79,13 @@ class LearnedPolicy:
 
     @classmethod
     def load(cls, run_dir: str | Path) -> "LearnedPolicy":
-        """Read ``run_dir/model.pt``; any problem is one :class:`InputError` line naming the file."""
+        """Read ``run_dir/model.pt``, checked against the run folder's manifest (the model of the run
+        whose ``train_log.parquet`` is beside it); any problem is one :class:`InputError` line naming the file."""
         path = Path(run_dir) / MODEL_FILE
-        if not path.is_file():
-            raise InputError(f"{path}: no trained model here (train one with: evoplan train RECIPE --out {run_dir})")
+        retrain = f"train one with: evoplan train RECIPE --out {run_dir}"
+        if not path.is_file() and read_manifest(run_dir) is None:
+            raise InputError(f"{path}: no trained model here ({retrain})")
+        verify_manifest(run_dir, (MODEL_FILE, "train_log.parquet"), remedy=retrain)
         try:
             contents = torch.load(path, weights_only=True)
             if contents.get("format") != MODEL_FORMAT:

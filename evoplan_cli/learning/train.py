@@ -13,11 +13,13 @@
    lock-step with one batched forward pass per waypoint (epsilon-greedy); :func:`update` adds them
    to the replay and takes the gradient steps that ``updates_per_episode`` allows (double DQN,
    gradient clipping), the target network copied every ``target_update_every`` steps; the episodes
-   go to the :class:`TrainingLog` (log and steps datasets); :func:`checkpoint` (datasets and state)
-   once ``checkpoint_every`` more episodes are done.
-5. Outputs in the run folder: ``model.pt`` (weights with the normaliser, feature names and mask,
-   recipe, code version), ``train_log.parquet`` (one row per episode), ``steps.parquet`` (one row per
-   decision, LeRobot columns), ``meta/info.json``, ``checkpoints/``.
+   go to the :class:`TrainingLog` (log and steps datasets); :func:`checkpoint` (datasets and state,
+   into ``checkpoints/``) once ``checkpoint_every`` more episodes are done.
+5. Outputs in the run folder, published together at the end (:func:`~evoplan_cli.data.publish`, with
+   ``meta/manifest.json``; until then the previous run's stay as they were): ``model.pt`` (weights with
+   the normaliser, feature names and mask, recipe, code version), ``train_log.parquet`` (one row per
+   episode), ``steps.parquet`` (one row per decision, LeRobot columns), ``meta/info.json``; beside
+   them ``checkpoints/`` (the states and the datasets as of the last one) and ``pools/``.
 """
 
 from __future__ import annotations
@@ -36,7 +38,7 @@ import torch
 
 from evoplan_cli import __version__
 from evoplan_cli.cell import Cell
-from evoplan_cli.data import atomic_write, table_from_columns, write_meta, write_table
+from evoplan_cli.data import atomic_write, publish, table_from_columns, write_meta, write_table
 from evoplan_cli.errors import InputError
 from evoplan_cli.learning.agent import EpisodeReplay, QNetwork, epsilon_at, td_loss
 from evoplan_cli.learning.env import EpisodeResult, EpisodeSampler, VecEnv
@@ -284,7 +286,8 @@ def _read_prefix(path: Path, schema: pa.Schema, episodes: int) -> pa.Table:
 
 class TrainingLog:
     """The run's datasets as they grow: ``train_log.parquet`` (one row per episode) and
-    ``steps.parquet`` (one row per decision), written with every checkpoint."""
+    ``steps.parquet`` (one row per decision), written into ``checkpoints/`` with every checkpoint and
+    into the run folder's result at the end."""
 
     def __init__(self, rows: list[dict] | None = None, steps: list[pa.Table] | None = None) -> None:
         self.rows, self.steps = rows or [], steps or []
@@ -292,8 +295,9 @@ class TrainingLog:
     @classmethod
     def resumed(cls, run_dir: Path, episodes: int) -> "TrainingLog":
         """The datasets of the first ``episodes`` episodes, as the last checkpoint wrote them."""
-        rows = _read_prefix(run_dir / "train_log.parquet", TRAIN_LOG_SCHEMA, episodes).to_pylist()
-        return cls(rows, [_read_prefix(run_dir / "steps.parquet", STEPS_SCHEMA, episodes)])
+        folder = run_dir / CHECKPOINTS
+        rows = _read_prefix(folder / "train_log.parquet", TRAIN_LOG_SCHEMA, episodes).to_pylist()
+        return cls(rows, [_read_prefix(folder / "steps.parquet", STEPS_SCHEMA, episodes)])
 
     def record(
         self, state: TrainingState, results: list[EpisodeResult], pool: TransferPool, epsilon: float, loss: float
@@ -306,10 +310,10 @@ class TrainingLog:
             for i, r in enumerate(results)
         )
 
-    def write(self, run_dir: Path) -> None:
+    def write(self, folder: Path) -> None:
         self.steps = [pa.concat_tables(self.steps)]
-        write_table(run_dir / "train_log.parquet", self.rows, TRAIN_LOG_SCHEMA)
-        write_table(run_dir / "steps.parquet", self.steps[0])
+        write_table(folder / "train_log.parquet", self.rows, TRAIN_LOG_SCHEMA)
+        write_table(folder / "steps.parquet", self.steps[0])
 
 
 # --- checkpoints ---------------------------------------------------------------------------------
@@ -370,9 +374,9 @@ def clear_checkpoints(run_dir: Path) -> None:
 
 
 def checkpoint(run_dir: Path, state: TrainingState, log: TrainingLog, recipe: Recipe, names: tuple[str, ...]) -> Path:
-    """Write the datasets, then save ``state`` with the run's recipe and feature names; keep the last
-    ``KEEP_CHECKPOINTS``."""
-    log.write(run_dir)
+    """Write the datasets into ``checkpoints/``, then save ``state`` there with the run's recipe and
+    feature names; keep the last ``KEEP_CHECKPOINTS``."""
+    log.write(run_dir / CHECKPOINTS)
     contents = {
         **state.state_dict(),
         "recipe": _recipe_json(recipe),
@@ -387,7 +391,7 @@ def checkpoint(run_dir: Path, state: TrainingState, log: TrainingLog, recipe: Re
 
 
 def write_model(run_dir: Path, state: TrainingState, cell: Cell, names: tuple[str, ...]) -> None:
-    """``model.pt`` and ``meta/info.json`` of the finished run."""
+    """``model.pt`` and ``meta/info.json`` of the finished run (into ``run_dir``: the staging folder)."""
     contents = model_contents(state.online, cell, names)
     atomic_write(run_dir / MODEL_FILE, lambda file: torch.save(contents, file))
     write_meta(
@@ -512,8 +516,10 @@ def train(
             on_round(state.episodes)
     envs.close()
 
-    # 5. outputs (the datasets were written with the last checkpoint)
-    write_model(run_dir, state, cell, names)
+    # 5. outputs, published together: the previous run's stay until all of these are written
+    with publish(run_dir) as staging:
+        log.write(staging)
+        write_model(staging, state, cell, names)
     wall = wall_before + time.perf_counter() - started
     return summarize(run_dir, log.rows, state.updates, wall, resumed_from is not None)
 

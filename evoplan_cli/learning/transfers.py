@@ -28,7 +28,7 @@ import numpy as np
 import pyarrow.parquet as pq
 
 from evoplan_cli.cell import Cell
-from evoplan_cli.data import read_meta
+from evoplan_cli.data import has_result, read_meta, verify_manifest
 from evoplan_cli.errors import InputError
 from evoplan_cli.planning.pool import TransferPlanner, write_plans
 from evoplan_cli.plant import Payload, Plant
@@ -96,15 +96,18 @@ def _transfers_from_folder(folder: Path, cell: Cell) -> list[Transfer]:
     return transfers
 
 
+POOL_FILES = ("plans.parquet", "trajectories.parquet", "meta/info.json")
+
+
 def _cached(folder: Path, recipe: Recipe) -> bool:
-    """Whether ``folder`` holds a pool planned from the same planning sections and seed."""
-    try:
-        stored = read_meta(folder)["recipe"]
-    except (OSError, ValueError, KeyError):
+    """Whether ``folder`` holds a pool planned from the same planning sections and seed; a pool that
+    does not match its manifest is an :class:`InputError` (re-planning would hide it)."""
+    if not has_result(folder):
         return False
+    verify_manifest(folder, POOL_FILES, remedy="delete the folder to plan the pool again")
+    stored = read_meta(folder).get("recipe")
     current = recipe.model_dump(mode="json")
-    files = all((folder / name).is_file() for name in ("plans.parquet", "trajectories.parquet"))
-    return files and all(stored.get(key) == current[key] for key in (*PLANNING_KEYS, "seed"))
+    return isinstance(stored, dict) and all(stored.get(key) == current[key] for key in (*PLANNING_KEYS, "seed"))
 
 
 def load_pool(run_dir: Path, cell: Cell, train_seed: int, index: int) -> TransferPool:

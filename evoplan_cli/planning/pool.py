@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import pyarrow as pa
 
-from evoplan_cli.data import table_from_columns, write_meta, write_table
+from evoplan_cli.data import publish, table_from_columns, write_meta, write_table
 from evoplan_cli.errors import InputError
 from evoplan_cli.planning.ik import IKError, solve_ik, tool_down_pose
 from evoplan_cli.planning.level import JointSubspace
@@ -200,10 +200,12 @@ def trajectories_table(transfers: list[PlannedTransfer]) -> pa.Table:
 
 
 def write_plans(folder: Path, recipe: Recipe, transfers: list[PlannedTransfer]) -> None:
-    """Write plans.parquet, trajectories.parquet and meta/info.json into ``folder``."""
-    write_table(folder / "plans.parquet", [tr.row() for tr in transfers], PLANS_SCHEMA)
-    write_table(folder / "trajectories.parquet", trajectories_table(transfers))
-    write_meta(folder, recipe, tables=["plans.parquet", "trajectories.parquet"])
+    """Publish plans.parquet, trajectories.parquet and meta/info.json as ``folder``'s result
+    (:func:`~evoplan_cli.data.publish`: all of them or none)."""
+    with publish(folder) as staging:
+        write_table(staging / "plans.parquet", [tr.row() for tr in transfers], PLANS_SCHEMA)
+        write_table(staging / "trajectories.parquet", trajectories_table(transfers))
+        write_meta(staging, recipe, tables=["plans.parquet", "trajectories.parquet"])
 
 
 def summarize(transfers: list[PlannedTransfer]) -> dict:

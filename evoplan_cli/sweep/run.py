@@ -1,11 +1,13 @@
 """`evoplan sweep`: a grid of runs (train + eval), on a local process pool or as Ray tasks.
 
-Each run writes a complete run folder ``SWEEP/runs/<run>/`` and, last, its ``done.json`` (atomic), so
-re-running a sweep skips finished runs and redoes only the missing or interrupted ones; a failed run is
+Each run writes a complete run folder ``SWEEP/runs/<run>/`` (under its lock; the training run and
+``eval/`` each published whole with a manifest) and, last, its ``done.json`` (atomic), so re-running a
+sweep skips finished runs and redoes only the missing or interrupted ones; a failed run is
 reported in ``sweep.json`` and does not stop the others. The finished runs' evaluation episodes merge
 into one Parquet dataset partitioned by run (``SWEEP/dataset/run=<run>/...``, hive partitioning,
 readable with ``pyarrow.dataset`` or ``pandas.read_parquet``), and ``summary.parquet`` holds, per
-combination of swept settings, the mean and standard deviation across seeds of the evaluation figures.
+combination of swept settings, the mean and standard deviation across seeds of the evaluation figures;
+``dataset/``, ``summary.parquet`` and ``sweep.json`` are published together (:func:`~evoplan_cli.data.publish`).
 """
 
 from __future__ import annotations
@@ -13,8 +15,6 @@ from __future__ import annotations
 import json
 import multiprocessing
 import os
-import shutil
-import tempfile
 import traceback
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
@@ -24,7 +24,7 @@ import pyarrow as pa
 import pyarrow.dataset as ds
 
 from evoplan_cli.cell import Cell
-from evoplan_cli.data import atomic_write, write_table
+from evoplan_cli.data import FolderLock, atomic_write, publish, verify_manifest, write_table
 from evoplan_cli.errors import InputError
 from evoplan_cli.evaluation.pipeline import train_and_evaluate
 from evoplan_cli.recipe import load_recipe
@@ -41,20 +41,21 @@ def execute_run(recipe_path: str, spec: RunSpec, sweep_dir: str) -> dict:
     """One run of the grid, in whatever process or Ray worker it lands: train, evaluate, mark done."""
     folder = run_folder(Path(sweep_dir), spec)
     try:
-        recipe = load_recipe(recipe_path, spec.overrides())
-        summary = train_and_evaluate(Cell.from_recipe(recipe), folder)
+        with FolderLock(folder):
+            recipe = load_recipe(recipe_path, spec.overrides())
+            summary = train_and_evaluate(Cell.from_recipe(recipe), folder)
+            record = {
+                "run_id": spec.run_id,
+                "status": "done",
+                "seed": spec.seed,
+                "settings": dict(spec.settings),
+                "summary": summary,
+            }
+            text = json.dumps(record, indent=2).encode()
+            atomic_write(folder / DONE, lambda f: f.write(text))
     except Exception as e:  # a failed run is a row of the sweep report, never the end of the sweep
         last = traceback.format_exception_only(type(e), e)[-1].strip()
         return {"run_id": spec.run_id, "status": "failed", "error": last}
-    record = {
-        "run_id": spec.run_id,
-        "status": "done",
-        "seed": spec.seed,
-        "settings": dict(spec.settings),
-        "summary": summary,
-    }
-    text = json.dumps(record, indent=2).encode()
-    atomic_write(folder / DONE, lambda f: f.write(text))
     return record
 
 
@@ -82,11 +83,14 @@ def _run_ray(recipe_path: str, specs: list[RunSpec], sweep_dir: Path, address: s
             ray.shutdown()
 
 
-def merge_dataset(sweep_dir: Path, records: list[dict]) -> int:
-    """Write the finished runs' evaluation episodes as one hive-partitioned dataset; returns its rows."""
+def merge_dataset(sweep_dir: Path, records: list[dict], into: Path) -> int:
+    """Write the finished runs' evaluation episodes (each checked against its manifest) as one
+    hive-partitioned dataset ``into/dataset``; returns its rows."""
     tables = []
     for record in sorted(records, key=lambda r: r["run_id"]):
         folder = run_folder(sweep_dir, RunSpec(record["seed"], tuple(record["settings"].items())))
+        remedy = f"delete {folder} and run the sweep again"
+        verify_manifest(folder / "eval", ["episodes.parquet"], remedy=remedy)
         table = pa.Table.from_pandas(pd.read_parquet(folder / "eval" / "episodes.parquet"), preserve_index=False)
         n = table.num_rows
         table = table.append_column("run_seed", pa.array([record["seed"]] * n, pa.int64()))
@@ -96,19 +100,14 @@ def merge_dataset(sweep_dir: Path, records: list[dict]) -> int:
     if not tables:
         return 0
     merged = pa.concat_tables(tables, promote_options="default")
-    target = Path(sweep_dir) / "dataset"
-    staging = Path(tempfile.mkdtemp(dir=sweep_dir, prefix=".dataset."))
     ds.write_dataset(
         merged,
-        staging,
+        Path(into) / "dataset",
         format="parquet",
         partitioning=["run"],
         partitioning_flavor="hive",
         existing_data_behavior="overwrite_or_ignore",
     )
-    if target.exists():
-        shutil.rmtree(target)
-    os.replace(staging, target)
     return merged.num_rows
 
 
@@ -157,20 +156,21 @@ def run_sweep(
     else:
         results = _run_local(recipe_path, missing, out, min(workers, len(missing)))
     done = [*finished.values(), *(r for r in results if r["status"] == "done")]
-    rows = merge_dataset(out, done)
-    table = summary_table(done)
-    if len(table):
-        write_table(out / "summary.parquet", pa.Table.from_pandas(table, preserve_index=False))
-    report = {
-        "runs": len(specs),
-        "skipped": sorted(finished),
-        "executed": sorted(r["run_id"] for r in results),
-        "failed": [{"run_id": r["run_id"], "error": r["error"]} for r in results if r["status"] == "failed"],
-        "dataset_rows": rows,
-        "executor": executor,
-    }
-    text = json.dumps(report, indent=2).encode()
-    atomic_write(out / "sweep.json", lambda f: f.write(text))
+    with publish(out) as staging:
+        rows = merge_dataset(out, done, staging)
+        table = summary_table(done)
+        if len(table):
+            write_table(staging / "summary.parquet", pa.Table.from_pandas(table, preserve_index=False))
+        report = {
+            "runs": len(specs),
+            "skipped": sorted(finished),
+            "executed": sorted(r["run_id"] for r in results),
+            "failed": [{"run_id": r["run_id"], "error": r["error"]} for r in results if r["status"] == "failed"],
+            "dataset_rows": rows,
+            "executor": executor,
+        }
+        text = json.dumps(report, indent=2).encode()
+        atomic_write(staging / "sweep.json", lambda f: f.write(text))
     return report
 
 
