@@ -20,6 +20,7 @@ import pandas as pd
 import pytest
 from evoplan_run import evoplan, evoplan_main
 
+from evoplan_cli.data import write_manifest
 from evoplan_cli.errors import InputError
 from evoplan_cli.evaluation.runner import METHODS, eval_trials
 from evoplan_cli.evaluation.summary import Summary, rank_correlation, read_summary, summarize
@@ -220,9 +221,9 @@ def test_a_summary_of_schema_version_1_is_one_line_naming_the_file(tmp_path: Pat
     (tmp_path / "eval" / "summary.json").write_text(json.dumps(old))
     with pytest.raises(InputError, match=r"summary.json: .*schema version 1, this code reads version 2"):
         read_summary(tmp_path / "eval")
-    result = evoplan("report", str(tmp_path))
+    result = evoplan("report", str(tmp_path))  # an evaluation folder of an older evoplan: no manifest either
     assert result.returncode == 2 and len(result.stderr.strip().splitlines()) == 1, result.stderr
-    assert "summary.json" in result.stderr and "schema version 1" in result.stderr
+    assert "no meta/manifest.json" in result.stderr and "re-run `evoplan eval`" in result.stderr
 
 
 def test_rank_correlation_with_ties() -> None:
@@ -334,6 +335,8 @@ def test_bad_models_exit_2_with_one_line(run: tuple[Path, Path], tmp_path: Path)
     recipe, run_dir = run
     missing = evoplan("eval", str(recipe), "--model", str(tmp_path / "nowhere"))
     (tmp_path / "model.pt").write_bytes(b"not a torch file")
+    shutil.copy(run_dir / "train_log.parquet", tmp_path)
+    write_manifest(tmp_path)  # a manifest that agrees: the model reader itself must refuse the file
     corrupt = evoplan("eval", str(recipe), "--model", str(tmp_path))
     masked = evoplan("eval", str(recipe), "--model", str(run_dir), "--set", "execution.feature_mask=[accel]")
     for result, named in ((missing, "nowhere"), (corrupt, "model.pt"), (masked, "feature_mask")):
@@ -359,6 +362,9 @@ def test_broken_evaluations_and_models_exit_2_before_any_work(run: tuple[Path, P
     absurd.mkdir()
     contents = torch.load(run_dir / "model.pt", weights_only=True)
     torch.save({**contents, "hidden_size": 10**15}, absurd / "model.pt")  # a 10^15-wide network
+    shutil.copy(run_dir / "train_log.parquet", absurd)
+    for folder in (truncated / "eval", latin / "eval", absurd):  # manifests that agree: the readers must refuse
+        write_manifest(folder)
     cases = [
         (["report", str(truncated)], "episodes.parquet: not a readable Parquet file"),
         (["report", str(latin)], "summary.json: not UTF-8 text"),

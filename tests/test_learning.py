@@ -6,6 +6,7 @@ hundred episodes at most.
 
 from __future__ import annotations
 
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -16,6 +17,7 @@ import yaml
 from evoplan_run import evoplan
 
 from evoplan_cli.cell import Cell
+from evoplan_cli.data import write_manifest
 from evoplan_cli.errors import InputError
 from evoplan_cli.learning.agent import EpisodeReplay, QNetwork, td_loss
 from evoplan_cli.learning.env import EpisodeSampler, EpisodeSpec, PoolRuntime, TransferEnv
@@ -521,15 +523,21 @@ def test_corrupt_or_mismatched_checkpoints_exit_2_naming_the_file(
 def test_missing_corrupt_or_mismatched_models_raise_one_line(reference_run: Path, tmp_path: Path) -> None:
     with pytest.raises(InputError, match="no trained model"):
         LearnedPolicy.load(tmp_path)
+    shutil.copy(reference_run / "train_log.parquet", tmp_path)
     (tmp_path / "model.pt").write_bytes(b"not a model")
+    with pytest.raises(InputError, match="no meta/manifest.json"):
+        LearnedPolicy.load(tmp_path)  # a model file that no finished run wrote
+    write_manifest(tmp_path)  # from here on each bad model.pt comes with a manifest that agrees with it
     with pytest.raises(InputError, match="not an evoplan model") as error:
         LearnedPolicy.load(tmp_path)
     assert "\n" not in str(error.value)
     contents = torch.load(reference_run / "model.pt", weights_only=True)
     torch.save(contents | {"format": "evoplan-lstm-dqn/1"}, tmp_path / "model.pt")  # an older model file
+    write_manifest(tmp_path)
     with pytest.raises(InputError, match="retrain it"):
         LearnedPolicy.load(tmp_path)
     contents["feature_names"] = contents["feature_names"][:23]
     torch.save(contents, tmp_path / "model.pt")
+    write_manifest(tmp_path)
     with pytest.raises(InputError, match="23 features"):
         LearnedPolicy.load(tmp_path)
