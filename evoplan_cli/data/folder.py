@@ -259,16 +259,21 @@ def settle(folder: str | Path) -> None:
             pass
 
 
-def verify_manifest(folder: str | Path, required: Iterable[str] = (), remedy: str = RERUN) -> dict[str, dict]:
-    """Check ``folder`` against its manifest: every listed file present with its size and SHA-256, and
-    each of ``required`` part of the result; returns the manifest's files. Any problem is one
-    :class:`InputError` line naming the folder, the file and ``remedy``."""
-    folder = Path(folder)
+def verify_manifest(
+    folder: str | Path, required: Iterable[str] = (), remedy: str = RERUN, all_files: bool = True
+) -> dict[str, dict]:
+    """Check ``folder`` against its manifest: each of ``required`` part of the result, and every listed
+    file (only the ``required`` ones unless ``all_files``) present with its size and SHA-256; returns the
+    manifest's files. Any problem is one :class:`InputError` line naming the folder, the file and ``remedy``."""
+    folder, required = Path(folder), list(required)
     settle(folder)
     files = read_manifest(folder)
     if files is None:
         raise InputError(f"{folder}: no {MANIFEST} (written by an older evoplan, or never finished): {remedy}")
-    for name, entry in files.items():
+    for name in required:
+        if name not in files:
+            raise InputError(f"{folder}: {name}: not part of the result listed in {MANIFEST}: {remedy}")
+    for name, entry in files.items() if all_files else ((name, files[name]) for name in required):
         path = folder / name
         if not path.is_file():
             raise InputError(f"{folder}: {name}: no such file, yet {MANIFEST} lists it (incomplete folder): {remedy}")
@@ -277,9 +282,6 @@ def verify_manifest(folder: str | Path, required: Iterable[str] = (), remedy: st
                 f"{folder}: {name}: does not match {MANIFEST} (changed since it was written, or from another "
                 f"run): {remedy}"
             )
-    for name in required:
-        if name not in files:
-            raise InputError(f"{folder}: {name}: not part of the result listed in {MANIFEST}: {remedy}")
     return files
 
 

@@ -85,7 +85,7 @@ class LearnedPolicy:
         retrain = f"train one with: evoplan train RECIPE --out {run_dir}"
         if not path.is_file() and read_manifest(run_dir) is None:
             raise InputError(f"{path}: no trained model here ({retrain})")
-        verify_manifest(run_dir, (MODEL_FILE, "train_log.parquet"), remedy=retrain)
+        verify_manifest(run_dir, (MODEL_FILE, "train_log.parquet"), remedy=retrain, all_files=False)
         try:
             contents = torch.load(path, weights_only=True)
             if contents.get("format") != MODEL_FORMAT:

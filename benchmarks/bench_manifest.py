@@ -1,0 +1,69 @@
+"""Cost of publishing an output folder whole (staging, commit, manifest) and of checking its manifest,
+beside plain atomic writes of the same Parquet files, measured in the same run. Prints JSON.
+
+    python benchmarks/bench_manifest.py [--mb 64]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+
+from evoplan_cli.data import publish, verify_manifest, write_table
+
+
+def _best(fn, repeats: int = 3) -> float:
+    """Best-of-``repeats`` wall time of ``fn()``, s."""
+    best = float("inf")
+    for _ in range(repeats):
+        start = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - start)
+    return best
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--mb", type=float, default=64.0, help="Size of the data, MB (two Parquet files).")
+    args = parser.parse_args()
+    rows = int(args.mb * 1e6 / 8 / 2)
+    rng = np.random.default_rng(0)
+    tables = [pa.table({"x": rng.standard_normal(rows)}) for _ in range(2)]
+    with tempfile.TemporaryDirectory(dir=".") as scratch:
+        plain, published = Path(scratch) / "plain", Path(scratch) / "published"
+
+        def write_plain() -> None:
+            for i, table in enumerate(tables):
+                write_table(plain / f"t{i}.parquet", table)
+
+        def write_published() -> None:
+            with publish(published) as staging:
+                for i, table in enumerate(tables):
+                    write_table(staging / f"t{i}.parquet", table)
+
+        t_plain, t_published = _best(write_plain), _best(write_published)
+        t_verify = _best(lambda: verify_manifest(published))
+        size = sum(p.stat().st_size for p in published.glob("*.parquet")) / 1e6
+    print(
+        json.dumps(
+            {
+                "data_mb": round(size, 1),
+                "plain_atomic_writes_s": round(t_plain, 4),
+                "published_s": round(t_published, 4),
+                "ratio_published_to_plain": round(t_published / t_plain, 3),
+                "verify_s": round(t_verify, 4),
+                "verify_mb_per_s": round(size / t_verify, 1),
+            },
+            indent=2,
+        )
+    )
+
+
+if __name__ == "__main__":
+    main()
