@@ -41,9 +41,9 @@ def eval_folder(run_dir: Path) -> tuple[Path, str]:
     file (``summary.json`` or ``transfer_study.json``), checked against the folder's manifest."""
     for folder in (run_dir / "eval", run_dir):
         settle(folder)
-        listed = read_manifest(folder) or {}
+        listed = read_manifest(folder)
         for contract in (SUMMARY_FILE, STUDY_FILE):
-            if contract in listed or (folder / contract).is_file():
+            if contract in listed if listed is not None else (folder / contract).is_file():
                 verify_manifest(folder, (contract, "episodes.parquet", "ticks.parquet"), remedy="re-run `evoplan eval`")
                 return folder, contract
     raise InputError(
