@@ -19,7 +19,7 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
-from evoplan_run import evoplan
+from evoplan_run import evoplan, evoplan_main
 
 from evoplan_cli.data import MANIFEST, FolderLock, publish, verify_manifest, write_manifest
 from evoplan_cli.data.io import PAUSE_ENV
@@ -200,15 +200,15 @@ def test_eval_killed_after_writing_episodes_leaves_the_old_result_for_report_and
     old = contents(folder)
     args = ["eval", str(tiny_recipe), "--model", str(trained), "--out", str(folder), "--set", "eval.trials=3"]
     kill9(evoplan_paused("wrote:episodes.parquet", *args))
-    assert evoplan("report", str(folder)).returncode == 0
+    assert evoplan_main("report", str(folder))[0] == 0
     assert {k: v for k, v in contents(folder).items() if not k.startswith("figures/") and k != "report.md"} == old
-    export = evoplan("export", str(folder), "--out", str(tmp_path / "ros"))
-    assert export.returncode == 0, export.stderr
+    code, _, err = evoplan_main("export", str(folder), "--out", str(tmp_path / "ros"))
+    assert code == 0, err
     old_episodes = pd.read_parquet(folder / "episodes.parquet")
     assert len(list((tmp_path / "ros").glob("episode_*.yaml"))) == len(old_episodes)
 
     kill9(evoplan_paused("replaced:episodes.parquet", *args))  # past the commit: the new result, finished by report
-    assert evoplan("report", str(folder)).returncode == 0
+    assert evoplan_main("report", str(folder))[0] == 0
     new_episodes = pd.read_parquet(folder / "episodes.parquet")
     assert len(new_episodes) > len(old_episodes)
     assert set(pd.read_parquet(folder / "ticks.parquet").episode_index) == set(new_episodes.episode_index)
@@ -224,9 +224,9 @@ def test_report_and_export_refuse_a_corrupted_or_pre_manifest_evaluation(trained
     (legacy / MANIFEST).unlink()
     for folder, problem in ((corrupted, "ticks.parquet: does not match"), (legacy, "no meta/manifest.json")):
         for args in (["report", str(folder)], ["export", str(folder), "--out", str(tmp_path / "x")]):
-            done = evoplan(*args)
-            assert done.returncode == 2 and done.stderr.count("\n") == 1, done.stderr
-            assert str(folder) in done.stderr and problem in done.stderr and "re-run" in done.stderr
+            code, _, err = evoplan_main(*args)
+            assert code == 2 and err.count("\n") == 1, err
+            assert str(folder) in err and problem in err and "re-run" in err
 
 
 def test_retrain_killed_after_its_first_checkpoint_keeps_the_old_model_then_resumes(
