@@ -247,9 +247,13 @@ def test_retrain_killed_after_its_first_checkpoint_keeps_the_old_model_then_resu
     assert (run_dir / "model.pt").read_bytes() != old["model.pt"]
     LearnedPolicy.load(run_dir)
     shutil.copy(trained / "model.pt", run_dir / "model.pt")  # the other run's model beside this run's log
-    done = evoplan("eval", str(tiny_recipe), "--model", str(run_dir), "--out", str(tmp_path / "e"))
-    assert done.returncode == 2 and done.stderr.count("\n") == 1, done.stderr
-    assert "model.pt: does not match meta/manifest.json" in done.stderr and not (tmp_path / "e").exists()
+    for args in (
+        ["eval", str(tiny_recipe), "--model", str(run_dir)],
+        ["depalletize", str(tiny_recipe), "--registry", "recipes/registry.yaml", "--model", str(run_dir)],
+    ):
+        code, _, err = evoplan_main(*args, "--out", str(tmp_path / "e"))
+        assert code == 2 and err.count("\n") == 1, err
+        assert "model.pt: does not match meta/manifest.json" in err and not (tmp_path / "e").exists()
 
 
 def test_a_cached_pool_that_does_not_match_its_manifest_is_refused(
