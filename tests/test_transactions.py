@@ -276,3 +276,20 @@ def test_plan_killed_while_writing_keeps_the_previous_pool(tiny_recipe: Path, tm
     kill9(evoplan_paused("wrote:trajectories.parquet", "plan", str(tiny_recipe), "--out", str(out), "--seed", "1"))
     assert contents(out) == old
     verify_manifest(out, ["plans.parquet", "trajectories.parquet"])
+
+
+def test_a_sweep_rerun_killed_while_merging_keeps_the_previous_merge(tiny_recipe: Path, tmp_path: Path) -> None:
+    """Finished runs are kept (each a complete run folder); the merged top level is published whole."""
+    args = ["sweep", str(tiny_recipe), "--seeds", "0", "--workers", "1", "--out", str(tmp_path)]
+    done = evoplan(*args)
+    assert done.returncode == 0, done.stderr
+    run_dir = tmp_path / "runs" / "seed=0"
+    verify_manifest(run_dir, ["model.pt", "train_log.parquet"])
+    verify_manifest(run_dir / "eval", ["episodes.parquet", "summary.json"])
+    first = json.loads((tmp_path / "sweep.json").read_text())
+    kill9(evoplan_paused("wrote:sweep.json", *args))  # a re-run: the run is skipped, the merge redone
+    assert json.loads((tmp_path / "sweep.json").read_text()) == first
+    verify_manifest(tmp_path, ["sweep.json", "summary.parquet"])
+    kill9(evoplan_paused("replaced:sweep.json", *args))
+    verify_manifest(tmp_path, ["sweep.json", "summary.parquet"])  # the commit is finished here
+    assert json.loads((tmp_path / "sweep.json").read_text())["skipped"] == ["seed=0"] != first["skipped"]
