@@ -5,8 +5,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from evoplan_cli.commands.preflight import check_output_folder
-from evoplan_cli.export.ros import export_ros
+from evoplan_cli.commands.preflight import claim_output
+from evoplan_cli.data import publish
+from evoplan_cli.errors import InputError
+from evoplan_cli.export.ros import dataset_folder, export_ros
 from evoplan_cli.export.rosbag import export_rosbag
 
 
@@ -19,12 +21,14 @@ def run(
     run_dir: Path, fmt: str, encoding: str, rate_hz: float, out: Path | None, storage: str = "mcap"
 ) -> tuple[dict, str]:
     folder = Path(out) if out is not None else default_out(run_dir, fmt)
-    check_output_folder(folder)
-    if fmt == "rosbag2":
-        bag = export_rosbag(run_dir, folder, storage, rate_hz)
-        files = sorted(str(f) for f in bag.iterdir())
-        return {"out": str(bag), "files": files}, f"wrote a ROS 2 bag ({storage}) to {bag}"
-    files = export_ros(run_dir, folder, encoding, rate_hz)
+    if Path(folder).resolve() in (Path(run_dir).resolve(), dataset_folder(run_dir).resolve()):
+        raise InputError(f"--out: {folder}: is the folder being exported; give another")
+    with claim_output(folder), publish(folder) as staging:
+        if fmt == "rosbag2":
+            export_rosbag(run_dir, staging, storage, rate_hz)
+            files = sorted(folder / f.name for f in staging.iterdir())
+            return {"out": str(folder), "files": [str(f) for f in files]}, f"wrote a ROS 2 bag ({storage}) to {folder}"
+        files = [folder / f.relative_to(staging) for f in export_ros(run_dir, staging, encoding, rate_hz)]
     return {
         "out": str(folder),
         "files": [str(f) for f in files],

@@ -20,7 +20,7 @@ import numpy as np
 import pandas as pd
 import yaml
 
-from evoplan_cli.data import META_FILE, atomic_write, read_meta, read_table
+from evoplan_cli.data import META_FILE, atomic_write, read_meta, read_table, verify_manifest
 from evoplan_cli.errors import InputError
 from evoplan_cli.plant import Plant, load_plant
 
@@ -79,8 +79,12 @@ class ExecutedDataset:
 
 
 def read_executed(run_dir: Path) -> ExecutedDataset:
-    """Read the episodes and ticks of ``run_dir`` (or its ``eval/``) and the arm its recipe names."""
+    """Read the episodes and ticks of ``run_dir`` (or its ``eval/``, checked against its manifest) and the
+    arm its recipe names."""
     folder = dataset_folder(run_dir)
+    verify_manifest(
+        folder, ("episodes.parquet", "ticks.parquet", META_FILE.as_posix()), remedy="re-run the simulate or eval"
+    )
     recipe = read_meta(folder).get("recipe")
     robot = recipe.get("robot") if isinstance(recipe, dict) else None
     if not isinstance(robot, str):

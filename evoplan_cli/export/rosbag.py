@@ -17,7 +17,6 @@ what Foxglove prefers) or ``sqlite3``.
 
 from __future__ import annotations
 
-import shutil
 from pathlib import Path
 
 import numpy as np
@@ -68,7 +67,8 @@ def _wrench_message(force: np.ndarray, torque: np.ndarray, stamp_ns: int, frame:
 
 
 def export_rosbag(run_dir: Path, out: Path, storage: str = "mcap", rate_hz: float = 100.0) -> Path:
-    """Write the bag folder ``out`` (replaced if it exists) from the executed episodes of ``run_dir``."""
+    """Write the bag of the executed episodes of ``run_dir`` into the empty folder ``out``: ``metadata.yaml``
+    and ``episodes.mcap`` (or ``episodes.db3``); returns ``out``."""
     if storage not in STORAGES:
         raise InputError(f"--storage: unknown storage '{storage}' ({', '.join(STORAGES)})")
     check_rate(rate_hz)
@@ -77,11 +77,9 @@ def export_rosbag(run_dir: Path, out: Path, storage: str = "mcap", rate_hz: floa
     sensor_frame = data.plant.model.frames[data.plant.sensor_frame_id].name
     base_frame = data.plant.model.frames[0].name
     out = Path(out)
-    if out.exists():
-        shutil.rmtree(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
+    bag = out / "episodes"  # rosbags creates the bag folder and names its storage file after it
     start_ns = BAG_START_NS
-    with Writer(out, version=9, storage_plugin=STORAGES[storage]) as writer:
+    with Writer(bag, version=9, storage_plugin=STORAGES[storage]) as writer:
         topics = {name: writer.add_connection(name, kind, typestore=_TYPES) for name, kind in TOPICS.items()}
 
         def write(topic: str, stamp_ns: int, message) -> None:
@@ -109,4 +107,7 @@ def export_rosbag(run_dir: Path, out: Path, storage: str = "mcap", rate_hz: floa
                     _wrench_message(measured[0][i], measured[1][i], stamp, sensor_frame),
                 )
             start_ns = int(stamps[-1]) + int(EPISODE_GAP_S * 1e9)
+    for file in bag.iterdir():  # metadata.yaml names its storage file relative to the bag folder
+        file.rename(out / file.name)
+    bag.rmdir()
     return out
