@@ -10,7 +10,15 @@
   its own Pinocchio model, so that no two share a payload) of ``plant`` or ``eval.plant``;
 - ``cell.meander`` and ``cell.rrt_transfer(...)``: the evaluation meander and the RRT transfers as
   :class:`~evoplan_cli.timing.transfer.Transfer`, timed under the limits below;
-- ``cell.planner``: the pallet -> conveyor planner (collision models loaded once).
+- ``cell.planner``: the pallet -> conveyor planner (collision models loaded once);
+- ``cell.heldout_transfers(...)``: RRT transfers no training pool holds, for the evaluation's held-out
+  set and the depalletizing shift.
+
+Held-out transfers are planned from a seed stream of their own: :func:`heldout_seed` derives it from
+the recipe's seed in the namespace :data:`HELDOUT_STREAM` (three words of entropy, where the pools'
+derivations use two: ``planning.pool.query_seed``, ``learning.transfers.pool_seed``), query ``i`` named
+``heldout-<i>``. A planned path whose waypoint hash (``planning.pool.waypoint_hash``) is in the given
+set of a run's pool hashes is refused and the next query planned instead.
 
 Transfer limits (``timing``): ``velocity_scaling`` and ``acceleration_scaling`` are fractions of the
 plant's joint limits and apply to every RRT transfer (the planned pool, the training transfers,
@@ -23,6 +31,8 @@ A cell pickles as its recipe and is rebuilt on the other side, so worker process
 
 from __future__ import annotations
 
+from collections.abc import Callable, Collection
+from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
@@ -31,7 +41,7 @@ from evoplan_cli.errors import InputError
 from evoplan_cli.fmu.archive import open_fmu
 from evoplan_cli.fmu.plant import FmuStrutPlant, resolve_channels
 from evoplan_cli.planning.meander import meander_waypoints
-from evoplan_cli.planning.pool import PlannedTransfer, TransferPlanner
+from evoplan_cli.planning.pool import PlannedTransfer, TransferPlanner, waypoint_hash
 from evoplan_cli.plant import Payload, Plant, load_plant
 from evoplan_cli.recipe import PlantSection, Recipe
 from evoplan_cli.simulation.executor import ExecutionSettings
@@ -39,6 +49,24 @@ from evoplan_cli.simulation.plant_interface import PinocchioStrutPlant, StrutPla
 from evoplan_cli.timing.actions import PAPER_ACTIONS, ActionSpace
 from evoplan_cli.timing.path import JointPath
 from evoplan_cli.timing.transfer import Transfer
+
+HELDOUT_STREAM = 0x68656C64  # "held": the seed-derivation namespace of the held-out transfers
+HELDOUT_ATTEMPTS = 8  # planning queries tried per held-out transfer asked for, at most
+
+
+def heldout_seed(seed: int) -> int:
+    """The planning seed (31 bits) of the held-out transfers of a recipe with ``seed`` (module docstring)."""
+    return int(np.random.SeedSequence([seed, HELDOUT_STREAM, 0]).generate_state(1)[0] % (2**31 - 1))
+
+
+@dataclass(frozen=True)
+class HeldOut:
+    """Held-out transfers: the transfers, their waypoint hashes, and how many planned paths were refused
+    because a training pool holds them."""
+
+    transfers: list[Transfer]
+    hashes: list[str]
+    refused: int
 
 
 def recipe_plant(recipe: Recipe) -> Plant:
@@ -132,6 +160,38 @@ class Cell:
         """The transfer of a successful planning query (default name ``rrt-<plan_id>``)."""
         assert planned.plan.path is not None, "a failed query has no path"
         return self.rrt_transfer(name or f"rrt-{planned.plan_id}", planned.plan.path, planned.obstacle_height_m)
+
+    def heldout_transfers(
+        self, count: int, key: str, exclude: Collection[str] = (), keep: Callable[[Transfer], bool] | None = None
+    ) -> HeldOut:
+        """``count`` RRT transfers of the held-out stream (module docstring), in query order: failed
+        queries, paths in ``exclude`` (waypoint hashes of the run's pools) and transfers ``keep`` rejects
+        are skipped. Obstacle heights are drawn uniformly in ``scene.obstacle_height_m`` from the same
+        stream. Fewer than ``count`` in ``HELDOUT_ATTEMPTS * count`` queries: :class:`InputError` naming ``key``."""
+        seed = heldout_seed(self.recipe.seed)
+        low, high = self.recipe.scene.obstacle_height_m
+        heights = np.random.default_rng(seed)
+        transfers, hashes, refused = [], [], 0
+        for plan_id in range(HELDOUT_ATTEMPTS * count):
+            if len(transfers) == count:
+                break
+            planned = self.planner.plan(plan_id, float(heights.uniform(low, high)), seed=seed)
+            if not planned.ok:
+                continue
+            transfer = self.planned_transfer(planned, f"heldout-{plan_id}")
+            fingerprint = waypoint_hash(transfer.path.waypoints)
+            if fingerprint in exclude:
+                refused += 1
+                continue
+            if keep is None or keep(transfer):
+                transfers.append(transfer)
+                hashes.append(fingerprint)
+        if len(transfers) < count:
+            raise InputError(
+                f"{self.recipe.source}: {key}: only {len(transfers)} of {count} held-out RRT transfers could be "
+                f"planned and kept in {HELDOUT_ATTEMPTS * count} queries"
+            )
+        return HeldOut(transfers, hashes, refused)
 
     def meander_limits(self) -> tuple[np.ndarray, np.ndarray]:
         """The meander's joint velocity (rad/s) and acceleration (rad/s^2) limits (module docstring)."""

@@ -403,6 +403,9 @@ class EvalSection(Section):
     """The paper's case (Fig. 9), kg; within the plant's payload definition."""
     bin_width_kg: Real = Field(0.5, gt=0)
     """Width of the mass bins of the tables, kg."""
+    transfers: Integer = Field(50, ge=0)
+    """Held-out RRT transfers, planned from a seed stream of their own and never in a training pool, each
+    run with every trial's mass by every method (0: the meander only)."""
     workers: Integer = Field(0, ge=0)
     """Processes (0: one per CPU core)."""
     plant: PlantSection | None = None

@@ -53,6 +53,7 @@ eval:
   mass_range_kg: [0.0, 5.0]
   case_mass_kg: 4.89
   bin_width_kg: 0.5
+  transfers: 50            # held-out RRT transfers x the 50 masses, every method (never in a training pool)
   workers: 0               # processes; 0 = one per CPU core
 train:
   # Section III-B/III-D, in minutes instead of 24 h: 6000 lock-step episodes on the pool above

@@ -32,11 +32,13 @@ limits:
   drop_n: 25.0
 eval:
   # CI-sized evaluation on the meander: 20 masses drawn uniformly from 0-5 kg (seeded with the
-  # recipe's seed) plus the paper's 4.89 kg case, every method on the same trials.
+  # recipe's seed) plus the paper's 4.89 kg case, every method on the same trials; and the 20 masses
+  # on 4 held-out RRT transfers (never in a training pool; paper-ur5.yaml: 50).
   trials: 20
   mass_range_kg: [0.0, 5.0]
   case_mass_kg: 4.89
   bin_width_kg: 0.5
+  transfers: 4
   workers: 0               # processes; 0 = one per CPU core
 train:
   # CI-sized learning run (about a minute on 2 cores): the pool above, each path also timed at 70, 50

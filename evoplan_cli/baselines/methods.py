@@ -16,7 +16,7 @@ import numpy as np
 
 from evoplan_cli.baselines.identify import identify_payload
 from evoplan_cli.baselines.oracle import oracle_trajectory
-from evoplan_cli.baselines.speed_adjust import speed_adjust
+from evoplan_cli.baselines.speed_adjust import SpeedAdjustment, speed_adjust
 from evoplan_cli.errors import InputError
 from evoplan_cli.plant import Payload, Plant, mount_motion
 from evoplan_cli.simulation.executor import (
@@ -42,18 +42,22 @@ def baseline_timing(
     settings: ExecutionSettings,
     worst_case: Payload,
     seed: int = 0,
+    adjusted: SpeedAdjustment | None = None,
 ) -> tuple[TimingSource, dict]:
     """The timing that ``method`` gives ``transfer`` for ``payload``, and what it found (override, estimate).
 
     ``kinematics``: the arm model (forward kinematics only); ``strut_plant``: the plant the tuning runs
-    and the identification reads at rest.
+    and the identification reads at rest; ``adjusted``: the known-mass speed adjustment of ``payload`` on
+    ``transfer`` where the caller found it already (``speed-adjust`` then uses it instead of tuning again).
     """
     tr = transfer
     if method == "original":
         return FixedTiming(tr.original()), {}
     if method in ("speed-adjust", "speed-adjust-worst-case"):
-        tuned_for = payload if method == "speed-adjust" else worst_case
-        found = speed_adjust(tr, strut_plant, tuned_for, settings)
+        if method == "speed-adjust" and adjusted is not None:
+            found = adjusted
+        else:
+            found = speed_adjust(tr, strut_plant, payload if method == "speed-adjust" else worst_case, settings)
         return FixedTiming(found.trajectory), {"override": found.override, "override_feasible": found.feasible}
     if method in ("oracle", "identify-oracle"):
         known = payload

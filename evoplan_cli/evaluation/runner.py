@@ -1,4 +1,5 @@
-"""The evaluation (`evoplan eval`): every method on the evaluation meander (paper IV-A), the same trials for each.
+"""The evaluation (`evoplan eval`): every method on the evaluation meander (paper IV-A) and on a held-out
+set of RRT transfers, the same trials for each.
 
 Trials: ``eval.trials`` object masses drawn uniformly from ``eval.mass_range_kg`` (seeded with
 ``eval.seed``, default the recipe's seed), then the paper's case ``eval.case_mass_kg`` (Fig. 9) as one
@@ -7,12 +8,26 @@ identical conditions. The centre of mass stays at its nominal place (paper: "fix
 run on the evaluation plant, ``eval.plant`` (default: the recipe's ``plant``, the training plant);
 the meander, the settings and the plants come from the :class:`~evoplan_cli.cell.Cell`.
 
+Held-out transfers (path set ``heldout``): ``eval.transfers`` RRT transfers of the cell's held-out
+stream (:meth:`~evoplan_cli.cell.Cell.heldout_transfers`), none of them in a transfer pool of the
+model's run folder (waypoint hashes; such a path is refused and the next one planned), each run with
+every random trial's mass (not the case). A transfer on which gravity alone pushes the heaviest
+evaluation mass past the limit (a tilted tool, ``planning.tool_orientation: free``) is skipped: no
+timing could carry it. Held-out episodes have rows in ``episodes.parquet`` but no ticks.
+
+Reach: for every (path, trial) the known-mass uniform acceleration override that keeps the payload
+under the violation limit (``override_needed``, the bisection of
+:func:`~evoplan_cli.baselines.speed_adjust.speed_adjust`; NaN where none down to ``MIN_OVERRIDE`` does)
+is compared with each method's strongest uniform scale (:func:`strongest_scale`): ``reachable`` says
+whether the method's actions can meet the limit there at all (the ``speed-adjust`` method times the
+run with that same adjustment).
+
 Episodes are independent and seeded, so they run in a process pool and are gathered in task order:
 the output does not depend on the number of workers.
 
 Writes into the output folder: ``episodes.parquet`` (:data:`EVAL_EPISODES_SCHEMA`), ``ticks.parquet``
-(:data:`~evoplan_cli.simulation.dataset.TICKS_SCHEMA`, every tick of every episode), ``summary.json``
-(:mod:`evoplan_cli.evaluation.summary`) and ``meta/info.json``.
+(:data:`~evoplan_cli.simulation.dataset.TICKS_SCHEMA`, every tick of every meander episode),
+``summary.json`` (:mod:`evoplan_cli.evaluation.summary`) and ``meta/info.json``.
 """
 
 from __future__ import annotations
@@ -32,15 +47,23 @@ import pyarrow as pa
 import torch
 
 from evoplan_cli.baselines.methods import baseline_timing
-from evoplan_cli.cell import Cell
+from evoplan_cli.baselines.oracle import PLANNING_MARGIN
+from evoplan_cli.baselines.speed_adjust import MIN_OVERRIDE, SpeedAdjustment, speed_adjust
+from evoplan_cli.cell import Cell, HeldOut, heldout_seed
 from evoplan_cli.data import atomic_write, write_meta, write_table
 from evoplan_cli.errors import InputError, RunFailure
-from evoplan_cli.evaluation.summary import SUMMARY_FILE, summarize
+from evoplan_cli.evaluation.summary import HELDOUT, MEANDER, SUMMARY_FILE, summarize
 from evoplan_cli.learning.policy import LearnedPolicy
+from evoplan_cli.learning.transfers import pool_hashes
 from evoplan_cli.plant import FEATURE_NAMES, Payload
 from evoplan_cli.recipe import EvalMethod, PlantSection, Recipe
 from evoplan_cli.simulation.dataset import EPISODES_SCHEMA, EpisodeInfo, episode_row, ticks_table
 from evoplan_cli.simulation.executor import Controller, Episode, RetimedTiming, TimingSource, execute, full_speed
+from evoplan_cli.timing.actions import ActionSpace
+from evoplan_cli.timing.parameterize import path_grid
+from evoplan_cli.timing.retime import Retimer
+from evoplan_cli.timing.shear import ShearConstraint
+from evoplan_cli.timing.transfer import Transfer
 
 #: The methods of the evaluation, in table order: the paper's three, the worst-case override, the two oracles.
 METHODS: tuple[str, ...] = get_args(EvalMethod)
@@ -55,6 +78,10 @@ EVAL_EPISODES_SCHEMA = pa.schema(
         ("actions", pa.list_(pa.int64())),  # the policy's action at each waypoint (proposed; empty for fixed timings)
         ("override", pa.float64()),  # speed-adjust acceleration override (NaN for other methods)
         ("identified_mass_kg", pa.float64()),  # identify-oracle's mass estimate (NaN for other methods)
+        ("path_set", pa.string()),  # "meander" or "heldout" (the held-out RRT transfers)
+        ("override_needed", pa.float64()),  # known-mass uniform override meeting the limit (NaN: none; module doc)
+        ("strongest_scale", pa.float64()),  # the method's strongest uniform acceleration scale
+        ("reachable", pa.bool_()),  # override_needed >= strongest_scale (null where reach was not computed)
     ]
 )
 
@@ -67,6 +94,37 @@ class Trial:
     mass_kg: float
     seed: int
     case: bool = False
+
+
+@dataclass(frozen=True)
+class Run:
+    """One condition of the evaluation: a trial on a path, ``transfer`` (None: the cell's meander)."""
+
+    trial: Trial
+    transfer: Transfer | None = None
+
+    @property
+    def path_set(self) -> str:
+        return MEANDER if self.transfer is None else HELDOUT
+
+
+def strongest_scale(method: str, actions: ActionSpace) -> float:
+    """The smallest uniform acceleration scale ``method`` can apply to a whole transfer: ``proposed``
+    its strongest action (of ``actions``), ``original`` 1, the override and oracle methods
+    ``MIN_OVERRIDE`` (any uniform override down to it; every such timing is in the oracle's feasible set)."""
+    if method == "proposed":
+        return float(actions.scales.min())
+    return 1.0 if method == "original" else MIN_OVERRIDE
+
+
+def override_needed(adjusted: SpeedAdjustment) -> float:
+    """The known-mass override of a speed adjustment, NaN where even ``MIN_OVERRIDE`` violates."""
+    return adjusted.override if adjusted.feasible else float("nan")
+
+
+def reachable(needed: float, strongest: float) -> bool:
+    """Whether a method whose strongest uniform scale is ``strongest`` can meet the limit that needs ``needed``."""
+    return bool(needed >= strongest)  # False for NaN
 
 
 def eval_trials(recipe: Recipe) -> list[Trial]:
@@ -89,58 +147,103 @@ def load_policy(model_dir: Path) -> LearnedPolicy:
     return LearnedPolicy.load(model_dir)
 
 
-class MeanderRunner:
-    """Runs any method on the cell's meander for one trial, on ``section`` (default the evaluation
-    plant): everything one process needs, built once."""
+@dataclass
+class PathTimings:
+    """What every run on one path shares: its retimer, planned duration and worst-case override timing."""
+
+    transfer: Transfer
+    retimer: Retimer
+    planned_time_s: float
+    worst_case: tuple[TimingSource, dict] | None = None
+
+
+class EpisodeRunner:
+    """Runs any method on the meander or a held-out transfer, on ``section`` (default the evaluation
+    plant): everything one process needs, built once; per-path timings cached by transfer name."""
 
     def __init__(self, cell: Cell, model_dir: Path | None, section: PlantSection | None = None) -> None:
         self.cell = cell
-        self.transfer = cell.meander
         self.strut_plant = cell.strut_plant(section if section is not None else cell.evaluation_plant)
-        self.planned_time_s = self.transfer.original().duration
         self.policy = load_policy(model_dir) if model_dir is not None else None
-        self._retimer = self.transfer.retimer()
-        self._worst_case_timing: tuple[TimingSource, dict] | None = None
+        self.actions = self.policy.actions if self.policy is not None else cell.actions
+        self._paths: dict[str, PathTimings] = {}
 
-    def timing(self, method: str, payload: Payload, seed: int) -> tuple[TimingSource, Controller, dict]:
-        """The timing source, controller and findings of ``method`` for ``payload``."""
+    def path(self, transfer: Transfer | None) -> PathTimings:
+        """The timings of ``transfer`` (None: the meander)."""
+        transfer = self.cell.meander if transfer is None else transfer
+        if transfer.name not in self._paths:
+            self._paths[transfer.name] = PathTimings(transfer, transfer.retimer(), transfer.original().duration)
+        return self._paths[transfer.name]
+
+    def adjust(self, run: Run) -> SpeedAdjustment:
+        """The known-mass speed adjustment of ``run`` (its reach, and the ``speed-adjust`` method's timing)."""
+        transfer = self.path(run.transfer).transfer
+        return speed_adjust(transfer, self.strut_plant, Payload(run.trial.mass_kg), self.cell.settings)
+
+    def timing(
+        self, method: str, path: PathTimings, payload: Payload, seed: int, adjusted: SpeedAdjustment | None = None
+    ) -> tuple[TimingSource, Controller, dict]:
+        """The timing source, controller and findings of ``method`` for ``payload`` on ``path``."""
         if method == "proposed":
             if self.policy is None:
                 raise InputError("--model: method 'proposed' needs a trained model")
-            return RetimedTiming(self._retimer), self.policy.controller(self.transfer, self.cell.plant), {}
-        if method == "speed-adjust-worst-case":  # tuned once for the heaviest object, then used for every trial
-            if self._worst_case_timing is None:
-                self._worst_case_timing = self._baseline(method, self.cell.worst_case, seed)
-            timing, found = self._worst_case_timing
+            return RetimedTiming(path.retimer), self.policy.controller(path.transfer, self.cell.plant), {}
+        if (
+            method == "speed-adjust-worst-case"
+        ):  # tuned once per path for the heaviest object, then used for every trial
+            if path.worst_case is None:
+                path.worst_case = self._baseline(method, path.transfer, self.cell.worst_case, seed)
+            timing, found = path.worst_case
         else:
-            timing, found = self._baseline(method, payload, seed)
+            timing, found = self._baseline(method, path.transfer, payload, seed, adjusted)
         return timing, full_speed, found
 
-    def _baseline(self, method: str, payload: Payload, seed: int) -> tuple[TimingSource, dict]:
+    def _baseline(
+        self, method: str, transfer: Transfer, payload: Payload, seed: int, adjusted: SpeedAdjustment | None = None
+    ) -> tuple[TimingSource, dict]:
         cell = self.cell
         return baseline_timing(
-            method, self.transfer, cell.plant, self.strut_plant, payload, cell.settings, cell.worst_case, seed
+            method, transfer, cell.plant, self.strut_plant, payload, cell.settings, cell.worst_case, seed, adjusted
         )
 
-    def run(self, method: str, trial: Trial, episode_index: int) -> tuple[dict, pa.Table]:
-        """Execute one episode; its row of ``episodes.parquet`` and its ticks."""
+    def run(
+        self, methods: tuple[str, ...], run: Run, unit: int, n_units: int, reach: bool = True
+    ) -> list[tuple[dict, pa.Table]]:
+        """Every method on ``run`` (the ``unit``-th of ``n_units``; episode_index numbers method-major):
+        each episode's row of ``episodes.parquet`` and its ticks (none off the meander). ``reach``:
+        find the known-mass override first (module docstring)."""
+        adjusted = self.adjust(run) if reach else None
+        return [self.episode(m, run, i * n_units + unit, adjusted) for i, m in enumerate(methods)]
+
+    def episode(
+        self, method: str, run: Run, episode_index: int, adjusted: SpeedAdjustment | None = None
+    ) -> tuple[dict, pa.Table]:
+        """Execute one episode (``adjusted``: the run's known-mass speed adjustment, where found); its row
+        of ``episodes.parquet`` and its ticks."""
+        trial, path = run.trial, self.path(run.transfer)
         payload = Payload(trial.mass_kg)
-        timing, controller, found = self.timing(method, payload, trial.seed)
+        timing, controller, found = self.timing(method, path, payload, trial.seed, adjusted)
         episode = execute(
-            timing, self.strut_plant, payload, self.transfer.q_start, self.cell.settings, controller, trial.seed
+            timing, self.strut_plant, payload, path.transfer.q_start, self.cell.settings, controller, trial.seed
         )
-        return self.row(method, trial, episode_index, episode, found), ticks_table([(episode_index, episode)])
+        row = self.row(method, run, path, episode_index, episode, found)
+        if adjusted is not None:
+            needed, strongest = override_needed(adjusted), strongest_scale(method, self.actions)
+            row |= {"override_needed": needed, "strongest_scale": strongest, "reachable": reachable(needed, strongest)}
+        ticks = ticks_table([(episode_index, episode)] if run.transfer is None else [])
+        return row, ticks
 
-    def row(self, method: str, trial: Trial, episode_index: int, episode: Episode, found: dict) -> dict:
+    def row(self, method: str, run: Run, path: PathTimings, episode_index: int, episode: Episode, found: dict) -> dict:
+        trial = run.trial
         info = EpisodeInfo(
             episode_index,
             self.cell.plant.name,
             method,
-            self.transfer.name,
+            path.transfer.name,
             Payload(trial.mass_kg),
-            self.transfer.obstacle_height_m,
+            path.transfer.obstacle_height_m,
             trial.seed,
-            self.planned_time_s,
+            path.planned_time_s,
         )
         accel = np.abs(episode.readings.measured_accel[:, :2]).max(axis=0) if len(episode.t) else np.zeros(2)
         return episode_row(info, episode) | {
@@ -148,21 +251,25 @@ class MeanderRunner:
             "case": trial.case,
             "peak_ax_mps2": float(accel[0]),
             "peak_ay_mps2": float(accel[1]),
-            "actions": self.policy.actions.index(episode.scales).tolist() if method == "proposed" else [],
+            "actions": self.actions.index(episode.scales).tolist() if method == "proposed" else [],
             "override": found.get("override", float("nan")),
             "identified_mass_kg": found.get("identified_mass_kg", float("nan")),
+            "path_set": run.path_set,
+            "override_needed": float("nan"),
+            "strongest_scale": strongest_scale(method, self.actions),
+            "reachable": None,
         }
 
 
-_runner: MeanderRunner | None = None  # one per worker process
+_runner: EpisodeRunner | None = None  # one per worker process
 
 
 def _start_worker(cell: Cell, model_dir: Path | None, section: PlantSection | None) -> None:
     global _runner
-    _runner = MeanderRunner(cell, model_dir, section)
+    _runner = EpisodeRunner(cell, model_dir, section)
 
 
-def _run_task(task: tuple[str, Trial, int]) -> tuple[dict, pa.Table]:
+def _run_task(task: tuple[tuple[str, ...], Run, int, int, bool]) -> list[tuple[dict, pa.Table]]:
     assert _runner is not None, "worker not started"
     return _runner.run(*task)
 
@@ -171,15 +278,17 @@ def run_episodes(
     cell: Cell,
     model_dir: Path | None,
     methods: tuple[str, ...],
-    trials: list[Trial],
+    runs: list[Run],
     section: PlantSection | None = None,
+    reach: bool = True,
 ) -> tuple[list[dict], pa.Table]:
-    """Every method on every trial on ``section`` (default the evaluation plant): (episode rows, all
-    ticks); episode_index numbers method-major."""
-    tasks = [(method, trial, i * len(trials) + trial.index) for i, method in enumerate(methods) for trial in trials]
+    """Every method on every run on ``section`` (default the evaluation plant), one task per run:
+    (episode rows, all ticks), in episode_index order (method-major). ``reach``: record each run's
+    reach (module docstring)."""
+    tasks = [(methods, run, unit, len(runs), reach) for unit, run in enumerate(runs)]
     workers = min(cell.recipe.eval.workers or os.cpu_count() or 1, len(tasks))
     if workers == 1:
-        runner = MeanderRunner(cell, model_dir, section)
+        runner = EpisodeRunner(cell, model_dir, section)
         results = [runner.run(*task) for task in tasks]
     else:  # spawn: fresh interpreters, no forked torch / CasADi state; each worker rebuilds the cell
         context = multiprocessing.get_context("spawn")
@@ -192,7 +301,8 @@ def run_episodes(
                 "an evaluation worker process died (killed, or out of memory); rerun, or with "
                 "--set eval.workers=1 (one process)"
             ) from None
-    rows, ticks = zip(*results)
+    episodes = sorted((pair for unit in results for pair in unit), key=lambda pair: pair[0]["episode_index"])
+    rows, ticks = zip(*episodes)
     return list(rows), pa.concat_tables(ticks)
 
 
@@ -211,8 +321,29 @@ def check_model(recipe: Recipe, model_dir: Path) -> LearnedPolicy:
     return policy
 
 
+def carried_at_rest(cell: Cell, transfer: Transfer, payload: Payload) -> bool:
+    """Whether gravity alone keeps ``payload``'s shear under the oracle's planning limit,
+    ``(1 - PLANNING_MARGIN) * limits.violation_n``, at every grid point of ``transfer`` (else no timing can)."""
+    shear = ShearConstraint.on_grid(
+        cell.plant, path_grid(transfer.path, transfer.grid_per_segment), cell.plant.payload_body(payload)
+    )
+    return bool(np.abs(shear.c).max() < (1.0 - PLANNING_MARGIN) * cell.settings.violation_n)
+
+
+def heldout_set(cell: Cell, model_dir: Path) -> HeldOut:
+    """The evaluation's ``eval.transfers`` held-out transfers, disjoint from the pools of ``model_dir``,
+    each carrying the heaviest evaluation mass at rest (module docstring)."""
+    count = cell.recipe.eval.transfers
+    if count == 0:
+        return HeldOut([], [], 0)
+    heaviest = Payload(cell.recipe.eval.mass_range_kg[1])
+    return cell.heldout_transfers(
+        count, "eval.transfers", pool_hashes(model_dir), lambda tr: carried_at_rest(cell, tr, heaviest)
+    )
+
+
 def run_eval(cell: Cell, model_dir: Path, folder: Path, methods: tuple[str, ...] = METHODS) -> dict:
-    """Run ``methods`` on the meander and write the evaluation into ``folder``; returns the summary
+    """Run ``methods`` on the meander and the held-out transfers and write the evaluation into ``folder``; returns the summary
     (see :mod:`evoplan_cli.evaluation.summary`) with ``out``."""
     recipe = cell.recipe
     unknown = [m for m in methods if m not in METHODS]
@@ -222,8 +353,11 @@ def run_eval(cell: Cell, model_dir: Path, folder: Path, methods: tuple[str, ...]
     cell.check_evaluation_plant()
     if "proposed" in methods:
         check_model(recipe, model_dir)
-    rows, ticks = run_episodes(cell, model_dir if "proposed" in methods else None, methods, eval_trials(recipe))
-    summary = summarize(pd.DataFrame(rows), recipe, model_dir, len(cell.actions))
+    trials, heldout = eval_trials(recipe), heldout_set(cell, model_dir)
+    runs = [Run(t) for t in trials] + [Run(t, tr) for tr in heldout.transfers for t in trials if not t.case]
+    rows, ticks = run_episodes(cell, model_dir if "proposed" in methods else None, methods, runs)
+    n_actions = len(load_policy(model_dir).actions) if "proposed" in methods else len(cell.actions)
+    summary = summarize(pd.DataFrame(rows), recipe, model_dir, n_actions)
     write_evaluation(
         folder,
         recipe,
@@ -234,6 +368,12 @@ def run_eval(cell: Cell, model_dir: Path, folder: Path, methods: tuple[str, ...]
         summary,
         model=str(model_dir),
         methods=list(methods),
+        heldout={
+            "seed": heldout_seed(recipe.seed),
+            "transfers": [tr.name for tr in heldout.transfers],
+            "waypoint_hashes": heldout.hashes,
+            "refused_in_training_pools": heldout.refused,
+        },
     )
     return {**summary, "out": str(folder)}
 

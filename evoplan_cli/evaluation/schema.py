@@ -45,6 +45,39 @@ class MethodStats(Schema):
     drops: int
 
 
+Z95 = 1.959963984540054  # the standard normal's 97.5 % quantile: two-sided 95 % intervals
+
+
+def wilson_interval(count: int, runs: int, z: float = Z95) -> tuple[float, float]:
+    """The Wilson score interval (lo, hi) of the proportion ``count`` / ``runs`` (``runs`` > 0): the
+    rates p whose normal test |count/runs - p| <= z sqrt(p (1 - p) / runs) does not reject."""
+    if runs <= 0 or not 0 <= count <= runs:
+        raise ValueError(f"wilson_interval: need 0 <= count <= runs and runs > 0, got {count} of {runs}")
+    p, z2 = count / runs, z * z
+    centre = (p + z2 / (2 * runs)) / (1 + z2 / runs)
+    half = z * math.sqrt(p * (1 - p) / runs + z2 / (4 * runs * runs)) / (1 + z2 / runs)
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
+class Rate(Schema):
+    """``count`` of ``runs`` runs, its ``rate`` and 95 % Wilson interval [``lo``, ``hi``] (null for no runs)."""
+
+    count: int
+    runs: int
+    rate: Number
+    lo: Number
+    hi: Number
+
+
+def rate(flags: pd.Series) -> Rate:
+    """The :class:`Rate` of the true values among ``flags`` (one bool per run)."""
+    count, runs = int(flags.astype(bool).sum()), len(flags)
+    if runs == 0:
+        return Rate(count=0, runs=0, rate=None, lo=None, hi=None)
+    lo, hi = wilson_interval(count, runs)
+    return Rate(count=count, runs=runs, rate=count / runs, lo=lo, hi=hi)
+
+
 def method_stats(episodes: pd.DataFrame) -> MethodStats:
     """:class:`MethodStats` from rows of an ``episodes.parquet``."""
     done = episodes[~episodes.dropped]

@@ -1,4 +1,4 @@
-"""``summary.json``: the evaluation in numbers, a contract for scripts (schema version 2).
+"""``summary.json``: the evaluation in numbers, a contract for scripts (schema version 3).
 
 The pydantic models below are the schema (``Summary.model_json_schema()`` prints it as JSON Schema).
 Times in s, forces in N (strut shear in the sensor frame), masses in kg. A value that the trials give
@@ -21,9 +21,22 @@ Top level, :class:`Summary`:
   actions 0..5 = reductions 0..50 %, summing to 1) of ``proposed``.
 - ``ratios``: [:class:`TimeRatios`] per bin: mean over the bin's trials of the per-trial time ratios
   ``proposed_over_oracle`` and ``proposed_over_speed_adjust`` (trials where ``proposed`` completed).
-- ``claims``: [:class:`Claim`] the paper's claims (Section IV-B) and one beyond it: ``id``,
-  ``statement``, ``paper`` (what the paper reports), ``measured`` {name: value}, ``passed``
-  (``null`` where the trials cannot decide, e.g. no trial below 2 kg).
+- ``path_sets``: {``meander`` | ``heldout``: :class:`PathSet`} every method on each path set (the
+  meander's random trials; the held-out RRT transfers x the random trials' masses, absent with
+  ``eval.transfers: 0``): ``transfers`` (paths), ``methods`` {method: :class:`PathSetStats`} over all
+  masses and ``by_mass`` [:class:`MassBin`] per bin: ``runs``, ``completed``, ``time_over_oracle``
+  (mean over the completed runs of T / T_oracle on the same path and trial: the plant's limit),
+  ``violating`` and ``drops`` (:class:`~evoplan_cli.evaluation.schema.Rate`: count, runs, rate and
+  95 % Wilson interval), ``violating_reachable`` / ``violating_unreachable`` (the same, split by
+  whether the method's strongest uniform scale can meet the limit, ``reachable`` in
+  episodes.parquet), ``strongest_share_reachable`` / ``strongest_share_unreachable`` (``proposed``:
+  share of its decisions at its strongest action; null for the other methods).
+- ``claims``: [:class:`Claim`] the paper's claims (Section IV-B, on the meander), one beyond it, and
+  three on the held-out transfers: ``id``, ``statement``, ``paper`` (what the paper reports),
+  ``measured`` {name: value}, ``passed`` (``null`` where the runs cannot decide, e.g. no trial below
+  2 kg, no held-out transfers).
+
+Version 3 added ``path_sets`` and the held-out claims; version 2 named the case ``case``.
 """
 
 from __future__ import annotations
@@ -34,11 +47,12 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from evoplan_cli.evaluation.schema import MethodStats, Number, Schema, method_stats, number, read_contract
+from evoplan_cli.evaluation.schema import MethodStats, Number, Rate, Schema, method_stats, number, rate, read_contract
 from evoplan_cli.recipe import LimitsSection, Recipe
 
-SCHEMA_VERSION = 2  # 2: ``case`` (with its mass) instead of ``case_4_89kg``
+SCHEMA_VERSION = 3  # 2: ``case`` (with its mass) instead of ``case_4_89kg``; 3: ``path_sets``, held-out claims
 SUMMARY_FILE = "summary.json"
+MEANDER, HELDOUT = "meander", "heldout"  # the path sets (``path_set`` in episodes.parquet)
 LIGHT_KG = 2.0  # paper: acceleration kept "until the weight ... is 2.0 kg"
 HEAVY_KG = 2.5  # paper: reduced "when the weight ... exceeds 2.5 kg"
 LIGHT_TOLERANCE = 0.05  # proposed within 5 % of original's time below LIGHT_KG
@@ -82,6 +96,30 @@ class Claim(Schema):
     passed: bool | None
 
 
+class PathSetStats(Schema):
+    runs: int
+    completed: int
+    time_over_oracle: Number
+    violating: Rate
+    drops: Rate
+    violating_reachable: Rate
+    violating_unreachable: Rate
+    strongest_share_reachable: Number
+    strongest_share_unreachable: Number
+
+
+class MassBin(Schema):
+    mass_lo_kg: float
+    mass_hi_kg: float
+    methods: dict[str, PathSetStats]
+
+
+class PathSet(Schema):
+    transfers: int
+    methods: dict[str, PathSetStats]
+    by_mass: list[MassBin]
+
+
 class Summary(Schema):
     schema_version: int
     robot: str
@@ -97,6 +135,7 @@ class Summary(Schema):
     case: Case
     action_rate_by_mass: list[ActionRates]
     ratios: list[TimeRatios]
+    path_sets: dict[str, PathSet]
     claims: list[Claim]
 
 
@@ -175,6 +214,108 @@ def time_ratios(trials: pd.DataFrame, edges: np.ndarray) -> list[TimeRatios]:
             proposed_over_speed_adjust=number(ratio.speed_adjust[bins == b].mean()),
         )
         for b in range(len(edges) - 1)
+    ]
+
+
+def oracle_ratio(runs: pd.DataFrame) -> pd.Series:
+    """Per row: executed time over the ``oracle``'s on the same path and trial (NaN where either dropped,
+    or no oracle ran)."""
+    oracle = runs[runs.method == "oracle"].set_index(["path", "trial"])
+    reference = oracle.executed_time_s.where(~oracle.dropped.astype(bool))
+    keys = pd.MultiIndex.from_frame(runs[["path", "trial"]])
+    ratio = runs.executed_time_s.to_numpy() / reference.reindex(keys).to_numpy(dtype=float)
+    return pd.Series(np.where(runs.dropped.astype(bool), np.nan, ratio), index=runs.index)
+
+
+def strongest_share(proposed: pd.DataFrame, n_actions: int) -> Number:
+    """Share of the decisions of these ``proposed`` runs at the strongest action (index ``n_actions - 1``)."""
+    actions = np.concatenate([np.asarray(a, dtype=int) for a in proposed.actions] or [np.zeros(0, int)])
+    return float(np.mean(actions == n_actions - 1)) if len(actions) else None
+
+
+def path_set_stats(runs: pd.DataFrame, ratio: pd.Series, n_actions: int, method: str) -> PathSetStats:
+    """One method over some runs of a path set; ``ratio``: their :func:`oracle_ratio`."""
+    violating, reach = runs.violations > 0, runs.reachable
+    can, cannot = reach.eq(True), reach.eq(False)
+    share = (lambda rows: strongest_share(rows, n_actions)) if method == "proposed" else (lambda rows: None)
+    return PathSetStats(
+        runs=len(runs),
+        completed=int((~runs.dropped.astype(bool)).sum()),
+        time_over_oracle=number(ratio.mean()) if ratio.notna().any() else None,
+        violating=rate(violating),
+        drops=rate(runs.dropped),
+        violating_reachable=rate(violating[can]),
+        violating_unreachable=rate(violating[cannot]),
+        strongest_share_reachable=share(runs[can]),
+        strongest_share_unreachable=share(runs[cannot]),
+    )
+
+
+def path_set(runs: pd.DataFrame, edges: np.ndarray, n_actions: int) -> PathSet:
+    """:class:`PathSet` of the (random-trial) runs of one path set, every method, overall and per mass bin."""
+    ratio, bins = oracle_ratio(runs), bin_index(runs.mass_kg, edges)
+    methods = list(dict.fromkeys(runs.method))
+
+    def stats(mask: np.ndarray) -> dict[str, PathSetStats]:
+        mine = {m: mask & (runs.method == m).to_numpy() for m in methods}
+        return {m: path_set_stats(runs[sel], ratio[sel], n_actions, m) for m, sel in mine.items()}
+
+    return PathSet(
+        transfers=int(runs.path.nunique()),
+        methods=stats(np.ones(len(runs), bool)),
+        by_mass=[
+            MassBin(mass_lo_kg=edges[b], mass_hi_kg=edges[b + 1], methods=stats(bins == b))
+            for b in range(len(edges) - 1)
+        ],
+    )
+
+
+def heldout_claims(heldout: PathSet | None) -> list[Claim]:
+    """Beyond the paper, on transfers no method was trained or tuned on: ``proposed`` never drops, never
+    violates where its actions can meet the limit, and stays within 10 % of the oracle in every mass bin."""
+    proposed = heldout.methods.get("proposed") if heldout is not None else None
+    ran = proposed is not None and proposed.runs > 0
+    bins = [b.methods["proposed"] for b in heldout.by_mass if "proposed" in b.methods] if ran else []
+    ratios = [(s.time_over_oracle, b.mass_lo_kg) for s, b in zip(bins, heldout.by_mass) if s.time_over_oracle]
+    worst = max(ratios, default=(None, None))
+    where = f"on the {heldout.transfers if heldout else 0} held-out transfers"
+    drops = proposed.drops if ran else None
+    unsafe = proposed.violating_reachable if ran else None
+    return [
+        Claim(
+            id="heldout-proposed-no-drops",
+            statement=f"{where} 'proposed' never drops the object",
+            paper="(beyond the paper: the paper evaluates the meander only)",
+            measured={"drops": drops.count, "runs": drops.runs, "upper_95_pct": number(100 * drops.hi)}
+            if drops
+            else {},
+            passed=drops.count == 0 if drops else None,
+        ),
+        Claim(
+            id="heldout-proposed-safe-where-reachable",
+            statement=f"{where} 'proposed' has no violating run wherever its strongest action meets the limit; "
+            "the runs where none can are counted apart",
+            paper="(beyond the paper)",
+            measured={
+                "violating_reachable": unsafe.count,
+                "reachable_runs": unsafe.runs,
+                "upper_95_pct": number(100 * unsafe.hi) if unsafe.hi is not None else None,
+                "unreachable_runs": proposed.violating_unreachable.runs,
+                "violating_unreachable": proposed.violating_unreachable.count,
+                "strongest_share_unreachable": proposed.strongest_share_unreachable,
+            }
+            if unsafe
+            else {},
+            passed=unsafe.count == 0 if unsafe and unsafe.runs else None,
+        ),
+        Claim(
+            id="heldout-proposed-near-oracle",
+            statement=f"{where} 'proposed' within {100 * ORACLE_TOLERANCE:g} % of the time of 'oracle' "
+            "in every mass bin",
+            paper="(beyond the paper)",
+            measured={"worst_bin_ratio": worst[0], "worst_bin_lo_kg": worst[1]},
+            passed=worst[0] <= 1 + ORACLE_TOLERANCE if worst[0] is not None else None,
+        ),
     ]
 
 
@@ -306,22 +447,28 @@ def claims(
 
 def summarize(episodes: pd.DataFrame, recipe: Recipe, model_dir: Path, n_actions: int) -> dict:
     """``summary.json`` from the rows of ``episodes.parquet`` (all six methods; the policy has
-    ``n_actions`` actions)."""
-    trials, cases = episodes[~episodes.case], episodes[episodes.case]
+    ``n_actions`` actions). The paper's figures and claims are the meander's."""
+    meander = episodes[episodes.path_set == MEANDER]
+    trials, cases = meander[~meander.case], meander[meander.case]
     edges = mass_bins(recipe)
     stats = {m: method_stats(group) for m, group in trials.groupby("method", sort=False)}
     case = Case(
         mass_kg=float(cases.mass_kg.iloc[0]), methods={row.method: case_result(row) for row in cases.itertuples()}
     )
     bins = time_ratios(trials, edges)
+    sets = {
+        name: path_set(runs[~runs.case], edges, n_actions)
+        for name, runs in ((MEANDER, meander), (HELDOUT, episodes[episodes.path_set == HELDOUT]))
+        if len(runs)
+    }
     summary = Summary(
         schema_version=SCHEMA_VERSION,
-        robot=str(episodes.robot.iloc[0]),
-        path=str(episodes.path.iloc[0]),
+        robot=str(meander.robot.iloc[0]),
+        path=MEANDER,
         recipe=str(recipe.source),
         model=str(model_dir),
         trials=recipe.eval.trials,
-        planned_time_s=float(episodes.planned_time_s.iloc[0]),
+        planned_time_s=float(meander.planned_time_s.iloc[0]),
         violation_n=recipe.limits.violation_n,
         drop_n=recipe.limits.drop_n,
         mass_bin_kg=recipe.eval.bin_width_kg,
@@ -329,7 +476,8 @@ def summarize(episodes: pd.DataFrame, recipe: Recipe, model_dir: Path, n_actions
         case=case,
         action_rate_by_mass=action_rates(trials[trials.method == "proposed"], edges, n_actions),
         ratios=bins,
-        claims=claims(trials, case, stats, bins, recipe.limits),
+        path_sets=sets,
+        claims=[*claims(trials, case, stats, bins, recipe.limits), *heldout_claims(sets.get(HELDOUT))],
     )
     return summary.model_dump(mode="json")
 
@@ -337,6 +485,13 @@ def summarize(episodes: pd.DataFrame, recipe: Recipe, model_dir: Path, n_actions
 def read_summary(folder: Path) -> dict:
     """``folder/summary.json``, validated (one :class:`InputError` line for a bad or older file)."""
     return read_contract(folder / SUMMARY_FILE, Summary, SCHEMA_VERSION)
+
+
+def rate_text(r: dict) -> str:
+    """``k/n [lo–hi %]`` of a :class:`~evoplan_cli.evaluation.schema.Rate` (its 95 % Wilson interval)."""
+    if not r["runs"]:
+        return "0/0"
+    return f"{r['count']}/{r['runs']} [{100 * r['lo']:.0f}–{100 * r['hi']:.0f} %]"
 
 
 def summary_text(summary: dict) -> str:
@@ -348,6 +503,16 @@ def summary_text(summary: dict) -> str:
             f"  {method:<24} mean T {mean:>8}  max |Fx| {st['max_abs_fx_n']:5.1f} N |Fy| {st['max_abs_fy_n']:5.1f} N  "
             f"violating waypoints {st['violations']:3d}  drops {st['drops']}"
         )
+    heldout = summary["path_sets"].get(HELDOUT)
+    if heldout is not None:
+        lines.append(f"held-out: {heldout['transfers']} transfers x the trials' masses:")
+        for method, st in heldout["methods"].items():
+            ratio = "–" if st["time_over_oracle"] is None else f"{st['time_over_oracle']:.3f}"
+            lines.append(
+                f"  {method:<24} T/oracle {ratio:>6}  violating runs {rate_text(st['violating'])}  "
+                f"drops {rate_text(st['drops'])}  violating where reachable {rate_text(st['violating_reachable'])}, "
+                f"unreachable {rate_text(st['violating_unreachable'])}"
+            )
     lines.append("claims:")
     for claim in summary["claims"]:
         verdict = {True: "pass", False: "FAIL", None: "n/a "}[claim["passed"]]

@@ -31,7 +31,7 @@ import pyarrow.compute as pc
 
 from evoplan_cli.cell import Cell
 from evoplan_cli.errors import InputError
-from evoplan_cli.evaluation.runner import EVAL_EPISODES_SCHEMA, Trial, check_model, run_episodes, write_evaluation
+from evoplan_cli.evaluation.runner import EVAL_EPISODES_SCHEMA, Run, Trial, check_model, run_episodes, write_evaluation
 from evoplan_cli.evaluation.schema import MethodStats, Number, Schema, method_stats, number, read_contract
 from evoplan_cli.recipe import PlantSection, Recipe, WeightsSection
 
@@ -155,7 +155,7 @@ def run_plants(cell: Cell, model_dir: Path) -> tuple[list[dict], pa.Table]:
     rows, ticks = [], []
     for p, (role, section) in enumerate(study_plants(cell).items()):
         offset = p * len(methods) * len(trials)
-        plant_rows, plant_ticks = run_episodes(cell, model_dir, methods, trials, section)
+        plant_rows, plant_ticks = run_episodes(cell, model_dir, methods, [Run(t) for t in trials], section, reach=False)
         rows += [
             row
             | {

@@ -30,7 +30,7 @@ import pyarrow.parquet as pq
 from evoplan_cli.cell import Cell
 from evoplan_cli.data import read_meta
 from evoplan_cli.errors import InputError
-from evoplan_cli.planning.pool import TransferPlanner, write_plans
+from evoplan_cli.planning.pool import TransferPlanner, waypoint_hash, write_plans
 from evoplan_cli.plant import Payload, Plant
 from evoplan_cli.recipe import Recipe
 from evoplan_cli.timing.parameterize import PathGrid
@@ -96,11 +96,25 @@ def _transfers_from_folder(folder: Path, cell: Cell) -> list[Transfer]:
     return transfers
 
 
+def pool_hashes(run_dir: Path) -> set[str]:
+    """The :func:`~evoplan_cli.planning.pool.waypoint_hash` of every path of every transfer pool the run
+    ``run_dir`` planned (``pools/*/trajectories.parquet``; none if it has no pools)."""
+    hashes = set()
+    for table in sorted(Path(run_dir).glob("pools/*/trajectories.parquet")):
+        try:
+            waypoints = pq.read_table(table, columns=["plan_id", "waypoint_index", "q"]).to_pandas()
+        except (OSError, ValueError, KeyError) as e:
+            raise InputError(f"{table}: unreadable transfer pool ({e}); delete the folder to re-plan") from None
+        for _, rows in waypoints.sort_values(["plan_id", "waypoint_index"]).groupby("plan_id"):
+            hashes.add(waypoint_hash(np.stack(rows.q.to_numpy())))
+    return hashes
+
+
 def _cached(folder: Path, recipe: Recipe) -> bool:
     """Whether ``folder`` holds a pool planned from the same planning sections and seed."""
     try:
         stored = read_meta(folder)["recipe"]
-    except (OSError, ValueError, KeyError):
+    except (InputError, OSError, ValueError, KeyError):  # read_meta: InputError for a missing or bad file
         return False
     current = recipe.model_dump(mode="json")
     files = all((folder / name).is_file() for name in ("plans.parquet", "trajectories.parquet"))

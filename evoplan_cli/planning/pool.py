@@ -10,6 +10,7 @@ Infeasible queries are kept as failed records with a reason, never raised.
 
 from __future__ import annotations
 
+import hashlib
 import statistics
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -118,6 +119,13 @@ def query_seed(seed: int, plan_id: int) -> int:
     return int(np.random.SeedSequence([seed, plan_id]).generate_state(1)[0] % (2**31 - 2))
 
 
+def waypoint_hash(waypoints: np.ndarray) -> str:
+    """A fingerprint of a joint path: SHA-256 of its (K, nq) waypoints in rad, rounded to 1e-9 rad (so
+    that the float64 values stored in ``trajectories.parquet`` and the planned ones agree; -0.0 is 0.0)."""
+    rounded = np.round(np.asarray(waypoints, dtype=np.float64), 9) + 0.0
+    return hashlib.sha256(np.ascontiguousarray(rounded).tobytes() + str(rounded.shape).encode()).hexdigest()
+
+
 def obstacle_heights(recipe: Recipe) -> np.ndarray:
     """The pool's obstacle heights (m), uniform in the recipe's range, seeded by the recipe."""
     low, high = recipe.scene.obstacle_height_m
@@ -149,10 +157,11 @@ class TransferPlanner:
             space=self.space,
         )
 
-    def plan(self, plan_id: int, obstacle_height_m: float) -> PlannedTransfer:
-        """One query: start and goal points, IK for both, RRT, dense check, time parameterization."""
+    def plan(self, plan_id: int, obstacle_height_m: float, seed: int | None = None) -> PlannedTransfer:
+        """One query: start and goal points, IK for both, RRT, dense check, time parameterization.
+        ``seed``: the seed its query seed derives from (default the recipe's)."""
         recipe, planner = self.recipe, self.recipe.planning.planner
-        seed = query_seed(recipe.seed, plan_id)
+        seed = query_seed(recipe.seed if seed is None else seed, plan_id)
         scene, planning_scene = self.workcell.scene(obstacle_height_m), self.workcell.planning_scene(obstacle_height_m)
         rng, points = np.random.default_rng(seed), np.random.default_rng([seed, 1])  # IK restarts; start and goal
         poses = {"start": recipe.scene.start, "goal": recipe.scene.goal}
