@@ -275,7 +275,7 @@ def export_cmd(run_dir: Path, fmt: str, encoding: str, rate_hz: float, out: Path
     "registry_file",
     required=True,
     type=click.Path(path_type=Path),
-    help="Registered objects with their hand-tuned acceleration overrides (YAML).",
+    help="Registered objects with their tuned acceleration overrides (YAML, `evoplan registry tune`).",
 )
 @click.option(
     "--model", "model_dir", required=True, type=click.Path(path_type=Path), help="Run folder of `evoplan train`."
@@ -286,9 +286,50 @@ def export_cmd(run_dir: Path, fmt: str, encoding: str, rate_hz: float, out: Path
 def depalletize_cmd(
     recipe: str, registry_file: Path, model_dir: Path, out: Path | None, overrides: tuple[str, ...], as_json: bool
 ) -> None:
-    """A shift of picks from a mixed pallet: registered objects at their hand-tuned speed, unknown ones with
+    """A shift of picks from a mixed pallet: registered objects at their tuned speed, unknown ones with
     the learned policy; compared with every object at the worst-case manual speed and with the oracle."""
     from evoplan_cli.commands import depalletize as command
+
+    _emit(command.run(recipe, list(overrides), registry_file, model_dir, out), as_json)
+
+
+@cli.group()
+def registry() -> None:
+    """The object registry of a depalletizing cell."""
+
+
+@registry.command("tune")
+@click.argument("recipe")
+@click.option(
+    "--registry",
+    "registry_file",
+    required=True,
+    type=click.Path(path_type=Path),
+    help="Registered objects (YAML) whose acceleration overrides are tuned.",
+)
+@click.option(
+    "--model",
+    "model_dir",
+    type=click.Path(path_type=Path),
+    default=None,
+    help="Run folder whose transfer pools the shift avoids, as `evoplan depalletize --model` (default: none).",
+)
+@click.option(
+    "--out", type=click.Path(path_type=Path), default=None, help="Registry file to write (default REGISTRY.tuned.yaml)."
+)
+@click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE", help="Override a recipe value (repeatable).")
+@click.option("--json", "as_json", is_flag=True, help="Machine-readable output.")
+def registry_tune_cmd(
+    recipe: str,
+    registry_file: Path,
+    model_dir: Path | None,
+    out: Path | None,
+    overrides: tuple[str, ...],
+    as_json: bool,
+) -> None:
+    """Tune each registered object's acceleration override on the cell's own shift transfers (held-out RRT
+    paths): the slowest override any of them needs, so that the registered objects never violate on the shift."""
+    from evoplan_cli.commands import registry as command
 
     _emit(command.run(recipe, list(overrides), registry_file, model_dir, out), as_json)
 

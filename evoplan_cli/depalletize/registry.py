@@ -1,14 +1,15 @@
 """The object registry of a depalletizing cell (paper Fig. 1, Fig. 3 Phase 2).
 
-Objects whose weight is known and whose speed a technician has tuned by hand; every other object on
-the pallet is unknown and gets the learned policy. Validated like recipes (unknown keys, wrong types,
+Objects whose weight is known and whose speed is tuned on the cell's own motions (``evoplan registry
+tune``: the slowest uniform override any shift transfer needs); every other object on the pallet is
+unknown and gets the learned policy. Validated like recipes (unknown keys, wrong types,
 out-of-range values: one line naming the file and key).
 
     objects:
       - name: detergent-case
         mass_kg: 4.2
         com_offset_m: [0.0, 0.01, 0.0]   # optional
-        acceleration_override: 0.55      # the hand-tuned uniform acceleration scale, (0, 1]
+        acceleration_override: 0.421     # the tuned uniform acceleration scale, (0, 1]
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ from evoplan_cli.plant import Payload
 
 
 class RegisteredObject(InputModel):
-    """An object whose weight is known and whose speed a technician has tuned by hand."""
+    """An object whose weight is known and whose speed is tuned (``evoplan registry tune``)."""
 
     name: str = Field(min_length=1)
     """Unique name of the object."""
@@ -32,7 +33,7 @@ class RegisteredObject(InputModel):
     com_offset_m: tuple[Real, Real, Real] = (0.0, 0.0, 0.0)
     """Centre-of-mass offset from the object's geometric centre, m (sensor frame)."""
     acceleration_override: Real = Field(gt=0, le=1)
-    """The hand-tuned uniform acceleration scale, (0, 1]."""
+    """The tuned uniform acceleration scale, (0, 1]."""
 
     @property
     def payload(self) -> Payload:

@@ -1,16 +1,18 @@
-"""A depalletizing shift (paper Fig. 3, Phase 2): registered objects use their hand-tuned speed,
-unknown objects the learned policy; compared with "every object at the worst-case manual speed" and
-with the oracle.
+"""A depalletizing shift (paper Fig. 3, Phase 2): registered objects use their tuned speed (the
+registry's override, ``evoplan registry tune``), unknown objects the learned policy; compared with
+"every object at the worst-case manual speed" and with the oracle.
 
-Each pick moves one object pallet -> conveyor along one of the recipe's RRT transfers (timed like
-every RRT transfer, under ``timing.*_scaling``: :meth:`~evoplan_cli.cell.Cell.rrt_transfer`); its
-cycle is the loaded transfer + the empty return (the path's original timing) + the handling time.
+Each pick moves one object pallet -> conveyor along one of ``depalletize.transfers`` held-out RRT
+transfers (:meth:`~evoplan_cli.cell.Cell.heldout_transfers`, the evaluation's stream: never in a
+transfer pool of the model's run folder; timed like every RRT transfer, under ``timing.*_scaling``);
+its cycle is the loaded transfer + the empty return (the path's original timing) + the handling time.
 Throughput counts completed picks (a dropped object is a failed pick whose time still elapses).
 """
 
 from __future__ import annotations
 
 import json
+from collections.abc import Collection
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -18,12 +20,12 @@ import numpy as np
 import pyarrow as pa
 
 from evoplan_cli.baselines.oracle import oracle_trajectory
-from evoplan_cli.baselines.speed_adjust import speed_adjust
+from evoplan_cli.baselines.speed_adjust import SpeedAdjustment, speed_adjust
 from evoplan_cli.cell import Cell
 from evoplan_cli.data import atomic_write, write_meta, write_table
 from evoplan_cli.depalletize.registry import Registry
-from evoplan_cli.errors import InputError
 from evoplan_cli.learning.policy import LearnedPolicy
+from evoplan_cli.learning.transfers import pool_hashes
 from evoplan_cli.plant import Payload
 from evoplan_cli.recipe import Recipe
 from evoplan_cli.simulation.executor import Episode, FixedTiming, RetimedTiming, TimingSource, execute
@@ -58,7 +60,7 @@ class Pick:
     name: str
     registered: bool
     payload: Payload
-    override: float | None  # hand-tuned acceleration scale of a registered object
+    override: float | None  # the registered object's acceleration override
     transfer: int
 
 
@@ -86,31 +88,30 @@ class ShiftTransfer:
     worst_case: TimingSource
 
 
-def shift_transfers(cell: Cell, strut: StrutPlant, heaviest: Payload) -> list[ShiftTransfer]:
-    """The shift's ``depalletize.transfers`` RRT transfers (obstacle heights seeded by the recipe).
+def heaviest_object(recipe: Recipe, registry: Registry) -> Payload:
+    """The heaviest object of a shift: the unknown objects' upper mass or the heaviest registered one."""
+    return Payload(max([recipe.depalletize.unknown_mass_range_kg[1], *(o.mass_kg for o in registry.objects)]))
+
+
+def shift_transfers(
+    cell: Cell, strut: StrutPlant, heaviest: Payload, exclude: Collection[str] = ()
+) -> list[ShiftTransfer]:
+    """The shift's ``depalletize.transfers`` held-out RRT transfers, none in ``exclude`` (waypoint hashes
+    of the model's pools), in the held-out stream's order (a shift of n transfers is the first n of a
+    longer one).
 
     A transfer is kept only if one acceleration override keeps the heaviest object under the shear
     limit on it: RRT may tilt the tool so far that gravity alone, which no timing reduces, exceeds the
     limit for a heavy box, and a cell would not route its boxes that way.
     """
-    recipe, settings = cell.recipe, cell.settings
-    low, high = recipe.scene.obstacle_height_m
-    rng = np.random.default_rng(recipe.seed)
-    kept = []
-    for plan_id in range(8 * recipe.depalletize.transfers):
-        planned = cell.planner.plan(plan_id, float(rng.uniform(low, high)))
-        if not planned.ok:
-            continue
-        transfer = cell.planned_transfer(planned)
-        worst = speed_adjust(transfer, strut, heaviest, settings)
-        if worst.feasible:
-            kept.append(ShiftTransfer(transfer, FixedTiming(worst.trajectory)))
-        if len(kept) == recipe.depalletize.transfers:
-            return kept
-    raise InputError(
-        f"{recipe.source}: depalletize.transfers: only {len(kept)} RRT transfers keep the heaviest "
-        f"object ({heaviest.mass_kg} kg) under {settings.violation_n} N"
-    )
+    worst: dict[str, SpeedAdjustment] = {}
+
+    def carries(transfer: Transfer) -> bool:
+        worst[transfer.name] = speed_adjust(transfer, strut, heaviest, cell.settings)
+        return worst[transfer.name].feasible
+
+    heldout = cell.heldout_transfers(cell.recipe.depalletize.transfers, "depalletize.transfers", exclude, carries)
+    return [ShiftTransfer(tr, FixedTiming(worst[tr.name].trajectory)) for tr in heldout.transfers]
 
 
 class ShiftRunner:
@@ -178,8 +179,7 @@ def run_depalletize(cell: Cell, registry: Registry, policy: LearnedPolicy, model
     ``meta/info.json`` into ``folder`` and returns the report."""
     recipe = cell.recipe
     strut = cell.strut_plant()
-    heaviest = Payload(max([recipe.depalletize.unknown_mass_range_kg[1], *(o.mass_kg for o in registry.objects)]))
-    transfers = shift_transfers(cell, strut, heaviest)
+    transfers = shift_transfers(cell, strut, heaviest_object(recipe, registry), pool_hashes(model_dir))
     picks = shift_picks(recipe, registry, len(transfers))
     runner = ShiftRunner(cell, policy, strut, transfers)
     rows = [runner.run(strategy, pick)[0] for strategy in STRATEGIES for pick in picks]
@@ -195,7 +195,12 @@ def run_depalletize(cell: Cell, registry: Registry, policy: LearnedPolicy, model
     text = json.dumps(report, indent=2).encode()
     atomic_write(folder / "depalletize.json", lambda f: f.write(text))
     write_meta(
-        folder, recipe, tables=["shift.parquet"], registry=registry.model_dump(mode="json"), model=str(model_dir)
+        folder,
+        recipe,
+        tables=["shift.parquet"],
+        registry=registry.model_dump(mode="json"),
+        model=str(model_dir),
+        transfers=[t.transfer.name for t in transfers],
     )
     return report
 

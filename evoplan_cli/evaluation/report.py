@@ -22,7 +22,7 @@ from evoplan_cli.evaluation.figures import (
     weights_figure,
 )
 from evoplan_cli.evaluation.runner import METHODS
-from evoplan_cli.evaluation.summary import SUMMARY_FILE, read_summary, summary_bins
+from evoplan_cli.evaluation.summary import HELDOUT, MEANDER, SUMMARY_FILE, rate_text, read_summary, summary_bins
 from evoplan_cli.evaluation.transfer_study import STUDY_FILE, read_study
 from evoplan_cli.timing.actions import PAPER_ACTIONS
 
@@ -66,6 +66,58 @@ def _bin(b: dict) -> str:
 
 def _verdict(passed: bool | None) -> str:
     return {True: "**pass**", False: "**FAIL**", None: "not measurable"}[passed]
+
+
+PATH_SET_TITLES = {MEANDER: "the meander (random trials)", HELDOUT: "the held-out RRT transfers"}
+
+
+def _share(x: float | None) -> str:
+    return "–" if x is None else f"{100 * x:.0f} %"
+
+
+def path_set_table(path_set: dict, methods: list[str]) -> str:
+    """Every method per mass bin (and over all masses) on one path set: time over the oracle's, violating
+    runs and drops with 95 % Wilson intervals, violating runs where the method can and cannot reach the
+    limit, and (proposed) its share of strongest actions where it cannot."""
+    header = [
+        "mass (kg)",
+        "method",
+        "runs",
+        "T / oracle",
+        "violating runs",
+        "drops",
+        "violating, reachable",
+        "violating, unreachable",
+        "strongest action, unreachable",
+    ]
+    groups = [(_bin(b), b["methods"]) for b in path_set["by_mass"]] + [("all", path_set["methods"])]
+    rows = [
+        [
+            label,
+            m,
+            st["runs"],
+            st["time_over_oracle"],
+            rate_text(st["violating"]),
+            rate_text(st["drops"]),
+            rate_text(st["violating_reachable"]),
+            rate_text(st["violating_unreachable"]),
+            _share(st["strongest_share_unreachable"]),
+        ]
+        for label, stats in groups
+        for m, st in ((m, stats[m]) for m in methods if m in stats)
+        if st["runs"]
+    ]
+    return _table(header, rows)
+
+
+def path_sets_text(summary: dict, methods: list[str]) -> str:
+    """The path-set section of the report: one table per path set."""
+    parts = []
+    for name, path_set in summary["path_sets"].items():
+        title = PATH_SET_TITLES.get(name, name)
+        count = path_set["transfers"]
+        parts.append(f"### On {title}: {count} path{'s' * (count != 1)}\n\n{path_set_table(path_set, methods)}")
+    return "\n\n".join(parts)
 
 
 def report_text(summary: dict, figures: dict[str, str]) -> str:
@@ -160,6 +212,19 @@ original timing takes {s["planned_time_s"]:.3f} s. Times are transport times of 
 ## Time ratios by mass (mean of per-trial ratios, completed runs)
 
 {ratios}
+
+## Path sets: the meander and the held-out transfers
+
+Held-out transfers are RRT paths of their own seed stream, none in a training pool of the model
+(waypoint hashes), each run with every trial's mass. Per 0.5 kg bin: T / oracle is the mean over the
+completed runs of the time over the oracle's on the same path and mass (the plant's limit); rates are
+k/n runs with their 95 % Wilson interval. A run is *reachable* where the method's strongest uniform
+acceleration scale (proposed: its largest reduction; original: none; the others: any override) meets
+the limit at the known mass (the override `speed-adjust` needs); where it is not, no action of the
+method could have prevented a violation, and the last column says how often `proposed` chose its
+strongest action there.
+
+{path_sets_text(s, methods)}
 
 ## Figures
 
@@ -345,6 +410,7 @@ def run_report(run_dir: Path) -> Path:
         return run_study_report(run_dir, folder)
     summary = read_summary(folder)
     episodes = read_table(folder / "episodes.parquet").to_pandas()
+    episodes = episodes[episodes.path_set == MEANDER]  # the paper's figures are the meander's
     case_ids = episodes.episode_index[episodes.case].tolist()
     ticks = read_table(
         folder / "ticks.parquet",
