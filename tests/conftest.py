@@ -26,7 +26,7 @@ def ur5() -> Plant:
 
 
 #: A recipe small enough for end-to-end runs in CI: two short RRT transfers, a 4-point meander, a few
-#: dozen training episodes, two evaluation trials, a six-pick shift.
+#: dozen training episodes, two evaluation trials (and one held-out transfer), a six-pick shift.
 TINY_RECIPE = """
 robot: ur5
 seed: 0
@@ -40,7 +40,7 @@ evaluation_path:
   acceleration_limit_rad_s2: 8.0
 train: {episodes: 24, n_envs: 4, learning_starts: 8, batch_size: 4, normalizer_episodes: 4, checkpoint_every: 12,
         epsilon_decay_episodes: 12}
-eval: {trials: 2, workers: 1}
+eval: {trials: 2, transfers: 1, workers: 1}
 depalletize: {picks: 6, unknown_share: 0.5, transfers: 2, handling_time_s: 1.5}
 """
 

@@ -5,14 +5,19 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 import pytest
-from evoplan_run import evoplan
+from evoplan_run import evoplan, evoplan_main
 
+from evoplan_cli.cell import Cell
 from evoplan_cli.depalletize.registry import load_registry
-from evoplan_cli.depalletize.shift import STRATEGIES, shift_picks
+from evoplan_cli.depalletize.shift import STRATEGIES, heaviest_object, shift_picks, shift_transfers
 from evoplan_cli.errors import InputError
+from evoplan_cli.learning.transfers import pool_hashes
+from evoplan_cli.plant import Payload, mount_motion, wrench_from_motion
 from evoplan_cli.recipe import load_recipe
+from evoplan_cli.timing.parameterize import Trajectory
 
 
 @pytest.fixture(scope="module")
@@ -62,6 +67,65 @@ def test_oracle_and_worst_case_keep_every_object(shift: Path) -> None:
     for strategy in ("oracle", "worst-case"):
         rows = picks[picks.strategy == strategy]
         assert not rows.dropped.any() and rows.violations.sum() == 0
+
+
+def dense_peak(cell: Cell, trajectory: Trajectory, payload: Payload) -> float:
+    """Peak |F_x|, |F_y| (N) of ``payload`` along ``trajectory`` re-checked at 1 kHz from the trajectory
+    itself (the strut wrench of the sampled motion, not the executor)."""
+    times = np.append(np.arange(0.0, trajectory.duration, 1e-3), trajectory.duration)
+    q, qd, qdd = trajectory.sample(times)
+    shear = wrench_from_motion(cell.plant.payload_body(payload), mount_motion(cell.plant, q, qd, qdd)).shear
+    return float(np.abs(shear).max())
+
+
+@pytest.mark.slow
+def test_tuned_registry_keeps_every_shift_transfer_under_the_limit(
+    tiny_recipe: Path, shift: Path, tmp_path: Path
+) -> None:
+    run_dir, tuned_file = shift.parent / "run", tmp_path / "tuned.yaml"
+    code, _, err = evoplan_main(
+        "registry",
+        "tune",
+        str(tiny_recipe),
+        "--registry",
+        "recipes/registry.yaml",
+        "--model",
+        str(run_dir),
+        "--out",
+        str(tuned_file),
+    )
+    assert code == 0, err
+    text, tuned = tuned_file.read_text(), load_registry(tuned_file)
+    assert text.startswith("#") and "evoplan registry tune" in text
+    assert [o.name for o in tuned.objects] == [o.name for o in load_registry("recipes/registry.yaml").objects]
+    cell = Cell.from_recipe(load_recipe(tiny_recipe))
+    limit = cell.settings.violation_n
+    heaviest = heaviest_object(cell.recipe, tuned)
+    transfers = [t.transfer for t in shift_transfers(cell, cell.strut_plant(), heaviest, pool_hashes(run_dir))]
+    assert len(transfers) == 2
+    for obj in tuned.objects:
+        c = obj.acceleration_override
+        assert max(dense_peak(cell, tr.scaled(c), obj.payload) for tr in transfers) <= limit, obj.name
+        if c < 0.99:  # the slowest transfer needs it: 0.01 faster violates there
+            assert max(dense_peak(cell, tr.scaled(c + 0.01), obj.payload) for tr in transfers) > limit, obj.name
+    # the shift with registered objects only: no violation
+    proc = evoplan(
+        "depalletize",
+        str(tiny_recipe),
+        "--registry",
+        str(tuned_file),
+        "--model",
+        str(run_dir),
+        "--out",
+        str(tmp_path / "shift"),
+        "--set",
+        "depalletize.unknown_share=0.0",
+    )
+    assert proc.returncode == 0, proc.stderr
+    picks = pd.read_parquet(tmp_path / "shift" / "shift.parquet")
+    registered = picks[picks.strategy == "registry+proposed"]
+    assert registered.registered.all() and registered.violations.sum() == 0
+    assert registered[["peak_fx_n", "peak_fy_n"]].to_numpy().max() <= limit
 
 
 def test_shift_mix_follows_the_unknown_share() -> None:

@@ -52,6 +52,7 @@ train:
   epsilon_decay_episodes: 16
 eval:
   trials: 3
+  transfers: 2
   workers: 2
 """
 # DESIGN.md dataset columns ("at least")
@@ -139,6 +140,8 @@ def _episodes() -> pd.DataFrame:
                     "violations": violations[trial],
                     "dropped": bool(dropped[trial]),
                     "actions": actions[trial] if method == "proposed" else [],
+                    "path_set": "meander",
+                    "reachable": method != "original" or violations[trial] == 0,
                 }
             )
     return pd.DataFrame(rows)
@@ -194,6 +197,25 @@ def test_summary_matches_hand_computation(tmp_path: Path) -> None:
         high["proposed_over_oracle"]
     )
 
+    meander = summary["path_sets"]["meander"]  # the four random trials; no held-out rows: no held-out set
+    assert set(summary["path_sets"]) == {"meander"} and meander["transfers"] == 1
+    original = meander["methods"]["original"]  # violating at 3 and 4 kg (where it cannot reach), dropped at 4 kg
+    assert original["violating"]["count"] == 2 and original["drops"]["count"] == 1 and original["runs"] == 4
+    assert (original["violating_reachable"]["runs"], original["violating_unreachable"]["count"]) == (2, 2)
+    assert original["time_over_oracle"] == pytest.approx((1 + 1 + 3 / 3.3) / 3)  # the dropped run left out
+    light_bin, heavy_bin = (b["methods"]["proposed"] for b in meander["by_mass"])
+    assert heavy_bin["time_over_oracle"] == pytest.approx(high["proposed_over_oracle"])
+    assert light_bin["violating"] == {
+        "count": 0,
+        "runs": 2,
+        "rate": 0.0,
+        "lo": 0.0,
+        "hi": pytest.approx(0.657, abs=1e-3),
+    }
+    assert heavy_bin["strongest_share_reachable"] == 0.0 and heavy_bin["strongest_share_unreachable"] is None
+    heldout = [c for c in summary["claims"] if c["id"].startswith("heldout-")]
+    assert len(heldout) == 3 and all(c["passed"] is None for c in heldout)
+
 
 def test_claims_fail_when_the_policy_misbehaves(tmp_path: Path) -> None:
     recipe = load_recipe(write_recipe(tmp_path, MEANDER + "eval: {trials: 4, bin_width_kg: 2.5}\n"))
@@ -218,7 +240,7 @@ def test_a_summary_of_schema_version_1_is_one_line_naming_the_file(tmp_path: Pat
     }
     (tmp_path / "eval").mkdir()
     (tmp_path / "eval" / "summary.json").write_text(json.dumps(old))
-    with pytest.raises(InputError, match=r"summary.json: .*schema version 1, this code reads version 2"):
+    with pytest.raises(InputError, match=r"summary.json: .*schema version 1, this code reads version 3"):
         read_summary(tmp_path / "eval")
     result = evoplan("report", str(tmp_path))
     assert result.returncode == 2 and len(result.stderr.strip().splitlines()) == 1, result.stderr
@@ -273,9 +295,13 @@ def test_run_writes_every_output(run: tuple[Path, Path]) -> None:
 @pytest.mark.slow
 def test_episodes_and_ticks_agree(run: tuple[Path, Path]) -> None:
     _, run_dir = run
-    episodes = pd.read_parquet(run_dir / "eval" / "episodes.parquet")
+    everything = pd.read_parquet(run_dir / "eval" / "episodes.parquet")
     ticks = pd.read_parquet(run_dir / "eval" / "ticks.parquet")
-    assert set(EPISODE_COLUMNS) <= set(episodes.columns) and set(TICK_COLUMNS) <= set(ticks.columns)
+    assert set(EPISODE_COLUMNS) <= set(everything.columns) and set(TICK_COLUMNS) <= set(ticks.columns)
+    heldout = everything[everything.path_set == "heldout"]  # 2 transfers x 3 trials, no ticks
+    assert len(heldout) == len(METHODS) * 2 * 3 and not heldout.case.any() and heldout.path.nunique() == 2
+    assert set(ticks.episode_index) == set(everything.episode_index[everything.path_set == "meander"])
+    episodes = everything[everything.path_set == "meander"]
     for column, width in TICK_COLUMNS.items():
         if width is not None:
             assert ticks[column].map(len).eq(width).all(), column
@@ -300,9 +326,10 @@ def test_episodes_and_ticks_agree(run: tuple[Path, Path]) -> None:
 def test_summary_is_the_episodes_recomputed(run: tuple[Path, Path]) -> None:
     _, run_dir = run
     summary = read_summary(run_dir / "eval")
-    assert set(summary) >= {"trials", "methods", "case", "action_rate_by_mass", "ratios", "claims"}
+    assert set(summary) >= {"trials", "methods", "case", "action_rate_by_mass", "ratios", "path_sets", "claims"}
     assert summary["trials"] == 3 and set(summary["methods"]) == set(METHODS) == set(summary["case"]["methods"])
     episodes = pd.read_parquet(run_dir / "eval" / "episodes.parquet")
+    episodes = episodes[episodes.path_set == "meander"]
     trials = episodes[~episodes.case]
     for method, stats in summary["methods"].items():
         mine = trials[trials.method == method]
@@ -315,7 +342,62 @@ def test_summary_is_the_episodes_recomputed(run: tuple[Path, Path]) -> None:
     assert sum(b["decisions"] for b in summary["action_rate_by_mass"]) == decisions
     for b in summary["action_rate_by_mass"]:
         assert b["rates"] is None or sum(b["rates"]) == pytest.approx(1.0)
-    assert len(summary["claims"]) == 7 and all(c["passed"] in (True, False, None) for c in summary["claims"])
+    assert len(summary["claims"]) == 10 and all(c["passed"] in (True, False, None) for c in summary["claims"])
+
+
+def _wilson(k: int, n: int) -> tuple[float, float]:
+    """The Wilson bounds as the roots p of (k/n - p)^2 = z^2 p (1 - p) / n (numpy's polynomial roots)."""
+    z2, f = 1.959963984540054**2, k / n
+    roots = np.sort(np.roots([1 + z2 / n, -(2 * f + z2 / n), f * f]).real)
+    return float(roots[0]), float(roots[1])
+
+
+@pytest.mark.slow
+def test_path_sets_are_the_episodes_recomputed(run: tuple[Path, Path]) -> None:
+    """Every path set's per-bin figures from episodes.parquet with plain pandas; the held-out paths are
+    none of the run's pool paths (their waypoint hashes in meta/info.json)."""
+    from evoplan_cli.data import read_meta
+    from evoplan_cli.learning.transfers import pool_hashes
+
+    _, run_dir = run
+    summary = read_summary(run_dir / "eval")
+    episodes = pd.read_parquet(run_dir / "eval" / "episodes.parquet")
+    trials = episodes[~episodes.case]
+    edges = np.arange(0.0, 5.01, 0.5)
+    oracle = trials[trials.method == "oracle"].set_index(["path", "trial"])
+    for name, path_set in summary["path_sets"].items():
+        mine = trials[trials.path_set == name]
+        assert path_set["transfers"] == mine.path.nunique() == {"meander": 1, "heldout": 2}[name]
+        for b, cells in enumerate(path_set["by_mass"]):
+            assert (cells["mass_lo_kg"], cells["mass_hi_kg"]) == pytest.approx((edges[b], edges[b + 1]))
+            in_bin = mine[(mine.mass_kg >= edges[b]) & ((mine.mass_kg < edges[b + 1]) | (b == len(edges) - 2))]
+            for method in METHODS:
+                rows = in_bin[in_bin.method == method]
+                if rows.empty:
+                    assert method not in cells["methods"] or cells["methods"][method]["runs"] == 0
+                    continue
+                st = cells["methods"][method]
+                violating = rows.violations > 0
+                assert st["runs"] == len(rows) and st["violating"]["count"] == violating.sum()
+                assert st["drops"]["count"] == rows.dropped.sum()
+                assert (st["violating"]["lo"], st["violating"]["hi"]) == pytest.approx(
+                    _wilson(violating.sum(), len(rows))
+                )
+                reach = rows.reachable.astype(bool)
+                assert st["violating_reachable"]["runs"] == reach.sum()
+                assert st["violating_unreachable"]["count"] == (violating & ~reach).sum()
+                done = rows[~rows.dropped]
+                reference = oracle.loc[list(zip(done.path, done.trial))]
+                ratio = (done.executed_time_s.to_numpy() / reference.executed_time_s.to_numpy())[
+                    ~reference.dropped.to_numpy()
+                ]
+                assert st["time_over_oracle"] == (pytest.approx(ratio.mean()) if len(ratio) else None)
+    # the reach column: the known-mass override against each method's strongest scale
+    assert (episodes.reachable == (episodes.override_needed >= episodes.strongest_scale)).all()
+    assert set(episodes.strongest_scale[episodes.method == "proposed"]) == {0.5}
+    meta = read_meta(run_dir / "eval")
+    hashes = set(meta["heldout"]["waypoint_hashes"])
+    assert len(hashes) == 2 and not hashes & pool_hashes(run_dir) and len(pool_hashes(run_dir)) >= 1
 
 
 @pytest.mark.slow
