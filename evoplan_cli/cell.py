@@ -18,7 +18,10 @@ Held-out transfers are planned from a seed stream of their own: :func:`heldout_s
 the recipe's seed in the namespace :data:`HELDOUT_STREAM` (three words of entropy, where the pools'
 derivations use two: ``planning.pool.query_seed``, ``learning.transfers.pool_seed``), query ``i`` named
 ``heldout-<i>``. A planned path whose waypoint hash (``planning.pool.waypoint_hash``) is in the given
-set of a run's pool hashes is refused and the next query planned instead.
+set of a run's pool hashes is refused and the next query planned instead. RRT queries run under a
+time limit, so a query may fail on a loaded machine and succeed on an idle one: the queries are kept
+(:data:`Query`, in a run folder by ``learning.transfers.load_heldout_queries``) so that every command
+on the same run sees the same held-out paths.
 
 Transfer limits (``timing``): ``velocity_scaling`` and ``acceleration_scaling`` are fractions of the
 plant's joint limits and apply to every RRT transfer (the planned pool, the training transfers,
@@ -57,6 +60,9 @@ HELDOUT_ATTEMPTS = 8  # planning queries tried per held-out transfer asked for, 
 def heldout_seed(seed: int) -> int:
     """The planning seed (31 bits) of the held-out transfers of a recipe with ``seed`` (module docstring)."""
     return int(np.random.SeedSequence([seed, HELDOUT_STREAM, 0]).generate_state(1)[0] % (2**31 - 1))
+
+
+Query = tuple[float, JointPath | None]  # a held-out planning query: obstacle height (m), its path (None: failed)
 
 
 @dataclass(frozen=True)
@@ -162,23 +168,36 @@ class Cell:
         return self.rrt_transfer(name or f"rrt-{planned.plan_id}", planned.plan.path, planned.obstacle_height_m)
 
     def heldout_transfers(
-        self, count: int, key: str, exclude: Collection[str] = (), keep: Callable[[Transfer], bool] | None = None
+        self,
+        count: int,
+        key: str,
+        exclude: Collection[str] = (),
+        keep: Callable[[Transfer], bool] | None = None,
+        strict: bool = True,
+        queries: dict[int, Query] | None = None,
     ) -> HeldOut:
         """``count`` RRT transfers of the held-out stream (module docstring), in query order: failed
         queries, paths in ``exclude`` (waypoint hashes of the run's pools) and transfers ``keep`` rejects
         are skipped. Obstacle heights are drawn uniformly in ``scene.obstacle_height_m`` from the same
-        stream. Fewer than ``count`` in ``HELDOUT_ATTEMPTS * count`` queries: :class:`InputError` naming ``key``."""
+        stream. Fewer than ``count`` in ``HELDOUT_ATTEMPTS * count`` queries: :class:`InputError` naming
+        ``key`` if ``strict``, else the ones found. ``queries``: the queries planned before, by plan id,
+        used instead of planning again; the new ones are added to it."""
         seed = heldout_seed(self.recipe.seed)
         low, high = self.recipe.scene.obstacle_height_m
         heights = np.random.default_rng(seed)
+        queries = {} if queries is None else queries
         transfers, hashes, refused = [], [], 0
         for plan_id in range(HELDOUT_ATTEMPTS * count):
             if len(transfers) == count:
                 break
-            planned = self.planner.plan(plan_id, float(heights.uniform(low, high)), seed=seed)
-            if not planned.ok:
+            height = float(heights.uniform(low, high))
+            if plan_id not in queries:
+                planned = self.planner.plan(plan_id, height, seed=seed)
+                queries[plan_id] = (height, planned.plan.path if planned.ok else None)
+            height, path = queries[plan_id]
+            if path is None:
                 continue
-            transfer = self.planned_transfer(planned, f"heldout-{plan_id}")
+            transfer = self.rrt_transfer(f"heldout-{plan_id}", path, height)
             fingerprint = waypoint_hash(transfer.path.waypoints)
             if fingerprint in exclude:
                 refused += 1
@@ -186,7 +205,7 @@ class Cell:
             if keep is None or keep(transfer):
                 transfers.append(transfer)
                 hashes.append(fingerprint)
-        if len(transfers) < count:
+        if strict and len(transfers) < count:
             raise InputError(
                 f"{self.recipe.source}: {key}: only {len(transfers)} of {count} held-out RRT transfers could be "
                 f"planned and kept in {HELDOUT_ATTEMPTS * count} queries"

@@ -14,7 +14,6 @@ from evoplan_cli.cell import Cell
 from evoplan_cli.depalletize.registry import load_registry
 from evoplan_cli.depalletize.shift import STRATEGIES, heaviest_object, shift_picks, shift_transfers
 from evoplan_cli.errors import InputError
-from evoplan_cli.learning.transfers import pool_hashes
 from evoplan_cli.plant import Payload, mount_motion, wrench_from_motion
 from evoplan_cli.recipe import load_recipe
 from evoplan_cli.timing.parameterize import Trajectory
@@ -101,7 +100,7 @@ def test_tuned_registry_keeps_every_shift_transfer_under_the_limit(
     cell = Cell.from_recipe(load_recipe(tiny_recipe))
     limit = cell.settings.violation_n
     heaviest = heaviest_object(cell.recipe, tuned)
-    transfers = [t.transfer for t in shift_transfers(cell, cell.strut_plant(), heaviest, pool_hashes(run_dir))]
+    transfers = [t.transfer for t in shift_transfers(cell, cell.strut_plant(), heaviest, run_dir)]
     assert len(transfers) == 2
     for obj in tuned.objects:
         c = obj.acceleration_override

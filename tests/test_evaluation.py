@@ -40,6 +40,7 @@ seed: 3
 planning:
   queries: 2
   n_waypoints: 20
+  tool_orientation: level  # held-out transfers then carry every mass at rest (a tilted tool may not)
   joint_lower_rad: [-3.14159, -3.14159, -3.14159, -3.14159, -3.14159, -3.14159]
   joint_upper_rad: [3.14159, 3.14159, 3.14159, 3.14159, 3.14159, 3.14159]
 {MEANDER}

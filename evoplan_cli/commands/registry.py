@@ -14,7 +14,6 @@ from evoplan_cli.data import atomic_write
 from evoplan_cli.depalletize.registry import load_registry
 from evoplan_cli.depalletize.tune import OVERRIDE_STEP, tune_registry
 from evoplan_cli.errors import InputError
-from evoplan_cli.learning.transfers import pool_hashes
 from evoplan_cli.recipe import load_recipe
 
 
@@ -35,8 +34,7 @@ def run(
         raise InputError(f"--model: {model_dir}: no such folder")
     cell = Cell.from_recipe(recipe)
     preflight(cell, registry_file=registry_file)
-    exclude = pool_hashes(model_dir) if model_dir is not None else set()
-    tuned_registry, tuned, transfers = tune_registry(cell, registry, exclude)
+    tuned_registry, tuned, transfers = tune_registry(cell, registry, model_dir)
     command = ["evoplan", "registry", "tune", recipe_path, "--registry", str(registry_file)]
     command += [f"--set={o}" for o in overrides] + (["--model", str(model_dir)] if model_dir is not None else [])
     header = (

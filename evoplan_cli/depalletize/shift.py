@@ -12,7 +12,6 @@ Throughput counts completed picks (a dropped object is a failed pick whose time 
 from __future__ import annotations
 
 import json
-from collections.abc import Collection
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -25,7 +24,7 @@ from evoplan_cli.cell import Cell
 from evoplan_cli.data import atomic_write, write_meta, write_table
 from evoplan_cli.depalletize.registry import Registry
 from evoplan_cli.learning.policy import LearnedPolicy
-from evoplan_cli.learning.transfers import pool_hashes
+from evoplan_cli.learning.transfers import run_heldout
 from evoplan_cli.plant import Payload
 from evoplan_cli.recipe import Recipe
 from evoplan_cli.simulation.executor import Episode, FixedTiming, RetimedTiming, TimingSource, execute
@@ -93,12 +92,10 @@ def heaviest_object(recipe: Recipe, registry: Registry) -> Payload:
     return Payload(max([recipe.depalletize.unknown_mass_range_kg[1], *(o.mass_kg for o in registry.objects)]))
 
 
-def shift_transfers(
-    cell: Cell, strut: StrutPlant, heaviest: Payload, exclude: Collection[str] = ()
-) -> list[ShiftTransfer]:
-    """The shift's ``depalletize.transfers`` held-out RRT transfers, none in ``exclude`` (waypoint hashes
-    of the model's pools), in the held-out stream's order (a shift of n transfers is the first n of a
-    longer one).
+def shift_transfers(cell: Cell, strut: StrutPlant, heaviest: Payload, run_dir: Path | None) -> list[ShiftTransfer]:
+    """The shift's ``depalletize.transfers`` held-out RRT transfers of the run ``run_dir`` (none of its
+    pools' paths; ``learning.transfers.run_heldout``), in the held-out stream's order (a shift of n
+    transfers is the first n of a longer one).
 
     A transfer is kept only if one acceleration override keeps the heaviest object under the shear
     limit on it: RRT may tilt the tool so far that gravity alone, which no timing reduces, exceeds the
@@ -110,7 +107,7 @@ def shift_transfers(
         worst[transfer.name] = speed_adjust(transfer, strut, heaviest, cell.settings)
         return worst[transfer.name].feasible
 
-    heldout = cell.heldout_transfers(cell.recipe.depalletize.transfers, "depalletize.transfers", exclude, carries)
+    heldout = run_heldout(cell, run_dir, cell.recipe.depalletize.transfers, "depalletize.transfers", carries)
     return [ShiftTransfer(tr, FixedTiming(worst[tr.name].trajectory)) for tr in heldout.transfers]
 
 
@@ -179,7 +176,7 @@ def run_depalletize(cell: Cell, registry: Registry, policy: LearnedPolicy, model
     ``meta/info.json`` into ``folder`` and returns the report."""
     recipe = cell.recipe
     strut = cell.strut_plant()
-    transfers = shift_transfers(cell, strut, heaviest_object(recipe, registry), pool_hashes(model_dir))
+    transfers = shift_transfers(cell, strut, heaviest_object(recipe, registry), model_dir)
     picks = shift_picks(recipe, registry, len(transfers))
     runner = ShiftRunner(cell, policy, strut, transfers)
     rows = [runner.run(strategy, pick)[0] for strategy in STRATEGIES for pick in picks]

@@ -13,8 +13,8 @@ the object under the violation limit; the object's override is the smallest of t
 from __future__ import annotations
 
 import math
-from collections.abc import Collection
 from dataclasses import dataclass
+from pathlib import Path
 
 from evoplan_cli.baselines.speed_adjust import MIN_OVERRIDE, speed_adjust
 from evoplan_cli.cell import Cell
@@ -68,12 +68,12 @@ def tune_object(obj: RegisteredObject, transfers: list[Transfer], strut: StrutPl
 
 
 def tune_registry(
-    cell: Cell, registry: Registry, exclude: Collection[str] = ()
+    cell: Cell, registry: Registry, run_dir: Path | None = None
 ) -> tuple[Registry, list[TunedObject], list[str]]:
-    """Every object of ``registry`` tuned on the shift's transfers (none in ``exclude``, the waypoint
-    hashes of a run's pools): the tuned registry, each object's tuning, the transfers' names."""
+    """Every object of ``registry`` tuned on the shift's transfers (those of the run ``run_dir``, whose
+    pools' paths they avoid, or of no run): the tuned registry, each object's tuning, the transfers' names."""
     strut = cell.strut_plant()
-    shift = shift_transfers(cell, strut, heaviest_object(cell.recipe, registry), exclude)
+    shift = shift_transfers(cell, strut, heaviest_object(cell.recipe, registry), run_dir)
     transfers = [t.transfer for t in shift]
     tuned = [tune_object(obj, transfers, strut, cell) for obj in registry.objects]
     objects = [obj.model_copy(update={"acceleration_override": t.override}) for obj, t in zip(registry.objects, tuned)]

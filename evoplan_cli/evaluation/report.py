@@ -116,7 +116,8 @@ def path_sets_text(summary: dict, methods: list[str]) -> str:
     for name, path_set in summary["path_sets"].items():
         title = PATH_SET_TITLES.get(name, name)
         count = path_set["transfers"]
-        parts.append(f"### On {title}: {count} path{'s' * (count != 1)}\n\n{path_set_table(path_set, methods)}")
+        asked = f" (of {summary['heldout_requested']} asked for)" if name == HELDOUT else ""
+        parts.append(f"### On {title}: {count} path{'s' * (count != 1)}{asked}\n\n{path_set_table(path_set, methods)}")
     return "\n\n".join(parts)
 
 

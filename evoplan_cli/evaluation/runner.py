@@ -13,7 +13,9 @@ stream (:meth:`~evoplan_cli.cell.Cell.heldout_transfers`), none of them in a tra
 model's run folder (waypoint hashes; such a path is refused and the next one planned), each run with
 every random trial's mass (not the case). A transfer on which gravity alone pushes the heaviest
 evaluation mass past the limit (a tilted tool, ``planning.tool_orientation: free``) is skipped: no
-timing could carry it. Held-out episodes have rows in ``episodes.parquet`` but no ticks.
+timing could carry it; where fewer than ``eval.transfers`` are found in ``HELDOUT_ATTEMPTS`` queries
+per transfer, the evaluation runs those found (``summary.json`` says how many of how many). Held-out
+episodes have rows in ``episodes.parquet`` but no ticks.
 
 Reach: for every (path, trial) the known-mass uniform acceleration override that keeps the payload
 under the violation limit (``override_needed``, the bisection of
@@ -54,7 +56,7 @@ from evoplan_cli.data import atomic_write, write_meta, write_table
 from evoplan_cli.errors import InputError, RunFailure
 from evoplan_cli.evaluation.summary import HELDOUT, MEANDER, SUMMARY_FILE, summarize
 from evoplan_cli.learning.policy import LearnedPolicy
-from evoplan_cli.learning.transfers import pool_hashes
+from evoplan_cli.learning.transfers import run_heldout
 from evoplan_cli.plant import FEATURE_NAMES, Payload
 from evoplan_cli.recipe import EvalMethod, PlantSection, Recipe
 from evoplan_cli.simulation.dataset import EPISODES_SCHEMA, EpisodeInfo, episode_row, ticks_table
@@ -337,9 +339,8 @@ def heldout_set(cell: Cell, model_dir: Path) -> HeldOut:
     if count == 0:
         return HeldOut([], [], 0)
     heaviest = Payload(cell.recipe.eval.mass_range_kg[1])
-    return cell.heldout_transfers(
-        count, "eval.transfers", pool_hashes(model_dir), lambda tr: carried_at_rest(cell, tr, heaviest)
-    )
+    keep = lambda tr: carried_at_rest(cell, tr, heaviest)
+    return run_heldout(cell, model_dir, count, "eval.transfers", keep, strict=False)
 
 
 def run_eval(cell: Cell, model_dir: Path, folder: Path, methods: tuple[str, ...] = METHODS) -> dict:

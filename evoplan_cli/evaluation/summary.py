@@ -7,7 +7,8 @@ no evidence for is ``null`` (never NaN).
 Top level, :class:`Summary`:
 
 - ``schema_version``, ``robot``, ``path`` ("meander"), ``recipe`` (file), ``model`` (run folder);
-  ``trials``: number of random trials; ``planned_time_s``: the original timing's duration;
+  ``trials``: number of random trials; ``heldout_requested``: ``eval.transfers`` (``path_sets``
+  says how many were planned); ``planned_time_s``: the original timing's duration;
   ``violation_n``, ``drop_n``: the force limits; ``mass_bin_kg``: width of the mass bins.
 - ``methods``: {method: :class:`~evoplan_cli.evaluation.schema.MethodStats`} over the random trials
   (not the paper's case): ``episodes``, ``completed`` (not dropped), ``mean_time_s``/``max_time_s``
@@ -127,6 +128,7 @@ class Summary(Schema):
     recipe: str
     model: str
     trials: int
+    heldout_requested: int
     planned_time_s: float
     violation_n: float
     drop_n: float
@@ -275,9 +277,8 @@ def heldout_claims(heldout: PathSet | None) -> list[Claim]:
     violates where its actions can meet the limit, and stays within 10 % of the oracle in every mass bin."""
     proposed = heldout.methods.get("proposed") if heldout is not None else None
     ran = proposed is not None and proposed.runs > 0
-    bins = [b.methods["proposed"] for b in heldout.by_mass if "proposed" in b.methods] if ran else []
-    ratios = [(s.time_over_oracle, b.mass_lo_kg) for s, b in zip(bins, heldout.by_mass) if s.time_over_oracle]
-    worst = max(ratios, default=(None, None))
+    bins = [(b.methods["proposed"].time_over_oracle, b.mass_lo_kg) for b in heldout.by_mass] if ran else []
+    worst = max(((r, lo) for r, lo in bins if r is not None), default=(None, None))
     where = f"on the {heldout.transfers if heldout else 0} held-out transfers"
     drops = proposed.drops if ran else None
     unsafe = proposed.violating_reachable if ran else None
@@ -468,6 +469,7 @@ def summarize(episodes: pd.DataFrame, recipe: Recipe, model_dir: Path, n_actions
         recipe=str(recipe.source),
         model=str(model_dir),
         trials=recipe.eval.trials,
+        heldout_requested=recipe.eval.transfers,
         planned_time_s=float(meander.planned_time_s.iloc[0]),
         violation_n=recipe.limits.violation_n,
         drop_n=recipe.limits.drop_n,
@@ -505,7 +507,9 @@ def summary_text(summary: dict) -> str:
         )
     heldout = summary["path_sets"].get(HELDOUT)
     if heldout is not None:
-        lines.append(f"held-out: {heldout['transfers']} transfers x the trials' masses:")
+        lines.append(
+            f"held-out: {heldout['transfers']} transfers (of {summary['heldout_requested']} asked for) x the trials' masses:"
+        )
         for method, st in heldout["methods"].items():
             ratio = "–" if st["time_over_oracle"] is None else f"{st['time_over_oracle']:.3f}"
             lines.append(

@@ -6,6 +6,10 @@ back instead of planning again (the spline through the stored waypoints is the p
 bit). Pool 0 is planned with the recipe's seed, i.e. it is the pool ``evoplan plan`` gives; pool
 ``i > 0`` (``train.replan_every_episodes``) with a seed derived from the training seed and ``i``.
 
+Held-out transfers (:meth:`~evoplan_cli.cell.Cell.heldout_transfers`) of a run: :func:`run_heldout`
+refuses its pools' paths and keeps its held-out planning queries in ``<run>/heldout/queries.parquet``
+(outside ``pools/``), so that the evaluation and the shift of one run see the same paths.
+
 Feasible payloads. With ``planning.tool_orientation: free`` RRT plans in all of joint space: over a
 high obstacle it tilts the tool (by up to 90 degrees), so part of the shear is gravity (``level``
 keeps the tool down, see :mod:`~evoplan_cli.planning.level`); and at the plant's joint velocities
@@ -21,14 +25,16 @@ comes mostly from acceleration, like the evaluation meander's.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import pyarrow as pa
 import pyarrow.parquet as pq
 
-from evoplan_cli.cell import Cell
-from evoplan_cli.data import read_meta
+from evoplan_cli.cell import Cell, HeldOut, Query, heldout_seed
+from evoplan_cli.data import read_meta, write_meta, write_table
 from evoplan_cli.errors import InputError
 from evoplan_cli.planning.pool import TransferPlanner, waypoint_hash, write_plans
 from evoplan_cli.plant import Payload, Plant
@@ -110,15 +116,63 @@ def pool_hashes(run_dir: Path) -> set[str]:
     return hashes
 
 
-def _cached(folder: Path, recipe: Recipe) -> bool:
-    """Whether ``folder`` holds a pool planned from the same planning sections and seed."""
+def _cached(folder: Path, recipe: Recipe, files: tuple[str, ...] = ("plans.parquet", "trajectories.parquet")) -> bool:
+    """Whether ``folder`` holds ``files`` planned from the same planning sections and seed as ``recipe``."""
     try:
         stored = read_meta(folder)["recipe"]
     except (InputError, OSError, ValueError, KeyError):  # read_meta: InputError for a missing or bad file
         return False
     current = recipe.model_dump(mode="json")
-    files = all((folder / name).is_file() for name in ("plans.parquet", "trajectories.parquet"))
-    return files and all(stored.get(key) == current[key] for key in (*PLANNING_KEYS, "seed"))
+    present = all((folder / name).is_file() for name in files)
+    return present and all(stored.get(key) == current[key] for key in (*PLANNING_KEYS, "seed"))
+
+
+HELDOUT_FOLDER, QUERIES_FILE = "heldout", "queries.parquet"
+QUERIES_SCHEMA = pa.schema(
+    [
+        ("plan_id", pa.int64()),
+        ("obstacle_height_m", pa.float64()),
+        ("waypoints", pa.list_(pa.list_(pa.float64()))),  # (K, nq) rad; empty: the query failed
+    ]
+)
+
+
+def _heldout_recipe(cell: Cell) -> Recipe:
+    return cell.recipe.model_copy(update={"seed": heldout_seed(cell.recipe.seed)})
+
+
+def heldout_queries(run_dir: Path, cell: Cell) -> dict[int, Query]:
+    """The held-out planning queries kept in ``run_dir/heldout`` (:data:`~evoplan_cli.cell.Query` by
+    plan id) if they were planned with ``cell``'s planning sections and seed, else none."""
+    folder = Path(run_dir) / HELDOUT_FOLDER
+    if not _cached(folder, _heldout_recipe(cell), (QUERIES_FILE,)):
+        return {}
+    try:
+        rows = pq.read_table(folder / QUERIES_FILE).to_pylist()
+    except (OSError, ValueError, KeyError) as e:
+        raise InputError(f"{folder / QUERIES_FILE}: unreadable held-out queries ({e}); delete it to re-plan") from None
+    return {
+        int(r["plan_id"]): (
+            float(r["obstacle_height_m"]),
+            JointPath(np.array(r["waypoints"], dtype=float)) if r["waypoints"] else None,
+        )
+        for r in rows
+    }
+
+
+def keep_heldout_queries(run_dir: Path, cell: Cell, queries: dict[int, Query]) -> None:
+    """Write ``queries`` to ``run_dir/heldout`` (``queries.parquet`` and ``meta/info.json``)."""
+    folder = Path(run_dir) / HELDOUT_FOLDER
+    rows = [
+        {
+            "plan_id": plan_id,
+            "obstacle_height_m": height,
+            "waypoints": path.waypoints.tolist() if path is not None else [],
+        }
+        for plan_id, (height, path) in sorted(queries.items())
+    ]
+    write_table(folder / QUERIES_FILE, rows, QUERIES_SCHEMA)
+    write_meta(folder, _heldout_recipe(cell), tables=[QUERIES_FILE])
 
 
 def load_pool(run_dir: Path, cell: Cell, train_seed: int, index: int) -> TransferPool:
@@ -135,3 +189,23 @@ def load_pool(run_dir: Path, cell: Cell, train_seed: int, index: int) -> Transfe
         raise InputError(f"{cell.recipe.source}: planning.queries: no transfer of pool {index} could be planned")
     slowest = cell.actions.scale(len(cell.actions) - 1)
     return TransferPool(transfers, [shear_profile(cell.plant, tr, slowest) for tr in transfers])
+
+
+def run_heldout(
+    cell: Cell,
+    run_dir: Path | None,
+    count: int,
+    key: str,
+    keep: Callable[[Transfer], bool] | None = None,
+    strict: bool = True,
+) -> HeldOut:
+    """:meth:`~evoplan_cli.cell.Cell.heldout_transfers` for the run ``run_dir``: none of its pools' paths,
+    its kept queries reused and the new ones kept (``run_dir`` None: no run, nothing kept)."""
+    if run_dir is None:
+        return cell.heldout_transfers(count, key, (), keep, strict)
+    queries = heldout_queries(run_dir, cell)
+    known = len(queries)
+    heldout = cell.heldout_transfers(count, key, pool_hashes(run_dir), keep, strict, queries)
+    if len(queries) > known:
+        keep_heldout_queries(run_dir, cell, queries)
+    return heldout
