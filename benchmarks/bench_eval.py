@@ -1,5 +1,5 @@
-"""Evaluation cost: seconds per episode of each method (one process) and the wall time of a whole
-`evoplan eval` with one worker and with one per core. Prints JSON.
+"""Evaluation cost: seconds per meander episode of each method (one process) and the wall time of a
+whole `evoplan eval` (meander and held-out transfers) with one worker and with one per core. Prints JSON.
 
     python benchmarks/bench_eval.py [--model RUN_DIR] [--recipe recipes/paper-ur5.yaml] [--trials 5]
 
@@ -16,8 +16,10 @@ import tempfile
 import time
 from pathlib import Path
 
+import pyarrow.parquet as pq
+
 from evoplan_cli.cell import Cell
-from evoplan_cli.evaluation.runner import METHODS, MeanderRunner, eval_trials, run_eval
+from evoplan_cli.evaluation.runner import METHODS, EpisodeRunner, Run, eval_trials, run_eval
 from evoplan_cli.learning.train import train
 from evoplan_cli.recipe import load_recipe
 
@@ -26,14 +28,14 @@ STAND_IN = ["train.episodes=64", "train.learning_starts=16", "train.n_envs=8", "
 
 def per_episode(recipe_path: str, model: Path, trials: int) -> dict[str, float]:
     recipe = load_recipe(recipe_path)
-    runner = MeanderRunner(Cell.from_recipe(recipe), model)
-    chosen = eval_trials(recipe)[:trials]
+    runner = EpisodeRunner(Cell.from_recipe(recipe), model)
+    chosen = [Run(trial) for trial in eval_trials(recipe)[:trials]]
     seconds = {}
     for method in METHODS:
-        runner.run(method, chosen[0], 0)  # warm caches (retimer scales, worst-case tuning)
+        runner.episode(method, chosen[0], 0)  # warm caches (retimer scales, worst-case tuning)
         start = time.perf_counter()
-        for trial in chosen:
-            runner.run(method, trial, 0)
+        for run in chosen:
+            runner.episode(method, run, 0)
         seconds[method] = (time.perf_counter() - start) / len(chosen)
     return seconds
 
@@ -44,7 +46,7 @@ def whole_eval(recipe_path: str, model: Path, workers: int) -> dict[str, float]:
         start = time.perf_counter()
         run_eval(Cell.from_recipe(recipe), model, Path(out))
         wall = time.perf_counter() - start
-    episodes = len(METHODS) * (recipe.eval.trials + 1)
+        episodes = pq.read_metadata(Path(out) / "episodes.parquet").num_rows  # meander and held-out
     return {
         "workers": workers or os.cpu_count(),
         "episodes": episodes,
