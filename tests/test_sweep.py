@@ -41,7 +41,9 @@ def test_local_sweep_merges_every_run(local_sweep: tuple[Path, dict]) -> None:
     assert set(frame["run_seed"]) == {0, 1}
     summary = pd.read_parquet(out / "summary.parquet")
     assert set(summary["method"]) >= {"original", "proposed", "oracle"} and (summary["seeds"] == 2).all()
-    trials = frame[(frame.method == "proposed") & ~frame.case]  # summary.json's methods: the random trials
+    trials = frame[
+        (frame.method == "proposed") & ~frame.case & (frame.path_set == "meander")
+    ]  # summary.json: meander trials
     mean_time = summary.set_index("method").loc["proposed", "mean_time_s_mean"]
     per_run = trials.groupby("run")["executed_time_s"].mean()
     assert mean_time == pytest.approx(per_run.mean(), abs=1e-3)  # summary.json rounds times to 1 ms

@@ -17,6 +17,18 @@ from evoplan_cli.errors import InputError
 from evoplan_cli.recipe import load_recipe
 
 
+class _Dumper(yaml.SafeDumper):
+    """YAML with vectors (lists of numbers) on one line: ``com_offset_m: [0.0, 0.01, 0.0]``."""
+
+
+def _sequence(dumper: yaml.SafeDumper, value: list) -> yaml.Node:
+    flow = all(isinstance(x, (int, float)) for x in value)
+    return dumper.represent_sequence("tag:yaml.org,2002:seq", value, flow_style=flow)
+
+
+_Dumper.add_representer(list, _sequence)
+
+
 def default_out(registry_file: Path) -> Path:
     """``REGISTRY`` with the suffix ``.tuned.yaml`` (``registry.yaml`` -> ``registry.tuned.yaml``)."""
     return registry_file.with_suffix(".tuned.yaml")
@@ -44,9 +56,7 @@ def run(
         "# the slowest uniform override any of them needs (speed-adjust bisection), rounded down to "
         f"{OVERRIDE_STEP:g}\n# and re-checked at the executor's rate on every transfer.\n"
     )
-    body = yaml.safe_dump(
-        tuned_registry.model_dump(mode="json", exclude_defaults=True), sort_keys=False, default_flow_style=None
-    )
+    body = yaml.dump(tuned_registry.model_dump(mode="json", exclude_defaults=True), Dumper=_Dumper, sort_keys=False)
     text = (header + body).encode()
     atomic_write(target, lambda file: file.write(text))
     result = {
