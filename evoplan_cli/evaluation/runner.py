@@ -190,9 +190,7 @@ class EpisodeRunner:
             if self.policy is None:
                 raise InputError("--model: method 'proposed' needs a trained model")
             return RetimedTiming(path.retimer), self.policy.controller(path.transfer, self.cell.plant), {}
-        if (
-            method == "speed-adjust-worst-case"
-        ):  # tuned once per path for the heaviest object, then used for every trial
+        if method == "speed-adjust-worst-case":  # tuned once per path for the heaviest object, used for every trial
             if path.worst_case is None:
                 path.worst_case = self._baseline(method, path.transfer, self.cell.worst_case, seed)
             timing, found = path.worst_case
