@@ -22,7 +22,7 @@ from evoplan_cli.baselines.compliant_oracle import CupModel, compliant_oracle_tr
 from evoplan_cli.baselines.identify import identify_payload
 from evoplan_cli.baselines.jerk_limited import jerk_limited_trajectory
 from evoplan_cli.baselines.oracle import oracle_trajectory
-from evoplan_cli.baselines.speed_adjust import speed_adjust
+from evoplan_cli.baselines.speed_adjust import SpeedAdjustment, speed_adjust
 from evoplan_cli.errors import InputError
 from evoplan_cli.plant import Payload, Plant, mount_motion
 from evoplan_cli.simulation.executor import (
@@ -57,11 +57,14 @@ def baseline_timing(
     worst_case: Payload,
     seed: int = 0,
     cup: CupModel | None = None,
+    adjusted: SpeedAdjustment | None = None,
 ) -> tuple[TimingSource, dict]:
     """The timing that ``method`` gives ``transfer`` for ``payload``, and what it found (override, estimate).
 
     ``kinematics``: the arm model (forward kinematics only); ``strut_plant``: the plant the tuning runs
-    and the identification reads at rest; ``cup``: its compliant cup (None: the rigid strut).
+    and the identification reads at rest; ``cup``: its compliant cup (None: the rigid strut); ``adjusted``:
+    the known-mass speed adjustment of ``payload`` on ``transfer`` where the caller found it already
+    (``speed-adjust`` then uses it instead of tuning again).
     """
     tr = transfer
     if method == "oracle-compliant":
@@ -75,8 +78,10 @@ def baseline_timing(
     if method == "original":
         return FixedTiming(tr.original()), {}
     if method in ("speed-adjust", "speed-adjust-worst-case"):
-        tuned_for = payload if method == "speed-adjust" else worst_case
-        found = speed_adjust(tr, strut_plant, tuned_for, settings)
+        if method == "speed-adjust" and adjusted is not None:
+            found = adjusted
+        else:
+            found = speed_adjust(tr, strut_plant, payload if method == "speed-adjust" else worst_case, settings)
         return FixedTiming(found.trajectory), {"override": found.override, "override_feasible": found.feasible}
     if method in ("oracle", "identify-oracle"):
         known = payload
