@@ -208,7 +208,9 @@ def test_summary_matches_hand_computation(tmp_path: Path) -> None:
     assert near["passed"] is False and near["measured"]["worst_bin_ratio"] == pytest.approx(
         high["proposed_over_oracle"]
     )
-    assert {k: c["passed"] for k, c in claims.items()} == claims_from_episodes(_episodes(), recipe)  # the helper
+    meander_claims = {k: c["passed"] for k, c in claims.items() if not k.startswith("heldout-")}
+    assert meander_claims == claims_from_episodes(_episodes(), recipe)  # the helper
+    assert all(c["passed"] is None for k, c in claims.items() if k.startswith("heldout-"))  # no held-out rows
 
     meander = summary["path_sets"]["meander"]  # the four random trials; no held-out rows: no held-out set
     assert set(summary["path_sets"]) == {"meander"} and meander["transfers"] == 1
@@ -239,7 +241,8 @@ def test_claims_fail_when_the_policy_misbehaves(tmp_path: Path) -> None:
     assert claims["proposed-within-limit-at-case"] is False
     assert claims["proposed-faster-than-speed-adjust-at-case"] is False  # 1.1 s, but dropped
     assert claims["proposed-no-drops"] is True  # the case is not one of the trials
-    assert claims == claims_from_episodes(episodes, recipe)
+    meander_claims = {k: v for k, v in claims.items() if not k.startswith("heldout-")}
+    assert meander_claims == claims_from_episodes(episodes, recipe)
 
 
 #: the methods each claim is about
@@ -259,7 +262,13 @@ CLAIM_METHODS = {
 
 @pytest.mark.parametrize(
     "methods",
-    [("original",), ("proposed",), ("oracle", "speed-adjust"), ("proposed", "oracle"), METHODS[:-1]],
+    [
+        ("original",),
+        ("proposed",),
+        ("oracle", "speed-adjust"),
+        ("proposed", "oracle"),
+        ("original", "proposed", "speed-adjust", "speed-adjust-worst-case", "oracle"),
+    ],
 )
 def test_a_summary_of_some_methods_is_the_full_one_restricted_to_them(tmp_path: Path, methods: tuple) -> None:
     """Every claim about evaluated methods as in the full summary, the others left out; ratios null without
@@ -285,7 +294,7 @@ def test_a_summary_of_some_methods_is_the_full_one_restricted_to_them(tmp_path: 
 def test_run_eval_of_some_methods_writes_their_evaluation(tiny_recipe: Path, tmp_path: Path) -> None:
     """``run_eval(methods=...)`` without ``proposed`` needs no model: only those methods' episodes, summary
     and claims."""
-    recipe = load_recipe(tiny_recipe, ["eval.trials=1"])
+    recipe = load_recipe(tiny_recipe, ["eval.trials=1", "eval.transfers=0"])
     summary = run_eval(Cell.from_recipe(recipe), tmp_path / "no-model", tmp_path / "eval", ("original", "oracle"))
     episodes = pd.read_parquet(tmp_path / "eval" / "episodes.parquet")
     assert sorted(set(episodes.method)) == ["oracle", "original"] and len(episodes) == 4  # 1 trial + the case each
