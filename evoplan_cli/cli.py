@@ -283,11 +283,12 @@ def run_cmd(recipe: str, out: Path | None, overrides: tuple[str, ...]) -> None:
 @click.option(
     "--format",
     "fmt",
-    type=click.Choice(["ros", "rosbag2"]),
+    type=click.Choice(["ros", "rosbag2", "lerobot"]),
     default="ros",
     show_default=True,
     help="ros: trajectory_msgs/JointTrajectory, one YAML/JSON message per episode; rosbag2: one ROS 2 bag "
-    "(JointTrajectory per episode, JointState and strut WrenchStamped at 1 kHz).",
+    "(JointTrajectory per episode, JointState and strut WrenchStamped at 1 kHz); lerobot: LeRobot v3.0 "
+    "datasets steps/ (a training run's decisions) and ticks/ (the executed 1 kHz ticks).",
 )
 @click.option("--encoding", type=click.Choice(["yaml", "json"]), default="yaml", show_default=True)
 @click.option(
@@ -309,7 +310,8 @@ def run_cmd(recipe: str, out: Path | None, overrides: tuple[str, ...]) -> None:
     "--out", type=click.Path(path_type=Path), default=None, help="Output folder (default RUN_DIR/export-FORMAT)."
 )
 def export_cmd(run_dir: Path, fmt: str, encoding: str, storage: str, rate_hz: float, out: Path | None) -> None:
-    """Write the executed trajectories of RUN_DIR (a simulate or eval output) for ROS / MoveIt replay."""
+    """Write the executed trajectories of RUN_DIR (a simulate or eval output, or a run folder) for ROS / MoveIt
+    replay, or its learning steps and executed ticks as LeRobot datasets."""
     from evoplan_cli.commands import export as command
 
     _emit(command.run(run_dir, fmt, encoding, rate_hz, out, storage), as_json=False)

@@ -1,4 +1,4 @@
-"""`evoplan export --format ros`: JointTrajectory messages that read back to the executed motion."""
+"""`evoplan export`: JointTrajectory messages that read back to the executed motion; LeRobot ticks (no lerobot)."""
 
 from __future__ import annotations
 
@@ -10,6 +10,7 @@ import pandas as pd
 import pytest
 from evoplan_run import evoplan, evoplan_main
 
+from evoplan_cli.export.lerobot import resample
 from evoplan_cli.export.ros import read_joint_trajectory
 
 
@@ -138,3 +139,28 @@ def test_rosbag2_reads_back_with_rosbags_to_the_ticks(simulated: Path, tmp_path:
 def test_rosbag2_bad_storage_is_a_usage_error(simulated: Path, tmp_path: Path) -> None:
     proc = evoplan("export", str(simulated), "--format", "rosbag2", "--storage", "zip", "--out", str(tmp_path / "b"))
     assert proc.returncode == 2 and "--storage" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_lerobot_resample_keeps_a_regular_grid_and_interpolates_an_irregular_one() -> None:
+    t = np.arange(11) / 1000.0
+    values = np.stack([np.sin(t), t], axis=1)
+    assert resample(t, values, 1000) is values  # on the grid: the rows themselves
+    jittered = np.sort(np.concatenate([[0.0, 0.0104], np.random.default_rng(0).uniform(0.0, 0.0104, 30)]))
+    line = np.stack([2.0 + 3.0 * jittered, -jittered], axis=1)  # linear: interpolation is exact
+    grid = np.arange(11) / 1000.0  # up to the last tick, 10.4 ms
+    np.testing.assert_allclose(resample(jittered, line, 1000), np.stack([2.0 + 3.0 * grid, -grid], axis=1), atol=1e-12)
+
+
+def test_lerobot_export_of_a_folder_without_steps_or_ticks_exits_2(tmp_path: Path) -> None:
+    code, _, err = evoplan_main("export", str(tmp_path), "--format", "lerobot", "--out", str(tmp_path / "x"))
+    assert code == 2 and len(err.strip().splitlines()) == 1 and "steps.parquet" in err
+
+
+def test_lerobot_ticks_of_a_simulate_output_are_the_ticks_on_their_grid(simulated: Path, tmp_path: Path) -> None:
+    """Without lerobot (tests/test_lerobot.py reads them with it): the data file holds the ticks, float32."""
+    assert evoplan_main("export", str(simulated), "--format", "lerobot", "--out", str(tmp_path))[0] == 0
+    assert not (tmp_path / "steps").exists()
+    frames = pd.read_parquet(tmp_path / "ticks" / "data" / "chunk-000" / "file-000.parquet")
+    ticks = pd.read_parquet(simulated / "ticks.parquet")
+    np.testing.assert_allclose(np.stack(frames["observation.force"]), np.stack(ticks["force"]), rtol=1e-6, atol=1e-6)
+    np.testing.assert_allclose(frames["timestamp"], frames["frame_index"] / 1000.0, atol=1e-6)

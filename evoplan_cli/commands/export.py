@@ -1,11 +1,12 @@
 """`evoplan export`: the executed trajectories of a simulate or eval output for ROS / MoveIt replay
-(YAML/JSON JointTrajectory messages, or a ROS 2 bag)."""
+(YAML/JSON JointTrajectory messages, or a ROS 2 bag), or a run's steps and ticks as LeRobot datasets."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
 from evoplan_cli.commands.preflight import check_output_folder
+from evoplan_cli.export.lerobot import export_lerobot
 from evoplan_cli.export.ros import export_ros
 from evoplan_cli.export.rosbag import export_rosbag
 
@@ -20,6 +21,14 @@ def run(
 ) -> tuple[dict, str]:
     folder = Path(out) if out is not None else default_out(run_dir, fmt)
     check_output_folder(folder)
+    if fmt == "lerobot":
+        infos = export_lerobot(run_dir, folder)
+        parts = [
+            f"{name} ({info['total_episodes']} episodes, {info['total_frames']} frames at {info['fps']} fps)"
+            for name, info in infos.items()
+        ]
+        payload = {"out": str(folder), "datasets": {name: str(folder / name) for name in infos}}
+        return payload, f"wrote LeRobot v3.0 datasets {', '.join(parts)} to {folder}"
     if fmt == "rosbag2":
         bag = export_rosbag(run_dir, folder, storage, rate_hz)
         files = sorted(str(f) for f in bag.iterdir())

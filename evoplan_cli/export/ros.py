@@ -78,13 +78,19 @@ class ExecutedDataset:
         return self.ticks[self.ticks["episode_index"] == index]
 
 
-def read_executed(run_dir: Path) -> ExecutedDataset:
-    """Read the episodes and ticks of ``run_dir`` (or its ``eval/``) and the arm its recipe names."""
-    folder = dataset_folder(run_dir)
+def recipe_robot(folder: Path) -> str:
+    """The ``robot`` of the recipe in a dataset folder's ``meta/info.json``."""
     recipe = read_meta(folder).get("recipe")
     robot = recipe.get("robot") if isinstance(recipe, dict) else None
     if not isinstance(robot, str):
-        raise InputError(f"{folder / META_FILE}: recipe.robot: missing, not a simulate or eval output")
+        raise InputError(f"{Path(folder) / META_FILE}: recipe.robot: missing, not an evoplan dataset folder")
+    return robot
+
+
+def read_executed(run_dir: Path) -> ExecutedDataset:
+    """Read the episodes and ticks of ``run_dir`` (or its ``eval/``) and the arm its recipe names."""
+    folder = dataset_folder(run_dir)
+    robot = recipe_robot(folder)
     episodes = read_table(folder / "episodes.parquet").to_pandas()
     ticks = read_table(folder / "ticks.parquet").to_pandas()
     return ExecutedDataset(folder, load_plant(robot), episodes, ticks)
