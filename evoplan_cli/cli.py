@@ -317,6 +317,38 @@ def export_cmd(run_dir: Path, fmt: str, encoding: str, storage: str, rate_hz: fl
     _emit(command.run(run_dir, fmt, encoding, rate_hz, out, storage), as_json=False)
 
 
+@cli.command("view")
+@click.argument("run_dir", type=click.Path(path_type=Path))
+@click.option("--episode", type=click.IntRange(min=0), default=None, help="The episode_index to show.")
+@click.option("--method", default=None, help="Show an episode of this method (with --mass: the nearest mass).")
+@click.option("--mass", type=Finite(), default=None, help="With --method: the episode whose mass is nearest, kg.")
+@click.option(
+    "--out",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=None,
+    help="The .rrd to write (default <dataset folder>/view/episode-N.rrd).",
+)
+@click.option("--spawn", is_flag=True, help="Open the recording in the Rerun viewer when one is installed.")
+@click.option("--json", "as_json", is_flag=True, help="Machine-readable output.")
+def view_cmd(
+    run_dir: Path,
+    episode: int | None,
+    method: str | None,
+    mass: float | None,
+    out: Path | None,
+    spawn: bool,
+    as_json: bool,
+) -> None:
+    """A Rerun recording of one executed episode of RUN_DIR (a simulate or eval output, or a run folder):
+    the arm (URDF meshes), strut, object and cell animated on the episode's timeline, the strut force F_x,
+    F_y with the violation and drop lines, the action chosen at each waypoint, the drop."""
+    if episode is not None and (method is not None or mass is not None):
+        raise InputError("--episode: give either --episode or --method/--mass, not both")
+    from evoplan_cli.commands import view as command
+
+    _emit(command.run(run_dir, episode, method, mass, out, spawn), as_json)
+
+
 @cli.command("depalletize")
 @click.argument("recipe")
 @click.option(
