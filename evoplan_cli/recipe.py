@@ -262,6 +262,9 @@ class TrainSection(Section):
     """Random-policy episodes that fix the observation normaliser."""
     checkpoint_every: Integer = Field(500, ge=1)
     """Episodes between checkpoints."""
+    tensorboard: bool = True
+    """Log each round's scalars (return, violating and dropped fractions, time ratio, epsilon, loss; step:
+    episodes done) to TensorBoard event files in ``<run>/tensorboard`` (``tensorboard --logdir RUN``)."""
 
     @model_validator(mode="after")
     def _schedule(self) -> "TrainSection":

@@ -13,7 +13,7 @@ PACKAGE = Path(evoplan_cli.__file__).parent
 LAYERS: tuple[frozenset[str], ...] = tuple(
     frozenset(layer.split())
     for layer in (
-        "__init__ errors paths processes",
+        "__init__ errors paths processes progress",
         "inputs",
         "data",
         "plant",

@@ -23,7 +23,6 @@
 from __future__ import annotations
 
 import json
-import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -43,6 +42,7 @@ from evoplan_cli.learning.env import EpisodeResult, EpisodeSampler, VecEnv
 from evoplan_cli.learning.policy import MODEL_FILE, MODEL_FORMAT
 from evoplan_cli.learning.preview import PREVIEW_BLOCKS, feature_names
 from evoplan_cli.learning.transfers import TransferPool, load_pool
+from evoplan_cli.progress import Progress
 from evoplan_cli.recipe import Recipe, TrainSection
 from evoplan_cli.timing.actions import ActionSpace
 
@@ -345,8 +345,9 @@ def restore(state: TrainingState, path: Path, recipe: Recipe, names: tuple[str, 
     except Exception as e:
         raise InputError(corrupt.format(type(e).__name__)) from None
     current = json.loads(_recipe_json(recipe))
-    for dump in (stored, current):
+    for dump in (stored, current):  # a run can be extended; its TensorBoard logging changes nothing learned
         dump["train"].pop("episodes")
+        dump["train"].pop("tensorboard", None)
     key = _first_difference(stored, current)
     if key is not None:
         raise InputError(f"{recipe.source}: {key}: differs from the run being resumed ({path})")
@@ -420,31 +421,35 @@ def model_contents(online: QNetwork, cell: Cell, names: tuple[str, ...]) -> dict
     }
 
 
-# --- progress ------------------------------------------------------------------------------------
+# --- TensorBoard ---------------------------------------------------------------------------------
 
 
-class Progress:
-    """One status line on stderr, rewritten in place at most twice a second (only when enabled)."""
+TENSORBOARD = "tensorboard"
 
-    def __init__(self, total: int, enabled: bool) -> None:
-        self.total, self.enabled = total, enabled
-        self.start = self.last = time.perf_counter()
-        self.first: int | None = None
 
-    def update(self, episodes: int, recent: list[dict]) -> None:
-        now = time.perf_counter()
-        self.first = episodes if self.first is None else self.first
-        if not self.enabled or (now - self.last < 0.5 and episodes < self.total):
-            return
-        self.last = now
-        rate = (episodes - self.first) / max(now - self.start, 1e-9)
-        returns = np.mean([r["return"] for r in recent])
-        violating = np.mean([r["violations"] > 0 for r in recent])
-        line = (
-            f"episode {episodes}/{self.total}  {rate:.1f} episodes/s  return {returns:+.3f}  "
-            f"violating {100 * violating:.0f} %  epsilon {recent[-1]['epsilon']:.2f}"
-        )
-        print(f"\r{line}", end="\n" if episodes >= self.total else "", file=sys.stderr, flush=True)
+def tensorboard_writer(run_dir: Path, first_step: int):
+    """A TensorBoard ``SummaryWriter`` on ``<run>/tensorboard``; events after ``first_step`` (a resumed run's
+    checkpoint) from an earlier run are dropped."""
+    from torch.utils.tensorboard import SummaryWriter
+
+    return SummaryWriter(str(run_dir / TENSORBOARD), purge_step=first_step or None)
+
+
+def log_round(writer, episodes: int, rows: list[dict]) -> None:
+    """A round's scalars at step ``episodes`` (episodes done): its mean return, violating and dropped
+    fractions, time ratio, epsilon and TD loss."""
+    finished = [r["time_ratio"] for r in rows if not r["dropped"]]
+    scalars = {
+        "episode/return": np.mean([r["return"] for r in rows]),
+        "episode/violating": np.mean([r["violations"] > 0 for r in rows]),
+        "episode/dropped": np.mean([r["dropped"] for r in rows]),
+        "train/epsilon": rows[-1]["epsilon"],
+        "train/loss": rows[-1]["loss"],
+    }
+    if finished:
+        scalars["episode/time_ratio"] = np.mean(finished)
+    for tag, value in scalars.items():
+        writer.add_scalar(tag, float(value), episodes)
 
 
 # --- the training run ----------------------------------------------------------------------------
@@ -459,8 +464,9 @@ def train(
 ) -> dict:
     """Train the cell's policy into ``run_dir``; returns the summary.
 
-    ``progress``: the status line (default: when stderr is a terminal); ``on_round(episodes_done)`` is
-    called after every round (after its checkpoint, if any).
+    ``progress``: False for none at all, else :class:`~evoplan_cli.progress.Progress` (a bar on a terminal,
+    a summary line otherwise); ``on_round(episodes_done)`` is called after every round (after its
+    checkpoint, if any). Scalars go to ``<run>/tensorboard`` with ``train.tensorboard``.
     """
     recipe, cfg, actions = cell.recipe, cell.recipe.train, cell.actions
     run_dir, started = Path(run_dir), time.perf_counter()
@@ -491,7 +497,9 @@ def train(
         fix_normalizer(state, envs, pool, cfg, actions)
 
     # 4. rounds: collect, update, log; a checkpoint every checkpoint_every episodes and at the end
-    bar = Progress(cfg.episodes, sys.stderr.isatty() if progress is None else progress)
+    bar = Progress("train", cfg.episodes, "episodes", quiet=progress is False)
+    bar.update(state.episodes)
+    board = tensorboard_writer(run_dir, state.episodes) if cfg.tensorboard else None
     next_checkpoint = (state.episodes // cfg.checkpoint_every + 1) * cfg.checkpoint_every
     while state.episodes < cfg.episodes:
         if cfg.replan_every_episodes and state.episodes // cfg.replan_every_episodes != state.pool_index:
@@ -504,13 +512,19 @@ def train(
         state.wall_time_s = wall_before + time.perf_counter() - started
         log.record(state, results, pool, epsilon, loss)
         state.episodes += n
-        bar.update(state.episodes, log.rows[-100:])
+        recent = log.rows[-100:]
+        bar.update(state.episodes, ret=f"{np.mean([r['return'] for r in recent]):+.3f}", eps=f"{epsilon:.2f}")
+        if board is not None:
+            log_round(board, state.episodes, log.rows[-n:])
         if state.episodes >= next_checkpoint or state.episodes == cfg.episodes:
             next_checkpoint = (state.episodes // cfg.checkpoint_every + 1) * cfg.checkpoint_every
             checkpoint(run_dir, state, log, recipe, names)
         if on_round is not None:
             on_round(state.episodes)
     envs.close()
+    bar.close()
+    if board is not None:
+        board.close()
 
     # 5. outputs (the datasets were written with the last checkpoint)
     write_model(run_dir, state, cell, names)
