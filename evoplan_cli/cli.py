@@ -283,11 +283,12 @@ def run_cmd(recipe: str, out: Path | None, overrides: tuple[str, ...]) -> None:
 @click.option(
     "--format",
     "fmt",
-    type=click.Choice(["ros", "rosbag2"]),
+    type=click.Choice(["ros", "rosbag2", "lerobot"]),
     default="ros",
     show_default=True,
     help="ros: trajectory_msgs/JointTrajectory, one YAML/JSON message per episode; rosbag2: one ROS 2 bag "
-    "(JointTrajectory per episode, JointState and strut WrenchStamped at 1 kHz).",
+    "(JointTrajectory per episode, JointState and strut WrenchStamped at 1 kHz); lerobot: LeRobot v3.0 "
+    "datasets steps/ (a training run's decisions) and ticks/ (the executed 1 kHz ticks).",
 )
 @click.option("--encoding", type=click.Choice(["yaml", "json"]), default="yaml", show_default=True)
 @click.option(
@@ -309,10 +310,43 @@ def run_cmd(recipe: str, out: Path | None, overrides: tuple[str, ...]) -> None:
     "--out", type=click.Path(path_type=Path), default=None, help="Output folder (default RUN_DIR/export-FORMAT)."
 )
 def export_cmd(run_dir: Path, fmt: str, encoding: str, storage: str, rate_hz: float, out: Path | None) -> None:
-    """Write the executed trajectories of RUN_DIR (a simulate or eval output) for ROS / MoveIt replay."""
+    """Write the executed trajectories of RUN_DIR (a simulate or eval output, or a run folder) for ROS / MoveIt
+    replay, or its learning steps and executed ticks as LeRobot datasets."""
     from evoplan_cli.commands import export as command
 
     _emit(command.run(run_dir, fmt, encoding, rate_hz, out, storage), as_json=False)
+
+
+@cli.command("view")
+@click.argument("run_dir", type=click.Path(path_type=Path))
+@click.option("--episode", type=click.IntRange(min=0), default=None, help="The episode_index to show.")
+@click.option("--method", default=None, help="Show an episode of this method (with --mass: the nearest mass).")
+@click.option("--mass", type=Finite(), default=None, help="With --method: the episode whose mass is nearest, kg.")
+@click.option(
+    "--out",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=None,
+    help="The .rrd to write (default <dataset folder>/view/episode-N.rrd).",
+)
+@click.option("--spawn", is_flag=True, help="Open the recording in the Rerun viewer when one is installed.")
+@click.option("--json", "as_json", is_flag=True, help="Machine-readable output.")
+def view_cmd(
+    run_dir: Path,
+    episode: int | None,
+    method: str | None,
+    mass: float | None,
+    out: Path | None,
+    spawn: bool,
+    as_json: bool,
+) -> None:
+    """A Rerun recording of one executed episode of RUN_DIR (a simulate or eval output, or a run folder):
+    the arm (URDF meshes), strut, object and cell animated on the episode's timeline, the strut force F_x,
+    F_y with the violation and drop lines, the action chosen at each waypoint, the drop."""
+    if episode is not None and (method is not None or mass is not None):
+        raise InputError("--episode: give either --episode or --method/--mass, not both")
+    from evoplan_cli.commands import view as command
+
+    _emit(command.run(run_dir, episode, method, mass, out, spawn), as_json)
 
 
 @cli.command("depalletize")

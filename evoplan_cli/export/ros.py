@@ -78,17 +78,28 @@ class ExecutedDataset:
         return self.ticks[self.ticks["episode_index"] == index]
 
 
+def recipe_robot(folder: Path) -> str:
+    """The ``robot`` of the recipe in a dataset folder's ``meta/info.json``."""
+    recipe = read_meta(folder).get("recipe")
+    robot = recipe.get("robot") if isinstance(recipe, dict) else None
+    if not isinstance(robot, str):
+        raise InputError(f"{Path(folder) / META_FILE}: recipe.robot: missing, not an evoplan dataset folder")
+    return robot
+
+
+def verify_executed(folder: Path) -> None:
+    """A simulate or eval output's episodes, ticks and meta as its manifest lists them (else an :class:`InputError`)."""
+    verify_manifest(
+        folder, ("episodes.parquet", "ticks.parquet", META_FILE.as_posix()), remedy="re-run the simulate or eval"
+    )
+
+
 def read_executed(run_dir: Path) -> ExecutedDataset:
     """Read the episodes and ticks of ``run_dir`` (or its ``eval/``, checked against its manifest) and the
     arm its recipe names."""
     folder = dataset_folder(run_dir)
-    verify_manifest(
-        folder, ("episodes.parquet", "ticks.parquet", META_FILE.as_posix()), remedy="re-run the simulate or eval"
-    )
-    recipe = read_meta(folder).get("recipe")
-    robot = recipe.get("robot") if isinstance(recipe, dict) else None
-    if not isinstance(robot, str):
-        raise InputError(f"{folder / META_FILE}: recipe.robot: missing, not a simulate or eval output")
+    verify_executed(folder)
+    robot = recipe_robot(folder)
     episodes = read_table(folder / "episodes.parquet").to_pandas()
     ticks = read_table(folder / "ticks.parquet").to_pandas()
     return ExecutedDataset(folder, load_plant(robot), episodes, ticks)
