@@ -200,6 +200,10 @@ class TrainSection(Section):
     ``T_original / T_executed - 1`` at the end, -``drop_penalty`` on a drop.
     """
 
+    algorithm: Literal["lstm-dqn", "sb3-recurrent-ppo", "sb3-dqn"] = "lstm-dqn"
+    """The learner: ``lstm-dqn`` (the paper's recurrent DQN, every key below), or a Stable-Baselines3
+    peer on the same environment (``pip install evoplan[rl]``): ``sb3-recurrent-ppo`` (sb3-contrib's
+    RecurrentPPO) or ``sb3-dqn`` (:mod:`~evoplan_cli.learning.sb3` lists the keys they read)."""
     episodes: Integer = Field(2000, ge=1)
     """Training episodes."""
     seed: Seed | None = None

@@ -72,14 +72,22 @@ class QNetwork(nn.Module):
         return self.head(per_action).squeeze(-1), state
 
     def set_normalizer(self, observations: np.ndarray) -> None:
-        """Fix the normaliser from (N, n_features) observations; constant (e.g. masked) features get std 1."""
-        mean, std = observations.mean(axis=0), observations.std(axis=0)
-        for b in range(self.action_blocks):
-            stop = observations.shape[1] - b * self.n_actions
-            block = observations[:, stop - self.n_actions : stop]
-            mean[stop - self.n_actions : stop], std[stop - self.n_actions : stop] = block.mean(), block.std()
+        """Fix the normaliser from (N, n_features) observations (:func:`normalizer_stats`)."""
+        mean, std = normalizer_stats(observations, self.action_blocks, self.n_actions)
         self.obs_mean.copy_(torch.as_tensor(mean, dtype=torch.float32))
-        self.obs_std.copy_(torch.as_tensor(np.where(std > 1e-6, std, 1.0), dtype=torch.float32))
+        self.obs_std.copy_(torch.as_tensor(std, dtype=torch.float32))
+
+
+def normalizer_stats(observations: np.ndarray, action_blocks: int, n_actions: int) -> tuple[np.ndarray, np.ndarray]:
+    """(mean, std) per feature of (N, n_features) observations; the last ``action_blocks`` blocks of
+    ``n_actions`` values (one per action) share one mean and std per block; constant (e.g. masked)
+    features get std 1."""
+    mean, std = observations.mean(axis=0), observations.std(axis=0)
+    for b in range(action_blocks):
+        stop = observations.shape[1] - b * n_actions
+        block = observations[:, stop - n_actions : stop]
+        mean[stop - n_actions : stop], std[stop - n_actions : stop] = block.mean(), block.std()
+    return mean, np.where(std > 1e-6, std, 1.0)
 
 
 class EpisodeReplay:

@@ -8,9 +8,12 @@ the windowed retimer). Reward (paper eq. 1), per waypoint k:
     r_k = -violation_penalty  if |F_x| or |F_y| exceeded ``limits.violation_n`` during segment k,
     r_K += T_original / T_executed - 1   at the last waypoint,
 
-and a drop ends the episode with r_k -= drop_penalty (no time term: the transfer did not finish).
+and a drop ends the episode with r_k -= drop_penalty (no final time term: the transfer did not finish).
 ``time_reward: per_waypoint`` replaces the final term by -(tau_k - tau_k^original) / T_original per
-segment (tau: segment durations), the first-order expansion of eq. 1 spread over the waypoints.
+segment (tau: segment durations), the first-order expansion of eq. 1 spread over the waypoints (charged
+on every segment run, up to a drop). Each r_k depends only on segment k and whether the episode ended
+there, so :class:`TransferEnv` gives it as soon as the segment has run (``rewards``, what the
+Gymnasium adapter :mod:`~evoplan_cli.learning.gym_env` returns per step).
 
 Observation (:class:`~evoplan_cli.simulation.observation.ObservationBuilder`, as in the evaluation):
 the paper's 24 features (DESIGN.md order, masked groups zeroed) and, with ``train.plan_preview``, the
@@ -39,11 +42,16 @@ from evoplan_cli.learning.preview import PlanPreview
 from evoplan_cli.learning.transfers import TransferPool
 from evoplan_cli.plant import Payload, Plant
 from evoplan_cli.processes import die_with_parent, sigint_ignored_by_children
-from evoplan_cli.recipe import TrainSection
-from evoplan_cli.simulation.executor import Execution, RetimedTiming
+from evoplan_cli.recipe import Recipe, TrainSection
+from evoplan_cli.simulation.executor import Episode, Execution, RetimedTiming
 from evoplan_cli.simulation.observation import ObservationBuilder
 from evoplan_cli.simulation.plant_interface import StrutPlant
 from evoplan_cli.timing.actions import ActionSpace
+
+
+def training_seed(recipe: Recipe) -> int:
+    """The seed of the training: ``train.seed``, default the recipe's ``seed``."""
+    return recipe.train.seed if recipe.train.seed is not None else recipe.seed
 
 
 @dataclass(frozen=True)
@@ -95,25 +103,6 @@ class EpisodeResult:
         return float("nan") if self.dropped else self.planned_time_s / self.executed_time_s
 
 
-def episode_rewards(
-    violated: np.ndarray,
-    dropped: bool,
-    segment_times: np.ndarray,
-    planned_segment_times: np.ndarray,
-    train: TrainSection,
-) -> np.ndarray:
-    """(T,) rewards of one episode (module docstring), from its segment violations and durations (s)."""
-    rewards = -train.violation_penalty * violated.astype(float)
-    planned = float(planned_segment_times.sum())
-    if dropped:
-        rewards[-1] -= train.drop_penalty
-    elif train.time_reward == "final":
-        rewards[-1] += planned / float(segment_times.sum()) - 1.0
-    else:
-        rewards -= (segment_times - planned_segment_times) / planned
-    return rewards
-
-
 class PoolRuntime:
     """What every environment of one process shares about the pool: retimers, planned segment
     durations and, with the preview, one :class:`PlanPreview` per transfer."""
@@ -138,6 +127,8 @@ class TransferEnv:
         self.observer: ObservationBuilder | None = None
         self.actions_taken: list[int] = []
         self.observations: list[np.ndarray] = []
+        self.rewards: list[float] = []  # r_k of each segment run so far
+        self.violated: list[bool] = []  # whether each segment run so far exceeded the violation limit
 
     def observe(self) -> np.ndarray:
         """The observation at the current waypoint: 24 features (+ preview)."""
@@ -148,38 +139,53 @@ class TransferEnv:
         timing = RetimedTiming(self.runtime.retimers[spec.transfer])
         q_start = self.runtime.transfers[spec.transfer].q_start
         previews = self.runtime.previews
-        self.spec, self.actions_taken = spec, []
+        self.spec, self.actions_taken, self.rewards, self.violated = spec, [], [], []
         self.observer = ObservationBuilder(self.settings.feature_mask, previews[spec.transfer] if previews else None)
         self.run = Execution(timing, self.plant, spec.payload, q_start, self.settings, spec.seed)
         self.observations = [self.observe()]
         return self.observations[-1]
 
     def step(self, action: int) -> tuple[np.ndarray, EpisodeResult | None]:
-        """Apply ``action`` at the current waypoint; the next observation, and the result when done."""
+        """Apply ``action`` at the current waypoint; the next observation, and the result when done
+        (the segment's reward is ``rewards[-1]``)."""
         assert self.run is not None and self.observer is not None
         scale = self.actions.scale(action)
+        start_s = self.run.time_s
         self.observer.advance(self.run.k, scale)
-        self.run.step(scale)
+        violated = self.run.step(scale)
         self.actions_taken.append(int(action))
+        self.violated.append(violated)
         if not self.run.done:
+            self.rewards.append(self.reward(violated, self.run.time_s - start_s, None))
             self.observations.append(self.observe())
             return self.observations[-1], None
-        return self.observations[-1], self.result()
-
-    def result(self) -> EpisodeResult:
-        assert self.run is not None and self.spec is not None
         episode = self.run.episode()
+        self.rewards.append(self.reward(violated, episode.executed_time_s - start_s, episode))
+        return self.observations[-1], self.result(episode)
+
+    def reward(self, violated: bool, segment_s: float, end: Episode | None) -> float:
+        """r_k of the segment just run (module docstring): ``segment_s`` its duration (s), ``end`` the
+        episode if it ended there."""
+        assert self.spec is not None
+        train, planned = self.train, self.runtime.planned_segment_times[self.spec.transfer]
+        planned_s = float(planned.sum())
+        reward = -train.violation_penalty * float(violated)
+        if train.time_reward == "per_waypoint":
+            reward -= (segment_s - float(planned[len(self.rewards)])) / planned_s
+        if end is not None and end.dropped:
+            reward -= train.drop_penalty
+        elif end is not None and train.time_reward == "final":
+            reward += planned_s / end.executed_time_s - 1.0
+        return reward
+
+    def result(self, episode: Episode) -> EpisodeResult:
+        assert self.spec is not None
         planned = self.runtime.planned_segment_times[self.spec.transfer]
-        times = np.append(episode.waypoint_times, episode.executed_time_s)
-        segment_times = np.diff(times)
-        rewards = episode_rewards(
-            episode.segment_violated, episode.dropped, segment_times, planned[: len(segment_times)], self.train
-        )
         return EpisodeResult(
             spec=self.spec,
             observations=np.array(self.observations, dtype=np.float32),
             actions=np.array(self.actions_taken, dtype=np.int64),
-            rewards=rewards.astype(np.float32),
+            rewards=np.array(self.rewards, dtype=np.float32),
             violated=episode.segment_violated.copy(),
             waypoint_times=episode.waypoint_times.copy(),
             dropped=episode.dropped,

@@ -39,7 +39,7 @@ from evoplan_cli.cell import Cell
 from evoplan_cli.data import atomic_write, table_from_columns, write_meta, write_table
 from evoplan_cli.errors import InputError
 from evoplan_cli.learning.agent import EpisodeReplay, QNetwork, epsilon_at, td_loss
-from evoplan_cli.learning.env import EpisodeResult, EpisodeSampler, VecEnv
+from evoplan_cli.learning.env import EpisodeResult, EpisodeSampler, VecEnv, training_seed
 from evoplan_cli.learning.policy import MODEL_FILE, MODEL_FORMAT
 from evoplan_cli.learning.preview import PREVIEW_BLOCKS, feature_names
 from evoplan_cli.learning.transfers import TransferPool, load_pool
@@ -84,10 +84,6 @@ STEPS_SCHEMA = pa.schema(
 )
 
 RoundCallback = Callable[[int], None]
-
-
-def training_seed(recipe: Recipe) -> int:
-    return recipe.train.seed if recipe.train.seed is not None else recipe.seed
 
 
 def _rng_state(rng: np.random.Generator) -> str:

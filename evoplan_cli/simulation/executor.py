@@ -182,6 +182,11 @@ class Execution:
     def done(self) -> bool:
         return self.dropped or self.k >= self.timing.n_segments
 
+    @property
+    def time_s(self) -> float:
+        """Time of the current waypoint k from the motion start (where segment k starts), s."""
+        return self._t_knot
+
     def step(self, scale: float) -> bool:
         """Execute segment k at acceleration ``scale``; True if its strut shear exceeded the violation limit."""
         settings, dt = self.settings, self.settings.dt
