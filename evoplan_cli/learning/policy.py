@@ -4,7 +4,9 @@
     controller = policy.controller(transfer, kinematics)  # a fresh greedy controller for one episode
     execute(RetimedTiming(transfer.retimer()), plant, payload, q_start, settings, controller=controller)
 
-The controller keeps its own LSTM state and observation builder: one controller per episode. It
+The model is the LSTM-Q network of ``train.algorithm: lstm-dqn`` or a Stable-Baselines3 model
+(:mod:`~evoplan_cli.learning.sb3`); either way ``model.pt`` says what it observes. The controller keeps
+its own recurrent state and observation builder: one controller per episode. It
 maps (waypoint k, the executor's 24 sensor features) to the acceleration scale of segment k through
 the same :class:`~evoplan_cli.simulation.observation.ObservationBuilder` as the training
 environment; a model trained with ``train.plan_preview`` appends the plan preview of ``transfer``
@@ -14,11 +16,15 @@ model was trained without (``policy.feature_mask``).
 
 from __future__ import annotations
 
+import json
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 import torch
 
+from evoplan_cli import __version__
+from evoplan_cli.cell import Cell
 from evoplan_cli.errors import InputError, shown
 from evoplan_cli.learning.agent import QNetwork
 from evoplan_cli.learning.preview import PREVIEW_BLOCKS, PlanPreview, feature_names
@@ -41,31 +47,76 @@ MODEL_KEYS = (
     "code_version",
     "violation_n",
 )
+SB3_FORMAT = "evoplan-sb3/1"  # a Stable-Baselines3 model: its zip beside model.pt (learning.sb3)
+SB3_KEYS = (
+    *(k for k in MODEL_KEYS if k not in ("state_dict", "hidden_size")),
+    "algorithm",
+    "sb3_file",
+    "obs_mean",
+    "obs_std",
+)
+
+
+def rl_missing(algorithm: str) -> str:
+    """The one line for a Stable-Baselines3 learner whose packages are not installed."""
+    return f"train.algorithm: {algorithm} needs gymnasium, stable-baselines3 and sb3-contrib: pip install 'evoplan[rl]'"
+
+
+#: One episode's greedy chooser: the observation at each waypoint in turn -> the action index (it may keep a state).
+Decide = Callable[[np.ndarray], int]
+
+
+class QDecider:
+    """Greedy actions of the LSTM Q-network, its recurrent state carried over the episode."""
+
+    def __init__(self, network: torch.nn.Module) -> None:
+        self.network = network
+        self.state: tuple[torch.Tensor, torch.Tensor] | None = None
+
+    def __call__(self, observation: np.ndarray) -> int:
+        with torch.no_grad():
+            q, self.state = self.network(torch.as_tensor(observation, dtype=torch.float32)[None, None], self.state)
+        return int(q[0, 0].argmax())
 
 
 class GreedyController:
-    """Greedy actions of a Q-network for one episode; ``actions`` records the choices (0..5)."""
+    """A trained model's greedy actions for one episode; ``actions`` records the choices (0..5)."""
 
-    def __init__(self, network: torch.nn.Module, action_space: ActionSpace, observer: ObservationBuilder) -> None:
-        self.network, self.action_space, self.observer = network, action_space, observer
-        self.state: tuple[torch.Tensor, torch.Tensor] | None = None
+    def __init__(self, decide: Decide, action_space: ActionSpace, observer: ObservationBuilder) -> None:
+        self.decide, self.action_space, self.observer = decide, action_space, observer
         self.actions: list[int] = []
 
     def __call__(self, k: int, sensor_features: np.ndarray) -> float:
-        observation = self.observer.observe(k, sensor_features)
-        with torch.no_grad():
-            q, self.state = self.network(torch.as_tensor(observation, dtype=torch.float32)[None, None], self.state)
-        self.actions.append(int(q[0, 0].argmax()))
+        self.actions.append(self.decide(self.observer.observe(k, sensor_features)))
         scale = self.action_space.scale(self.actions[-1])
         self.observer.advance(k, scale)
         return scale
 
 
-class LearnedPolicy:
-    """An LSTM-Q network read from a run folder's ``model.pt``, with what it was trained on."""
+def model_metadata(cell: Cell, names: tuple[str, ...]) -> dict:
+    """What every ``model.pt`` holds besides the learner's own keys: what the model observes and was
+    trained on (:data:`MODEL_KEYS` but ``state_dict`` and ``hidden_size``)."""
+    recipe = cell.recipe
+    return {
+        "code_version": __version__,
+        "feature_names": list(names),
+        "feature_mask": list(recipe.execution.feature_mask),
+        "plan_preview": recipe.train.plan_preview,
+        "action_scales": cell.actions.scales.tolist(),
+        "robot": recipe.robot,
+        "recipe": json.dumps(recipe.model_dump(mode="json"), sort_keys=True),
+        "violation_n": recipe.limits.violation_n,
+    }
 
-    def __init__(self, network: torch.nn.Module, contents: dict, path: Path) -> None:
+
+class LearnedPolicy:
+    """A trained model read from a run folder's ``model.pt`` (the LSTM-Q network, or a Stable-Baselines3
+    model, :mod:`~evoplan_cli.learning.sb3`), with what it was trained on; ``network`` is its torch module."""
+
+    def __init__(self, network: torch.nn.Module, contents: dict, path: Path, deciders: Callable[[], Decide]) -> None:
         self.network = network.eval()
+        self.deciders = deciders  # a fresh Decide per episode
+        self.algorithm: str = str(contents.get("algorithm", "lstm-dqn"))
         self.path = path
         self.feature_names: tuple[str, ...] = tuple(contents["feature_names"])
         self.feature_mask: tuple[str, ...] = tuple(contents["feature_mask"])
@@ -84,9 +135,10 @@ class LearnedPolicy:
             raise InputError(f"{path}: no trained model here (train one with: evoplan train RECIPE --out {run_dir})")
         try:
             contents = torch.load(path, weights_only=True)
-            if contents.get("format") != MODEL_FORMAT:
+            if contents.get("format") not in (MODEL_FORMAT, SB3_FORMAT):
                 raise ValueError(f"format {contents.get('format')!r}, this code reads {MODEL_FORMAT!r}: retrain it")
-            missing = sorted(set(MODEL_KEYS) - set(contents))
+            keys = MODEL_KEYS if contents["format"] == MODEL_FORMAT else SB3_KEYS
+            missing = sorted(set(keys) - set(contents))
             if missing:
                 raise KeyError(f"no {missing[0]!r}")
         except Exception as e:
@@ -100,6 +152,13 @@ class LearnedPolicy:
                 f"{path}: the model observes {len(names)} features ({', '.join(names)}), this code "
                 f"gives {len(expected)} ({', '.join(expected)}): retrain it"
             )
+        if contents["format"] == SB3_FORMAT:
+            try:
+                from evoplan_cli.learning.sb3 import load_sb3
+            except ImportError:
+                raise InputError(f"{path}: {rl_missing(str(contents['algorithm']))}") from None
+            network, deciders = load_sb3(Path(run_dir), contents)
+            return cls(network, contents, path, deciders)
         hidden = contents["hidden_size"]
         if type(hidden) is not int or not 1 <= hidden <= MAX_HIDDEN_SIZE:
             raise InputError(f"{path}: hidden_size: must be an integer in [1, {MAX_HIDDEN_SIZE}], got {shown(hidden)}")
@@ -109,14 +168,14 @@ class LearnedPolicy:
             network.load_state_dict(contents["state_dict"])
         except (RuntimeError, KeyError) as e:
             raise InputError(f"{path}: weights do not fit the network ({str(e).splitlines()[0]})") from None
-        return cls(network, contents, path)
+        return cls(network, contents, path, lambda: QDecider(network))
 
     def controller(self, transfer: Transfer | None = None, kinematics: Plant | None = None) -> GreedyController:
         """A fresh greedy controller for one episode on ``transfer`` (needed only with the plan
         preview, with the arm's ``kinematics``; the execution must then run ``transfer`` through its
         windowed retimer)."""
         if not self.plan_preview:
-            return GreedyController(self.network, self.actions, ObservationBuilder(self.feature_mask))
+            return GreedyController(self.deciders(), self.actions, ObservationBuilder(self.feature_mask))
         if transfer is None or kinematics is None:
             raise InputError(
                 f"{self.path}: the model was trained with train.plan_preview: pass the transfer and the kinematics"
@@ -125,4 +184,5 @@ class LearnedPolicy:
         if self._preview is None or self._preview[0] is not transfer:
             preview = PlanPreview(kinematics, transfer.retimer(), self.violation_n, self.actions)
             self._preview = (transfer, preview)
-        return GreedyController(self.network, self.actions, ObservationBuilder(self.feature_mask, self._preview[1]))
+        preview = self._preview[1]
+        return GreedyController(self.deciders(), self.actions, ObservationBuilder(self.feature_mask, preview))

@@ -40,7 +40,7 @@ from evoplan_cli.data import atomic_write, table_from_columns, write_meta, write
 from evoplan_cli.errors import InputError
 from evoplan_cli.learning.agent import EpisodeReplay, QNetwork, epsilon_at, td_loss
 from evoplan_cli.learning.env import EpisodeResult, EpisodeSampler, VecEnv, training_seed
-from evoplan_cli.learning.policy import MODEL_FILE, MODEL_FORMAT
+from evoplan_cli.learning.policy import MODEL_FILE, MODEL_FORMAT, model_metadata, rl_missing
 from evoplan_cli.learning.preview import PREVIEW_BLOCKS, feature_names
 from evoplan_cli.learning.transfers import TransferPool, load_pool
 from evoplan_cli.recipe import Recipe, TrainSection
@@ -400,19 +400,12 @@ def write_model(run_dir: Path, state: TrainingState, cell: Cell, names: tuple[st
 
 def model_contents(online: QNetwork, cell: Cell, names: tuple[str, ...]) -> dict:
     """What ``model.pt`` holds (read back by :class:`~evoplan_cli.learning.policy.LearnedPolicy`)."""
-    recipe = cell.recipe
     return {
+        **model_metadata(cell, names),
         "format": MODEL_FORMAT,
-        "code_version": __version__,
+        "algorithm": "lstm-dqn",
         "state_dict": online.state_dict(),
-        "feature_names": list(names),
-        "feature_mask": list(recipe.execution.feature_mask),
-        "plan_preview": recipe.train.plan_preview,
-        "hidden_size": recipe.train.hidden_size,
-        "action_scales": cell.actions.scales.tolist(),
-        "robot": recipe.robot,
-        "recipe": _recipe_json(recipe),
-        "violation_n": recipe.limits.violation_n,
+        "hidden_size": cell.recipe.train.hidden_size,
     }
 
 
@@ -458,6 +451,12 @@ def train(
     ``progress``: the status line (default: when stderr is a terminal); ``on_round(episodes_done)`` is
     called after every round (after its checkpoint, if any).
     """
+    if cell.recipe.train.algorithm != "lstm-dqn":  # a Stable-Baselines3 peer on the same environment
+        try:
+            from evoplan_cli.learning.sb3 import train_sb3
+        except ImportError:
+            raise InputError(f"{cell.recipe.source}: {rl_missing(cell.recipe.train.algorithm)}") from None
+        return train_sb3(cell, Path(run_dir), resume=resume, on_round=on_round)
     recipe, cfg, actions = cell.recipe, cell.recipe.train, cell.actions
     run_dir, started = Path(run_dir), time.perf_counter()
 
