@@ -198,21 +198,27 @@ def train_cmd(
 @cli.command("eval")
 @click.argument("recipe")
 @click.option(
-    "--model", "model_dir", required=True, type=click.Path(path_type=Path), help="Run folder of `evoplan train`."
+    "--model",
+    "models",
+    required=True,
+    multiple=True,
+    metavar="RUN | NAME=RUN",
+    help="Run folder of `evoplan train` (any train.algorithm), evaluated as 'proposed'; NAME=RUN (repeatable) "
+    "evaluates another model beside it as the method NAME.",
 )
 @click.option(
     "--out", type=click.Path(file_okay=False, path_type=Path), default=None, help="Output folder (default MODEL/eval)."
 )
 @click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE", help="Override a recipe value (repeatable).")
 @click.option("--json", "as_json", is_flag=True, help="Print summary.json.")
-def eval_cmd(recipe: str, model_dir: Path, out: Path | None, overrides: tuple[str, ...], as_json: bool) -> None:
+def eval_cmd(recipe: str, models: tuple[str, ...], out: Path | None, overrides: tuple[str, ...], as_json: bool) -> None:
     """Evaluate on the meander (paper IV): original, proposed, speed-adjust (per mass and worst case), oracle,
     identify-oracle on the same trials; writes episodes.parquet, ticks.parquet and summary.json. With
     eval.weights in the recipe: the weights study on the training and evaluation plants (paper V),
     transfer_study.json instead of summary.json."""
     from evoplan_cli.commands import eval as command
 
-    _emit(command.run(recipe, list(overrides), model_dir, out), as_json)
+    _emit(command.run(recipe, list(overrides), models, out), as_json)
 
 
 @cli.command("report")

@@ -2,12 +2,18 @@
 
 from __future__ import annotations
 
+import re
+from collections.abc import Sequence
 from pathlib import Path
 
 from evoplan_cli.cell import Cell
 from evoplan_cli.commands.preflight import preflight
+from evoplan_cli.errors import InputError
 from evoplan_cli.evaluation.pipeline import evaluate
+from evoplan_cli.learning.policy import LearnedPolicy
 from evoplan_cli.recipe import load_recipe
+
+MODEL_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]*")
 
 
 def default_out(model_dir: Path) -> Path:
@@ -15,9 +21,34 @@ def default_out(model_dir: Path) -> Path:
     return Path(model_dir) / "eval"
 
 
-def run(recipe_path: str, overrides: list[str], model_dir: Path, out: Path | None) -> tuple[dict, str]:
+def parse_models(values: Sequence[str]) -> tuple[Path, dict[str, Path]]:
+    """The ``--model`` values: one ``RUN`` (or ``proposed=RUN``), the method ``proposed``, and any
+    ``NAME=RUN``, each a method of that name beside it."""
+    proposed: list[Path] = []
+    named: dict[str, Path] = {}
+    for value in values:
+        name, sep, folder = value.partition("=")
+        if not sep or name == "proposed":
+            proposed.append(Path(folder if sep else value))
+            continue
+        if not MODEL_NAME.fullmatch(name) or not folder:
+            raise InputError(f"--model {value}: expected RUN or NAME=RUN (NAME: letters, digits, _ . -)")
+        if name in named:
+            raise InputError(f"--model {value}: the name '{name}' is given twice")
+        named[name] = Path(folder)
+    if len(proposed) != 1:
+        raise InputError(
+            f"--model: give the model evaluated as 'proposed' exactly once as --model RUN (got {len(proposed)})"
+        )
+    return proposed[0], named
+
+
+def run(recipe_path: str, overrides: list[str], models: Sequence[str], out: Path | None) -> tuple[dict, str]:
+    model_dir, named = parse_models(models)
     cell = Cell.from_recipe(load_recipe(recipe_path, overrides))
     folder = Path(out) if out is not None else default_out(model_dir)
     preflight(cell, out=folder, evaluation_path=True, model_dir=model_dir)
-    result, text = evaluate(cell, model_dir, folder)
+    for other in named.values():
+        LearnedPolicy.load(other)
+    result, text = evaluate(cell, model_dir, folder, named)
     return result, f"{text}\nwrote {result['out']}"

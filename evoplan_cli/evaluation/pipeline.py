@@ -14,6 +14,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from evoplan_cli.cell import Cell
+from evoplan_cli.errors import InputError
 from evoplan_cli.evaluation.runner import run_eval
 from evoplan_cli.evaluation.summary import summary_text
 from evoplan_cli.evaluation.transfer_study import run_transfer_study, study_text
@@ -25,13 +26,16 @@ def _quiet(line: str) -> None:
     """Print nothing (the sweep's runs)."""
 
 
-def evaluate(cell: Cell, model_dir: Path, folder: Path) -> tuple[dict, str]:
-    """The recipe's evaluation of ``model_dir`` into ``folder``: the weights study (Section V) if it has
-    ``eval.weights``, else the random trials (Section IV); returns its JSON content and its terminal text."""
+def evaluate(cell: Cell, model_dir: Path, folder: Path, models: dict[str, Path] | None = None) -> tuple[dict, str]:
+    """The recipe's evaluation of ``model_dir`` (and of ``models`` beside it, name -> run folder) into
+    ``folder``: the weights study (Section V) if it has ``eval.weights``, else the random trials
+    (Section IV); returns its JSON content and its terminal text."""
     if cell.recipe.eval.weights is not None:
+        if models:
+            raise InputError(f"--model {next(iter(models))}=...: the weights study (eval.weights) evaluates one model")
         study = run_transfer_study(cell, model_dir, folder)
         return study, study_text(study)
-    summary = run_eval(cell, model_dir, folder)
+    summary = run_eval(cell, model_dir, folder, models=models)
     return summary, summary_text(summary)
 
 

@@ -89,23 +89,32 @@ def load_policy(model_dir: Path) -> LearnedPolicy:
 
 class MeanderRunner:
     """Runs any method on the cell's meander for one trial, on ``section`` (default the evaluation
-    plant): everything one process needs, built once."""
+    plant): everything one process needs, built once. ``models``: further trained models, each run as
+    a method of its own name, beside ``proposed`` (``model_dir``)."""
 
-    def __init__(self, cell: Cell, model_dir: Path | None, section: PlantSection | None = None) -> None:
+    def __init__(
+        self,
+        cell: Cell,
+        model_dir: Path | None,
+        section: PlantSection | None = None,
+        models: dict[str, Path] | None = None,
+    ) -> None:
         self.cell = cell
         self.transfer = cell.meander
         self.strut_plant = cell.strut_plant(section if section is not None else cell.evaluation_plant)
         self.planned_time_s = self.transfer.original().duration
-        self.policy = load_policy(model_dir) if model_dir is not None else None
+        self.policies = {name: load_policy(folder) for name, folder in (models or {}).items()}
+        if model_dir is not None:
+            self.policies["proposed"] = load_policy(model_dir)
         self._retimer = self.transfer.retimer()
         self._worst_case_timing: tuple[TimingSource, dict] | None = None
 
     def timing(self, method: str, payload: Payload, seed: int) -> tuple[TimingSource, Controller, dict]:
         """The timing source, controller and findings of ``method`` for ``payload``."""
+        if method in self.policies:
+            return RetimedTiming(self._retimer), self.policies[method].controller(self.transfer, self.cell.plant), {}
         if method == "proposed":
-            if self.policy is None:
-                raise InputError("--model: method 'proposed' needs a trained model")
-            return RetimedTiming(self._retimer), self.policy.controller(self.transfer, self.cell.plant), {}
+            raise InputError("--model: method 'proposed' needs a trained model")
         if method == "speed-adjust-worst-case":  # tuned once for the heaviest object, then used for every trial
             if self._worst_case_timing is None:
                 self._worst_case_timing = self._baseline(method, self.cell.worst_case, seed)
@@ -146,7 +155,7 @@ class MeanderRunner:
             "case": trial.case,
             "peak_ax_mps2": float(accel[0]),
             "peak_ay_mps2": float(accel[1]),
-            "actions": self.policy.actions.index(episode.scales).tolist() if method == "proposed" else [],
+            "actions": self.policies[method].actions.index(episode.scales).tolist() if method in self.policies else [],
             "override": found.get("override", float("nan")),
             "identified_mass_kg": found.get("identified_mass_kg", float("nan")),
         }
@@ -155,9 +164,11 @@ class MeanderRunner:
 _runner: MeanderRunner | None = None  # one per worker process
 
 
-def _start_worker(cell: Cell, model_dir: Path | None, section: PlantSection | None) -> None:
+def _start_worker(
+    cell: Cell, model_dir: Path | None, section: PlantSection | None, models: dict[str, Path] | None
+) -> None:
     global _runner
-    _runner = MeanderRunner(cell, model_dir, section)
+    _runner = MeanderRunner(cell, model_dir, section, models)
 
 
 def _run_task(task: tuple[str, Trial, int]) -> tuple[dict, pa.Table]:
@@ -171,17 +182,18 @@ def run_episodes(
     methods: tuple[str, ...],
     trials: list[Trial],
     section: PlantSection | None = None,
+    models: dict[str, Path] | None = None,
 ) -> tuple[list[dict], pa.Table]:
     """Every method on every trial on ``section`` (default the evaluation plant): (episode rows, all
-    ticks); episode_index numbers method-major."""
+    ticks); episode_index numbers method-major. ``models``: further trained models, methods of their names."""
     tasks = [(method, trial, i * len(trials) + trial.index) for i, method in enumerate(methods) for trial in trials]
     workers = min(cell.recipe.eval.workers or cores(), len(tasks))
     if workers == 1:
-        runner = MeanderRunner(cell, model_dir, section)
+        runner = MeanderRunner(cell, model_dir, section, models)
         results = [runner.run(*task) for task in tasks]
     else:  # fresh interpreters (no forked torch / CasADi state) that die with this one; each rebuilds the cell
         try:
-            with WorkerPool(workers, _start_worker, (cell, model_dir, section)) as pool:
+            with WorkerPool(workers, _start_worker, (cell, model_dir, section, models)) as pool:
                 results = list(pool.map(_run_task, tasks))
         except BrokenProcessPool:
             raise RunFailure(
@@ -207,9 +219,16 @@ def check_model(recipe: Recipe, model_dir: Path) -> LearnedPolicy:
     return policy
 
 
-def run_eval(cell: Cell, model_dir: Path, folder: Path, methods: tuple[str, ...] = METHODS) -> dict:
+def run_eval(
+    cell: Cell,
+    model_dir: Path,
+    folder: Path,
+    methods: tuple[str, ...] = METHODS,
+    models: dict[str, Path] | None = None,
+) -> dict:
     """Run ``methods`` on the meander and write the evaluation into ``folder``; returns the summary
-    (see :mod:`evoplan_cli.evaluation.summary`) with ``out``."""
+    (see :mod:`evoplan_cli.evaluation.summary`) with ``out``. ``models``: further trained models
+    (name -> run folder), each evaluated as a method of that name after ``methods``."""
     recipe = cell.recipe
     unknown = [m for m in methods if m not in METHODS]
     if not methods:
@@ -218,9 +237,17 @@ def run_eval(cell: Cell, model_dir: Path, folder: Path, methods: tuple[str, ...]
         raise InputError(f"--method: unknown method '{unknown[0]}' (known: {', '.join(METHODS)})")
     model_dir, folder = Path(model_dir), Path(folder)
     cell.check_evaluation_plant()
+    models = models or {}
+    clashing = [name for name in models if name in METHODS]
+    if clashing:
+        raise InputError(f"--model {clashing[0]}=...: the name of a built-in method; name the model otherwise")
     if "proposed" in methods:
         check_model(recipe, model_dir)
-    rows, ticks = run_episodes(cell, model_dir if "proposed" in methods else None, methods, eval_trials(recipe))
+    for folder_of_model in models.values():
+        check_model(recipe, folder_of_model)
+    proposed = model_dir if "proposed" in methods else None
+    methods = (*methods, *models)
+    rows, ticks = run_episodes(cell, proposed, methods, eval_trials(recipe), models=models)
     summary = summarize(pd.DataFrame(rows), recipe, model_dir, len(cell.actions))
     write_evaluation(
         folder,
@@ -231,6 +258,7 @@ def run_eval(cell: Cell, model_dir: Path, folder: Path, methods: tuple[str, ...]
         SUMMARY_FILE,
         summary,
         model=str(model_dir),
+        models={name: str(path) for name, path in models.items()},
         methods=list(methods),
     )
     return {**summary, "out": str(folder)}
