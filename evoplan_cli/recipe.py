@@ -206,6 +206,9 @@ class TrainSection(Section):
     RecurrentPPO) or ``sb3-dqn`` (:mod:`~evoplan_cli.learning.sb3` lists the keys they read)."""
     episodes: Integer = Field(2000, ge=1)
     """Training episodes."""
+    time_budget_s: Positive | None = None
+    """Training wall time after which the run ends even before ``episodes`` (the round, or episode, under
+    way finishes), s; none: no limit. Learners compared at the same budget."""
     seed: Seed | None = None
     """Seed of the training (default: the recipe's ``seed``)."""
     n_envs: Integer = Field(16, ge=1)

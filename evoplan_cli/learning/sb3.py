@@ -12,7 +12,7 @@ They train on the Gymnasium adapter (:mod:`~evoplan_cli.learning.gym_env`) of th
 
 The observation is normalised by mean and std fixed from ``normalizer_episodes`` random-policy
 episodes (:func:`~evoplan_cli.learning.agent.normalizer_stats`, as ``lstm-dqn`` does). Training stops
-after ``train.episodes`` finished episodes (the callback ends ``learn``). The recipe keys each reads
+after ``train.episodes`` finished episodes or ``train.time_budget_s`` (the callback ends ``learn``). The recipe keys each reads
 (``mean_len``: the mean decisions per episode of the pool, ``max_len`` the most):
 
 - both: ``seed``, ``n_envs``, ``workers`` (0: in-process ``DummyVecEnv``, else ``SubprocVecEnv``),
@@ -46,7 +46,15 @@ from evoplan_cli.learning.env import EpisodeResult, training_seed
 from evoplan_cli.learning.gym_env import StrutTransferEnv, shared_runtime
 from evoplan_cli.learning.policy import MODEL_FILE, SB3_FORMAT, Decide, model_metadata, rl_missing
 from evoplan_cli.learning.preview import PREVIEW_BLOCKS, feature_names
-from evoplan_cli.learning.train import RoundCallback, TrainingLog, clear_checkpoints, log_row, steps_table, summarize
+from evoplan_cli.learning.train import (
+    RoundCallback,
+    TrainingLog,
+    clear_checkpoints,
+    log_row,
+    out_of_time,
+    steps_table,
+    summarize,
+)
 from evoplan_cli.learning.transfers import TransferPool, load_pool
 from evoplan_cli.processes import die_with_parent
 
@@ -118,7 +126,7 @@ def episode_logger(episodes: int, pool: TransferPool, cell: Cell, started: float
                     self.rows.append(row)
                     if on_round is not None:
                         on_round(len(self.results))
-            return len(self.results) < episodes
+            return len(self.results) < episodes and not out_of_time(time.perf_counter() - started, cell.recipe.train)
 
     return Logger()
 

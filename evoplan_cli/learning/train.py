@@ -439,6 +439,11 @@ class Progress:
 # --- the training run ----------------------------------------------------------------------------
 
 
+def out_of_time(wall_time_s: float, cfg: TrainSection) -> bool:
+    """Whether the run has spent its ``train.time_budget_s`` (s of training wall time; none: never)."""
+    return cfg.time_budget_s is not None and wall_time_s >= cfg.time_budget_s
+
+
 def train(
     cell: Cell,
     run_dir: Path,
@@ -488,7 +493,7 @@ def train(
     # 4. rounds: collect, update, log; a checkpoint every checkpoint_every episodes and at the end
     bar = Progress(cfg.episodes, sys.stderr.isatty() if progress is None else progress)
     next_checkpoint = (state.episodes // cfg.checkpoint_every + 1) * cfg.checkpoint_every
-    while state.episodes < cfg.episodes:
+    while state.episodes < cfg.episodes and not out_of_time(state.wall_time_s, cfg):
         if cfg.replan_every_episodes and state.episodes // cfg.replan_every_episodes != state.pool_index:
             state.pool_index = state.episodes // cfg.replan_every_episodes
             pool = load_pool(run_dir, cell, seed, state.pool_index)
@@ -500,7 +505,8 @@ def train(
         log.record(state, results, pool, epsilon, loss)
         state.episodes += n
         bar.update(state.episodes, log.rows[-100:])
-        if state.episodes >= next_checkpoint or state.episodes == cfg.episodes:
+        last = state.episodes == cfg.episodes or out_of_time(state.wall_time_s, cfg)
+        if state.episodes >= next_checkpoint or last:
             next_checkpoint = (state.episodes // cfg.checkpoint_every + 1) * cfg.checkpoint_every
             checkpoint(run_dir, state, log, recipe, names)
         if on_round is not None:
