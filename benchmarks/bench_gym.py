@@ -14,6 +14,8 @@ random actions, in alternating rounds (``--rounds``, the median kept):
 - ``vector_sync`` / ``vector_async``: ``gymnasium.make_vec`` with 2 environments (async: 2 worker
   processes) for the same number of steps.
 
+Rates are per second of this process's CPU time (:data:`clock`), the async one per wall-clock second.
+
     python benchmarks/bench_gym.py [--episodes 40] [--rounds 3] [--recipe recipes/quickstart.yaml]
 """
 
@@ -40,6 +42,9 @@ from evoplan_cli.learning.train import collect
 from evoplan_cli.learning.transfers import load_pool
 
 RESULTS = Path(__file__).parent / "results" / "gym.json"
+#: This process's CPU time, s: on a shared machine the rates of the in-process runs do not depend on the
+#: other processes' load (the async vector env, whose work is in its workers, is timed on the wall clock).
+clock = time.process_time
 
 
 def core_rate(cell: Cell, pool, episodes: int) -> tuple[float, int]:
@@ -48,20 +53,20 @@ def core_rate(cell: Cell, pool, episodes: int) -> tuple[float, int]:
 
     env = TransferEnv(cell, shared_runtime(cell, pool), cell.strut_plant())
     sampler, rng, steps = EpisodeSampler(cell.recipe.train, cell.settings.violation_n, 0), np.random.default_rng(1), 0
-    start = time.perf_counter()
+    start = clock()
     for _ in range(episodes):
         env.reset(sampler.sample(pool))
         result = None
         while result is None:
             _, result = env.step(int(rng.integers(len(cell.actions))))
             steps += 1
-    return steps / (time.perf_counter() - start), steps
+    return steps / (clock() - start), steps
 
 
 def gym_rate(env: gymnasium.Env, episodes: int) -> tuple[float, int]:
     """Steps/s and steps of the Gymnasium env on the same episodes (reset seed 0) and actions."""
     rng, steps = np.random.default_rng(1), 0
-    start = time.perf_counter()
+    start = clock()
     env.reset(seed=0)
     for i in range(episodes):
         terminated = False
@@ -70,7 +75,7 @@ def gym_rate(env: gymnasium.Env, episodes: int) -> tuple[float, int]:
             steps += 1
         if i + 1 < episodes:
             env.reset()
-    return steps / (time.perf_counter() - start), steps
+    return steps / (clock() - start), steps
 
 
 def trainer_rate(cell: Cell, pool, episodes: int) -> tuple[float, int]:
@@ -80,10 +85,10 @@ def trainer_rate(cell: Cell, pool, episodes: int) -> tuple[float, int]:
     envs.load(pool)
     network = QNetwork(len(feature_names(cfg.plan_preview, cell.actions)), cfg.hidden_size, cell.actions)
     sampler, rng, steps = EpisodeSampler(cfg, cell.settings.violation_n, 0), np.random.default_rng(0), 0
-    start = time.perf_counter()
+    start = clock()
     for _ in range(episodes):
         steps += sum(len(r.actions) for r in collect(envs, network, sampler, pool, 1, 0.5, rng, cell.actions))
-    return steps / (time.perf_counter() - start), steps
+    return steps / (clock() - start), steps
 
 
 def vector_rate(recipe: str, pool_dir: Path, mode: str, steps: int) -> float:
@@ -92,10 +97,11 @@ def vector_rate(recipe: str, pool_dir: Path, mode: str, steps: int) -> float:
     try:
         envs.reset(seed=0)
         envs.action_space.seed(1)
-        start = time.perf_counter()
+        timer = clock if mode == "sync" else time.perf_counter
+        start = timer()
         for _ in range(steps // 2):
             envs.step(envs.action_space.sample())
-        return 2 * (steps // 2) / (time.perf_counter() - start)
+        return 2 * (steps // 2) / (timer() - start)
     finally:
         envs.close()
 
