@@ -126,6 +126,8 @@ def episode_logger(episodes: int, pool: TransferPool, cell: Cell, started: float
                     self.rows.append(row)
                     if on_round is not None:
                         on_round(len(self.results))
+            if not self.results:  # at least one episode, as lstm-dqn runs at least one round
+                return True
             return len(self.results) < episodes and not out_of_time(time.perf_counter() - started, cell.recipe.train)
 
     return Logger()
