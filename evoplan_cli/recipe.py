@@ -205,8 +205,15 @@ class TrainSection(Section):
     ``T_original / T_executed - 1`` at the end, -``drop_penalty`` on a drop.
     """
 
+    algorithm: Literal["lstm-dqn", "sb3-recurrent-ppo", "sb3-dqn"] = "lstm-dqn"
+    """The learner: ``lstm-dqn`` (the paper's recurrent DQN, every key below), or a Stable-Baselines3
+    peer on the same environment (``pip install evoplan[rl]``): ``sb3-recurrent-ppo`` (sb3-contrib's
+    RecurrentPPO) or ``sb3-dqn`` (:mod:`~evoplan_cli.learning.sb3` lists the keys they read)."""
     episodes: Integer = Field(2000, ge=1)
     """Training episodes."""
+    time_budget_s: Positive | None = None
+    """Training wall time after which the run ends even before ``episodes`` (the round, or episode, under
+    way finishes), s; none: no limit. Learners compared at the same budget."""
     seed: Seed | None = None
     """Seed of the training (default: the recipe's ``seed``)."""
     n_envs: Integer = Field(16, ge=1)

@@ -18,6 +18,7 @@ from pathlib import Path
 
 from evoplan_cli.cell import Cell
 from evoplan_cli.data import publish
+from evoplan_cli.errors import InputError
 from evoplan_cli.evaluation.runner import run_eval
 from evoplan_cli.evaluation.summary import summary_text
 from evoplan_cli.evaluation.transfer_study import run_transfer_study, study_text
@@ -29,13 +30,19 @@ def _quiet(line: str) -> None:
     """Print nothing (the sweep's runs)."""
 
 
-def evaluate(cell: Cell, model_dir: Path, folder: Path) -> tuple[dict, str]:
-    """The recipe's evaluation of ``model_dir`` into ``folder``: the weights study (Section V) if it has
-    ``eval.weights``, else the random trials (Section IV); returns its JSON content (with ``out``) and its
-    terminal text. The folder's files are published together (:func:`~evoplan_cli.data.publish`)."""
+def evaluate(cell: Cell, model_dir: Path, folder: Path, models: dict[str, Path] | None = None) -> tuple[dict, str]:
+    """The recipe's evaluation of ``model_dir`` (and of ``models`` beside it, name -> run folder) into
+    ``folder``: the weights study (Section V) if it has ``eval.weights``, else the random trials
+    (Section IV); returns its JSON content (with ``out``) and its terminal text. The folder's files are
+    published together (:func:`~evoplan_cli.data.publish`)."""
     study = cell.recipe.eval.weights is not None
+    if study and models:
+        raise InputError(f"--model {next(iter(models))}=...: the weights study (eval.weights) evaluates one model")
     with publish(folder) as staging:
-        result = run_transfer_study(cell, model_dir, staging) if study else run_eval(cell, model_dir, staging)
+        if study:
+            result = run_transfer_study(cell, model_dir, staging)
+        else:
+            result = run_eval(cell, model_dir, staging, models=models)
     result = {**result, "out": str(folder)}
     return result, study_text(result) if study else summary_text(result)
 

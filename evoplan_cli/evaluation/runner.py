@@ -164,15 +164,24 @@ class PathTimings:
 
 class EpisodeRunner:
     """Runs any method on the meander or a held-out transfer, on ``section`` (default the evaluation
-    plant): everything one process needs, built once; per-path timings cached by transfer name."""
+    plant): everything one process needs, built once; per-path timings cached by transfer name.
+    ``models``: further trained models, each run as a method of its own name, beside ``proposed``
+    (``model_dir``)."""
 
-    def __init__(self, cell: Cell, model_dir: Path | None, section: PlantSection | None = None) -> None:
+    def __init__(
+        self,
+        cell: Cell,
+        model_dir: Path | None,
+        section: PlantSection | None = None,
+        models: dict[str, Path] | None = None,
+    ) -> None:
         self.cell = cell
         section = section if section is not None else cell.evaluation_plant
         self.strut_plant = cell.strut_plant(section)
         self.cup = cell.cup_model(section)
-        self.policy = load_policy(model_dir) if model_dir is not None else None
-        self.actions = self.policy.actions if self.policy is not None else cell.actions
+        self.policies = {name: load_policy(folder) for name, folder in (models or {}).items()}
+        if model_dir is not None:
+            self.policies["proposed"] = load_policy(model_dir)
         self._paths: dict[str, PathTimings] = {}
 
     def path(self, transfer: Transfer | None) -> PathTimings:
@@ -191,10 +200,11 @@ class EpisodeRunner:
         self, method: str, path: PathTimings, payload: Payload, seed: int, adjusted: SpeedAdjustment | None = None
     ) -> tuple[TimingSource, Controller, dict]:
         """The timing source, controller and findings of ``method`` for ``payload`` on ``path``."""
+        if method in self.policies:
+            controller = self.policies[method].controller(path.transfer, self.cell.plant)
+            return RetimedTiming(path.retimer), controller, {}
         if method == "proposed":
-            if self.policy is None:
-                raise InputError("--model: method 'proposed' needs a trained model")
-            return RetimedTiming(path.retimer), self.policy.controller(path.transfer, self.cell.plant), {}
+            raise InputError("--model: method 'proposed' needs a trained model")
         if method in ONCE_PER_PATH:  # timed once per path (for the heaviest object), used for every trial
             if method not in path.once:
                 path.once[method] = self._baseline(method, path.transfer, self.cell.worst_case, seed)
@@ -242,10 +252,15 @@ class EpisodeRunner:
         )
         row = self.row(method, run, path, episode_index, episode, found)
         if adjusted is not None:
-            needed, strongest = override_needed(adjusted), strongest_scale(method, self.actions)
+            needed, strongest = override_needed(adjusted), self.strongest(method)
             row |= {"override_needed": needed, "strongest_scale": strongest, "reachable": reachable(needed, strongest)}
         ticks = ticks_table([(episode_index, episode)] if run.transfer is None else [])
         return row, ticks
+
+    def strongest(self, method: str) -> float:
+        """The smallest uniform acceleration scale ``method`` can apply (:func:`strongest_scale`)."""
+        policy = self.policies.get(method)  # a learned method: its strongest action
+        return float(policy.actions.scales.min()) if policy is not None else strongest_scale(method, self.cell.actions)
 
     def row(self, method: str, run: Run, path: PathTimings, episode_index: int, episode: Episode, found: dict) -> dict:
         trial = run.trial
@@ -265,12 +280,12 @@ class EpisodeRunner:
             "case": trial.case,
             "peak_ax_mps2": float(accel[0]),
             "peak_ay_mps2": float(accel[1]),
-            "actions": self.actions.index(episode.scales).tolist() if method == "proposed" else [],
+            "actions": self.policies[method].actions.index(episode.scales).tolist() if method in self.policies else [],
             "override": found.get("override", float("nan")),
             "identified_mass_kg": found.get("identified_mass_kg", float("nan")),
             "path_set": run.path_set,
             "override_needed": float("nan"),
-            "strongest_scale": strongest_scale(method, self.actions),
+            "strongest_scale": self.strongest(method),
             "reachable": None,
         }
 
@@ -278,9 +293,11 @@ class EpisodeRunner:
 _runner: EpisodeRunner | None = None  # one per worker process
 
 
-def _start_worker(cell: Cell, model_dir: Path | None, section: PlantSection | None) -> None:
+def _start_worker(
+    cell: Cell, model_dir: Path | None, section: PlantSection | None, models: dict[str, Path] | None
+) -> None:
     global _runner
-    _runner = EpisodeRunner(cell, model_dir, section)
+    _runner = EpisodeRunner(cell, model_dir, section, models)
 
 
 def _run_task(task: tuple[tuple[str, ...], Run, int, int, bool]) -> list[tuple[dict, pa.Table]]:
@@ -295,18 +312,19 @@ def run_episodes(
     runs: list[Run],
     section: PlantSection | None = None,
     reach: bool = True,
+    models: dict[str, Path] | None = None,
 ) -> tuple[list[dict], pa.Table]:
     """Every method on every run on ``section`` (default the evaluation plant), one task per run:
     (episode rows, all ticks), in episode_index order (method-major). ``reach``: record each run's
-    reach (module docstring)."""
+    reach (module docstring); ``models``: further trained models, methods of their names."""
     tasks = [(methods, run, unit, len(runs), reach) for unit, run in enumerate(runs)]
     workers = min(cell.recipe.eval.workers or cores(), len(tasks))
     if workers == 1:
-        runner = EpisodeRunner(cell, model_dir, section)
+        runner = EpisodeRunner(cell, model_dir, section, models)
         results = [runner.run(*task) for task in tasks]
     else:  # fresh interpreters (no forked torch / CasADi state) that die with this one; each rebuilds the cell
         try:
-            with WorkerPool(workers, _start_worker, (cell, model_dir, section)) as pool:
+            with WorkerPool(workers, _start_worker, (cell, model_dir, section, models)) as pool:
                 results = list(pool.map(_run_task, tasks))
         except BrokenProcessPool:
             raise RunFailure(
@@ -353,9 +371,16 @@ def heldout_set(cell: Cell, model_dir: Path) -> HeldOut:
     return run_heldout(cell, model_dir, count, "eval.transfers", keep, strict=False)
 
 
-def run_eval(cell: Cell, model_dir: Path, folder: Path, methods: tuple[str, ...] = METHODS) -> dict:
-    """Run ``methods`` on the meander and the held-out transfers and write the evaluation into ``folder``; returns the summary
-    (see :mod:`evoplan_cli.evaluation.summary`) with ``out``."""
+def run_eval(
+    cell: Cell,
+    model_dir: Path,
+    folder: Path,
+    methods: tuple[str, ...] = METHODS,
+    models: dict[str, Path] | None = None,
+) -> dict:
+    """Run ``methods`` on the meander and the held-out transfers and write the evaluation into ``folder``;
+    returns the summary (see :mod:`evoplan_cli.evaluation.summary`) with ``out``. ``models``: further
+    trained models (name -> run folder), each evaluated as a method of that name after ``methods``."""
     recipe = cell.recipe
     unknown = [m for m in methods if m not in METHODS]
     if not methods:
@@ -364,11 +389,19 @@ def run_eval(cell: Cell, model_dir: Path, folder: Path, methods: tuple[str, ...]
         raise InputError(f"--method: unknown method '{unknown[0]}' (known: {', '.join(METHODS)})")
     model_dir, folder = Path(model_dir), Path(folder)
     cell.check_evaluation_plant()
+    models = models or {}
+    clashing = [name for name in models if name in METHODS]
+    if clashing:
+        raise InputError(f"--model {clashing[0]}=...: the name of a built-in method; name the model otherwise")
     if "proposed" in methods:
         check_model(recipe, model_dir)
+    for folder_of_model in models.values():
+        check_model(recipe, folder_of_model)
     trials, heldout = eval_trials(recipe), heldout_set(cell, model_dir)
     runs = [Run(t) for t in trials] + [Run(t, tr) for tr in heldout.transfers for t in trials if not t.case]
-    rows, ticks = run_episodes(cell, model_dir if "proposed" in methods else None, methods, runs)
+    proposed = model_dir if "proposed" in methods else None
+    methods = (*methods, *models)
+    rows, ticks = run_episodes(cell, proposed, methods, runs, models=models)
     n_actions = len(load_policy(model_dir).actions) if "proposed" in methods else len(cell.actions)
     summary = summarize(pd.DataFrame(rows), recipe, model_dir, n_actions)
     write_evaluation(
@@ -380,6 +413,7 @@ def run_eval(cell: Cell, model_dir: Path, folder: Path, methods: tuple[str, ...]
         SUMMARY_FILE,
         summary,
         model=str(model_dir),
+        models={name: str(path) for name, path in models.items()},
         methods=list(methods),
         heldout={
             "seed": heldout_seed(recipe.seed),

@@ -40,8 +40,8 @@ from evoplan_cli.cell import Cell
 from evoplan_cli.data import atomic_write, publish, table_from_columns, write_meta, write_table
 from evoplan_cli.errors import InputError
 from evoplan_cli.learning.agent import EpisodeReplay, QNetwork, epsilon_at, td_loss
-from evoplan_cli.learning.env import EpisodeResult, EpisodeSampler, VecEnv
-from evoplan_cli.learning.policy import MODEL_FILE, MODEL_FORMAT
+from evoplan_cli.learning.env import EpisodeResult, EpisodeSampler, VecEnv, training_seed
+from evoplan_cli.learning.policy import MODEL_FILE, MODEL_FORMAT, model_metadata, rl_missing
 from evoplan_cli.learning.preview import PREVIEW_BLOCKS, feature_names
 from evoplan_cli.learning.transfers import TransferPool, load_pool
 from evoplan_cli.progress import Progress
@@ -86,10 +86,6 @@ STEPS_SCHEMA = pa.schema(
 )
 
 RoundCallback = Callable[[int], None]
-
-
-def training_seed(recipe: Recipe) -> int:
-    return recipe.train.seed if recipe.train.seed is not None else recipe.seed
 
 
 def _rng_state(rng: np.random.Generator) -> str:
@@ -409,19 +405,12 @@ def write_model(run_dir: Path, state: TrainingState, cell: Cell, names: tuple[st
 
 def model_contents(online: QNetwork, cell: Cell, names: tuple[str, ...]) -> dict:
     """What ``model.pt`` holds (read back by :class:`~evoplan_cli.learning.policy.LearnedPolicy`)."""
-    recipe = cell.recipe
     return {
+        **model_metadata(cell, names),
         "format": MODEL_FORMAT,
-        "code_version": __version__,
+        "algorithm": "lstm-dqn",
         "state_dict": online.state_dict(),
-        "feature_names": list(names),
-        "feature_mask": list(recipe.execution.feature_mask),
-        "plan_preview": recipe.train.plan_preview,
-        "hidden_size": recipe.train.hidden_size,
-        "action_scales": cell.actions.scales.tolist(),
-        "robot": recipe.robot,
-        "recipe": _recipe_json(recipe),
-        "violation_n": recipe.limits.violation_n,
+        "hidden_size": cell.recipe.train.hidden_size,
     }
 
 
@@ -459,6 +448,11 @@ def log_round(writer, episodes: int, rows: list[dict]) -> None:
 # --- the training run ----------------------------------------------------------------------------
 
 
+def out_of_time(wall_time_s: float, cfg: TrainSection) -> bool:
+    """Whether the run has spent its ``train.time_budget_s`` (s of training wall time; none: never)."""
+    return cfg.time_budget_s is not None and wall_time_s >= cfg.time_budget_s
+
+
 def train(
     cell: Cell,
     run_dir: Path,
@@ -472,6 +466,12 @@ def train(
     a summary line otherwise); ``on_round(episodes_done)`` is called after every round (after its
     checkpoint, if any). Scalars go to ``<run>/tensorboard`` with ``train.tensorboard``.
     """
+    if cell.recipe.train.algorithm != "lstm-dqn":  # a Stable-Baselines3 peer on the same environment
+        try:
+            from evoplan_cli.learning.sb3 import train_sb3
+        except ImportError:
+            raise InputError(f"{cell.recipe.source}: {rl_missing(cell.recipe.train.algorithm)}") from None
+        return train_sb3(cell, Path(run_dir), resume=resume, on_round=on_round)
     recipe, cfg, actions = cell.recipe, cell.recipe.train, cell.actions
     run_dir, started = Path(run_dir), time.perf_counter()
 
@@ -505,7 +505,7 @@ def train(
     bar.update(state.episodes)
     board = tensorboard_writer(run_dir, state.episodes) if cfg.tensorboard else None
     next_checkpoint = (state.episodes // cfg.checkpoint_every + 1) * cfg.checkpoint_every
-    while state.episodes < cfg.episodes:
+    while state.episodes < cfg.episodes and not out_of_time(state.wall_time_s, cfg):
         if cfg.replan_every_episodes and state.episodes // cfg.replan_every_episodes != state.pool_index:
             state.pool_index = state.episodes // cfg.replan_every_episodes
             pool = load_pool(run_dir, cell, seed, state.pool_index)
@@ -520,7 +520,8 @@ def train(
         bar.update(state.episodes, ret=f"{np.mean([r['return'] for r in recent]):+.3f}", eps=f"{epsilon:.2f}")
         if board is not None:
             log_round(board, state.episodes, log.rows[-n:])
-        if state.episodes >= next_checkpoint or state.episodes == cfg.episodes:
+        last = state.episodes == cfg.episodes or out_of_time(state.wall_time_s, cfg)
+        if state.episodes >= next_checkpoint or last:
             next_checkpoint = (state.episodes // cfg.checkpoint_every + 1) * cfg.checkpoint_every
             checkpoint(run_dir, state, log, recipe, names)
         if on_round is not None:
