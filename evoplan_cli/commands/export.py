@@ -9,7 +9,7 @@ from evoplan_cli.commands.preflight import claim_output
 from evoplan_cli.data import publish
 from evoplan_cli.errors import InputError
 from evoplan_cli.export.lerobot import export_lerobot
-from evoplan_cli.export.ros import dataset_folder, export_ros
+from evoplan_cli.export.ros import export_ros
 from evoplan_cli.export.rosbag import export_rosbag
 
 
@@ -22,7 +22,7 @@ def run(
     run_dir: Path, fmt: str, encoding: str, rate_hz: float, out: Path | None, storage: str = "mcap"
 ) -> tuple[dict, str]:
     folder = Path(out) if out is not None else default_out(run_dir, fmt)
-    if Path(folder).resolve() in (Path(run_dir).resolve(), dataset_folder(run_dir).resolve()):
+    if Path(folder).resolve() in (Path(run_dir).resolve(), (Path(run_dir) / "eval").resolve()):
         raise InputError(f"--out: {folder}: is the folder being exported; give another")
     with claim_output(folder), publish(folder) as staging:
         if fmt == "lerobot":
