@@ -1,9 +1,9 @@
 """`evoplan export --format lerobot`, read back with lerobot's own ``LeRobotDataset`` (the optional extra
 ``lerobot``), and written side by side with lerobot's own writer for the format.
 
-lerobot pins its own torch, so CI runs this file in a separate virtual environment (``.ci/run``); the main
-suite's run sets ``EVOPLAN_LEROBOT_TESTS=venv`` to say so and skips it with that reason. Anywhere else a
-missing lerobot is an error, not a silent skip: install the extra (``pip install -e '.[lerobot]'``).
+lerobot pins its own torch, so CI runs this file in a separate virtual environment (``.ci/run``) with
+``EVOPLAN_REQUIRE_LEROBOT=1``, where a missing lerobot is an error; elsewhere, without the extra, the file
+is skipped with that reason (shown by ``pytest -ra``).
 """
 
 from __future__ import annotations
@@ -19,15 +19,18 @@ import pyarrow.parquet as pq
 import pytest
 from evoplan_run import evoplan
 
-if os.environ.get("EVOPLAN_LEROBOT_TESTS") == "venv":
-    pytest.skip("run by .ci/run in its lerobot virtual environment", allow_module_level=True)
 try:
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 except ImportError as e:
-    raise ImportError(
-        f"tests/test_lerobot.py needs lerobot ({e}): pip install -e '.[lerobot]' in a virtual environment, or set "
-        "EVOPLAN_LEROBOT_TESTS=venv where another environment runs this file"
-    ) from None
+    if os.environ.get("EVOPLAN_REQUIRE_LEROBOT"):  # .ci/run's lerobot environment: it must be there
+        raise ImportError(
+            f"tests/test_lerobot.py: EVOPLAN_REQUIRE_LEROBOT is set but lerobot is missing ({e})"
+        ) from None
+    pytest.skip(
+        "lerobot is not installed (the `lerobot` extra, in a virtual environment of its own: .ci/run runs this "
+        "file there with EVOPLAN_REQUIRE_LEROBOT=1)",
+        allow_module_level=True,
+    )
 
 pytestmark = pytest.mark.slow
 
