@@ -62,9 +62,13 @@ def _emit(output: tuple[dict, str], as_json: bool) -> None:
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(__version__, prog_name="evoplan")
-def cli() -> None:
+@click.option("-q", "--quiet", is_flag=True, help="No progress bars or per-stage summary lines on stderr.")
+def cli(quiet: bool) -> None:
     """evoplan: learn per-waypoint acceleration reductions that keep an unknown payload's strut force
     under a limit while the transfer stays fast (batch experiments, Parquet datasets)."""
+    from evoplan_cli.progress import set_quiet
+
+    set_quiet(quiet)
 
 
 @cli.group()

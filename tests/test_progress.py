@@ -93,3 +93,34 @@ def test_progress_on_a_stream_that_is_not_a_terminal_is_one_line_at_the_end() ->
     with Progress("plan", 3, "queries", quiet=True, stream=quiet) as progress:
         progress.update(3)
     assert quiet.getvalue() == ""
+
+
+def test_plan_prints_its_stage_line_off_a_terminal_and_nothing_with_global_quiet(
+    tiny_recipe: Path, tmp_path: Path
+) -> None:
+    proc = evoplan("plan", str(tiny_recipe), "--out", str(tmp_path / "a"))
+    assert proc.returncode == 0, proc.stderr
+    assert [line for line in proc.stderr.splitlines() if line.startswith("plan: ")][0].startswith(
+        "plan: 2/2 queries in "
+    )
+    quiet = evoplan("--quiet", "plan", str(tiny_recipe), "--out", str(tmp_path / "b"))
+    assert quiet.returncode == 0, quiet.stderr
+    assert "plan: " not in quiet.stderr and "\r" not in quiet.stderr
+
+
+def test_tracked_prints_no_summary_when_the_work_fails() -> None:
+    from evoplan_cli.progress import tracked
+
+    stream = io.StringIO()
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr("sys.stderr", stream)
+
+        def failing():
+            yield 1
+            raise RuntimeError("broken")
+
+        with pytest.raises(RuntimeError):
+            list(tracked(failing(), "stage", 2, "items"))
+        assert stream.getvalue() == ""
+        assert list(tracked([1, 2], "stage", 2, "items")) == [1, 2]
+    assert stream.getvalue().startswith("stage: 2/2 items in ")

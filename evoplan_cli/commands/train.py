@@ -7,6 +7,7 @@ from pathlib import Path
 from evoplan_cli.cell import Cell
 from evoplan_cli.commands.preflight import claim_output, preflight
 from evoplan_cli.learning.train import summary_text, train
+from evoplan_cli.progress import set_quiet
 from evoplan_cli.recipe import Recipe, load_recipe
 
 
@@ -18,6 +19,8 @@ def default_run_dir(recipe: Recipe) -> Path:
 def run(recipe_path: str, overrides: list[str], out: Path | None, resume: bool, quiet: bool) -> tuple[dict, str]:
     recipe = load_recipe(recipe_path, overrides)
     run_dir = Path(out) if out is not None else default_run_dir(recipe)
+    if quiet:
+        set_quiet(True)  # the pool's planning too, not only the training's bar
     with claim_output(run_dir):
         cell = Cell.from_recipe(recipe)
         preflight(cell, out=run_dir)

@@ -26,6 +26,7 @@ from evoplan_cli.depalletize.registry import Registry
 from evoplan_cli.learning.policy import LearnedPolicy
 from evoplan_cli.learning.transfers import run_heldout
 from evoplan_cli.plant import Payload
+from evoplan_cli.progress import tracked
 from evoplan_cli.recipe import Recipe
 from evoplan_cli.simulation.executor import Episode, FixedTiming, RetimedTiming, TimingSource, execute
 from evoplan_cli.simulation.plant_interface import StrutPlant
@@ -179,7 +180,8 @@ def run_depalletize(cell: Cell, registry: Registry, policy: LearnedPolicy, model
     transfers = shift_transfers(cell, strut, heaviest_object(recipe, registry), model_dir)
     picks = shift_picks(recipe, registry, len(transfers))
     runner = ShiftRunner(cell, policy, strut, transfers)
-    rows = [runner.run(strategy, pick)[0] for strategy in STRATEGIES for pick in picks]
+    shift = [(strategy, pick) for strategy in STRATEGIES for pick in picks]
+    rows = [runner.run(strategy, pick)[0] for strategy, pick in tracked(shift, "depalletize", len(shift), "picks")]
     report = {s: totals([r for r in rows if r["strategy"] == s]) for s in STRATEGIES}
     mixed, worst, oracle = (report[s]["picks_per_hour"] for s in STRATEGIES)
     report["comparison"] = {

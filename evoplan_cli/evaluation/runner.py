@@ -56,6 +56,7 @@ from evoplan_cli.learning.policy import LearnedPolicy
 from evoplan_cli.learning.transfers import run_heldout
 from evoplan_cli.plant import FEATURE_NAMES, Payload
 from evoplan_cli.processes import WorkerPool, cores
+from evoplan_cli.progress import tracked
 from evoplan_cli.recipe import EvalMethod, PlantSection, Recipe
 from evoplan_cli.simulation.dataset import EPISODES_SCHEMA, EpisodeInfo, episode_row, ticks_table
 from evoplan_cli.simulation.executor import Controller, Episode, RetimedTiming, TimingSource, execute, full_speed
@@ -321,11 +322,11 @@ def run_episodes(
     workers = min(cell.recipe.eval.workers or cores(), len(tasks))
     if workers == 1:
         runner = EpisodeRunner(cell, model_dir, section, models)
-        results = [runner.run(*task) for task in tasks]
+        results = [runner.run(*task) for task in tracked(tasks, "eval", len(tasks), "runs")]
     else:  # fresh interpreters (no forked torch / CasADi state) that die with this one; each rebuilds the cell
         try:
             with WorkerPool(workers, _start_worker, (cell, model_dir, section, models)) as pool:
-                results = list(pool.map(_run_task, tasks))
+                results = list(tracked(pool.map(_run_task, tasks), "eval", len(tasks), "runs"))
         except BrokenProcessPool:
             raise RunFailure(
                 "an evaluation worker process died (killed, or out of memory); rerun, or with "

@@ -26,6 +26,7 @@ from evoplan_cli.planning.level import JointSubspace
 from evoplan_cli.planning.rrt import GeometricPlan, plan_joint_path
 from evoplan_cli.planning.scene import Workcell
 from evoplan_cli.plant.model import Plant
+from evoplan_cli.progress import tracked
 from evoplan_cli.recipe import Recipe, ToolPose
 from evoplan_cli.timing.parameterize import Trajectory, time_parameterize
 
@@ -192,7 +193,8 @@ class TransferPlanner:
 
     def pool(self) -> list[PlannedTransfer]:
         """Every query of the recipe, in plan_id order."""
-        return [self.plan(i, float(h)) for i, h in enumerate(obstacle_heights(self.recipe))]
+        heights = obstacle_heights(self.recipe)
+        return [self.plan(i, float(h)) for i, h in tracked(enumerate(heights), "plan", len(heights), "queries")]
 
 
 def trajectories_table(transfers: list[PlannedTransfer]) -> pa.Table:

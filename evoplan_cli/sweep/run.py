@@ -25,6 +25,7 @@ from evoplan_cli.data import FolderLock, atomic_write, publish, verify_manifest,
 from evoplan_cli.errors import InputError
 from evoplan_cli.evaluation.pipeline import train_and_evaluate
 from evoplan_cli.processes import WorkerPool, cores
+from evoplan_cli.progress import tracked
 from evoplan_cli.recipe import Recipe, load_recipe
 from evoplan_cli.sweep.grid import RunSpec
 
@@ -86,7 +87,8 @@ def _run_local(recipe_path: str, specs: list[RunSpec], sweep_dir: Path, workers:
         return [execute_run(recipe_path, spec, str(sweep_dir), cpus) for spec in specs]
     with WorkerPool(workers) as pool:
         n = len(specs)
-        return list(pool.map(execute_run, [recipe_path] * n, specs, [str(sweep_dir)] * n, [cpus] * n))
+        runs = pool.map(execute_run, [recipe_path] * n, specs, [str(sweep_dir)] * n, [cpus] * n)
+        return list(tracked(runs, "sweep", n, "runs"))
 
 
 def _run_ray(
