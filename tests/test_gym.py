@@ -160,6 +160,7 @@ def test_an_sb3_run_writes_a_run_folder_that_eval_accepts(tmp_path: Path, algori
     result = evoplan("eval", str(recipe), "--model", str(run), "--model", f"again={run}", "--out", str(out))
     assert result.returncode == 0, result.stderr
     episodes = pd.read_parquet(out / "episodes.parquet")
+    episodes = episodes[episodes.path_set == "meander"]  # the held-out transfers' runs come on top
     proposed, again = episodes[episodes.method == "proposed"], episodes[episodes.method == "again"]
     assert len(proposed) == len(again) == 3  # two trials and the paper's case
     assert proposed.actions.map(len).min() > 0

@@ -205,11 +205,13 @@ def test_eval_killed_after_writing_episodes_leaves_the_old_result_for_report_and
     code, _, err = evoplan_main("export", str(folder), "--out", str(tmp_path / "ros"))
     assert code == 0, err
     old_episodes = pd.read_parquet(folder / "episodes.parquet")
+    old_episodes = old_episodes[old_episodes.path_set == "meander"]  # the runs with ticks (none off the meander)
     assert len(list((tmp_path / "ros").glob("episode_*.yaml"))) == len(old_episodes)
 
     kill9(evoplan_paused("replaced:episodes.parquet", *args))  # past the commit: the new result, finished by report
     assert evoplan_main("report", str(folder))[0] == 0
     new_episodes = pd.read_parquet(folder / "episodes.parquet")
+    new_episodes = new_episodes[new_episodes.path_set == "meander"]
     assert len(new_episodes) > len(old_episodes)
     assert set(pd.read_parquet(folder / "ticks.parquet").episode_index) == set(new_episodes.episode_index)
     assert json.loads((folder / "summary.json").read_text())["trials"] == 3

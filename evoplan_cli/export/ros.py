@@ -96,13 +96,15 @@ def verify_executed(folder: Path) -> None:
 
 def read_executed(run_dir: Path) -> ExecutedDataset:
     """Read the episodes and ticks of ``run_dir`` (or its ``eval/``, checked against its manifest) and the
-    arm its recipe names."""
+    arm its recipe names; the episodes are those with ticks (an evaluation records the meander's, not the
+    held-out transfers')."""
     folder = dataset_folder(run_dir)
     verify_executed(folder)
     robot = recipe_robot(folder)
     episodes = read_table(folder / "episodes.parquet").to_pandas()
     ticks = read_table(folder / "ticks.parquet").to_pandas()
-    return ExecutedDataset(folder, load_plant(robot), episodes, ticks)
+    recorded = episodes["episode_index"].isin(ticks["episode_index"].unique())  # held-out runs keep no ticks
+    return ExecutedDataset(folder, load_plant(robot), episodes[recorded], ticks)
 
 
 def check_rate(rate_hz: float) -> None:
