@@ -100,7 +100,7 @@ def _cached(folder: Path, recipe: Recipe) -> bool:
     """Whether ``folder`` holds a pool planned from the same planning sections and seed."""
     try:
         stored = read_meta(folder)["recipe"]
-    except (OSError, ValueError, KeyError):
+    except (InputError, KeyError):  # no pool planned there yet, or not one of ours
         return False
     current = recipe.model_dump(mode="json")
     files = all((folder / name).is_file() for name in ("plans.parquet", "trajectories.parquet"))

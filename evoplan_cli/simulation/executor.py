@@ -191,12 +191,17 @@ class Execution:
         t_end = self._t_knot + piece.duration
         n_end = int(np.ceil(t_end / dt - 1e-9)) + (1 if last else 0)  # the last segment includes its end
         t = np.arange(self._tick, max(n_end, self._tick)) * dt
-        q, qd, qdd = piece.sample(t - self._t_knot)
-        if self.servo is not None:
-            q, qd, qdd = self.servo.track(q, qd, qdd)
-            if last:
-                q, qd, qdd, t = self._settle(q, qd, qdd, t)
-        readings = self.plant.step(q, qd, qdd) if len(t) else _slice(self.rest, 0)
+        s, sdot, sddot = piece.path_state(t - self._t_knot)
+        on_path = getattr(self.plant, "step_on_path", None) if self.servo is None else None
+        if on_path is not None and len(t):
+            readings, q, qd, qdd = on_path(piece.path, s, sdot, sddot)
+        else:
+            q, qd, qdd = piece.joint_state(s, sdot, sddot)
+            if self.servo is not None:
+                q, qd, qdd = self.servo.track(q, qd, qdd)
+                if last:
+                    q, qd, qdd, t = self._settle(q, qd, qdd, t)
+            readings = self.plant.step(q, qd, qdd) if len(t) else _slice(self.rest, 0)
         shear = np.abs(readings.force[:, :2]).max(axis=1)
         violated = bool(np.any(shear > settings.violation_n))
         fallen = (shear > settings.drop_n) | ~readings.attached

@@ -1,17 +1,21 @@
 """The plant interface of the executor: reset with a payload, then evaluate consecutive ticks.
 
 The executor knows nothing else about a plant. :class:`PinocchioStrutPlant` implements it with the rigid
-strut wrench of :mod:`evoplan_cli.plant`; an FMU plant (vendor model) implements the same protocol.
+strut wrench of :mod:`evoplan_cli.plant`; an FMU plant (vendor model) implements the same protocol. A plant
+may also offer ``step_on_path`` (:class:`PathStrutPlant`): ticks that follow a fixed joint path exactly
+(no servo model) given as path states, which the rigid plant evaluates a segment at a time.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 from typing import Protocol
+from weakref import WeakKeyDictionary
 
 import numpy as np
 
-from evoplan_cli.plant import Payload, Plant, mount_motion, wrench_from_motion
+from evoplan_cli.plant import MountMotion, Payload, Plant, mount_motion, wrench_from_motion
+from evoplan_cli.simulation.path_wrench import PathWrench, SplinePath
 from evoplan_cli.simulation.sensors import SensorChain
 
 
@@ -46,13 +50,32 @@ class StrutPlant(Protocol):
         """Evaluate n consecutive ticks of joint motion ((n, nq) arrays: rad, rad/s, rad/s^2)."""
 
 
-class PinocchioStrutPlant:
-    """Rigid strut on the Pinocchio arm, with the plant YAML's sensor model."""
+#: What ``step_on_path`` returns: the readings and the joint states q, qd, qdd (n, nq) of the ticks.
+PathTicks = tuple[TickReadings, np.ndarray, np.ndarray, np.ndarray]
 
-    def __init__(self, plant: Plant, dt: float = 1e-3) -> None:
+
+class PathStrutPlant(StrutPlant, Protocol):
+    """A strut plant that can also evaluate ticks on a joint path from their path states."""
+
+    def step_on_path(self, path: SplinePath, s: np.ndarray, sdot: np.ndarray, sddot: np.ndarray) -> PathTicks:
+        """Evaluate n consecutive ticks at q(s), q'(s) sdot, q'(s) sddot + q''(s) sdot^2 ((n,) arrays:
+        rad, rad/s, rad/s^2): the readings of :meth:`step` on those joint states, and the joint states."""
+
+
+class PinocchioStrutPlant:
+    """Rigid strut on the Pinocchio arm, with the plant YAML's sensor model.
+
+    ``step`` runs Pinocchio's forward kinematics at every tick (the exact reference); ``step_on_path``
+    evaluates the same ticks from the path's fitted wrench, mount motion and joint states
+    (:class:`PathWrench`, kept per path) unless ``exact`` is set, in which case it too goes through ``step``.
+    """
+
+    def __init__(self, plant: Plant, dt: float = 1e-3, exact: bool = False) -> None:
         self.plant = plant
         self.dt = dt
+        self.exact = exact
         self.sensors = SensorChain(plant.config.sensor, dt, seed=0)
+        self._path_wrench: WeakKeyDictionary[SplinePath, PathWrench] = WeakKeyDictionary()
 
     def reset(self, payload: Payload, q0: np.ndarray, seed: int) -> None:
         self.plant.set_payload(payload.mass_kg, payload.com_offset_m)
@@ -62,15 +85,37 @@ class PinocchioStrutPlant:
         self.sensors.reset(np.hstack([wrench.force[0], wrench.torque[0]]), motion.accel[0], seed)
 
     def step(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> TickReadings:
-        motion = mount_motion(self.plant, q, qd, qdd)
+        q, qd, qdd = (np.asarray(x, dtype=float) for x in (q, qd, qdd))
+        if len(q) > 1 and not qd.any() and not qdd.any() and (q == q[0]).all():  # at rest: one FK call
+            one = mount_motion(self.plant, q[:1], qd[:1], qdd[:1])
+            motion = MountMotion(
+                *(np.repeat(getattr(one, f), len(q), axis=0) for f in MountMotion.__dataclass_fields__)
+            )
+        else:
+            motion = mount_motion(self.plant, q, qd, qdd)
         wrench = wrench_from_motion(self.plant.payload_spatial_inertia(), motion)
-        measured, accel = self.sensors.read(np.hstack([wrench.force, wrench.torque]), motion.accel)
+        return self._read(np.hstack([wrench.force, wrench.torque]), motion.accel, motion.velocity)
+
+    def step_on_path(self, path: SplinePath, s: np.ndarray, sdot: np.ndarray, sddot: np.ndarray) -> PathTicks:
+        if self.exact:
+            q, dq_ds, d2q_ds2 = path.evaluate(s)
+            qd, qdd = dq_ds * sdot[:, None], dq_ds * sddot[:, None] + d2q_ds2 * (sdot**2)[:, None]
+            return self.step(q, qd, qdd), q, qd, qdd
+        fitted = self._path_wrench.get(path)
+        if fitted is None:
+            fitted = self._path_wrench[path] = PathWrench(self.plant, path)
+        out = fitted.evaluate(self.plant.payload_spatial_inertia(), s, sdot, sddot)
+        return self._read(out[:, :6], out[:, 6:9], out[:, 9:12]), out[:, 12:18], out[:, 18:24], out[:, 24:30]
+
+    def _read(self, wrench: np.ndarray, accel: np.ndarray, velocity: np.ndarray) -> TickReadings:
+        """Readings from the true (n, 6) wrench, (n, 3) classical acceleration and (n, 3) velocity."""
+        measured, measured_accel = self.sensors.read(wrench, accel)
         return TickReadings(
-            force=wrench.force,
-            torque=wrench.torque,
+            force=wrench[:, :3],
+            torque=wrench[:, 3:],
             measured_force=measured[:, :3],
             measured_torque=measured[:, 3:],
-            measured_accel=accel,
-            velocity=motion.velocity,
-            attached=np.ones(len(q), dtype=bool),
+            measured_accel=measured_accel,
+            velocity=velocity,
+            attached=np.ones(len(wrench), dtype=bool),
         )

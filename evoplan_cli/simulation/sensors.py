@@ -17,7 +17,8 @@ class LowPass:
     """First-order low-pass y_k = y_{k-1} + alpha (x_k - y_{k-1}), alpha = 1 - exp(-2 pi f_c dt).
 
     Vectorised over time: within a block of n ticks, y = L x + d y_0 with L the lower-triangular impulse
-    response (alpha (1-alpha)^(i-j)) and d = (1-alpha)^(i+1), so a block is one matrix product.
+    response (alpha (1-alpha)^(i-j)) and d = (1-alpha)^(i+1). A call filters all its blocks with one
+    batched product from rest, then carries each block's end state into the next.
     """
 
     def __init__(self, cutoff_hz: float, dt: float, channels: int) -> None:
@@ -36,12 +37,19 @@ class LowPass:
         """Filter (n, channels) samples, continuing from the last call."""
         if self.state is None:
             self.reset(x[0])
-        y = np.empty_like(x)
-        for start in range(0, len(x), _BLOCK):
-            block = x[start : start + _BLOCK]
-            n = len(block)
-            y[start : start + n] = self._impulse[:n, :n] @ block + np.outer(self._decay[:n], self.state)
-            self.state = y[start + n - 1].copy()
+        n = len(x)
+        if n == 0:
+            return np.empty_like(x)
+        blocks = -(-n // _BLOCK)
+        padded = np.zeros((blocks * _BLOCK, x.shape[1]))
+        padded[:n] = x
+        y = np.matmul(self._impulse, padded.reshape(blocks, _BLOCK, -1))  # from rest, block by block
+        state = self.state
+        for b in range(blocks):
+            y[b] += self._decay[:, None] * state
+            state = y[b, -1]
+        y = y.reshape(blocks * _BLOCK, -1)[:n]
+        self.state = y[-1].copy()
         return y
 
 
@@ -73,6 +81,7 @@ class SensorChain:
         self.ft_filter = LowPass(model.ft_cutoff_hz, dt, channels=6)
         self.accel_delay = Delay(int(round(model.accel_lag_s / dt)))
         self.rng = np.random.default_rng(seed)
+        self._noise_std = np.array([model.force_noise_std_n] * 3 + [model.torque_noise_std_nm] * 3)
 
     def reset(self, wrench0: np.ndarray, accel0: np.ndarray, seed: int) -> None:
         """Start at rest readings (the sensor has settled before the motion starts)."""
@@ -83,7 +92,6 @@ class SensorChain:
     def read(self, wrench: np.ndarray, accel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Measured (n,6) wrench and (n,3) acceleration for true values at consecutive ticks."""
         n = len(wrench)
-        noise_std = np.array([self.model.force_noise_std_n] * 3 + [self.model.torque_noise_std_nm] * 3)
-        measured_wrench = self.ft_filter(wrench) + self.rng.standard_normal((n, 6)) * noise_std
+        measured_wrench = self.ft_filter(wrench) + self.rng.standard_normal((n, 6)) * self._noise_std
         measured_accel = self.accel_delay(accel) + self.rng.standard_normal((n, 3)) * self.model.accel_noise_std_mps2
         return measured_wrench, measured_accel

@@ -206,7 +206,8 @@ class Trajectory:
         """Grid indices of the path knots that lie on this grid."""
         return self._knots()[1]
 
-    def _state(self, s: np.ndarray, sdot: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def joint_state(self, s: np.ndarray, sdot: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """q, qd, qdd (n, nq) at path states s (rad), sdot (rad/s), u = sddot (rad/s^2), each (n,)."""
         q, dq_ds, d2q_ds2 = self.path.evaluate(s)
         return q, dq_ds * sdot[:, None], dq_ds * u[:, None] + d2q_ds2 * (sdot**2)[:, None]
 
@@ -217,19 +218,23 @@ class Trajectory:
         """
         knots, index = self._knots()
         u = self.u_grid[np.minimum(index, len(self.u_grid) - 1)]
-        _, qd, qdd = self._state(self.s_grid[index], self.sdot_grid[index], u)
+        _, qd, qdd = self.joint_state(self.s_grid[index], self.sdot_grid[index], u)
         return self.t_grid[index], self.path.waypoints[knots], qd, qdd
 
     def sample(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """q, qd, qdd (n, nq) at ``times`` (n,) s, clipped to [0, duration]; at a grid time qdd is
         that of the interval starting there."""
+        return self.joint_state(*self.path_state(times))
+
+    def path_state(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """s (rad), sdot (rad/s) and u = sddot (rad/s^2), each (n,), at ``times`` (n,) s as in :meth:`sample`."""
         t = np.clip(np.atleast_1d(np.asarray(times, dtype=float)), 0.0, self.t_grid[-1])
         i = np.clip(np.searchsorted(self.t_grid, t, side="right") - 1, 0, len(self.u_grid) - 1)
         tau = t - self.t_grid[i]
         u, sdot_start = self.u_grid[i], self.sdot_grid[i]
         sdot = np.maximum(sdot_start + u * tau, 0.0)
         s = np.minimum(self.s_grid[i] + tau * (sdot_start + 0.5 * u * tau), self.s_grid[i + 1])
-        return self._state(s, sdot, u)
+        return s, sdot, u
 
 
 def _limit(name: str, value: np.ndarray, nq: int) -> np.ndarray:
