@@ -36,6 +36,7 @@ from evoplan_cli.timing.actions import ActionSpace
 from evoplan_cli.timing.retime import Retimer
 
 G = float(np.linalg.norm(GRAVITY))  # m/s^2
+MAX_CACHED_PLANS = 1024  # per transfer: (waypoint, path velocity) pairs whose preview is kept
 PREVIEW_BLOCKS = 5  # blocks of one value per action: shear now, least of the next segment, time cost, both excesses
 
 
@@ -67,24 +68,47 @@ class PlanPreview:
         original = retimer.original
         knot_times = original.t_grid[original.knot_index]
         self.planned_segment_times, self.planned_time = np.diff(knot_times), float(knot_times[-1])
+        self._plans: dict[tuple[int, float], np.ndarray] = {}  # (k, sdot) -> the preview without the load
 
     def features(self, k: int, sdot: float, rest_force: np.ndarray) -> np.ndarray:
         """(5 x actions,) the preview at waypoint k with path velocity ``sdot`` (rad/s), the shears in newtons
         for the load of the measured force at rest ``rest_force`` (3,) N."""
-        now = [self.retimer.segment(k, sdot, c) for c in self.scales]
-        if k + 1 < self.retimer.n_segments:
-            after = [
-                min(self.shear.segment_peak(self.retimer.segment(k + 1, s.sdot_end, c)) for c in self.scales)
-                for s in now
-            ]
-        else:
-            after = [0.0] * len(now)
+        n = len(self.scales)
+        plan = self._plans.get((k, sdot))
+        if plan is None:
+            plan = self._plan(k, sdot)
+            if len(self._plans) < MAX_CACHED_PLANS:
+                self._plans[(k, sdot)] = plan
         load_kg = float(np.linalg.norm(rest_force)) / G
-        shear_now = load_kg * np.array([self.shear.segment_peak(s) for s in now])
-        shear_after = load_kg * np.array(after)
-        cost = [(s.duration - self.planned_segment_times[k]) / self.planned_time for s in now]
+        shear_now, shear_after = load_kg * plan[:n], load_kg * plan[n : 2 * n]
         excess = np.maximum(0.0, np.concatenate([shear_now, shear_after]) - self.limit_n)
-        return np.concatenate([shear_now, shear_after, cost, excess])
+        return np.concatenate([shear_now, shear_after, plan[2 * n :], excess])
+
+    def _plan(self, k: int, sdot: float) -> np.ndarray:
+        """(3 x actions,) the payload-independent part at waypoint k: segment k's peak shear per kg under each
+        action, the least of segment k+1's after it, and the time cost; every action's segments re-timed at
+        once (:meth:`~evoplan_cli.timing.retime.Retimer.profiles`, exactly as ``Retimer.segment``)."""
+        retimer, scales = self.retimer, np.array(self.scales)
+        n = len(scales)
+        now = retimer.profiles(k, np.full(n, float(sdot) ** 2), scales)
+        if k + 1 < retimer.n_segments:
+            sdot_end = np.sqrt(np.maximum(now[:, -1], 0.0))
+            after = retimer.profiles(k + 1, np.repeat(sdot_end, n) ** 2, np.tile(scales, n))
+            least_after = self._peaks(k + 1, after).reshape(n, n).min(axis=1)
+        else:
+            least_after = np.zeros(n)
+        start, stop = retimer.grid.knot_index[k], retimer.grid.knot_index[k + 1]
+        sdot_grid = np.sqrt(np.maximum(now, 0.0))
+        interval_time = 2.0 * np.diff(retimer.grid.s[start : stop + 1]) / (sdot_grid[:, :-1] + sdot_grid[:, 1:])
+        duration = np.cumsum(interval_time, axis=1)[:, -1]
+        cost = (duration - self.planned_segment_times[k]) / self.planned_time
+        return np.concatenate([self._peaks(k, now), least_after, cost])
+
+    def _peaks(self, k: int, x_grid: np.ndarray) -> np.ndarray:
+        """(m,) peak shear per kg of m profiles (m, n+1) of segment k, as ``ShearConstraint.segment_peak``."""
+        start, stop = self.retimer.grid.knot_index[k], self.retimer.grid.knot_index[k + 1]
+        u_grid = np.diff(x_grid, axis=1) / (2.0 * self.retimer.grid.delta[start:stop])
+        return self.shear.interval_peaks(int(start), x_grid, u_grid).max(axis=1)
 
     def advance(self, k: int, sdot: float, scale: float) -> float:
         """The path velocity at waypoint k+1 after segment k at ``scale`` (what the executor will run)."""

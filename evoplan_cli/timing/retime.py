@@ -98,6 +98,7 @@ class Retimer:
         self._knot_index = self.grid.knot_index.tolist()
         self._delta = self.grid.delta
         self._limits: dict[float, ScaledLimits] = {}
+        self._row_arrays: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self._full = self.limits(1.0)
         self._full_x_acceleration = (self._base_scale * self.constraints.x_acceleration).tolist()
         self.original = trajectory_from_rest(self._full, self.grid)
@@ -151,6 +152,60 @@ class Retimer:
         x_grid = np.array(profile)
         u_grid = np.diff(x_grid) / (2.0 * self._delta[start:stop])
         return Segment(self.path, self.grid.s[start : stop + 1], x_grid, u_grid, k, scale, np.array(applied))
+
+    def profiles(self, k: int, x_start: np.ndarray, scales: np.ndarray) -> np.ndarray:
+        """(m, n+1) x = sdot^2 of segment k (n grid intervals) for m (start x, scale) pairs at once: row j is
+        exactly ``segment(k, sqrt(x_start[j]), scales[j]).x_grid``, the same operations elementwise."""
+        if not 0 <= k < self.n_segments:
+            raise ValueError(f"segment {k}: the path has segments 0..{self.n_segments - 1}")
+        scales = np.asarray(scales, dtype=float)
+        if np.any((scales <= 0.0) | (scales > 1.0)):
+            raise ValueError(f"scales {scales}: need values in (0, 1]")
+        start, stop = self._knot_index[k], self._knot_index[k + 1]
+        x = np.asarray(x_start, dtype=float)
+        x_max = self._full.x_max[start]
+        if np.any(x > x_max * (1.0 + STATE_TOLERANCE) + STATE_TOLERANCE):
+            sdot, sdot_max = math.sqrt(float(x.max())), math.sqrt(x_max)
+            raise ValueError(f"sdot {sdot:.6g} rad/s at knot {k} is above the controllable {sdot_max:.6g}")
+        x = np.minimum(x, x_max)
+        reduced = np.array([self._x_max_row(float(c), start, stop) for c in scales])  # (m, n+1) X^c
+        base = self._base_scale[start:stop]
+        scaled = scales[:, None] * base  # (m, n) the c of each interval, as ScaledLimits holds it
+        p_rows, g_rows = self._rows(start, stop)  # (n, M)
+        full_next = np.array(self._full.x_max[start + 1 : stop + 1])
+        x_acceleration = np.array(self._full_x_acceleration[start:stop])
+        profile = np.empty((len(x), stop - start + 1))
+        profile[:, 0] = x
+        for j in range(stop - start):
+            p, g = p_rows[j], g_rows[j]
+            c = scaled[:, j]
+            lowest = (p + g * (x / c)[:, None]).min(axis=1)
+            greedy = np.maximum(0.0, np.minimum(reduced[:, j + 1], c * lowest))
+            braking = x > reduced[:, j]
+            if braking.any():
+                gx = g * x[:, None]
+                needed = ((gx - full_next[j]) / p).max(axis=1) / base[j]
+                sigma = np.minimum(1.0, np.maximum(np.maximum(scales, x / x_acceleration[j]), needed))
+                c_brake = (sigma * base[j])[:, None]
+                low = (gx - c_brake * p).max(axis=1)
+                high = np.minimum(full_next[j], (gx + c_brake * p).min(axis=1))
+                greedy = np.where(braking, np.minimum(np.maximum(low, reduced[:, j + 1]), high), greedy)
+            x = profile[:, j + 1] = greedy
+        return profile
+
+    def _x_max_row(self, scale: float, start: int, stop: int) -> np.ndarray:
+        return np.array(self.limits(scale).x_max[start : stop + 1])
+
+    def _rows(self, start: int, stop: int) -> tuple[np.ndarray, np.ndarray]:
+        """(n, M) the rows p, g of the intervals start..stop-1 as arrays (cached per segment)."""
+        rows = self._row_arrays.get(start)
+        if rows is None:
+            constraints = self.constraints
+            rows = self._row_arrays[start] = (
+                np.array(constraints.p_rows[start:stop]),
+                np.array(constraints.g_rows[start:stop]),
+            )
+        return rows
 
     def segment(self, k: int, sdot_k: float, scale: float) -> Segment:
         """Re-time segment k -> k+1 from path velocity ``sdot_k`` (rad/s) at knot k with acceleration ``scale``."""

@@ -53,12 +53,12 @@ class ShearConstraint:
         return cls(a=shear(zero, dq) - c, b=shear(dq, ddq) - c, c=c, knot_index=grid.knot_index)
 
     def interval_peaks(self, start: int, x: np.ndarray, u: np.ndarray) -> np.ndarray:
-        """(n,) peak max(|F_x|, |F_y|) (N) on the n intervals from grid index ``start``, with path
-        states x = sdot^2 (n+1,) (rad/s)^2 and controls u = sddot (n,) rad/s^2."""
-        i = start + np.arange(len(u))
-        begin = self.c[i] + self.a[i] * u[:, None] + self.b[i] * x[:-1, None]
-        end = self.c[i + 1] + self.a[i + 1] * u[:, None] + self.b[i + 1] * x[1:, None]
-        return np.maximum(np.abs(begin).max(axis=1), np.abs(end).max(axis=1))
+        """(..., n) peak max(|F_x|, |F_y|) (N) on the n intervals from grid index ``start``, with path
+        states x = sdot^2 (..., n+1) (rad/s)^2 and controls u = sddot (..., n) rad/s^2 (leading axes: a batch)."""
+        i = start + np.arange(u.shape[-1])
+        begin = self.c[i] + self.a[i] * u[..., None] + self.b[i] * x[..., :-1, None]
+        end = self.c[i + 1] + self.a[i + 1] * u[..., None] + self.b[i + 1] * x[..., 1:, None]
+        return np.maximum(np.abs(begin).max(axis=-1), np.abs(end).max(axis=-1))
 
     def segment_peak(self, segment: Segment) -> float:
         """Peak shear of one retimed segment, N."""
