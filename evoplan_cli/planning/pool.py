@@ -167,7 +167,10 @@ class TransferPlanner:
                 ends.append(self._ik(pose, positions[name], planning_scene.is_valid, rng))
             except IKError as e:
                 return PlannedTransfer(*query, GeometricPlan("failed", f"{name}: {e}", planner, 0.0))
-        plan = plan_joint_path(scene, planning_scene, *ends, recipe.planning, self.lower, self.upper, seed, self.space)
+        clearance = self.workcell.clearance_scene(obstacle_height_m)
+        plan = plan_joint_path(
+            scene, planning_scene, *ends, recipe.planning, self.lower, self.upper, seed, self.space, clearance
+        )
         if plan.path is None:
             return PlannedTransfer(*query, plan)
         timing = recipe.timing

@@ -45,6 +45,10 @@ from evoplan_cli.timing.path import JointPath
 ou.setLogLevel(ou.LOG_NONE)
 
 MAX_REFINEMENTS = 8
+CLEARANCE_TOLERANCE_M = 1e-4  # distances below this count as contact (coal's distance accuracy is far finer)
+CLEARANCE_WINDOW = 256  # samples tried after each distance query
+CLEARANCE_MIN_SKIP = 4  # at most this many samples proven free: check exactly for a while instead
+CLEARANCE_EXACT_RUN = 32  # samples then checked one by one before the next distance query
 
 
 @dataclass(frozen=True)
@@ -71,13 +75,49 @@ def dense_samples(path: JointPath, lever_arms: np.ndarray, step_m: float) -> tup
         n = int(np.ceil(n * 1.2 * largest / step_m))
 
 
-def first_invalid(scene: Scene, path: JointPath, step_m: float, lower: np.ndarray, upper: np.ndarray) -> float | None:
-    """The first path parameter s where the spline leaves the joint box or collides, else None."""
+def first_invalid(
+    scene: Scene,
+    path: JointPath,
+    step_m: float,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    clearance: Scene | None = None,
+) -> float | None:
+    """The first path parameter s where the spline leaves the joint box or collides, else None.
+
+    Every dense sample is checked on ``scene``'s meshes, except those that ``clearance`` (a scene whose
+    bodies contain the meshes, e.g. their convex hulls, with the same pairs) proves free: from a sample
+    q_i with pair distances d, a later sample q_j is free when ``pair_lever_arms() . |q_j - q_i|`` stays
+    below d - ``CLEARANCE_TOLERANCE_M`` for every pair. Skipping only proven-free samples, the result
+    is that of checking every sample.
+    """
     s, q = dense_samples(path, scene.geometry_lever_arms(), step_m)
     outside = np.any((q < lower) | (q > upper), axis=1)
-    for si, qi, out in zip(s, q, outside):
-        if out or not scene.is_valid(qi):
-            return float(si)
+    if clearance is None:
+        for si, qi, out in zip(s, q, outside):
+            if out or not scene.is_valid(qi):
+                return float(si)
+        return None
+    arms = clearance.pair_lever_arms()
+    i, exact_until = 0, 0
+    while i < len(s):
+        if outside[i]:
+            return float(s[i])
+        if i >= exact_until:
+            margin = clearance.pair_distances(q[i]) - CLEARANCE_TOLERANCE_M
+            if margin.min() > 0.0:  # q[i] is free; so is every following sample within the margins
+                free = np.all(np.abs(q[i + 1 : i + 1 + CLEARANCE_WINDOW] - q[i]) @ arms.T < margin, axis=1)
+                stop = i + 1 + (len(free) if free.all() else int(np.argmin(free)))
+                if np.any(outside[i + 1 : stop]):
+                    return float(s[i + 1 + int(np.argmax(outside[i + 1 : stop]))])
+                if stop - i <= CLEARANCE_MIN_SKIP:  # close to contact: check one by one for a while
+                    exact_until = stop + CLEARANCE_EXACT_RUN
+                i = stop
+                continue
+            exact_until = i + CLEARANCE_EXACT_RUN
+        if not scene.is_valid(q[i]):
+            return float(s[i])
+        i += 1
     return None
 
 
@@ -96,13 +136,19 @@ def subdivide_around(waypoints: np.ndarray, knots: np.ndarray, s: float) -> np.n
 
 
 def verified_spline(
-    scene: Scene, polyline: np.ndarray, step_m: float, lower: np.ndarray, upper: np.ndarray
+    scene: Scene,
+    polyline: np.ndarray,
+    step_m: float,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    clearance: Scene | None = None,
 ) -> tuple[JointPath | None, float | None]:
     """The spline through the collision-free ``polyline`` (K, nq), re-checked every ``step_m`` of
-    robot motion and refined where it leaves free space: (path, None), or (None, last bad s)."""
+    robot motion and refined where it leaves free space: (path, None), or (None, last bad s).
+    ``clearance``: see :func:`first_invalid`."""
     for _ in range(MAX_REFINEMENTS + 1):
         path = JointPath(polyline)
-        s_bad = first_invalid(scene, path, step_m, lower, upper)
+        s_bad = first_invalid(scene, path, step_m, lower, upper, clearance)
         if s_bad is None:
             return path, None
         polyline = subdivide_around(polyline, path.knots, s_bad)
@@ -144,9 +190,11 @@ def solve_polyline(
     ompl_space = _space(*space.bounds(lower, upper))
     setup = og.SimpleSetup(ompl_space)
 
-    def valid(state: ob.State) -> bool:
-        q = space.joints(np.array(state[0:m]))
-        return bool(np.all((q >= lower) & (q <= upper))) and planning_scene.is_valid(q)
+    offset, basis_t, is_valid = space.offset, space.basis.T, planning_scene.is_valid
+
+    def valid(state: ob.State) -> bool:  # JointSubspace.joints and the box, inlined: called ~10^4 times a query
+        q = offset + np.array(state[0:m]) @ basis_t
+        return bool((q >= lower).all() and (q <= upper).all()) and is_valid(q)
 
     setup.setStateValidityChecker(valid)
     info = setup.getSpaceInformation()
@@ -179,10 +227,12 @@ def plan_joint_path(
     upper: np.ndarray,
     seed: int,
     space: JointSubspace | None = None,
+    clearance: Scene | None = None,
 ) -> GeometricPlan:
     """Plan from ``start`` to ``goal`` (rad) inside [lower, upper] in ``planning_scene`` (conservative,
     grown by half of ``config.max_motion_step_m``), among the configurations of ``space`` (default
-    all; start and goal must lie in it); the spline is verified densely in ``scene``."""
+    all; start and goal must lie in it); the spline is verified densely in ``scene`` (skipping the
+    samples that ``clearance`` proves free, :func:`first_invalid`)."""
     for name, q in (("start", start), ("goal", goal)):
         if np.any(q < lower) or np.any(q > upper):
             return GeometricPlan("failed", f"{name} configuration outside the planning box", config.planner, 0.0)
@@ -194,7 +244,7 @@ def plan_joint_path(
     if polyline is None:
         reason = f"no path within {config.time_limit_s:g} s ({status.lower()})"
         return GeometricPlan("failed", reason, config.planner, solve_time)
-    path, s_bad = verified_spline(scene, polyline, config.verify_step_m, lower, upper)
+    path, s_bad = verified_spline(scene, polyline, config.verify_step_m, lower, upper, clearance)
     if path is None:
         reason = f"spline leaves free space at s = {s_bad:.3f} rad after {MAX_REFINEMENTS} refinements"
         return GeometricPlan("failed", reason, config.planner, solve_time)

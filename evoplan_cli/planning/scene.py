@@ -124,6 +124,43 @@ class Scene:
             if result.isCollision()
         ]
 
+    def pair_distances(self, q: np.ndarray) -> np.ndarray:
+        """(pairs,) m: the distance of every collision pair at q (coal; <= 0 when they touch)."""
+        pin.computeDistances(self.plant.model, self.data, self.geometry_model, self.geometry_data, q)
+        return np.array([result.min_distance for result in self.geometry_data.distanceResults])
+
+    def pair_lever_arms(self) -> np.ndarray:
+        """(pairs, nq) m/rad: for each collision pair, a bound on how much its distance changes for a joint
+        step, |d distance| <= arms . |dq|.
+
+        Joints that move both bodies rigidly (their common support) leave the distance unchanged; every
+        other joint j moves a body X it supports by at most |dq_j| times the distance from joint j's origin
+        to X's farthest point (joint offsets down the tree plus X's radius about its own joint, as in
+        :meth:`geometry_lever_arms`). Environment bodies do not move.
+        """
+        model, objects = self.plant.model, self.geometry_model.geometryObjects
+        radius = []
+        for obj in objects:
+            obj.geometry.computeLocalAABB()
+            box = obj.geometry.aabb_local
+            corner = np.maximum(np.abs(box.min_), np.abs(box.max_))
+            radius.append(np.linalg.norm(obj.placement.translation) + np.linalg.norm(corner))
+        reach = np.zeros((len(objects), model.nq))  # per body: joint j's lever on it, 0 off its support
+        for n, obj in enumerate(objects):
+            if obj.name in self.environment:
+                continue
+            path, k = radius[n], obj.parentJoint
+            while k > 0:
+                reach[n, model.joints[k].idx_q] = path
+                path += np.linalg.norm(model.jointPlacements[k].translation)
+                k = model.parents[k]
+        arms = np.empty((len(self.geometry_model.collisionPairs), model.nq))
+        for i, pair in enumerate(self.geometry_model.collisionPairs):
+            a, b = reach[pair.first], reach[pair.second]
+            common = (a > 0) & (b > 0)
+            arms[i] = np.where(common, 0.0, a + b)
+        return arms
+
     def geometry_lever_arms(self) -> np.ndarray:
         """(nq,) m: for each joint, an upper bound on the distance from its axis to any robot or payload point.
 
@@ -213,6 +250,10 @@ class Workcell:
 
     def scene(self, obstacle_height_m: float) -> Scene:
         return build_scene(self.plant, self.config, obstacle_height_m, self.meshes)
+
+    def clearance_scene(self, obstacle_height_m: float) -> Scene:
+        """The convex hulls without margin: their pair distances are lower bounds of the meshes'."""
+        return build_scene(self.plant, self.config, obstacle_height_m, self.hulls)
 
     def planning_scene(self, obstacle_height_m: float) -> Scene:
         return build_scene(self.plant, self.config, obstacle_height_m, self.hulls, self.margin_m)
