@@ -13,6 +13,10 @@ episode on a path, which includes fitting that path's series.
 
 from __future__ import annotations
 
+import os
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # as evoplan_cli sets it, before numpy loads (mujoco imports it)
+
 import argparse
 import json
 import re

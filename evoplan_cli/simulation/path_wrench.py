@@ -178,18 +178,24 @@ class PathWrench:
         parameters = body.toDynamicParameters()
         if not np.array_equal(parameters, self._parameters):
             self._parameters, self._contracted = parameters, {}
-        knots = self.path.knots
+        knots, top = self.path.knots, len(self.path.knots) - 2
         s = np.asarray(s, dtype=float)
         multipliers = np.stack([np.ones_like(s), sddot, sdot * sdot, sdot], axis=1)
-        segment = np.searchsorted(knots, s, side="right") - 1
-        first, last = max(int(segment.min()), 0), min(int(segment.max()), len(knots) - 2)
-        values = np.empty((len(s), TERMS, OUTPUTS))
-        for k in range(first, last + 1):
-            rows = slice(None) if first == last else (segment == k) | ((k == first) & (segment < k))
-            if first != last and k == last:
-                rows |= segment > k
-            series = self._segment_series(k)
-            a, b = knots[k], knots[k + 1]
-            x = np.clip((2.0 * s[rows] - (a + b)) / (b - a), -1.0, 1.0)
-            values[rows] = (_basis(x, len(series) - 1) @ series).reshape(-1, TERMS, OUTPUTS)
-        return np.einsum("nt,nto->no", multipliers, values)
+        low = min(max(int(np.searchsorted(knots, s.min(), side="right")) - 1, 0), top)
+        high = min(max(int(np.searchsorted(knots, s.max(), side="left")) - 1, 0), top)
+        if high <= low:  # every tick on spline segment ``low`` (its end knots included): one product
+            values = self._segment_values(low, s)
+        else:
+            segment = np.clip(np.searchsorted(knots, s, side="right") - 1, 0, top)
+            values = np.empty((len(s), TERMS * OUTPUTS))
+            for k in np.unique(segment).tolist():
+                rows = segment == k
+                values[rows] = self._segment_values(k, s[rows])
+        return np.einsum("nt,nto->no", multipliers, values.reshape(-1, TERMS, OUTPUTS))
+
+    def _segment_values(self, k: int, s: np.ndarray) -> np.ndarray:
+        """(n, TERMS OUTPUTS) the contracted series of spline segment k at ``s`` (n,) inside it."""
+        series = self._segment_series(k)
+        a, b = self.path.knots[k], self.path.knots[k + 1]
+        x = np.clip((2.0 * s - (a + b)) / (b - a), -1.0, 1.0)
+        return _basis(x, len(series) - 1) @ series
