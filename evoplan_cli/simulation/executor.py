@@ -3,7 +3,9 @@
 The motion is streamed one path segment at a time (paper Fig. 4): at each waypoint k the controller
 reads the 24 sensor features and picks the acceleration scale of segment k -> k+1; the timing source
 (the windowed retimer, or a fixed trajectory for the baselines) returns that segment; its ticks are
-interpolated, optionally passed through a joint servo model, and evaluated by the plant. Events: a
+interpolated, optionally passed through a joint servo model, and evaluated by the plant (without a servo,
+a plant with ``step_on_path`` gets the ticks' path states and returns their joint states too: the rigid
+plant evaluates the whole segment from per-path series, see :mod:`~evoplan_cli.simulation.path_wrench`). Events: a
 segment *violates* when |F_x| or |F_y| of the physical strut force exceeds ``violation_n``; the object
 *drops* at the first tick beyond ``drop_n`` (or when the plant reports it detached) and the run ends there.
 
