@@ -31,8 +31,8 @@ import pinocchio as pin
 from evoplan_cli.plant import GRAVITY, Plant
 from evoplan_cli.plant.strut_wrench import cross
 
-TAIL_TOLERANCE = 1e-13  # relative to the largest coefficient of the spline segment
-DEGREES = (11, 15, 23, 31, 47, 63)  # tried in turn on each spline segment
+TAIL_TOLERANCE = 1e-11  # relative to the largest coefficient of the spline segment (forces to ~1e-9 N)
+DEGREES = (7, 11, 15, 23, 31, 47, 63)  # tried in turn on each spline segment
 TERMS = 4  # multipliers 1, sddot, sdot^2, sdot
 OUTPUTS = 30  # force (3) N, torque (3) N m, acceleration (3) m/s^2, velocity (3) m/s, q, qd, qdd (6 each)
 # The payload-independent coefficients: (term, first output) of each 3- or 6-wide block, in storage order.
@@ -140,8 +140,9 @@ def _basis(x: np.ndarray, degree: int) -> np.ndarray:
     basis = np.empty((degree + 1, len(x)))
     basis[0] = 1.0
     basis[1] = x
+    twice = 2.0 * x
     for j in range(2, degree + 1):
-        np.multiply(2.0 * x, basis[j - 1], out=basis[j])
+        np.multiply(twice, basis[j - 1], out=basis[j])
         basis[j] -= basis[j - 2]
     return basis.T
 
@@ -180,7 +181,9 @@ class PathWrench:
             self._parameters, self._contracted = parameters, {}
         knots, top = self.path.knots, len(self.path.knots) - 2
         s = np.asarray(s, dtype=float)
-        multipliers = np.stack([np.ones_like(s), sddot, sdot * sdot, sdot], axis=1)
+        multipliers = np.empty((len(s), TERMS))
+        multipliers[:, 0], multipliers[:, 1], multipliers[:, 3] = 1.0, sddot, sdot
+        np.multiply(sdot, sdot, out=multipliers[:, 2])
         low = min(max(int(np.searchsorted(knots, s.min(), side="right")) - 1, 0), top)
         high = min(max(int(np.searchsorted(knots, s.max(), side="left")) - 1, 0), top)
         if high <= low:  # every tick on spline segment ``low`` (its end knots included): one product

@@ -228,8 +228,8 @@ class Trajectory:
 
     def path_state(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """s (rad), sdot (rad/s) and u = sddot (rad/s^2), each (n,), at ``times`` (n,) s as in :meth:`sample`."""
-        t = np.clip(np.atleast_1d(np.asarray(times, dtype=float)), 0.0, self.t_grid[-1])
-        i = np.clip(np.searchsorted(self.t_grid, t, side="right") - 1, 0, len(self.u_grid) - 1)
+        t = np.minimum(np.maximum(np.atleast_1d(np.asarray(times, dtype=float)), 0.0), self.t_grid[-1])
+        i = np.minimum(np.maximum(np.searchsorted(self.t_grid, t, side="right") - 1, 0), len(self.u_grid) - 1)
         tau = t - self.t_grid[i]
         u, sdot_start = self.u_grid[i], self.sdot_grid[i]
         sdot = np.maximum(sdot_start + u * tau, 0.0)

@@ -83,8 +83,8 @@ class JointPath:
 
         Returns arrays of shape ``s.shape + (nq,)``.
         """
-        s = np.clip(np.asarray(s, dtype=float), 0.0, self.knots[-1])
-        segment = np.clip(np.searchsorted(self.knots, s, side="right") - 1, 0, len(self._h) - 1)
+        s = np.minimum(np.maximum(np.asarray(s, dtype=float), 0.0), self.knots[-1])  # np.clip, without its overhead
+        segment = np.minimum(np.maximum(np.searchsorted(self.knots, s, side="right") - 1, 0), len(self._h) - 1)
         t = (s - self.knots[segment])[..., None]
         c1, c2, c3 = self._c1[segment], self._c2[segment], self._c3[segment]
         q = self._c0[segment] + t * (c1 + t * (c2 + t * c3))
