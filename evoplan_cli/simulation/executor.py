@@ -3,7 +3,9 @@
 The motion is streamed one path segment at a time (paper Fig. 4): at each waypoint k the controller
 reads the 24 sensor features and picks the acceleration scale of segment k -> k+1; the timing source
 (the windowed retimer, or a fixed trajectory for the baselines) returns that segment; its ticks are
-interpolated, optionally passed through a joint servo model, and evaluated by the plant. Events: a
+interpolated, optionally passed through a joint servo model, and evaluated by the plant (without a servo,
+a plant with ``step_on_path`` gets the ticks' path states and returns their joint states too: the rigid
+plant evaluates the whole segment from per-path series, see :mod:`~evoplan_cli.simulation.path_wrench`). Events: a
 segment *violates* when |F_x| or |F_y| of the physical strut force exceeds ``violation_n``; the object
 *drops* at the first tick beyond ``drop_n`` (or when the plant reports it detached) and the run ends there.
 
@@ -193,12 +195,17 @@ class Execution:
         t_end = self._t_knot + piece.duration
         n_end = int(np.ceil(t_end / dt - 1e-9)) + (1 if last else 0)  # the last segment includes its end
         t = np.arange(self._tick, max(n_end, self._tick)) * dt
-        q, qd, qdd = piece.sample(t - self._t_knot)
-        if self.servo is not None:
-            q, qd, qdd = self.servo.track(q, qd, qdd)
-            if last:
-                q, qd, qdd, t = self._settle(q, qd, qdd, t)
-        readings = self.plant.step(q, qd, qdd) if len(t) else _slice(self.rest, 0)
+        s, sdot, sddot = piece.path_state(t - self._t_knot)
+        on_path = getattr(self.plant, "step_on_path", None) if self.servo is None else None
+        if on_path is not None and len(t):
+            readings, q, qd, qdd = on_path(piece.path, s, sdot, sddot)
+        else:
+            q, qd, qdd = piece.joint_state(s, sdot, sddot)
+            if self.servo is not None:
+                q, qd, qdd = self.servo.track(q, qd, qdd)
+                if last:
+                    q, qd, qdd, t = self._settle(q, qd, qdd, t)
+            readings = self.plant.step(q, qd, qdd) if len(t) else _slice(self.rest, 0)
         shear = np.abs(readings.force[:, :2]).max(axis=1)
         violated = bool(np.any(shear > settings.violation_n))
         fallen = (shear > settings.drop_n) | ~readings.attached
