@@ -4,7 +4,8 @@
 
 - ``cell.plant``: the arm's Pinocchio model (kinematics; nobody attaches a payload to it);
 - ``cell.settings``: the executor's settings (``execution`` and ``limits``);
-- ``cell.actions``: the action space of the per-waypoint policy (the paper's six reductions);
+- ``cell.actions``: the action space of the per-waypoint policy (``train.method``: the paper's six
+  reductions, or the ``shear-budget`` fractions of the violation limit);
 - ``cell.worst_case``: the heaviest payload of the plant's payload definition (``speed-adjust-worst-case``);
 - ``cell.strut_plant(section)``: a fresh executor plant (the rigid Pinocchio strut or the FMU, each with
   its own Pinocchio model, so that no two share a payload) of ``plant`` or ``eval.plant``;
@@ -69,7 +70,7 @@ class Cell:
             recipe,
             plant,
             ExecutionSettings.from_sections(recipe.execution, recipe.limits),
-            PAPER_ACTIONS,
+            PAPER_ACTIONS if recipe.train.method == "proposed" else ActionSpace(recipe.train.budget_fractions),
             Payload(plant.payload_config.mass_range_kg[1]),
         )
 

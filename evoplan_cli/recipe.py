@@ -189,6 +189,26 @@ class ExecutionSection(Section):
     """The joint servo model; null = ideal tracking."""
 
 
+class PlantRandomization(Section):
+    """Per-episode draws of the training plant's parameters (``train.randomize``; needs ``plant.kind:
+    fmu``): each episode draws every factor and value uniformly in its range, seeded by the training
+    seed, and ``train_log.parquet`` records the draws. Factors multiply the FMU's nominal values (its
+    defaults, or ``plant.parameters``)."""
+
+    stiffness_factor: Annotated[Interval, Ordered("1", strict=True, minimum=1e-3)] = (0.3, 3.0)
+    """Range of the factor on the cup's stiffnesses (lateral, axial, tilt); drawn log-uniformly."""
+    damping_factor: Annotated[Interval, Ordered("1", minimum=1e-3)] = (0.5, 2.0)
+    """Range of the factor on the cup's dampings (lateral, axial, tilt); drawn log-uniformly."""
+    friction_coefficient: Annotated[Interval, Ordered("1", minimum=1e-3)] = (0.4, 0.6)
+    """Range of the cup's friction coefficient."""
+    force_noise_std_n: Annotated[Interval, Ordered("N")] = (0.1, 0.4)
+    """Range of the F/T force noise standard deviation, N (the torque noise scales with it)."""
+    sensor_cutoff_hz: Annotated[Interval, Ordered("Hz", minimum=1.0)] = (50.0, 200.0)
+    """Range of the F/T low-pass cutoff, Hz (the sensor's lag, 1 / (2 pi f_c))."""
+    rigid_share: Annotated[Real, Field(ge=0, le=1)] = 0.0
+    """Fraction of the episodes on the rigid Pinocchio strut instead (the stiff limit of the cup), [0, 1]."""
+
+
 class TrainSection(Section):
     """Learning (paper III-B, III-D): a recurrent DQN trained on waypoint-level episodes.
 
@@ -200,6 +220,14 @@ class TrainSection(Section):
     ``T_original / T_executed - 1`` at the end, -``drop_penalty`` on a drop.
     """
 
+    method: Literal["proposed", "shear-budget"] = "proposed"
+    """``proposed``: the paper's method (six acceleration reductions per waypoint); ``shear-budget``: a
+    shear budget per waypoint, a fraction of ``limits.violation_n`` that a force-constrained retiming
+    enforces for the load identified at rest (:mod:`~evoplan_cli.learning.budget`)."""
+    budget_fractions: list[Fraction] = [1.0, 0.95, 0.9, 0.85, 0.8, 0.75, 0.7, 0.65, 0.6, 0.55]
+    """The actions of ``shear-budget``: budget fractions of ``limits.violation_n``, largest first, (0, 1]."""
+    randomize: PlantRandomization | None = None
+    """Per-episode randomization of the training plant (null: the recipe's plant as it is)."""
     episodes: Integer = Field(2000, ge=1)
     """Training episodes."""
     seed: Seed | None = None
@@ -267,6 +295,8 @@ class TrainSection(Section):
     def _schedule(self) -> "TrainSection":
         if self.epsilon_end > self.epsilon_start:
             raise ValueError("epsilon_end must be <= epsilon_start")
+        if any(b >= a for a, b in zip(self.budget_fractions, self.budget_fractions[1:])):
+            raise ValueError("budget_fractions must be strictly decreasing (largest first)")
         return self
 
 
@@ -356,7 +386,9 @@ class PlantSection(Section):
         return self
 
 
-EvalMethod = Literal["original", "proposed", "speed-adjust", "speed-adjust-worst-case", "oracle", "identify-oracle"]
+EvalMethod = Literal[
+    "original", "proposed", "shear-budget", "speed-adjust", "speed-adjust-worst-case", "oracle", "identify-oracle"
+]
 
 
 class WeightsSection(Section):
@@ -439,6 +471,12 @@ class Recipe(Section):
     plant: PlantSection = PlantSection()
     """What carries the payload in training and (by default) in evaluation."""
     source: Path = Field(default=Path("."), exclude=True)
+
+    @model_validator(mode="after")
+    def _randomized_plant(self) -> "Recipe":
+        if self.train.randomize is not None and self.plant.kind != "fmu":
+            raise ValueError("train.randomize: draws FMU parameters, needs plant.kind: fmu")
+        return self
 
 
 def resolve_recipe_path(recipe: str | Path) -> Path:

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from evoplan_cli.plant import GRAVITY, Payload, Plant
+from evoplan_cli.plant import GRAVITY, Payload, Plant, mount_motion
 from evoplan_cli.plant.payload import payload_inertia
 
 
@@ -57,3 +57,11 @@ def identify_payload(plant: Plant, rotation: np.ndarray, force: np.ndarray, torq
     c_object = (m_total * c_total - strut.mass * strut.lever) / m_object
     offset = c_object - np.array([0.0, 0.0, config.object_centre_m])
     return Payload(m_object, tuple(float(o) for o in offset))  # type: ignore[arg-type]
+
+
+def identify_at_rest(kinematics: Plant, q_rest: np.ndarray, force: np.ndarray, torque: np.ndarray) -> Payload:
+    """The payload from F/T readings ``force``/``torque`` (n,3) (sensor frame, N and N m) taken while the
+    arm rests at ``q_rest`` (rad); ``kinematics``: the arm model (forward kinematics only)."""
+    zero = np.zeros(kinematics.nq)
+    rotation = mount_motion(kinematics, np.asarray(q_rest, dtype=float), zero, zero).rotation
+    return identify_payload(kinematics, np.repeat(rotation, len(force), axis=0), force, torque)

@@ -12,13 +12,11 @@ evaluation stage. This module is the registry of the baselines: the simulation s
 
 from __future__ import annotations
 
-import numpy as np
-
-from evoplan_cli.baselines.identify import identify_payload
+from evoplan_cli.baselines.identify import identify_at_rest
 from evoplan_cli.baselines.oracle import oracle_trajectory
 from evoplan_cli.baselines.speed_adjust import speed_adjust
 from evoplan_cli.errors import InputError
-from evoplan_cli.plant import Payload, Plant, mount_motion
+from evoplan_cli.plant import Payload, Plant
 from evoplan_cli.simulation.executor import (
     Episode,
     ExecutionSettings,
@@ -59,10 +57,7 @@ def baseline_timing(
         known = payload
         if method == "identify-oracle":
             rest = rest_readings(strut_plant, payload, tr.q_start, settings, seed)
-            zero = np.zeros(kinematics.nq)
-            rotation = mount_motion(kinematics, tr.q_start, zero, zero).rotation
-            rotations = np.repeat(rotation, len(rest.measured_force), axis=0)
-            known = identify_payload(kinematics, rotations, rest.measured_force, rest.measured_torque)
+            known = identify_at_rest(kinematics, tr.q_start, rest.measured_force, rest.measured_torque)
         trajectory, solution = oracle_trajectory(kinematics, tr, kinematics.payload_body(known), settings.violation_n)
         found = {"oracle_solve_time_s": solution.solve_time_s}
         if method == "identify-oracle":

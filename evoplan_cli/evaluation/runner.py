@@ -36,13 +36,14 @@ from evoplan_cli.cell import Cell
 from evoplan_cli.data import atomic_write, write_meta, write_table
 from evoplan_cli.errors import InputError, RunFailure
 from evoplan_cli.evaluation.summary import SUMMARY_FILE, summarize
-from evoplan_cli.learning.policy import LearnedPolicy
+from evoplan_cli.learning.policy import LEARNED_METHODS, LearnedPolicy
 from evoplan_cli.plant import FEATURE_NAMES, Payload
 from evoplan_cli.recipe import EvalMethod, PlantSection, Recipe
 from evoplan_cli.simulation.dataset import EPISODES_SCHEMA, EpisodeInfo, episode_row, ticks_table
 from evoplan_cli.simulation.executor import Controller, Episode, RetimedTiming, TimingSource, execute, full_speed
 
-#: The methods of the evaluation, in table order: the paper's three, the worst-case override, the two oracles.
+#: The methods of the evaluation, in table order: the paper's three, the worst-case override, the two oracles;
+#: of the two learned methods (``proposed``, ``shear-budget``) the one the model is runs.
 METHODS: tuple[str, ...] = get_args(EvalMethod)
 
 EVAL_EPISODES_SCHEMA = pa.schema(
@@ -104,10 +105,12 @@ class MeanderRunner:
 
     def timing(self, method: str, payload: Payload, seed: int) -> tuple[TimingSource, Controller, dict]:
         """The timing source, controller and findings of ``method`` for ``payload``."""
-        if method == "proposed":
-            if self.policy is None:
-                raise InputError("--model: method 'proposed' needs a trained model")
-            return RetimedTiming(self._retimer), self.policy.controller(self.transfer, self.cell.plant), {}
+        if method in LEARNED_METHODS:
+            if self.policy is None or self.policy.method != method:
+                raise InputError(f"--model: method '{method}' needs a model trained with train.method: {method}")
+            if method == "proposed":
+                return RetimedTiming(self._retimer), self.policy.controller(self.transfer, self.cell.plant), {}
+            return *self.policy.episode(self.transfer, self.cell.plant), {}
         if method == "speed-adjust-worst-case":  # tuned once for the heaviest object, then used for every trial
             if self._worst_case_timing is None:
                 self._worst_case_timing = self._baseline(method, self.cell.worst_case, seed)
@@ -148,7 +151,7 @@ class MeanderRunner:
             "case": trial.case,
             "peak_ax_mps2": float(accel[0]),
             "peak_ay_mps2": float(accel[1]),
-            "actions": self.policy.actions.index(episode.scales).tolist() if method == "proposed" else [],
+            "actions": self.policy.actions.index(episode.scales).tolist() if method in LEARNED_METHODS else [],
             "override": found.get("override", float("nan")),
             "identified_mass_kg": found.get("identified_mass_kg", float("nan")),
         }
@@ -220,10 +223,13 @@ def run_eval(cell: Cell, model_dir: Path, folder: Path, methods: tuple[str, ...]
         raise InputError(f"--method: unknown method '{unknown[0]}' (known: {', '.join(METHODS)})")
     model_dir, folder = Path(model_dir), Path(folder)
     cell.check_evaluation_plant()
-    if "proposed" in methods:
-        check_model(recipe, model_dir)
-    rows, ticks = run_episodes(cell, model_dir if "proposed" in methods else None, methods, eval_trials(recipe))
-    summary = summarize(pd.DataFrame(rows), recipe, model_dir, len(cell.actions))
+    learned = "proposed"
+    if any(m in LEARNED_METHODS for m in methods):  # the learned method the model is, in place of the other
+        learned = check_model(recipe, model_dir).method
+        methods = tuple(m for m in methods if m not in LEARNED_METHODS or m == learned)
+    uses_model = learned in methods
+    rows, ticks = run_episodes(cell, model_dir if uses_model else None, methods, eval_trials(recipe))
+    summary = summarize(pd.DataFrame(rows), recipe, model_dir, len(cell.actions), learned)
     write_evaluation(
         folder,
         recipe,

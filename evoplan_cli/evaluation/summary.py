@@ -21,6 +21,8 @@ Top level, :class:`Summary`:
   actions 0..5 = reductions 0..50 %, summing to 1) of ``proposed``.
 - ``ratios``: [:class:`TimeRatios`] per bin: mean over the bin's trials of the per-trial time ratios
   ``proposed_over_oracle`` and ``proposed_over_speed_adjust`` (trials where ``proposed`` completed).
+- The learned method of these ratios, rates and claims is ``proposed``, or ``shear-budget`` for a
+  model of that kind (the field names keep ``proposed``).
 - ``claims``: [:class:`Claim`] the paper's claims (Section IV-B) and one beyond it: ``id``,
   ``statement``, ``paper`` (what the paper reports), ``measured`` {name: value}, ``passed``
   (``null`` where the trials cannot decide, e.g. no trial below 2 kg).
@@ -155,16 +157,16 @@ def paired(trials: pd.DataFrame, column: str) -> pd.DataFrame:
     return trials.pivot(index="trial", columns="method", values=column)
 
 
-def time_ratios(trials: pd.DataFrame, edges: np.ndarray) -> list[TimeRatios]:
+def time_ratios(trials: pd.DataFrame, edges: np.ndarray, learned: str = "proposed") -> list[TimeRatios]:
     """Per-trial proposed/oracle and proposed/speed-adjust time ratios (completed proposed runs), per bin."""
     time, dropped, mass = paired(trials, "executed_time_s"), paired(trials, "dropped"), paired(trials, "mass_kg")
     ratio = pd.DataFrame(
         {
-            "mass_kg": mass["proposed"],
-            "oracle": time["proposed"] / time["oracle"],
-            "speed_adjust": time["proposed"] / time["speed-adjust"],
+            "mass_kg": mass[learned],
+            "oracle": time[learned] / time["oracle"],
+            "speed_adjust": time[learned] / time["speed-adjust"],
         }
-    )[~dropped["proposed"].astype(bool)]
+    )[~dropped[learned].astype(bool)]
     bins = bin_index(ratio.mass_kg, edges)
     return [
         TimeRatios(
@@ -186,12 +188,12 @@ def rank_correlation(x: pd.Series, y: pd.Series) -> Number:
     return float(np.corrcoef(rx, ry)[0, 1])
 
 
-def case_claims(case: Case, violation_n: float, drop_n: float) -> list[Claim]:
+def case_claims(case: Case, violation_n: float, drop_n: float, learned: str = "proposed") -> list[Claim]:
     """Paper Fig. 9: at the case mass, original drops, proposed stays within the limit and beats speed-adjust."""
     methods = case.methods
-    original, proposed, adjusted = methods["original"], methods["proposed"], methods["speed-adjust"]
+    original, proposed, adjusted = methods["original"], methods[learned], methods["speed-adjust"]
     peak = {method: max(c.peak_fx_n, c.peak_fy_n) for method, c in methods.items()}
-    stable = peak["proposed"] <= violation_n and not proposed.dropped
+    stable = peak[learned] <= violation_n and not proposed.dropped
     shorter = 1.0 - proposed.time_s / adjusted.time_s
     mass = f"at {case.mass_kg:g} kg"
     return [
@@ -203,15 +205,15 @@ def case_claims(case: Case, violation_n: float, drop_n: float) -> list[Claim]:
             passed=peak["original"] > drop_n and original.dropped,
         ),
         Claim(
-            id="proposed-within-limit-at-case",
-            statement=f"{mass} 'proposed' stays within +-{violation_n:g} N and does not drop",
+            id=f"{learned}-within-limit-at-case",
+            statement=f"{mass} '{learned}' stays within +-{violation_n:g} N and does not drop",
             paper="within +-15 N, no fall",
             measured={"peak_fx_n": proposed.peak_fx_n, "peak_fy_n": proposed.peak_fy_n, "dropped": proposed.dropped},
             passed=stable,
         ),
         Claim(
-            id="proposed-faster-than-speed-adjust-at-case",
-            statement=f"{mass} 'proposed' completes within the limit and faster than 'speed-adjust'",
+            id=f"{learned}-faster-than-speed-adjust-at-case",
+            statement=f"{mass} '{learned}' completes within the limit and faster than 'speed-adjust'",
             paper="1.7 s vs 2.6 s, 35 % shorter",
             measured={
                 "proposed_time_s": proposed.time_s,
@@ -243,30 +245,30 @@ def reducing_share_claim(policy: pd.DataFrame) -> Claim:
     )
 
 
-def light_claim(trials: pd.DataFrame) -> Claim:
+def light_claim(trials: pd.DataFrame, learned: str = "proposed") -> Claim:
     """Paper Fig. 8: below ~2 kg the policy keeps the original speed (time within 5 %, no drop)."""
     time, dropped = paired(trials, "executed_time_s"), paired(trials, "dropped").astype(bool)
-    light = paired(trials, "mass_kg")["proposed"] < LIGHT_KG
-    completed = ~(dropped["original"] | dropped["proposed"])
-    slowdown = (time["proposed"] / time["original"] - 1.0)[light & completed]
+    light = paired(trials, "mass_kg")[learned] < LIGHT_KG
+    completed = ~(dropped["original"] | dropped[learned])
+    slowdown = (time[learned] / time["original"] - 1.0)[light & completed]
     kept = bool(completed[light].all() and slowdown.max() <= LIGHT_TOLERANCE)
     return Claim(
-        id="proposed-light-matches-original",
-        statement=f"below {LIGHT_KG:g} kg 'proposed' is within {100 * LIGHT_TOLERANCE:g} % of the time of 'original'",
+        id=f"{learned}-light-matches-original",
+        statement=f"below {LIGHT_KG:g} kg '{learned}' is within {100 * LIGHT_TOLERANCE:g} % of the time of 'original'",
         paper="acceleration unchanged up to 2.0 kg (Fig. 8)",
         measured={"max_slowdown_pct": number(100.0 * slowdown.max()), "trials": int(light.sum())},
         passed=kept if light.any() else None,
     )
 
 
-def oracle_claim(bins: list[TimeRatios], proposed: MethodStats) -> Claim:
+def oracle_claim(bins: list[TimeRatios], proposed: MethodStats, learned: str = "proposed") -> Claim:
     """Beyond the paper: the policy's time within 10 % of the oracle's in every mass bin, safely."""
     measured = [b for b in bins if b.proposed_over_oracle is not None]
     worst = max(measured, key=lambda b: b.proposed_over_oracle, default=None)
     safe = proposed.violations == 0 and proposed.drops == 0
     return Claim(
-        id="proposed-near-oracle",
-        statement=f"'proposed' within {100 * ORACLE_TOLERANCE:g} % of the time of 'oracle' in every mass bin, "
+        id=f"{learned}-near-oracle",
+        statement=f"'{learned}' within {100 * ORACLE_TOLERANCE:g} % of the time of 'oracle' in every mass bin, "
         "with no violations and no drops",
         paper="(beyond the paper)",
         measured={
@@ -285,35 +287,38 @@ def claims(
     stats: dict[str, MethodStats],
     bins: list[TimeRatios],
     limits: LimitsSection,
+    learned: str = "proposed",
 ) -> list[Claim]:
     """The paper's claims of Section IV-B and one beyond it, each with its measured values."""
-    proposed = stats["proposed"]
+    proposed = stats[learned]
     no_drops = Claim(
-        id="proposed-no-drops",
-        statement="over the trials 'proposed' never drops the object",
+        id=f"{learned}-no-drops",
+        statement=f"over the trials '{learned}' never drops the object",
         paper="no fall over 50 trials",
         measured={"drops": proposed.drops, "trials": proposed.episodes},
         passed=proposed.drops == 0,
     )
     return [
-        *case_claims(case, limits.violation_n, limits.drop_n),
+        *case_claims(case, limits.violation_n, limits.drop_n, learned),
         no_drops,
-        reducing_share_claim(trials[trials.method == "proposed"]),
-        light_claim(trials),
-        oracle_claim(bins, proposed),
+        reducing_share_claim(trials[trials.method == learned]),
+        light_claim(trials, learned),
+        oracle_claim(bins, proposed, learned),
     ]
 
 
-def summarize(episodes: pd.DataFrame, recipe: Recipe, model_dir: Path, n_actions: int) -> dict:
-    """``summary.json`` from the rows of ``episodes.parquet`` (all six methods; the policy has
-    ``n_actions`` actions)."""
+def summarize(
+    episodes: pd.DataFrame, recipe: Recipe, model_dir: Path, n_actions: int, learned: str = "proposed"
+) -> dict:
+    """``summary.json`` from the rows of ``episodes.parquet`` (every method; the policy, ``learned``:
+    ``proposed`` or ``shear-budget``, has ``n_actions`` actions; ratios and claims are about it)."""
     trials, cases = episodes[~episodes.case], episodes[episodes.case]
     edges = mass_bins(recipe)
     stats = {m: method_stats(group) for m, group in trials.groupby("method", sort=False)}
     case = Case(
         mass_kg=float(cases.mass_kg.iloc[0]), methods={row.method: case_result(row) for row in cases.itertuples()}
     )
-    bins = time_ratios(trials, edges)
+    bins = time_ratios(trials, edges, learned)
     summary = Summary(
         schema_version=SCHEMA_VERSION,
         robot=str(episodes.robot.iloc[0]),
@@ -327,9 +332,9 @@ def summarize(episodes: pd.DataFrame, recipe: Recipe, model_dir: Path, n_actions
         mass_bin_kg=recipe.eval.bin_width_kg,
         methods=stats,
         case=case,
-        action_rate_by_mass=action_rates(trials[trials.method == "proposed"], edges, n_actions),
+        action_rate_by_mass=action_rates(trials[trials.method == learned], edges, n_actions),
         ratios=bins,
-        claims=claims(trials, case, stats, bins, recipe.limits),
+        claims=claims(trials, case, stats, bins, recipe.limits, learned),
     )
     return summary.model_dump(mode="json")
 

@@ -155,11 +155,26 @@ class FmuStrutPlant:
         self.cosim = CoSimulation(fmu, dt, self.channels.inputs, self.channels.outputs, self.channels.attached)
         self._columns = self.channels.output_columns
 
+        self._episode: list[tuple[ScalarVariable, float]] = []
+
+    def nominal(self, name: str) -> float:
+        """The value parameter ``name`` has without episode draws: the recipe's, else the FMU's default."""
+        given = dict((v.name, value) for v, value in self.channels.parameters)
+        if name in given:
+            return float(given[name])
+        variable = _variable(self.channels.fmu, "train.randomize", name, "parameter", ("Real",))
+        return float(variable.start)
+
+    def set_episode_parameters(self, values: dict[str, float]) -> None:
+        """Parameters set at every following reset after the recipe's (a randomized episode's draws)."""
+        fmu = self.channels.fmu
+        self._episode = [(_variable(fmu, "train.randomize", n, "parameter", ("Real",)), v) for n, v in values.items()]
+
     def reset(self, payload: Payload, q0: np.ndarray, seed: int) -> None:
         self.plant.set_payload(payload.mass_kg, payload.com_offset_m)  # the arm's own dynamics carry it too
         zero = np.zeros_like(np.asarray(q0, dtype=float))
         rest = fmu_inputs(mount_motion(self.plant, q0, zero, zero))[0]
-        self.cosim.start(self.channels.payload_parameters(self.plant, payload, seed), rest)
+        self.cosim.start([*self.channels.payload_parameters(self.plant, payload, seed), *self._episode], rest)
 
     def step(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> TickReadings:
         motion = mount_motion(self.plant, q, qd, qdd)

@@ -31,30 +31,85 @@ from dataclasses import dataclass
 import numpy as np
 
 from evoplan_cli.cell import Cell
+from evoplan_cli.fmu.plant import FmuStrutPlant
+from evoplan_cli.learning.budget import ShearBudgetPlan
 from evoplan_cli.learning.preview import PlanPreview
 from evoplan_cli.learning.transfers import TransferPool
 from evoplan_cli.plant import Payload, Plant
-from evoplan_cli.recipe import TrainSection
-from evoplan_cli.simulation.executor import Execution, RetimedTiming
+from evoplan_cli.recipe import PlantRandomization, PlantSection, TrainSection
+from evoplan_cli.simulation.executor import Execution, RetimedTiming, TimingSource
 from evoplan_cli.simulation.observation import ObservationBuilder
 from evoplan_cli.simulation.plant_interface import StrutPlant
 from evoplan_cli.timing.actions import ActionSpace
 
+#: FMU parameters (fmus/suction_gripper) each drawn factor multiplies
+STIFFNESSES = ("stiffness_lateral", "stiffness_axial", "stiffness_tilt")
+DAMPINGS = ("damping_lateral", "damping_axial", "damping_tilt")
+
+
+def _within(bounds: tuple[float, float], u: float, log: bool = False) -> float:
+    """The point at fraction ``u`` in [0, 1) of ``bounds``, uniform or (``log``) log-uniform."""
+    low, high = (np.log(bounds[0]), np.log(bounds[1])) if log else bounds
+    value = low + u * (high - low)
+    return float(np.exp(value) if log else value)
+
+
+@dataclass(frozen=True)
+class PlantDraw:
+    """One episode's draw of the training plant (``train.randomize``): the rigid strut, or the FMU
+    with these factors on its nominal stiffnesses and dampings and these values."""
+
+    rigid: bool
+    stiffness_factor: float
+    damping_factor: float
+    friction_coefficient: float
+    force_noise_std_n: float
+    sensor_cutoff_hz: float
+
+    @classmethod
+    def sample(cls, ranges: PlantRandomization, rng: np.random.Generator) -> "PlantDraw":
+        """Every value drawn (the factors log-uniformly), whether rigid or not: a fixed number of draws."""
+        u = rng.random(6)
+        return cls(
+            rigid=bool(u[0] < ranges.rigid_share),
+            stiffness_factor=_within(ranges.stiffness_factor, u[1], log=True),
+            damping_factor=_within(ranges.damping_factor, u[2], log=True),
+            friction_coefficient=_within(ranges.friction_coefficient, u[3]),
+            force_noise_std_n=_within(ranges.force_noise_std_n, u[4]),
+            sensor_cutoff_hz=_within(ranges.sensor_cutoff_hz, u[5]),
+        )
+
+    def fmu_parameters(self, plant: FmuStrutPlant) -> dict[str, float]:
+        """The FMU parameter values of this draw; the torque noise keeps its ratio to the force noise."""
+        values = {name: self.stiffness_factor * plant.nominal(name) for name in STIFFNESSES}
+        values |= {name: self.damping_factor * plant.nominal(name) for name in DAMPINGS}
+        noise_ratio = plant.nominal("torque_noise_std") / max(plant.nominal("force_noise_std"), 1e-12)
+        return values | {
+            "friction_coefficient": self.friction_coefficient,
+            "force_noise_std": self.force_noise_std_n,
+            "torque_noise_std": noise_ratio * self.force_noise_std_n,
+            "sensor_cutoff": self.sensor_cutoff_hz,
+        }
+
 
 @dataclass(frozen=True)
 class EpisodeSpec:
-    """What an episode is about: the transfer (index into the pool), the payload and the sensor-noise seed."""
+    """What an episode is about: the transfer (index into the pool), the payload, the sensor-noise
+    seed and, with ``train.randomize``, the plant's draw."""
 
     transfer: int
     payload: Payload
     seed: int
+    plant: PlantDraw | None = None
 
 
 class EpisodeSampler:
     """Draws episodes from one numpy generator (its state is checkpointed).
 
     Mass uniform in ``train.mass_range_kg``; centre-of-mass offset uniform in +-``com_offset_max_m``;
-    transfer uniform among those on which the payload can avoid violations (see :mod:`~evoplan_cli.learning.transfers`).
+    transfer uniform among those on which the payload can avoid violations (see
+    :mod:`~evoplan_cli.learning.transfers`; every transfer for ``shear-budget``, whose budgets reach
+    them all); then the plant's draw (``train.randomize``).
     """
 
     def __init__(self, train: TrainSection, violation_n: float, seed: int) -> None:
@@ -65,8 +120,12 @@ class EpisodeSampler:
     def sample(self, pool: TransferPool) -> EpisodeSpec:
         mass = float(self.rng.uniform(*self.train.mass_range_kg))
         offset = tuple(float(x) for x in self.rng.uniform(-1.0, 1.0, 3) * np.array(self.train.com_offset_max_m))
-        transfer = int(self.rng.choice(pool.feasible(mass, self.feasible_limit_n)))
-        return EpisodeSpec(transfer, Payload(mass, offset), int(self.rng.integers(2**31 - 1)))  # type: ignore[arg-type]
+        reachable = pool.feasible(mass, self.feasible_limit_n) if self.train.method == "proposed" else pool.all
+        transfer = int(self.rng.choice(reachable))
+        seed = int(self.rng.integers(2**31 - 1))
+        ranges = self.train.randomize
+        draw = PlantDraw.sample(ranges, self.rng) if ranges is not None else None
+        return EpisodeSpec(transfer, Payload(mass, offset), seed, draw)  # type: ignore[arg-type]
 
 
 @dataclass
@@ -125,8 +184,8 @@ class PoolRuntime:
 class TransferEnv:
     """One environment: a strut plant executing the pool's transfers one waypoint at a time."""
 
-    def __init__(self, cell: Cell, runtime: PoolRuntime, plant: StrutPlant) -> None:
-        self.runtime, self.plant = runtime, plant
+    def __init__(self, cell: Cell, runtime: PoolRuntime, plant: StrutPlant, rigid: StrutPlant | None = None) -> None:
+        self.runtime, self.plant, self.rigid, self.kinematics = runtime, plant, rigid, cell.plant
         self.settings, self.train, self.actions = cell.settings, cell.recipe.train, cell.actions
         self.run: Execution | None = None
         self.spec: EpisodeSpec | None = None
@@ -139,13 +198,33 @@ class TransferEnv:
         assert self.run is not None and self.observer is not None
         return self.observer.observe(self.run.k, self.run.observation)
 
+    def _plant(self, draw: PlantDraw | None) -> StrutPlant:
+        """The plant of the episode's draw (the recipe's plant as it is without one)."""
+        if draw is None:
+            return self.plant
+        if draw.rigid:
+            assert self.rigid is not None
+            return self.rigid
+        assert isinstance(self.plant, FmuStrutPlant)
+        self.plant.set_episode_parameters(draw.fmu_parameters(self.plant))
+        return self.plant
+
     def reset(self, spec: EpisodeSpec) -> np.ndarray:
-        timing = RetimedTiming(self.runtime.retimers[spec.transfer])
-        q_start = self.runtime.transfers[spec.transfer].q_start
-        previews = self.runtime.previews
+        transfer = self.runtime.transfers[spec.transfer]
         self.spec, self.actions_taken = spec, []
-        self.observer = ObservationBuilder(self.settings.feature_mask, previews[spec.transfer] if previews else None)
-        self.run = Execution(timing, self.plant, spec.payload, q_start, self.settings, spec.seed)
+        timing: TimingSource
+        if self.train.method == "shear-budget":
+            planned = self.runtime.planned_segment_times[spec.transfer]
+            timing = ShearBudgetPlan(transfer, self.kinematics, self.settings.violation_n, self.actions, planned)
+            self.observer = ObservationBuilder(self.settings.feature_mask, timing)
+        else:
+            timing = RetimedTiming(self.runtime.retimers[spec.transfer])
+            previews = self.runtime.previews
+            self.observer = ObservationBuilder(
+                self.settings.feature_mask, previews[spec.transfer] if previews else None
+            )
+        plant = self._plant(spec.plant)
+        self.run = Execution(timing, plant, spec.payload, transfer.q_start, self.settings, spec.seed)
         self.observations = [self.observe()]
         return self.observations[-1]
 
@@ -190,13 +269,18 @@ class EnvGroup:
 
     def __init__(self, slots: list[int], cell: Cell) -> None:
         self.cell = cell
-        self.kinematics = cell.plant if cell.recipe.train.plan_preview else None
+        cfg = cell.recipe.train
+        self.kinematics = cell.plant if cfg.plan_preview and cfg.method == "proposed" else None
         self.plants = {slot: cell.strut_plant() for slot in slots}
+        rigid = cfg.randomize is not None and cfg.randomize.rigid_share > 0
+        self.rigid = {slot: cell.strut_plant(PlantSection()) if rigid else None for slot in slots}
         self.envs: dict[int, TransferEnv] = {}
 
     def load(self, pool: TransferPool) -> None:
         runtime = PoolRuntime(pool, self.kinematics, self.cell.settings.violation_n, self.cell.actions)
-        self.envs = {slot: TransferEnv(self.cell, runtime, plant) for slot, plant in self.plants.items()}
+        self.envs = {
+            slot: TransferEnv(self.cell, runtime, plant, self.rigid[slot]) for slot, plant in self.plants.items()
+        }
 
     def reset(self, specs: dict[int, EpisodeSpec]) -> dict[int, np.ndarray]:
         return {slot: self.envs[slot].reset(spec) for slot, spec in specs.items()}

@@ -1,8 +1,11 @@
-"""The trained policy, as the evaluation uses it (the method ``proposed``).
+"""The trained policy, as the evaluation uses it (the method ``proposed``, or ``shear-budget``).
 
     policy = LearnedPolicy.load(run_dir)                  # InputError if model.pt is missing or unusable
-    controller = policy.controller(transfer, kinematics)  # a fresh greedy controller for one episode
-    execute(RetimedTiming(transfer.retimer()), plant, payload, q_start, settings, controller=controller)
+    timing, controller = policy.episode(transfer, kinematics)  # fresh for one episode
+    execute(timing, plant, payload, q_start, settings, controller=controller)
+
+``policy.method`` says which learned method the model is (``train.method``; ``proposed`` for a
+model.pt without it); ``policy.controller`` alone is the ``proposed`` controller on the windowed retimer.
 
 The controller keeps its own LSTM state and observation builder: one controller per episode. It
 maps (waypoint k, the executor's 24 sensor features) to the acceleration scale of segment k through
@@ -21,14 +24,17 @@ import torch
 
 from evoplan_cli.errors import InputError, shown
 from evoplan_cli.learning.agent import QNetwork
-from evoplan_cli.learning.preview import PREVIEW_BLOCKS, PlanPreview, feature_names
+from evoplan_cli.learning.budget import ShearBudgetPlan, observation_layout
+from evoplan_cli.learning.preview import PlanPreview
 from evoplan_cli.plant import Plant
 from evoplan_cli.recipe import MAX_HIDDEN_SIZE
+from evoplan_cli.simulation.executor import RetimedTiming, TimingSource
 from evoplan_cli.simulation.observation import ObservationBuilder
 from evoplan_cli.timing.actions import ActionSpace
 from evoplan_cli.timing.transfer import Transfer
 
 MODEL_FILE = "model.pt"
+LEARNED_METHODS = ("proposed", "shear-budget")  # train.method; model.pt's "method" (absent: proposed)
 MODEL_FORMAT = "evoplan-lstm-dqn/2"  # 2: the preview's 30 values and the limit they measure excess against
 MODEL_KEYS = (
     "state_dict",
@@ -70,6 +76,7 @@ class LearnedPolicy:
         self.feature_names: tuple[str, ...] = tuple(contents["feature_names"])
         self.feature_mask: tuple[str, ...] = tuple(contents["feature_mask"])
         self.plan_preview: bool = bool(contents["plan_preview"])
+        self.method: str = str(contents.get("method", "proposed"))  # the learned method (train.method)
         self.robot: str = contents["robot"]
         self.code_version: str = contents["code_version"]
         self.actions = ActionSpace(contents["action_scales"])
@@ -94,7 +101,11 @@ class LearnedPolicy:
                 f"{path}: not an evoplan model file ({type(e).__name__}: {str(e).splitlines()[0] if str(e) else ''})"
             ) from None
         actions = ActionSpace(contents["action_scales"])
-        names, expected = tuple(contents["feature_names"]), feature_names(bool(contents["plan_preview"]), actions)
+        method = str(contents.get("method", "proposed"))
+        if method not in LEARNED_METHODS:
+            raise InputError(f"{path}: method {shown(method)}: this code knows {', '.join(LEARNED_METHODS)}")
+        expected, blocks = observation_layout(method, bool(contents["plan_preview"]), actions)
+        names = tuple(contents["feature_names"])
         if names != expected:
             raise InputError(
                 f"{path}: the model observes {len(names)} features ({', '.join(names)}), this code "
@@ -103,7 +114,6 @@ class LearnedPolicy:
         hidden = contents["hidden_size"]
         if type(hidden) is not int or not 1 <= hidden <= MAX_HIDDEN_SIZE:
             raise InputError(f"{path}: hidden_size: must be an integer in [1, {MAX_HIDDEN_SIZE}], got {shown(hidden)}")
-        blocks = PREVIEW_BLOCKS if contents["plan_preview"] else 0
         network = QNetwork(len(names), hidden, actions, blocks)
         try:
             network.load_state_dict(contents["state_dict"])
@@ -126,3 +136,14 @@ class LearnedPolicy:
             preview = PlanPreview(kinematics, transfer.retimer(), self.violation_n, self.actions)
             self._preview = (transfer, preview)
         return GreedyController(self.network, self.actions, ObservationBuilder(self.feature_mask, self._preview[1]))
+
+    def episode(self, transfer: Transfer, kinematics: Plant) -> tuple[TimingSource, GreedyController]:
+        """The timing source and a fresh controller of one episode on ``transfer`` for this model's method:
+        ``proposed`` runs the windowed retimer, ``shear-budget`` a :class:`ShearBudgetPlan` (which the
+        controller's observation previews)."""
+        if self.method == "proposed":
+            return RetimedTiming(transfer.retimer()), self.controller(transfer, kinematics)
+        original = transfer.original()
+        planned = np.diff(original.t_grid[original.knot_index])
+        plan = ShearBudgetPlan(transfer, kinematics, self.violation_n, self.actions, planned)
+        return plan, GreedyController(self.network, self.actions, ObservationBuilder(self.feature_mask, plan))

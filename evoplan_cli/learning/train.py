@@ -22,6 +22,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import sys
 import time
@@ -39,9 +40,9 @@ from evoplan_cli.cell import Cell
 from evoplan_cli.data import atomic_write, table_from_columns, write_meta, write_table
 from evoplan_cli.errors import InputError
 from evoplan_cli.learning.agent import EpisodeReplay, QNetwork, epsilon_at, td_loss
-from evoplan_cli.learning.env import EpisodeResult, EpisodeSampler, VecEnv
+from evoplan_cli.learning.budget import observation_layout
+from evoplan_cli.learning.env import EpisodeResult, EpisodeSampler, PlantDraw, VecEnv
 from evoplan_cli.learning.policy import MODEL_FILE, MODEL_FORMAT
-from evoplan_cli.learning.preview import PREVIEW_BLOCKS, feature_names
 from evoplan_cli.learning.transfers import TransferPool, load_pool
 from evoplan_cli.recipe import Recipe, TrainSection
 from evoplan_cli.timing.actions import ActionSpace
@@ -65,6 +66,12 @@ TRAIN_LOG_SCHEMA = pa.schema(
         ("peak_fx_n", pa.float64()),
         ("peak_fy_n", pa.float64()),
         ("mean_scale", pa.float64()),
+        ("plant_rigid", pa.bool_()),  # train.randomize draws (null without): the rigid strut instead of the FMU
+        ("stiffness_factor", pa.float64()),
+        ("damping_factor", pa.float64()),
+        ("friction_coefficient", pa.float64()),
+        ("force_noise_std_n", pa.float64()),
+        ("sensor_cutoff_hz", pa.float64()),
         ("epsilon", pa.float64()),
         ("loss", pa.float64()),
         ("wall_time_s", pa.float64()),
@@ -107,7 +114,7 @@ class TrainingState:
 
     def __init__(self, cell: Cell, names: tuple[str, ...], seed: int) -> None:
         cfg = cell.recipe.train
-        blocks = PREVIEW_BLOCKS if cfg.plan_preview else 0
+        blocks = observation_layout(cfg.method, cfg.plan_preview, cell.actions)[1]
         self.online, self.target = (QNetwork(len(names), cfg.hidden_size, cell.actions, blocks) for _ in range(2))
         self.optimizer = torch.optim.Adam(self.online.parameters(), lr=cfg.lr)
         self.replay = EpisodeReplay(cfg.replay_episodes)
@@ -247,10 +254,19 @@ def log_row(
         "peak_fx_n": float(result.peak_shear_n[0]),
         "peak_fy_n": float(result.peak_shear_n[1]),
         "mean_scale": float(actions.scales[result.actions].mean()),
+        **draw_columns(result.spec.plant),
         "epsilon": epsilon,
         "loss": loss,
         "wall_time_s": wall_time_s,
     }
+
+
+def draw_columns(draw: PlantDraw | None) -> dict:
+    """The plant-draw columns of a ``train_log.parquet`` row (None without ``train.randomize``)."""
+    names = [field.name for field in dataclasses.fields(PlantDraw)]
+    if draw is None:
+        return {f"plant_{n}" if n == "rigid" else n: None for n in names}
+    return {f"plant_{n}" if n == "rigid" else n: getattr(draw, n) for n in names}
 
 
 def steps_table(first_index: int, first_episode: int, results: list[EpisodeResult]) -> pa.Table:
@@ -411,6 +427,7 @@ def model_contents(online: QNetwork, cell: Cell, names: tuple[str, ...]) -> dict
         "state_dict": online.state_dict(),
         "feature_names": list(names),
         "feature_mask": list(recipe.execution.feature_mask),
+        "method": recipe.train.method,
         "plan_preview": recipe.train.plan_preview,
         "hidden_size": recipe.train.hidden_size,
         "action_scales": cell.actions.scales.tolist(),
@@ -472,7 +489,7 @@ def train(
     torch.set_num_threads(cfg.threads)
 
     # 2. the training state: fresh, or restored from the last checkpoint
-    names = feature_names(cfg.plan_preview, actions)
+    names = observation_layout(cfg.method, cfg.plan_preview, actions)[0]
     state = TrainingState(cell, names, seed)
     resumed_from = latest_checkpoint(run_dir) if resume else None
     if resumed_from is not None:

@@ -76,6 +76,11 @@ class TransferPool:
         """(n,) N/kg: the least peak shear per kg each transfer allows."""
         return np.array([profile.max() for profile in self.slowest_shear])
 
+    @property
+    def all(self) -> np.ndarray:
+        """Indices of every transfer."""
+        return np.arange(len(self.transfers))
+
     def feasible(self, mass_kg: float, limit_n: float) -> np.ndarray:
         """Indices of the transfers on which ``mass_kg`` can stay below ``limit_n``; the gentlest one if none."""
         fits = np.flatnonzero(mass_kg * self.slowest_peak <= limit_n)
@@ -100,7 +105,7 @@ def _cached(folder: Path, recipe: Recipe) -> bool:
     """Whether ``folder`` holds a pool planned from the same planning sections and seed."""
     try:
         stored = read_meta(folder)["recipe"]
-    except (OSError, ValueError, KeyError):
+    except (InputError, OSError, ValueError, KeyError):  # not planned yet, or unreadable: plan again
         return False
     current = recipe.model_dump(mode="json")
     files = all((folder / name).is_file() for name in ("plans.parquet", "trajectories.parquet"))

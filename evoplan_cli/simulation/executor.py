@@ -14,7 +14,7 @@ waypoint 0 and the static wrench used for payload identification; they are not p
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Callable, Protocol
+from typing import Callable, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -63,6 +63,19 @@ class TimingSource(Protocol):
     n_segments: int
 
     def segment(self, k: int, sdot_k: float, scale: float) -> Trajectory: ...
+
+
+@runtime_checkable
+class SensingTiming(Protocol):
+    """A timing source that also reads the sensors (e.g. the shear-budget plan identifies the load at
+    rest): ``sense`` is called with the rest readings before the first segment, then with each
+    executed segment's readings."""
+
+    n_segments: int
+
+    def segment(self, k: int, sdot_k: float, scale: float) -> Trajectory: ...
+
+    def sense(self, readings: TickReadings) -> None: ...
 
 
 class FixedTiming:
@@ -178,6 +191,9 @@ class Execution:
         self._states: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []  # t, q, qd, qdd
         self._decisions: list[tuple[np.ndarray, float, bool, float]] = []  # observation, scale, violated, time
         self.observation = self.observer.sensor_features(self.rest, self.rest_q, np.zeros_like(self.rest_q))
+        self._sensing = timing if isinstance(timing, SensingTiming) else None
+        if self._sensing is not None:
+            self._sensing.sense(self.rest)
 
     @property
     def done(self) -> bool:
@@ -206,6 +222,8 @@ class Execution:
             readings, t, q, qd, qdd = _slice(readings, stop), t[:stop], q[:stop], qd[:stop], qdd[:stop]
             self.dropped = True
         self._parts.append(readings)
+        if self._sensing is not None:
+            self._sensing.sense(readings)
         self._states.append((t, q, qd, qdd))
         if len(t):
             self.observation = self.observer.sensor_features(readings, q, qd)

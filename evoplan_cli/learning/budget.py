@@ -1,0 +1,137 @@
+"""The timing and observation of the learned method ``shear-budget`` (``train.method: shear-budget``).
+
+One :class:`ShearBudgetPlan` per episode. It is the executor's timing source and the observation's
+preview at once, and it reads only what the controller may read:
+
+1. At rest (:meth:`ShearBudgetPlan.sense` with the settle readings) it identifies the load from the
+   measured F/T readings (mass and lateral centre of mass, :func:`~evoplan_cli.baselines.identify.identify_at_rest`,
+   the identification of ``identify-oracle``) and builds the transfer's
+   :class:`~evoplan_cli.timing.budget.BudgetRetimer` for that identified rigid load.
+2. At waypoint k the policy picks a budget fraction f (action a: ``actions.scale(a)``, e.g. 1.0 ... 0.55
+   of the violation limit); segment k -> k+1 is then the time-optimal retiming under the joint limits
+   and |F_x|, |F_y| <= f x limit on the identified load, carried over from the current path velocity
+   and stoppable for the rest of the path. On a compliant cup the policy learns the margin the cup's
+   overshoot needs; a budget in newtons of the identified load reaches every (transfer, mass) the
+   oracle can make safe (unlike an acceleration scale).
+3. Observation (:data:`plan_names`): the paper's 24 sensor features, then the identified mass (kg), the
+   peak |F_x|, |F_y| the sensor measured during the last segment and the peak the plan predicted for
+   it (N; their ratio is the cup's overshoot), and two blocks of one value per action: the time cost
+   of segment k under each budget, (tau_k - tau_k^original) / T_original, and its predicted peak shear
+   on the identified load, N.
+
+The true payload and the plant's parameters never enter: only the transfer, the arm's kinematics, the
+limit and the measured readings do.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from evoplan_cli.baselines.identify import identify_at_rest
+from evoplan_cli.learning.preview import PREVIEW_BLOCKS, feature_names
+from evoplan_cli.plant import FEATURE_NAMES, Payload, Plant
+from evoplan_cli.simulation.plant_interface import TickReadings
+from evoplan_cli.timing.actions import ActionSpace
+from evoplan_cli.timing.budget import BudgetRetimer
+from evoplan_cli.timing.parameterize import path_grid
+from evoplan_cli.timing.retime import Segment
+from evoplan_cli.timing.shear import ShearConstraint
+from evoplan_cli.timing.transfer import Transfer
+
+PLAN_BLOCKS = 2  # blocks of one value per action: time cost, predicted peak shear
+PLAN_SCALARS = ("identified_mass_kg", "last_segment_measured_peak_n", "last_segment_planned_peak_n")
+
+
+def plan_names(actions: ActionSpace) -> tuple[str, ...]:
+    """Names of the observation of ``shear-budget``: the 24 sensor features, the scalars, the blocks."""
+    percents = [actions.percent(a) for a in range(len(actions))]
+    return (
+        *FEATURE_NAMES,
+        *PLAN_SCALARS,
+        *(f"budget_time_cost_at_{c}" for c in percents),
+        *(f"budget_plan_shear_at_{c}_n" for c in percents),
+    )
+
+
+def observation_layout(method: str, plan_preview: bool, actions: ActionSpace) -> tuple[tuple[str, ...], int]:
+    """The observation's feature names of a learned ``method`` and its blocks of one value per action."""
+    if method == "shear-budget":
+        return plan_names(actions), PLAN_BLOCKS
+    return feature_names(plan_preview, actions), PREVIEW_BLOCKS if plan_preview else 0
+
+
+class ShearBudgetPlan:
+    """Timing source and preview of one ``shear-budget`` episode on ``transfer`` (module docstring).
+
+    ``kinematics``: the arm model (forward kinematics only); ``limit_n``: the violation limit the
+    budget fractions are of, N; ``planned_segment_times`` (K-1,) s: the original timing's segments.
+    """
+
+    def __init__(
+        self,
+        transfer: Transfer,
+        kinematics: Plant,
+        limit_n: float,
+        actions: ActionSpace,
+        planned_segment_times: np.ndarray,
+    ) -> None:
+        self.transfer, self.kinematics, self.limit_n = transfer, kinematics, float(limit_n)
+        self.fractions = tuple(float(f) for f in actions.scales)
+        self.planned_segment_times = np.asarray(planned_segment_times, dtype=float)
+        self.planned_time = float(self.planned_segment_times.sum())
+        self.n_segments = len(self.planned_segment_times)
+        self.identified: Payload | None = None
+        self.retimer: BudgetRetimer | None = None
+        self.shear: ShearConstraint | None = None
+        self._planned_peak = 0.0  # predicted peak of the segment being executed, N
+        self._last = (0.0, 0.0)  # (measured, planned) peak shear of the last executed segment, N
+        self._options: tuple[int, float, dict[float, Segment]] | None = None  # (k, sdot, segment per fraction)
+
+    def sense(self, readings: TickReadings) -> None:
+        """The rest readings (first call: identify the load), then each executed segment's."""
+        if self.retimer is None:
+            self.identified = identify_at_rest(
+                self.kinematics, self.transfer.q_start, readings.measured_force, readings.measured_torque
+            )
+            grid = path_grid(self.transfer.path, self.transfer.grid_per_segment)
+            self.shear = ShearConstraint.on_grid(self.kinematics, grid, self.kinematics.payload_body(self.identified))
+            self.retimer = BudgetRetimer(self.transfer, self.shear, self.limit_n)
+            return
+        measured = float(np.abs(readings.measured_force[:, :2]).max()) if len(readings.force) else 0.0
+        self._last = (measured, self._planned_peak)
+
+    def _options_at(self, k: int, sdot: float) -> dict[float, Segment]:
+        """Segment k from ``sdot`` under every budget (cached for the current waypoint)."""
+        if self.retimer is None:
+            raise RuntimeError("ShearBudgetPlan: sense() the rest readings before the first segment")
+        if self._options is None or self._options[:2] != (k, sdot):
+            self._options = (k, sdot, {f: self.retimer.segment(k, sdot, f) for f in self.fractions})
+        return self._options[2]
+
+    def _segment(self, k: int, sdot: float, fraction: float) -> Segment:
+        options = self._options_at(k, sdot) if fraction in self.fractions else {}
+        if fraction in options:
+            return options[fraction]
+        assert self.retimer is not None
+        return self.retimer.segment(k, sdot, fraction)
+
+    def segment(self, k: int, sdot_k: float, scale: float) -> Segment:
+        """The executor's segment k from ``sdot_k`` (rad/s) under the budget fraction ``scale``."""
+        piece = self._segment(k, float(sdot_k), float(scale))
+        assert self.shear is not None
+        self._planned_peak = self.shear.segment_peak(piece)
+        return piece
+
+    def features(self, k: int, sdot: float, rest_force: np.ndarray) -> np.ndarray:
+        """The values after the 24 sensor features at waypoint k from path velocity ``sdot`` (rad/s);
+        ``rest_force`` is not used (the load was identified from every rest reading)."""
+        options = self._options_at(k, float(sdot))
+        assert self.identified is not None and self.shear is not None
+        pieces = [options[f] for f in self.fractions]
+        cost = [(p.duration - self.planned_segment_times[k]) / self.planned_time for p in pieces]
+        peaks = [self.shear.segment_peak(p) for p in pieces]
+        return np.array([self.identified.mass_kg, *self._last, *cost, *peaks])
+
+    def advance(self, k: int, sdot: float, scale: float) -> float:
+        """The path velocity at waypoint k+1 after segment k under budget fraction ``scale``, rad/s."""
+        return self._segment(k, float(sdot), float(scale)).sdot_end
