@@ -295,9 +295,14 @@ class TrainSection(Section):
     def _schedule(self) -> "TrainSection":
         if self.epsilon_end > self.epsilon_start:
             raise ValueError("epsilon_end must be <= epsilon_start")
-        if any(b >= a for a, b in zip(self.budget_fractions, self.budget_fractions[1:])):
-            raise ValueError("budget_fractions must be strictly decreasing (largest first)")
         return self
+
+    @field_validator("budget_fractions")
+    @classmethod
+    def _decreasing(cls, v: list[float]) -> list[float]:
+        if any(b >= a for a, b in zip(v, v[1:])):
+            raise ValueError("must be strictly decreasing (largest first)")
+        return v
 
 
 class DepalletizeSection(Section):
