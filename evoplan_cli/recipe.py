@@ -224,8 +224,9 @@ class TrainSection(Section):
     """``proposed``: the paper's method (six acceleration reductions per waypoint); ``shear-budget``: a
     shear budget per waypoint, a fraction of ``limits.violation_n`` that a force-constrained retiming
     enforces for the load identified at rest (:mod:`~evoplan_cli.learning.budget`)."""
-    budget_fractions: list[Fraction] = [1.0, 0.95, 0.9, 0.85, 0.8, 0.75, 0.7, 0.65, 0.6, 0.55]
-    """The actions of ``shear-budget``: budget fractions of ``limits.violation_n``, largest first, (0, 1]."""
+    budget_fractions: list[Fraction] = [1.0, 0.9, 0.8, 0.7, 0.6, 0.5, 0.45, 0.4, 0.35]
+    """The actions of ``shear-budget``: budget fractions of ``limits.violation_n``, largest first, (0, 1]
+    (on the nominal compliant cup a 4.89 kg object needs about 0.45 on the meander)."""
     randomize: PlantRandomization | None = None
     """Per-episode randomization of the training plant (null: the recipe's plant as it is)."""
     episodes: Integer = Field(2000, ge=1)

@@ -44,8 +44,8 @@ plant:
   kind: fmu                  # training plant: the compliant suction cup (built from fmus/suction_gripper)
   fmu: fmus/suction_gripper.fmu
 train:
-  method: shear-budget       # per waypoint a shear budget, 1.0 ... 0.55 x 15 N, on the load identified at rest
-  budget_fractions: [1.0, 0.95, 0.9, 0.85, 0.8, 0.75, 0.7, 0.65, 0.6, 0.55]
+  method: shear-budget       # per waypoint a shear budget, 1.0 ... 0.35 x 15 N, on the load identified at rest
+  budget_fractions: [1.0, 0.9, 0.8, 0.7, 0.6, 0.5, 0.45, 0.4, 0.35]   # the nominal cup needs ~0.45 at 4.89 kg
   randomize:                 # per episode (recorded in train_log.parquet)
     stiffness_factor: [0.3, 3.0]
     damping_factor: [0.5, 2.0]
