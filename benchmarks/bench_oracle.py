@@ -22,13 +22,13 @@ from datetime import datetime, timezone
 
 import numpy as np
 
-from evoplan_cli.baselines.oracle import PLANNING_MARGIN, oracle_rows, oracle_trajectory, solve_oracle, velocity_bound
+from evoplan_cli.baselines.oracle import PLANNING_MARGIN, oracle_trajectory, solve_oracle
 from evoplan_cli.cell import Cell
 from evoplan_cli.plant import Payload
 from evoplan_cli.recipe import load_recipe
 from evoplan_cli.timing.parameterize import path_grid
-from evoplan_cli.timing.reachability import profile_duration, reachability_profile
-from evoplan_cli.timing.shear import ShearConstraint
+from evoplan_cli.timing.reachability import profile_duration, reachability_profile, velocity_bound
+from evoplan_cli.timing.shear import ShearConstraint, force_limited_rows
 from evoplan_cli.timing.transfer import Transfer
 
 MASSES_KG = (0.0, 1.0, 2.0, 3.0, 4.0, 4.89, 5.0)
@@ -125,7 +125,7 @@ def meander_figures(repeats: int) -> dict:
                 row[solver] = {"time_s": solution.duration_s, "status": solution.status}
             start = time.perf_counter()  # the TOPP-RA passes alone, rows included (what toppra computes)
             reachability_profile(
-                oracle_rows(grid.s, dq, ddq, transfer.acceleration_limit, shear, planned_limit), x_bound
+                force_limited_rows(grid.s, dq, ddq, transfer.acceleration_limit, shear, planned_limit), x_bound
             )
             solve_ms["greedy"].append(1e3 * (time.perf_counter() - start))
             if toppra_solve is not None:

@@ -60,11 +60,11 @@ from evoplan_cli.baselines.oracle import (
     at_ends,
     duration_of,
     oracle_trajectory,
-    velocity_bound,
 )
 from evoplan_cli.errors import InputError
 from evoplan_cli.plant import Payload, Plant
 from evoplan_cli.timing.parameterize import Trajectory, path_grid
+from evoplan_cli.timing.reachability import velocity_bound
 from evoplan_cli.timing.shear import path_force
 from evoplan_cli.timing.transfer import Transfer
 

@@ -76,6 +76,11 @@ class TransferPool:
         """(n,) N/kg: the least peak shear per kg each transfer allows."""
         return np.array([profile.max() for profile in self.slowest_shear])
 
+    @property
+    def all(self) -> np.ndarray:
+        """Indices of every transfer."""
+        return np.arange(len(self.transfers))
+
     def feasible(self, mass_kg: float, limit_n: float) -> np.ndarray:
         """Indices of the transfers on which ``mass_kg`` can stay below ``limit_n``; the gentlest one if none."""
         fits = np.flatnonzero(mass_kg * self.slowest_peak <= limit_n)

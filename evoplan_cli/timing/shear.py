@@ -26,6 +26,7 @@ import pinocchio as pin
 
 from evoplan_cli.plant import Plant, mount_motion, wrench_from_motion
 from evoplan_cli.timing.parameterize import PathGrid, Trajectory
+from evoplan_cli.timing.reachability import IntervalRows
 from evoplan_cli.timing.retime import Segment
 
 
@@ -40,6 +41,9 @@ def path_force(kinematics: Plant, grid: PathGrid, body: pin.Inertia) -> tuple[np
 
     c = force(zero, zero)
     return force(zero, dq) - c, force(dq, ddq) - c, c
+
+
+PLANNING_MARGIN = 0.01  # force limits are planned 1 % tight: the grid-point rows then hold at 1 kHz
 
 
 @dataclass(frozen=True)
@@ -75,3 +79,24 @@ class ShearConstraint:
         """(K-1,) peak shear in each path segment of a whole-path trajectory on the grid, N."""
         peaks = self.interval_peaks(0, trajectory.x_grid, trajectory.u_grid)
         return np.maximum.reduceat(peaks, self.knot_index[:-1])
+
+
+def force_limited_rows(
+    s: np.ndarray,
+    dq: np.ndarray,
+    ddq: np.ndarray,
+    acceleration_limit: np.ndarray,
+    shear: ShearConstraint,
+    force_limit_n: float | np.ndarray,
+) -> IntervalRows:
+    """The rows of the force-limited problem on grid ``s`` (N+1,): |q' u + q'' x| <= a_max (rad/s^2) and
+    |a u + b x + c| <= F_limit (N; a number, or (N+1, 2) per grid point and axis) at both ends of every
+    interval, (N, 2 (nq + 2))."""
+    acceleration = np.broadcast_to(acceleration_limit, dq.shape)
+    return IntervalRows.at_both_ends(
+        np.diff(s),
+        np.hstack([dq, shear.a]),
+        np.hstack([ddq, shear.b]),
+        np.hstack([-acceleration, -force_limit_n - shear.c]),
+        np.hstack([acceleration, force_limit_n - shear.c]),
+    )

@@ -1,0 +1,122 @@
+"""The shear-budget retimer: at each waypoint, re-time the rest of the path time-optimally under the
+joint limits AND a shear budget |F_x|, |F_y| <= b for a known (identified) rigid payload.
+
+The windowed retimer of :mod:`~evoplan_cli.timing.retime` with a force budget instead of an
+acceleration scale. At knot k the controller picks the budget b_k = f_k * F_limit (a fraction f_k in
+(0, 1]) for segment k -> k+1; position and path velocity carry over at the knot. The segment follows
+the greedy (time-optimal) profile under the joint limits and |a u + b x + c| <= b_k at both ends of
+each grid interval (:class:`~evoplan_cli.timing.shear.ShearConstraint`), clipped by the controllable
+curve X^f of the whole path at that budget (the backward pass, once per budget value, cached), i.e.
+as if the rest of the path were timed at budget b_k: the motion stays stoppable. A constant fraction
+f reproduces the force-limited time-optimal profile on the grid (the ``oracle``'s problem, solved by
+reachability instead of IPOPT).
+
+The rows (joint accelerations and the two shear components at both ends of every grid interval,
+:func:`~evoplan_cli.timing.shear.force_limited_rows`) and both passes are those of the ``oracle``'s
+TOPP-RA (:mod:`~evoplan_cli.timing.reachability`, :class:`~evoplan_cli.timing.reachability.Bands`): the
+backward pass gives the controllable curve X^f of a budget, the forward step from x_i is
+x_{i+1} = min(X^f_{i+1}, min_m (g_m x_i + p_up_m)).
+
+After a larger budget the state can lie above X^f (too fast to stop under the smaller budget). The
+segment then brakes toward X^f under the rows of the largest budget (f = 1), inside its controllable
+curve X^1: x_{i+1} = clip(X^f_{i+1}, max_m (g x_i + p_low), min(X^1_{i+1}, min_m (g x_i + p_up))),
+so the motion always respects the joint limits, the full limit on the identified load, and stops at
+the end; ``Segment.applied_scale`` is 1 on the braking intervals.
+
+Gravity: where the static shear |c| of the identified load alone exceeds a budget, that point's
+bound is |c| + GRAVITY_CLEARANCE_N (rest stays feasible; the oracle would be infeasible there).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from evoplan_cli.timing.parameterize import Trajectory, path_grid
+from evoplan_cli.timing.reachability import Bands, velocity_bound
+from evoplan_cli.timing.retime import STATE_TOLERANCE, Segment
+from evoplan_cli.timing.shear import PLANNING_MARGIN, ShearConstraint, force_limited_rows
+from evoplan_cli.timing.transfer import Transfer
+
+GRAVITY_CLEARANCE_N = 0.1  # bound above the static shear where gravity alone exceeds the budget
+
+
+class BudgetRetimer:
+    """Per-waypoint shear budgets along one transfer for the payload whose ``shear`` is given (on the
+    transfer's grid); budgets are fractions of ``limit_n`` (N), planned ``margin`` tight."""
+
+    def __init__(
+        self, transfer: Transfer, shear: ShearConstraint, limit_n: float, margin: float = PLANNING_MARGIN
+    ) -> None:
+        self.transfer, self.path = transfer, transfer.path
+        self.grid = path_grid(transfer.path, transfer.grid_per_segment)
+        if shear.a.shape != (len(self.grid.s), 2):
+            raise ValueError(f"shear: given on {len(shear.a)} points, the grid has {len(self.grid.s)}")
+        self.shear, self.limit_n, self.margin = shear, float(limit_n), float(margin)
+        self._x_velocity = velocity_bound(self.grid.dq_ds, transfer.velocity_limit)
+        self._knot_index = self.grid.knot_index.tolist()
+        self._limits: dict[float, Bands] = {}
+        self._full = self.limits(1.0)
+
+    @property
+    def n_segments(self) -> int:
+        return len(self._knot_index) - 1
+
+    def budget_n(self, fraction: float) -> float:
+        """The shear bound a budget fraction plans for, N."""
+        return (1.0 - self.margin) * fraction * self.limit_n
+
+    def limits(self, fraction: float) -> Bands:
+        """The rows and controllable curve at budget ``fraction`` (cached per value)."""
+        if fraction not in self._limits:
+            bound = np.maximum(self.budget_n(fraction), np.abs(self.shear.c) + GRAVITY_CLEARANCE_N)
+            grid, tr = self.grid, self.transfer
+            rows = force_limited_rows(grid.s, grid.dq_ds, grid.d2q_ds2, tr.acceleration_limit, self.shear, bound)
+            self._limits[fraction] = Bands(rows, self._x_velocity)
+        return self._limits[fraction]
+
+    def controllable(self, fraction: float = 1.0) -> np.ndarray:
+        """(N+1,) the largest x = sdot^2 at each grid point from which budget ``fraction`` still stops at the end."""
+        return np.array(self.limits(fraction).x_max)
+
+    def _segment(self, k: int, x: float, fraction: float) -> Segment:
+        if not 0 <= k < self.n_segments:
+            raise ValueError(f"segment {k}: the path has segments 0..{self.n_segments - 1}")
+        if not 0.0 < fraction <= 1.0:
+            raise ValueError(f"budget fraction {fraction}: need a value in (0, 1]")
+        start, stop = self._knot_index[k], self._knot_index[k + 1]
+        full, reduced = self._full, self.limits(fraction)
+        if x > full.x_max[start]:
+            if x > full.x_max[start] * (1.0 + STATE_TOLERANCE) + STATE_TOLERANCE:
+                sdot, sdot_max = math.sqrt(x), math.sqrt(full.x_max[start])
+                raise ValueError(f"sdot {sdot:.6g} rad/s at knot {k} is above the controllable {sdot_max:.6g}")
+            x = full.x_max[start]
+        profile, applied = [x], [fraction] * (stop - start)
+        for i in range(start, stop):
+            if x <= reduced.x_max[i]:
+                x = reduced.step(i, x)
+            else:  # brake back toward the budget's curve under the full budget
+                highest = min(full.x_max[i + 1], full.highest(i, x))
+                x = max(0.0, min(max(full.lowest(i, x), reduced.x_max[i + 1]), highest))
+                applied[i - start] = 1.0
+            profile.append(x)
+        x_grid = np.array(profile)
+        u_grid = np.diff(x_grid) / (2.0 * self.grid.delta[start:stop])
+        return Segment(self.path, self.grid.s[start : stop + 1], x_grid, u_grid, k, fraction, np.array(applied))
+
+    def segment(self, k: int, sdot_k: float, fraction: float) -> Segment:
+        """Re-time segment k -> k+1 from path velocity ``sdot_k`` (rad/s) at knot k under budget ``fraction``."""
+        return self._segment(k, float(sdot_k) ** 2, float(fraction))
+
+    def run(self, fractions: np.ndarray) -> Trajectory:
+        """The whole path from rest, segment k under ``fractions[k]`` (one per segment), as one trajectory."""
+        fractions = np.asarray(fractions, dtype=float)
+        if fractions.shape != (self.n_segments,):
+            raise ValueError(f"fractions: need one per segment ({self.n_segments}), got shape {fractions.shape}")
+        x_grid, x = [0.0], 0.0
+        for k, fraction in enumerate(fractions.tolist()):
+            x_grid.extend(self._segment(k, x, fraction).x_grid[1:].tolist())
+            x = x_grid[-1]
+        x = np.array(x_grid)
+        return Trajectory(self.path, self.grid.s, x, np.diff(x) / (2.0 * self.grid.delta))
