@@ -234,6 +234,13 @@ class TrainSection(Section):
     (on the nominal compliant cup a 4.89 kg object needs about 0.45 on the meander)."""
     randomize: PlantRandomization | None = None
     """Per-episode randomization of the training plant (null: the recipe's plant as it is)."""
+    shaper: Literal["none", "zv", "zvd", "range"] = "none"
+    """``shear-budget`` only: the input shaper its motion passes through, tuned at the lateral mode of the
+    nominal cup (``plant``'s FMU parameters, what the vendor states) for the mass identified at rest:
+    ``zv``, ``zvd``, or ``range`` (ZV shapers at both ends and the geometric middle of
+    ``shaper_stiffness_range``, convolved)."""
+    shaper_stiffness_range: Annotated[Interval, Ordered("1", strict=False, minimum=1e-3)] = (0.3, 3.0)
+    """The cup stiffness factors (on the nominal) the ``range`` shaper covers."""
     episodes: Integer = Field(2000, ge=1)
     """Training episodes."""
     seed: Seed | None = None
@@ -301,6 +308,12 @@ class TrainSection(Section):
     def _schedule(self) -> "TrainSection":
         if self.epsilon_end > self.epsilon_start:
             raise ValueError("epsilon_end must be <= epsilon_start")
+        return self
+
+    @model_validator(mode="after")
+    def _shaper(self) -> "TrainSection":
+        if self.shaper != "none" and self.method != "shear-budget":
+            raise ValueError("train.shaper: only the shear-budget method shapes its motion")
         return self
 
     @field_validator("budget_fractions")
@@ -493,6 +506,8 @@ class Recipe(Section):
 
     @model_validator(mode="after")
     def _randomized_plant(self) -> "Recipe":
+        if self.train.shaper != "none" and self.plant.kind != "fmu":
+            raise ValueError("train.shaper: is tuned at the nominal cup of the FMU, needs plant.kind: fmu")
         if self.train.randomize is not None and self.plant.kind != "fmu":
             raise ValueError("train.randomize: draws FMU parameters, needs plant.kind: fmu")
         return self

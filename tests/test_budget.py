@@ -9,18 +9,21 @@ import torch
 
 from evoplan_cli.baselines.oracle import oracle_trajectory
 from evoplan_cli.cell import Cell
+from evoplan_cli.fmu import build_fmu
 from evoplan_cli.learning.agent import QNetwork
-from evoplan_cli.learning.budget import PLAN_BLOCKS, ShearBudgetPlan, plan_names
+from evoplan_cli.learning.budget import PLAN_BLOCKS, Shaping, ShearBudgetPlan, plan_names
 from evoplan_cli.learning.env import EpisodeSampler, PlantDraw
 from evoplan_cli.learning.policy import GreedyController
 from evoplan_cli.learning.train import draw_columns
 from evoplan_cli.plant import Payload, strut_wrench
-from evoplan_cli.recipe import load_recipe
-from evoplan_cli.simulation.executor import Execution
+from evoplan_cli.recipe import PlantSection, load_recipe
+from evoplan_cli.simulation.executor import Execution, execute
 from evoplan_cli.simulation.observation import ObservationBuilder
 from evoplan_cli.simulation.plant_interface import PinocchioStrutPlant
-from evoplan_cli.timing.budget import BudgetRetimer
+from evoplan_cli.timing.actions import ActionSpace
+from evoplan_cli.timing.budget import BudgetRetimer, ShapedBudget
 from evoplan_cli.timing.parameterize import path_grid
+from evoplan_cli.timing.shaping import Shaper, TimeLaw, range_shaper, zv_shaper
 from evoplan_cli.timing.shear import ShearConstraint
 from tests.evoplan_run import evoplan_main
 
@@ -30,6 +33,12 @@ LIMIT = 15.0
 @pytest.fixture(scope="module")
 def cell() -> Cell:
     return Cell.from_recipe(load_recipe("recipes/robust-quick.yaml"))
+
+
+@pytest.fixture(scope="module")
+def fmu_section(tmp_path_factory: pytest.TempPathFactory) -> PlantSection:
+    target = build_fmu("fmus/suction_gripper", tmp_path_factory.mktemp("fmu") / "suction_gripper.fmu")
+    return PlantSection(kind="fmu", fmu=target)
 
 
 def _retimer(cell: Cell, mass: float, limit: float = LIMIT) -> tuple[BudgetRetimer, ShearConstraint]:
@@ -153,3 +162,94 @@ def test_bad_randomization_exits_2_naming_the_key(override: str, key: str) -> No
     code, out, err = evoplan_main("recipe", "check", "recipes/robust-quick.yaml", "--set", override)
     assert code == 2
     assert key in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
+
+
+# --- input shaping (train.shaper) ---------------------------------------------------------------------
+
+
+def _mode_residual(shaper, omega: float, zeta: float) -> float:
+    """Residual vibration amplitude of a unit step through ``shaper`` into the mode
+    y'' + 2 zeta omega y' + omega^2 y = omega^2 F, after the last impulse: the mode integrated by RK4 at
+    10 us (independent of the shaper's closed form)."""
+
+    def rate(y: np.ndarray, force: float) -> np.ndarray:
+        return np.array([y[1], omega**2 * (force - y[0]) - 2.0 * zeta * omega * y[1]])
+
+    y, dt = np.zeros(2), 1e-5
+    for t in np.arange(0.0, shaper.duration + dt, dt):
+        force = float(shaper.amplitudes[shaper.delays <= t + 1e-12].sum())
+        k1 = rate(y, force)
+        k2 = rate(y + 0.5 * dt * k1, force)
+        k3 = rate(y + 0.5 * dt * k2, force)
+        y = y + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + rate(y + dt * k3, force))
+    damped = omega * np.sqrt(1.0 - zeta**2)
+    return float(np.hypot(y[0] - 1.0, (y[1] + zeta * omega * (y[0] - 1.0)) / damped))
+
+
+def test_zv_and_zvd_leave_no_residual_vibration_at_their_mode_and_range_covers_its_band() -> None:
+    omega, zeta = 2 * np.pi * 14.4, 0.113
+    unshaped = _mode_residual(Shaper(np.ones(1), np.zeros(1)), omega, zeta)
+    assert unshaped > 0.9  # a bare step rings with (nearly) its own height
+    for shaper in (zv_shaper(omega, zeta), zv_shaper(omega, zeta, 1)):
+        assert shaper.amplitudes.sum() == pytest.approx(1.0) and np.all(shaper.amplitudes > 0)
+        assert _mode_residual(shaper, omega, zeta) < 0.01 * unshaped
+    wide = range_shaper(omega * np.sqrt(0.3), omega * np.sqrt(3.0), zeta, 3)
+    for factor in (0.3, 1.0, 3.0):  # zero at the ends and the middle of the stiffness range
+        assert _mode_residual(wide, omega * np.sqrt(factor), zeta) < 0.02 * unshaped
+    for factor in (0.5, 2.0):  # small between (ZV alone at the nominal leaves ~half)
+        assert _mode_residual(wide, omega * np.sqrt(factor), zeta) < 0.25 * unshaped
+        assert _mode_residual(zv_shaper(omega, zeta), omega * np.sqrt(factor), zeta) > 0.3 * unshaped
+
+
+def _shaped_run(cell: Cell, mass: float, fractions: np.ndarray, shaper) -> tuple[list, ShapedBudget]:
+    retimer, _ = _retimer(cell, mass)
+    shaped = ShapedBudget(retimer, shaper)
+    state, pieces = shaped.start(), []
+    for f in fractions:
+        step = shaped.step(state, float(f))
+        pieces.append(step.piece)
+        state = step.after
+    return pieces, shaped
+
+
+def test_the_shaped_motion_is_the_raw_one_delayed_and_averaged(cell: Cell) -> None:
+    mass, f = 4.89, 0.9
+    retimer, _ = _retimer(cell, mass)
+    raw = retimer.run(np.full(retimer.n_segments, f))
+    shaper = zv_shaper(2 * np.pi * 14.4, 0.113)
+    pieces, _ = _shaped_run(cell, mass, np.full(retimer.n_segments, f), shaper)
+    knots = raw.s_grid[raw.knot_index]
+    for k, piece in enumerate(pieces):  # segment k runs from knot k to knot k+1, continuous in sdot
+        assert piece.s_grid[0] == knots[k] and piece.s_grid[-1] == knots[k + 1]
+        if k:
+            assert piece.x_grid[0] == pieces[k - 1].x_grid[-1]
+    assert pieces[-1].x_grid[-1] == pytest.approx(0.0, abs=1e-9)
+    total = sum(p.duration for p in pieces)
+    assert total == pytest.approx(raw.duration + shaper.duration, abs=5e-3)  # the shaper's delay, once
+    law, t = TimeLaw(raw.s_grid, raw.x_grid), 0.0  # s(t) of the pieces against the shaper's sum, recomputed
+    for piece in pieces:
+        times = np.linspace(0.0, piece.duration, 7)
+        expected = sum(a * law.at(t + times - d)[0] for a, d in zip(shaper.amplitudes, shaper.delays))
+        q, _, _ = piece.sample(times)
+        np.testing.assert_allclose(q, piece.path.evaluate(expected)[0], atol=2e-3)
+        t += piece.duration
+    peak = max(_dense_shear(cell, p, mass)[1].max() for p in pieces)
+    # on the rigid strut the shaped motion exceeds its budget by 7.5 % (measured: the path coefficients and
+    # sdot change over the shaper's 35 ms; the policy learns the margin), never by 10 %
+    assert f * LIMIT < peak <= 1.10 * f * LIMIT
+
+
+def test_shaping_keeps_the_object_on_the_nominal_fmu_where_the_same_budget_unshaped_loses_it(
+    cell: Cell, fmu_section: PlantSection
+) -> None:
+    tr, settings, mass = cell.meander, cell.settings, 4.89
+    planned = np.diff(tr.original().t_grid[tr.original().knot_index])
+    cup = cell.cup_model(fmu_section)
+    episodes = {}
+    for kind in ("none", "zv"):
+        plan = ShearBudgetPlan(tr, cell.plant, LIMIT, ActionSpace(np.array([0.9])), planned, Shaping(kind, cup))
+        fmu = cell.strut_plant(fmu_section)
+        episodes[kind] = execute(plan, fmu, Payload(mass), tr.q_start, settings, controller=lambda k, o: 0.9, seed=1)
+    assert episodes["none"].dropped
+    assert not episodes["zv"].dropped and episodes["zv"].violations == 0
+    assert episodes["zv"].executed_time_s < 1.05 * 3.457  # oracle-compliant's 3.457 s (benchmarks/results)

@@ -25,19 +25,26 @@ limit and the measured readings do.
 
 from __future__ import annotations
 
+from dataclasses import dataclass, fields
+
 import numpy as np
 
+from evoplan_cli.baselines.compliant_oracle import CupModel, Modes
 from evoplan_cli.baselines.identify import identify_at_rest
+from evoplan_cli.cell import Cell
 from evoplan_cli.learning.preview import PREVIEW_BLOCKS, feature_names
 from evoplan_cli.plant import FEATURE_NAMES, Payload, Plant
 from evoplan_cli.simulation.plant_interface import TickReadings
 from evoplan_cli.timing.actions import ActionSpace
-from evoplan_cli.timing.budget import BudgetRetimer
-from evoplan_cli.timing.parameterize import path_grid
+from evoplan_cli.timing.budget import BudgetRetimer, ShapedBudget, ShapedState, ShapedStep
+from evoplan_cli.timing.parameterize import Trajectory, path_grid
 from evoplan_cli.timing.retime import Segment
+from evoplan_cli.timing.shaping import Shaper, range_shaper, zv_shaper
 from evoplan_cli.timing.shear import ShearConstraint
 from evoplan_cli.timing.transfer import Transfer
 
+MIN_SHAPED_MASS_KG = 0.1  # below it the shaper is tuned for this mass (a light object barely loads the cup)
+RANGE_SHAPERS = 3  # ZV shapers of ``range``: both ends and the middle (geometric) of the stiffness range
 PLAN_BLOCKS = 2  # blocks of one value per action: time cost, predicted peak shear
 PLAN_SCALARS = ("identified_mass_kg", "last_segment_measured_peak_n", "last_segment_planned_peak_n")
 
@@ -60,6 +67,54 @@ def observation_layout(method: str, plan_preview: bool, actions: ActionSpace) ->
     return feature_names(plan_preview, actions), PREVIEW_BLOCKS if plan_preview else 0
 
 
+@dataclass(frozen=True)
+class Shaping:
+    """How ``shear-budget`` shapes its motion (``train.shaper``): ``kind`` none, zv, zvd (tuned at the nominal
+    cup's lateral mode for the identified mass) or range (ZV shapers at both ends and the geometric middle of
+    ``stiffness_range``, factors on the nominal stiffness, convolved); ``cup``: the nominal cup (the recipe's FMU parameters)."""
+
+    kind: str
+    cup: CupModel | None
+    stiffness_range: tuple[float, float] = (0.3, 3.0)
+
+    def shaper(self, mass_kg: float) -> Shaper | None:
+        """The shaper for an identified mass (kg), None for ``none``."""
+        if self.kind == "none":
+            return None
+        if self.cup is None:
+            raise ValueError("shaping needs the nominal cup")
+        modes = Modes.of(self.cup, max(mass_kg, MIN_SHAPED_MASS_KG))
+        omega, zeta = modes.omega[0], modes.zeta[0]
+        if self.kind == "zv":
+            return zv_shaper(omega, zeta)
+        if self.kind == "zvd":
+            return zv_shaper(omega, zeta, 1)
+        low, high = (omega * np.sqrt(f) for f in self.stiffness_range)
+        return range_shaper(float(low), float(high), zeta, RANGE_SHAPERS)
+
+    def to_dict(self) -> dict:
+        """For ``model.pt``: the kind, the nominal cup's values (or None) and the stiffness range."""
+        cup = None if self.cup is None else {f.name: getattr(self.cup, f.name) for f in fields(self.cup)}
+        return {"kind": self.kind, "cup": cup, "stiffness_range": list(self.stiffness_range)}
+
+    @classmethod
+    def from_dict(cls, values: dict) -> "Shaping":
+        cup = None if values["cup"] is None else CupModel(**values["cup"])
+        low, high = values["stiffness_range"]
+        return cls(str(values["kind"]), cup, (float(low), float(high)))
+
+    @classmethod
+    def of(cls, cell: Cell) -> "Shaping":
+        """The shaping a recipe's ``train.shaper`` asks for, with the nominal cup of its ``plant``."""
+        train = cell.recipe.train
+        if train.shaper == "none":
+            return NO_SHAPING
+        return cls(train.shaper, cell.cup_model(cell.recipe.plant), tuple(train.shaper_stiffness_range))
+
+
+NO_SHAPING = Shaping("none", None)
+
+
 class ShearBudgetPlan:
     """Timing source and preview of one ``shear-budget`` episode on ``transfer`` (module docstring).
 
@@ -74,8 +129,13 @@ class ShearBudgetPlan:
         limit_n: float,
         actions: ActionSpace,
         planned_segment_times: np.ndarray,
+        shaping: Shaping = NO_SHAPING,
     ) -> None:
         self.transfer, self.kinematics, self.limit_n = transfer, kinematics, float(limit_n)
+        self.shaping = shaping
+        self.shaped: ShapedBudget | None = None
+        self._state: ShapedState | None = None  # the shaped motion at the next knot
+        self._shaped_options: tuple[int, dict[float, ShapedStep]] | None = None
         self.fractions = tuple(float(f) for f in actions.scales)
         self.planned_segment_times = np.asarray(planned_segment_times, dtype=float)
         self.planned_time = float(self.planned_segment_times.sum())
@@ -96,6 +156,10 @@ class ShearBudgetPlan:
             grid = path_grid(self.transfer.path, self.transfer.grid_per_segment)
             self.shear = ShearConstraint.on_grid(self.kinematics, grid, self.kinematics.payload_body(self.identified))
             self.retimer = BudgetRetimer(self.transfer, self.shear, self.limit_n)
+            shaper = self.shaping.shaper(self.identified.mass_kg)
+            if shaper is not None:
+                self.shaped = ShapedBudget(self.retimer, shaper)
+                self._state = self.shaped.start()
             return
         measured = float(np.abs(readings.measured_force[:, :2]).max()) if len(readings.force) else 0.0
         self._last = (measured, self._planned_peak)
@@ -108,6 +172,22 @@ class ShearBudgetPlan:
             self._options = (k, sdot, {f: self.retimer.segment(k, sdot, f) for f in self.fractions})
         return self._options[2]
 
+    def _shaped_at(self, k: int) -> dict[float, ShapedStep]:
+        """Shaped segment k under every budget, from the shaped motion's state at knot k (cached for k)."""
+        assert self.shaped is not None and self._state is not None
+        if self._shaped_options is None or self._shaped_options[0] != k:
+            if self._state.k != k:
+                raise RuntimeError(f"ShearBudgetPlan: the shaped motion is at knot {self._state.k}, not {k}")
+            self._shaped_options = (k, {f: self.shaped.step(self._state, f) for f in self.fractions})
+        return self._shaped_options[1]
+
+    def _shaped_step(self, k: int, fraction: float) -> ShapedStep:
+        options = self._shaped_at(k)
+        if fraction in options:
+            return options[fraction]
+        assert self.shaped is not None and self._state is not None
+        return self.shaped.step(self._state, fraction)
+
     def _segment(self, k: int, sdot: float, fraction: float) -> Segment:
         options = self._options_at(k, sdot) if fraction in self.fractions else {}
         if fraction in options:
@@ -117,6 +197,10 @@ class ShearBudgetPlan:
 
     def segment(self, k: int, sdot_k: float, scale: float) -> Segment:
         """The executor's segment k from ``sdot_k`` (rad/s) under the budget fraction ``scale``."""
+        if self.shaped is not None:
+            step = self._shaped_step(k, float(scale))
+            self._state, self._planned_peak = step.after, step.planned_peak_n
+            return step.piece
         piece = self._segment(k, float(sdot_k), float(scale))
         assert self.shear is not None
         self._planned_peak = self.shear.segment_peak(piece)
@@ -125,13 +209,20 @@ class ShearBudgetPlan:
     def features(self, k: int, sdot: float, rest_force: np.ndarray) -> np.ndarray:
         """The values after the 24 sensor features at waypoint k from path velocity ``sdot`` (rad/s);
         ``rest_force`` is not used (the load was identified from every rest reading)."""
-        options = self._options_at(k, float(sdot))
         assert self.identified is not None and self.shear is not None
-        pieces = [options[f] for f in self.fractions]
+        if self.shaped is not None:
+            steps = [self._shaped_at(k)[f] for f in self.fractions]
+            pieces: list[Trajectory] = [step.piece for step in steps]
+            peaks = [step.planned_peak_n for step in steps]
+        else:
+            options = self._options_at(k, float(sdot))
+            pieces = [options[f] for f in self.fractions]
+            peaks = [self.shear.segment_peak(p) for p in pieces]
         cost = [(p.duration - self.planned_segment_times[k]) / self.planned_time for p in pieces]
-        peaks = [self.shear.segment_peak(p) for p in pieces]
         return np.array([self.identified.mass_kg, *self._last, *cost, *peaks])
 
     def advance(self, k: int, sdot: float, scale: float) -> float:
         """The path velocity at waypoint k+1 after segment k under budget fraction ``scale``, rad/s."""
+        if self.shaped is not None:
+            return float(self._shaped_step(k, float(scale)).piece.sdot_grid[-1])
         return self._segment(k, float(sdot), float(scale)).sdot_end

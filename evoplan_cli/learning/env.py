@@ -36,7 +36,7 @@ import numpy as np
 from evoplan_cli.cell import Cell
 from evoplan_cli.errors import RunFailure
 from evoplan_cli.fmu.plant import FmuStrutPlant
-from evoplan_cli.learning.budget import ShearBudgetPlan
+from evoplan_cli.learning.budget import Shaping, ShearBudgetPlan
 from evoplan_cli.learning.preview import PlanPreview
 from evoplan_cli.learning.transfers import TransferPool
 from evoplan_cli.plant import Payload, Plant
@@ -192,6 +192,7 @@ class TransferEnv:
     def __init__(self, cell: Cell, runtime: PoolRuntime, plant: StrutPlant, rigid: StrutPlant | None = None) -> None:
         self.runtime, self.plant, self.rigid, self.kinematics = runtime, plant, rigid, cell.plant
         self.settings, self.train, self.actions = cell.settings, cell.recipe.train, cell.actions
+        self.shaping = Shaping.of(cell)
         self.run: Execution | None = None
         self.spec: EpisodeSpec | None = None
         self.observer: ObservationBuilder | None = None
@@ -220,7 +221,9 @@ class TransferEnv:
         timing: TimingSource
         if self.train.method == "shear-budget":
             planned = self.runtime.planned_segment_times[spec.transfer]
-            timing = ShearBudgetPlan(transfer, self.kinematics, self.settings.violation_n, self.actions, planned)
+            timing = ShearBudgetPlan(
+                transfer, self.kinematics, self.settings.violation_n, self.actions, planned, self.shaping
+            )
             self.observer = ObservationBuilder(self.settings.feature_mask, timing)
         else:
             timing = RetimedTiming(self.runtime.retimers[spec.transfer])

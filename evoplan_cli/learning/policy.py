@@ -24,7 +24,7 @@ import torch
 
 from evoplan_cli.errors import InputError, shown
 from evoplan_cli.learning.agent import QNetwork
-from evoplan_cli.learning.budget import ShearBudgetPlan, observation_layout
+from evoplan_cli.learning.budget import NO_SHAPING, Shaping, ShearBudgetPlan, observation_layout
 from evoplan_cli.learning.preview import PlanPreview
 from evoplan_cli.plant import Plant
 from evoplan_cli.recipe import MAX_HIDDEN_SIZE
@@ -82,6 +82,8 @@ class LearnedPolicy:
         self.actions = ActionSpace(contents["action_scales"])
         self.violation_n: float = float(contents["violation_n"])  # the limit the preview measures excess against, N
         self._preview: tuple[Transfer, PlanPreview] | None = None  # the last transfer and its preview
+        shaping = contents.get("shaping")  # models written before shaping existed: none
+        self.shaping = NO_SHAPING if shaping is None else Shaping.from_dict(shaping)
 
     @classmethod
     def load(cls, run_dir: str | Path) -> "LearnedPolicy":
@@ -145,5 +147,5 @@ class LearnedPolicy:
             return RetimedTiming(transfer.retimer()), self.controller(transfer, kinematics)
         original = transfer.original()
         planned = np.diff(original.t_grid[original.knot_index])
-        plan = ShearBudgetPlan(transfer, kinematics, self.violation_n, self.actions, planned)
+        plan = ShearBudgetPlan(transfer, kinematics, self.violation_n, self.actions, planned, self.shaping)
         return plan, GreedyController(self.network, self.actions, ObservationBuilder(self.feature_mask, plan))

@@ -40,7 +40,7 @@ from evoplan_cli.cell import Cell
 from evoplan_cli.data import atomic_write, table_from_columns, write_meta, write_table
 from evoplan_cli.errors import InputError
 from evoplan_cli.learning.agent import EpisodeReplay, QNetwork, epsilon_at, td_loss
-from evoplan_cli.learning.budget import observation_layout
+from evoplan_cli.learning.budget import Shaping, observation_layout
 from evoplan_cli.learning.env import EpisodeResult, EpisodeSampler, PlantDraw, VecEnv
 from evoplan_cli.learning.policy import MODEL_FILE, MODEL_FORMAT
 from evoplan_cli.learning.transfers import TransferPool, load_pool
@@ -434,6 +434,7 @@ def model_contents(online: QNetwork, cell: Cell, names: tuple[str, ...]) -> dict
         "robot": recipe.robot,
         "recipe": _recipe_json(recipe),
         "violation_n": recipe.limits.violation_n,
+        "shaping": Shaping.of(cell).to_dict(),
     }
 
 

@@ -30,12 +30,14 @@ bound is |c| + GRAVITY_CLEARANCE_N (rest stays feasible; the oracle would be inf
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
 from evoplan_cli.timing.parameterize import Trajectory, path_grid
 from evoplan_cli.timing.reachability import Bands, velocity_bound
 from evoplan_cli.timing.retime import STATE_TOLERANCE, Segment
+from evoplan_cli.timing.shaping import Shaper, TimeLaw, shaped_law, shaped_piece
 from evoplan_cli.timing.shear import PLANNING_MARGIN, ShearConstraint, force_limited_rows
 from evoplan_cli.timing.transfer import Transfer
 
@@ -120,3 +122,67 @@ class BudgetRetimer:
             x = x_grid[-1]
         x = np.array(x_grid)
         return Trajectory(self.path, self.grid.s, x, np.diff(x) / (2.0 * self.grid.delta))
+
+
+@dataclass(frozen=True)
+class ShapedState:
+    """Where a shaped budget motion stands at knot ``k``: the raw (unshaped) profile planned so far on the
+    retimer's grid, ``raw_x`` (x = sdot^2 up to raw knot ``raw_k``), and the time ``t`` (s) at which
+    the shaped motion reaches knot k with x = ``x``."""
+
+    k: int
+    raw_k: int
+    raw_x: tuple[float, ...]
+    t: float
+    x: float
+
+
+@dataclass(frozen=True)
+class ShapedStep:
+    """Segment ``piece`` (knot k -> k+1 of the shaped motion) under one budget fraction, the state at
+    knot k+1 after it, and the predicted peak rigid shear (N) of the raw segments it planned."""
+
+    piece: Trajectory
+    after: ShapedState
+    planned_peak_n: float
+
+
+class ShapedBudget:
+    """The budget retimer's motion passed through an input shaper (:mod:`~evoplan_cli.timing.shaping`),
+    one shaped segment at a time.
+
+    The raw motion is the budget retimer's (each raw segment under the fraction chosen when it is
+    planned); the shaped motion lags it by at most the shaper's duration. Segment k of the shaped motion
+    needs the raw one up to the time the shaped one reaches knot k+1: the raw segments not yet planned
+    are planned under segment k's fraction (so a budget acts on the raw motion a fraction of a segment
+    ahead of the shaped knot where it was chosen).
+    """
+
+    def __init__(self, retimer: BudgetRetimer, shaper: Shaper) -> None:
+        self.retimer, self.shaper = retimer, shaper
+        self.n_segments = retimer.n_segments
+        self._knot_s = retimer.grid.s[retimer.grid.knot_index]
+
+    def start(self) -> ShapedState:
+        return ShapedState(0, 0, (0.0,), 0.0, 0.0)
+
+    def step(self, state: ShapedState, fraction: float) -> ShapedStep:
+        """Shaped segment ``state.k`` under budget ``fraction`` (raw segments planned as needed)."""
+        retimer, k = self.retimer, state.k
+        raw_x, raw_k, peaks = list(state.raw_x), state.raw_k, [0.0]
+        s_to = float(self._knot_s[k + 1])
+        grid = retimer.grid
+        while raw_k < self.n_segments:
+            if raw_k > 0:
+                law = TimeLaw(grid.s[: len(raw_x)], np.array(raw_x))
+                s_now, _ = shaped_law(law, self.shaper, np.array([law.duration]))
+                if s_now[0] >= s_to:
+                    break
+            segment = retimer.segment(raw_k, math.sqrt(raw_x[-1]), fraction)
+            peaks.append(retimer.shear.segment_peak(segment))
+            raw_x.extend(segment.x_grid[1:].tolist())
+            raw_k += 1
+        law = TimeLaw(grid.s[: len(raw_x)], np.array(raw_x))
+        piece, t_end = shaped_piece(retimer.path, law, self.shaper, state.t, float(self._knot_s[k]), s_to, state.x)
+        after = ShapedState(k + 1, raw_k, tuple(raw_x), t_end, float(piece.x_grid[-1]))
+        return ShapedStep(piece, after, max(peaks))
