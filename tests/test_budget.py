@@ -156,6 +156,8 @@ def test_randomization_draws_are_seeded_within_their_ranges_and_logged() -> None
         ("train.randomize.rigid_share=1.5", "train.randomize.rigid_share"),
         ("train.budget_fractions=[0.6, 0.9]", "train.budget_fractions"),
         ("plant.kind=pinocchio", "train.randomize"),
+        ("train.shaper=zvv", "train.shaper"),
+        ("train.shaper_stiffness_range=[3.0, 0.3]", "train.shaper_stiffness_range"),
     ],
 )
 def test_bad_randomization_exits_2_naming_the_key(override: str, key: str) -> None:

@@ -13,6 +13,11 @@ preview at once, and it reads only what the controller may read:
    and stoppable for the rest of the path. On a compliant cup the policy learns the margin the cup's
    overshoot needs; a budget in newtons of the identified load reaches every (transfer, mass) the
    oracle can make safe (unlike an acceleration scale).
+   With ``train.shaper`` (:class:`Shaping`) the retimed motion passes through an input shaper tuned at
+   the lateral mode of the nominal cup (the recipe's FMU parameters, not the plant's true ones) for the
+   identified mass (:class:`~evoplan_cli.timing.budget.ShapedBudget`): the cup is barely excited, so a
+   budget near 1 holds on the compliant cup too, and the policy learns the residual margin for the
+   stiffness it is not told (the shaped motion itself exceeds the rigid budget by up to ~8 %).
 3. Observation (:data:`plan_names`): the paper's 24 sensor features, then the identified mass (kg), the
    peak |F_x|, |F_y| the sensor measured during the last segment and the peak the plan predicted for
    it (N; their ratio is the cup's overshoot), and two blocks of one value per action: the time cost
