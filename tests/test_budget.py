@@ -92,9 +92,13 @@ def _network(actions) -> QNetwork:
     return QNetwork(len(plan_names(actions)), 16, actions, PLAN_BLOCKS).eval()
 
 
-def test_the_controller_reads_observations_only_never_the_true_payload(cell: Cell) -> None:
+@pytest.mark.parametrize("shaper", ["none", "range"])
+def test_the_controller_reads_observations_only_never_the_true_payload(
+    cell: Cell, fmu_section: PlantSection, shaper: str
+) -> None:
     """An episode's readings replayed into fresh plans and controllers give the episode's actions, whatever
-    payload the arm model carries meanwhile."""
+    payload the arm model carries meanwhile (shaped or not: the shaper reads the nominal cup only)."""
+    shaping = Shaping(shaper, cell.cup_model(fmu_section))
     tr, settings, actions = cell.meander, cell.settings, cell.actions
     planned = np.diff(tr.original().t_grid[tr.original().knot_index])
     network = _network(actions)
@@ -105,7 +109,7 @@ def test_the_controller_reads_observations_only_never_the_true_payload(cell: Cel
             super().sense(readings)
 
     def fresh() -> tuple[RecordingPlan, GreedyController]:
-        plan = RecordingPlan(tr, cell.plant, settings.violation_n, actions, planned)
+        plan = RecordingPlan(tr, cell.plant, settings.violation_n, actions, planned, shaping)
         return plan, GreedyController(network, actions, ObservationBuilder(settings.feature_mask, plan))
 
     recorded, controller = fresh()
