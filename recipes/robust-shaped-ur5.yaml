@@ -46,9 +46,9 @@ plant:
   kind: fmu                  # training plant: the compliant suction cup (built from fmus/suction_gripper)
   fmu: fmus/suction_gripper.fmu
 train:
-  method: shear-budget       # per waypoint a shear budget, 1.0 ... 0.6 x 15 N, on the load identified at rest
+  method: shear-budget       # per waypoint a shear budget, 1.0 ... 0.8 x 15 N, on the load identified at rest
   shaper: range              # ZV shapers at 0.3, 1 and 3 x the nominal cup stiffness, convolved
-  budget_fractions: [1.0, 0.95, 0.9, 0.85, 0.8, 0.75, 0.7, 0.65, 0.6]   # shaped: ~0.85 at 4.89 kg nominal, ~0.8 at 0.3x/3x
+  budget_fractions: [1.0, 0.95, 0.9, 0.85, 0.8]   # shaped: constant 0.85 is safe at 0-5 kg and 0.3-3 x stiffness (benchmarks/results/budget_reach.json)
   randomize:                 # per episode (recorded in train_log.parquet)
     stiffness_factor: [0.3, 3.0]
     damping_factor: [0.5, 2.0]
