@@ -232,7 +232,13 @@ CLAIM_METHODS = {
 
 @pytest.mark.parametrize(
     "methods",
-    [("original",), ("proposed",), ("oracle", "speed-adjust"), ("proposed", "oracle"), METHODS[:-1]],
+    [
+        ("original",),
+        ("proposed",),
+        ("oracle", "speed-adjust"),
+        ("proposed", "oracle"),
+        ("original", "proposed", "speed-adjust", "speed-adjust-worst-case", "oracle"),  # all but one of _episodes
+    ],
 )
 def test_a_summary_of_some_methods_is_the_full_one_restricted_to_them(tmp_path: Path, methods: tuple) -> None:
     """Every claim about evaluated methods as in the full summary, the others left out; ratios null without
