@@ -194,6 +194,26 @@ class ExecutionSection(Section):
     """The joint servo model; null = ideal tracking."""
 
 
+class PlantRandomization(Section):
+    """Per-episode draws of the training plant's parameters (``train.randomize``; needs ``plant.kind:
+    fmu``): each episode draws every factor and value uniformly in its range, seeded by the training
+    seed, and ``train_log.parquet`` records the draws. Factors multiply the FMU's nominal values (its
+    defaults, or ``plant.parameters``)."""
+
+    stiffness_factor: Annotated[Interval, Ordered("1", strict=True, minimum=1e-3)] = (0.3, 3.0)
+    """Range of the factor on the cup's stiffnesses (lateral, axial, tilt); drawn log-uniformly."""
+    damping_factor: Annotated[Interval, Ordered("1", minimum=1e-3)] = (0.5, 2.0)
+    """Range of the factor on the cup's dampings (lateral, axial, tilt); drawn log-uniformly."""
+    friction_coefficient: Annotated[Interval, Ordered("1", minimum=1e-3)] = (0.4, 0.6)
+    """Range of the cup's friction coefficient."""
+    force_noise_std_n: Annotated[Interval, Ordered("N")] = (0.1, 0.4)
+    """Range of the F/T force noise standard deviation, N (the torque noise scales with it)."""
+    sensor_cutoff_hz: Annotated[Interval, Ordered("Hz", minimum=1.0)] = (50.0, 200.0)
+    """Range of the F/T low-pass cutoff, Hz (the sensor's lag, 1 / (2 pi f_c))."""
+    rigid_share: Annotated[Real, Field(ge=0, le=1)] = 0.0
+    """Fraction of the episodes on the rigid Pinocchio strut instead (the stiff limit of the cup), [0, 1]."""
+
+
 class TrainSection(Section):
     """Learning (paper III-B, III-D): a recurrent DQN trained on waypoint-level episodes.
 
@@ -209,6 +229,22 @@ class TrainSection(Section):
     """The learner: ``lstm-dqn`` (the paper's recurrent DQN, every key below), or a Stable-Baselines3
     peer on the same environment (``pip install evoplan[rl]``): ``sb3-recurrent-ppo`` (sb3-contrib's
     RecurrentPPO) or ``sb3-dqn`` (:mod:`~evoplan_cli.learning.sb3` lists the keys they read)."""
+    method: Literal["proposed", "shear-budget"] = "proposed"
+    """``proposed``: the paper's method (six acceleration reductions per waypoint); ``shear-budget``: a
+    shear budget per waypoint, a fraction of ``limits.violation_n`` that a force-constrained retiming
+    enforces for the load identified at rest (:mod:`~evoplan_cli.learning.budget`)."""
+    budget_fractions: list[Fraction] = [1.0, 0.9, 0.8, 0.7, 0.6, 0.5, 0.45, 0.4, 0.35]
+    """The actions of ``shear-budget``: budget fractions of ``limits.violation_n``, largest first, (0, 1]
+    (on the nominal compliant cup a 4.89 kg object needs about 0.45 on the meander)."""
+    randomize: PlantRandomization | None = None
+    """Per-episode randomization of the training plant (null: the recipe's plant as it is)."""
+    shaper: Literal["none", "zv", "zvd", "range"] = "none"
+    """``shear-budget`` only: the input shaper its motion passes through, tuned at the lateral mode of the
+    nominal cup (``plant``'s FMU parameters, what the vendor states) for the mass identified at rest:
+    ``zv``, ``zvd``, or ``range`` (ZV shapers at both ends and the geometric middle of
+    ``shaper_stiffness_range``, convolved)."""
+    shaper_stiffness_range: Annotated[Interval, Ordered("1", strict=False, minimum=1e-3)] = (0.3, 3.0)
+    """The cup stiffness factors (on the nominal) the ``range`` shaper covers."""
     episodes: Integer = Field(2000, ge=1)
     """Training episodes."""
     time_budget_s: Positive | None = None
@@ -283,6 +319,19 @@ class TrainSection(Section):
         if self.epsilon_end > self.epsilon_start:
             raise ValueError("epsilon_end must be <= epsilon_start")
         return self
+
+    @model_validator(mode="after")
+    def _shaper(self) -> "TrainSection":
+        if self.shaper != "none" and self.method != "shear-budget":
+            raise ValueError("train.shaper: only the shear-budget method shapes its motion")
+        return self
+
+    @field_validator("budget_fractions")
+    @classmethod
+    def _decreasing(cls, v: list[float]) -> list[float]:
+        if any(b >= a for a, b in zip(v, v[1:])):
+            raise ValueError("must be strictly decreasing (largest first)")
+        return v
 
 
 class DepalletizeSection(Section):
@@ -374,6 +423,7 @@ class PlantSection(Section):
 EvalMethod = Literal[
     "original",
     "proposed",
+    "shear-budget",
     "speed-adjust",
     "speed-adjust-worst-case",
     "oracle",
@@ -466,6 +516,14 @@ class Recipe(Section):
     plant: PlantSection = PlantSection()
     """What carries the payload in training and (by default) in evaluation."""
     source: Path = Field(default=Path("."), exclude=True)
+
+    @model_validator(mode="after")
+    def _randomized_plant(self) -> "Recipe":
+        if self.train.shaper != "none" and self.plant.kind != "fmu":
+            raise ValueError("train.shaper: is tuned at the nominal cup of the FMU, needs plant.kind: fmu")
+        if self.train.randomize is not None and self.plant.kind != "fmu":
+            raise ValueError("train.randomize: draws FMU parameters, needs plant.kind: fmu")
+        return self
 
 
 def resolve_recipe_path(recipe: str | Path) -> Path:

@@ -267,7 +267,7 @@ CLAIM_METHODS = {
         ("proposed",),
         ("oracle", "speed-adjust"),
         ("proposed", "oracle"),
-        ("original", "proposed", "speed-adjust", "speed-adjust-worst-case", "oracle"),
+        ("original", "proposed", "speed-adjust", "speed-adjust-worst-case", "oracle"),  # all but one of _episodes
     ],
 )
 def test_a_summary_of_some_methods_is_the_full_one_restricted_to_them(tmp_path: Path, methods: tuple) -> None:

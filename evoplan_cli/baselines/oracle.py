@@ -36,12 +36,11 @@ from evoplan_cli.errors import InputError, RunFailure
 from evoplan_cli.plant import Plant
 from evoplan_cli.timing.parameterize import Trajectory, path_grid
 from evoplan_cli.timing.path import JointPath
-from evoplan_cli.timing.reachability import InfeasiblePath, IntervalRows, profile_duration, time_optimal_profile
-from evoplan_cli.timing.shear import ShearConstraint
+from evoplan_cli.timing.reachability import InfeasiblePath, profile_duration, time_optimal_profile, velocity_bound
+from evoplan_cli.timing.shear import PLANNING_MARGIN, ShearConstraint, force_limited_rows
 from evoplan_cli.timing.transfer import Transfer
 
 _EPS = 1e-9  # (rad/s)^2 added under the square roots: keeps the gradient finite at rest
-PLANNING_MARGIN = 0.01  # the force limit is planned 1 % tight: the grid-point constraints then hold at 1 kHz
 SOLVERS: tuple[str, ...] = ("topp", "ipopt")
 #: the statuses of a solved problem: IPOPT's, and the TOPP-RA profile certified or polished to optimality
 SOLVED = ("Solve_Succeeded", "greedy", "polished")
@@ -106,32 +105,6 @@ def _solver(n: int, nq: int) -> ca.Function:
     return ca.nlpsol("oracle", "ipopt", nlp, options)
 
 
-def velocity_bound(dq: np.ndarray, velocity_limit: np.ndarray) -> np.ndarray:
-    """(N+1,) the largest x = sdot^2 under the joint velocity limits (nq,) rad/s at each grid point,
-    ``dq`` (N+1, nq) = q'(s) there."""
-    return np.min((velocity_limit / np.maximum(np.abs(dq), 1e-12)) ** 2, axis=1)
-
-
-def oracle_rows(
-    s: np.ndarray,
-    dq: np.ndarray,
-    ddq: np.ndarray,
-    acceleration_limit: np.ndarray,
-    shear: ShearConstraint,
-    force_limit_n: float,
-) -> IntervalRows:
-    """The rows of the problem on grid ``s`` (N+1,): |q' u + q'' x| <= a_max (rad/s^2) and
-    |a u + b x + c| <= F_limit (N) at both ends of every interval, (N, 2 (nq + 2))."""
-    acceleration = np.broadcast_to(acceleration_limit, dq.shape)
-    return IntervalRows.at_both_ends(
-        np.diff(s),
-        np.hstack([dq, shear.a]),
-        np.hstack([ddq, shear.b]),
-        np.hstack([-acceleration, -force_limit_n - shear.c]),
-        np.hstack([acceleration, force_limit_n - shear.c]),
-    )
-
-
 def solve_oracle(
     path: JointPath,
     s: np.ndarray,
@@ -170,7 +143,7 @@ def _solve_topp(
 ) -> OracleSolution:
     """The TOPP-RA passes (and the polish) over the joint acceleration and strut shear rows at both ends."""
     start = time.perf_counter()
-    rows = oracle_rows(s, dq, ddq, acceleration_limit, shear, force_limit_n)
+    rows = force_limited_rows(s, dq, ddq, acceleration_limit, shear, force_limit_n)
     try:
         profile = time_optimal_profile(rows, velocity_bound(dq, velocity_limit), x_start)
     except InfeasiblePath as e:

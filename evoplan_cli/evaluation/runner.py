@@ -52,7 +52,7 @@ from evoplan_cli.cell import Cell, HeldOut, heldout_seed
 from evoplan_cli.data import atomic_write, write_meta, write_table
 from evoplan_cli.errors import InputError, RunFailure
 from evoplan_cli.evaluation.summary import HELDOUT, MEANDER, SUMMARY_FILE, summarize
-from evoplan_cli.learning.policy import LearnedPolicy
+from evoplan_cli.learning.policy import LEARNED_METHODS, LearnedPolicy
 from evoplan_cli.learning.transfers import run_heldout
 from evoplan_cli.plant import FEATURE_NAMES, Payload
 from evoplan_cli.processes import WorkerPool, cores
@@ -66,7 +66,8 @@ from evoplan_cli.timing.retime import Retimer
 from evoplan_cli.timing.shear import ShearConstraint
 from evoplan_cli.timing.transfer import Transfer
 
-#: The methods of the evaluation, in table order: the paper's three, the worst-case override, the two oracles.
+#: The methods of the evaluation, in table order: the paper's three, the worst-case override, the two oracles;
+#: of the two learned methods (``proposed``, ``shear-budget``) the one the model is runs.
 METHODS: tuple[str, ...] = get_args(EvalMethod)
 
 EVAL_EPISODES_SCHEMA = pa.schema(
@@ -181,8 +182,9 @@ class EpisodeRunner:
         self.strut_plant = cell.strut_plant(section)
         self.cup = cell.cup_model(section)
         self.policies = {name: load_policy(folder) for name, folder in (models or {}).items()}
-        if model_dir is not None:
-            self.policies["proposed"] = load_policy(model_dir)
+        if model_dir is not None:  # the model of ``proposed`` or ``shear-budget``, as it was trained
+            main = load_policy(model_dir)
+            self.policies[main.method] = main
         self._paths: dict[str, PathTimings] = {}
 
     def path(self, transfer: Transfer | None) -> PathTimings:
@@ -201,11 +203,13 @@ class EpisodeRunner:
         self, method: str, path: PathTimings, payload: Payload, seed: int, adjusted: SpeedAdjustment | None = None
     ) -> tuple[TimingSource, Controller, dict]:
         """The timing source, controller and findings of ``method`` for ``payload`` on ``path``."""
-        if method in self.policies:
-            controller = self.policies[method].controller(path.transfer, self.cell.plant)
-            return RetimedTiming(path.retimer), controller, {}
-        if method == "proposed":
-            raise InputError("--model: method 'proposed' needs a trained model")
+        policy = self.policies.get(method)
+        if policy is not None and policy.method == "proposed":  # the windowed retimer, cached per path
+            return RetimedTiming(path.retimer), policy.controller(path.transfer, self.cell.plant), {}
+        if policy is not None:
+            return *policy.episode(path.transfer, self.cell.plant), {}
+        if method in LEARNED_METHODS:
+            raise InputError(f"--model: method '{method}' needs a model trained with train.method: {method}")
         if method in ONCE_PER_PATH:  # timed once per path (for the heaviest object), used for every trial
             if method not in path.once:
                 path.once[method] = self._baseline(method, path.transfer, self.cell.worst_case, seed)
@@ -260,8 +264,10 @@ class EpisodeRunner:
 
     def strongest(self, method: str) -> float:
         """The smallest uniform acceleration scale ``method`` can apply (:func:`strongest_scale`)."""
-        policy = self.policies.get(method)  # a learned method: its strongest action
-        return float(policy.actions.scales.min()) if policy is not None else strongest_scale(method, self.cell.actions)
+        policy = self.policies.get(method)
+        if policy is None or policy.method == "shear-budget":  # a budget on the identified load reaches the oracle's
+            return strongest_scale("oracle" if policy is not None else method, self.cell.actions)
+        return float(policy.actions.scales.min())  # a learned acceleration reduction: its strongest action
 
     def row(self, method: str, run: Run, path: PathTimings, episode_index: int, episode: Episode, found: dict) -> dict:
         trial = run.trial
@@ -394,17 +400,19 @@ def run_eval(
     clashing = [name for name in models if name in METHODS]
     if clashing:
         raise InputError(f"--model {clashing[0]}=...: the name of a built-in method; name the model otherwise")
-    if "proposed" in methods:
-        check_model(recipe, model_dir)
+    learned = "proposed"
+    if any(m in LEARNED_METHODS for m in methods):  # the learned method the model is, in place of the other
+        learned = check_model(recipe, model_dir).method
+        methods = tuple(m for m in methods if m not in LEARNED_METHODS or m == learned)
+    uses_model = learned in methods
     for folder_of_model in models.values():
         check_model(recipe, folder_of_model)
     trials, heldout = eval_trials(recipe), heldout_set(cell, model_dir)
     runs = [Run(t) for t in trials] + [Run(t, tr) for tr in heldout.transfers for t in trials if not t.case]
-    proposed = model_dir if "proposed" in methods else None
     methods = (*methods, *models)
-    rows, ticks = run_episodes(cell, proposed, methods, runs, models=models)
-    n_actions = len(load_policy(model_dir).actions) if "proposed" in methods else len(cell.actions)
-    summary = summarize(pd.DataFrame(rows), recipe, model_dir, n_actions)
+    rows, ticks = run_episodes(cell, model_dir if uses_model else None, methods, runs, models=models)
+    n_actions = len(load_policy(model_dir).actions) if uses_model else len(cell.actions)
+    summary = summarize(pd.DataFrame(rows), recipe, model_dir, n_actions, learned)
     write_evaluation(
         folder,
         recipe,

@@ -32,6 +32,8 @@ Top level, :class:`Summary`:
   whether the method's strongest uniform scale can meet the limit, ``reachable`` in
   episodes.parquet), ``strongest_share_reachable`` / ``strongest_share_unreachable`` (``proposed``:
   share of its decisions at its strongest action; null for the other methods).
+- The learned method of these ratios, rates and claims is ``proposed``, or ``shear-budget`` for a
+  model of that kind (the field names keep ``proposed``).
 - ``claims``: [:class:`Claim`] the paper's claims (Section IV-B, on the meander), one beyond it, and
   three on the held-out transfers: ``id``, ``statement``, ``paper`` (what the paper reports),
   ``measured`` {name: value}, ``passed`` (``null`` where the runs cannot decide, e.g. no trial below
@@ -197,18 +199,18 @@ def paired(trials: pd.DataFrame, column: str) -> pd.DataFrame:
     return trials.pivot(index="trial", columns="method", values=column)
 
 
-def time_ratios(trials: pd.DataFrame, edges: np.ndarray) -> list[TimeRatios]:
-    """Per-trial proposed/oracle and proposed/speed-adjust time ratios (completed proposed runs), per bin."""
+def time_ratios(trials: pd.DataFrame, edges: np.ndarray, learned: str = "proposed") -> list[TimeRatios]:
+    """Per-trial learned/oracle and learned/speed-adjust time ratios (completed runs of ``learned``), per bin."""
     time, dropped, mass = paired(trials, "executed_time_s"), paired(trials, "dropped"), paired(trials, "mass_kg")
     missing = pd.Series(np.nan, index=time.index)  # a method that was not evaluated
-    proposed = time.get("proposed", missing)
+    learned_time = time.get(learned, missing)
     ratio = pd.DataFrame(
         {
             "mass_kg": mass.max(axis=1),  # the trial's mass, the same for every method
-            "oracle": proposed / time.get("oracle", missing),
-            "speed_adjust": proposed / time.get("speed-adjust", missing),
+            "oracle": learned_time / time.get("oracle", missing),
+            "speed_adjust": learned_time / time.get("speed-adjust", missing),
         }
-    )[~dropped.get("proposed", pd.Series(True, index=time.index)).astype(bool)]  # completed proposed runs
+    )[~dropped.get(learned, pd.Series(True, index=time.index)).astype(bool)]  # completed runs of the learned method
     bins = bin_index(ratio.mass_kg, edges)
     return [
         TimeRatios(
@@ -275,20 +277,21 @@ def path_set(runs: pd.DataFrame, edges: np.ndarray, n_actions: int) -> PathSet:
     )
 
 
-def heldout_claims(heldout: PathSet | None) -> list[Claim]:
-    """Beyond the paper, on transfers no method was trained or tuned on: ``proposed`` never drops, never
-    violates where its actions can meet the limit, and stays within 10 % of the oracle in every mass bin."""
-    proposed = heldout.methods.get("proposed") if heldout is not None else None
+def heldout_claims(heldout: PathSet | None, learned: str = "proposed") -> list[Claim]:
+    """Beyond the paper, on transfers no method was trained or tuned on: the learned method never drops,
+    never violates where its actions can meet the limit, and stays within 10 % of the oracle in every
+    mass bin."""
+    proposed = heldout.methods.get(learned) if heldout is not None else None
     ran = proposed is not None and proposed.runs > 0
-    bins = [(b.methods["proposed"].time_over_oracle, b.mass_lo_kg) for b in heldout.by_mass] if ran else []
+    bins = [(b.methods[learned].time_over_oracle, b.mass_lo_kg) for b in heldout.by_mass] if ran else []
     worst = max(((r, lo) for r, lo in bins if r is not None), default=(None, None))
     where = f"on the {heldout.transfers if heldout else 0} held-out transfers"
     drops = proposed.drops if ran else None
     unsafe = proposed.violating_reachable if ran else None
     return [
         Claim(
-            id="heldout-proposed-no-drops",
-            statement=f"{where} 'proposed' never drops the object",
+            id=f"heldout-{learned}-no-drops",
+            statement=f"{where} '{learned}' never drops the object",
             paper="(beyond the paper: the paper evaluates the meander only)",
             measured={"drops": drops.count, "runs": drops.runs, "upper_95_pct": number(100 * drops.hi)}
             if drops
@@ -296,8 +299,8 @@ def heldout_claims(heldout: PathSet | None) -> list[Claim]:
             passed=drops.count == 0 if drops else None,
         ),
         Claim(
-            id="heldout-proposed-safe-where-reachable",
-            statement=f"{where} 'proposed' has no violating run wherever its strongest action meets the limit; "
+            id=f"heldout-{learned}-safe-where-reachable",
+            statement=f"{where} '{learned}' has no violating run wherever its strongest action meets the limit; "
             "the runs where none can are counted apart",
             paper="(beyond the paper)",
             measured={
@@ -313,8 +316,8 @@ def heldout_claims(heldout: PathSet | None) -> list[Claim]:
             passed=unsafe.count == 0 if unsafe and unsafe.runs else None,
         ),
         Claim(
-            id="heldout-proposed-near-oracle",
-            statement=f"{where} 'proposed' within {100 * ORACLE_TOLERANCE:g} % of the time of 'oracle' "
+            id=f"heldout-{learned}-near-oracle",
+            statement=f"{where} '{learned}' within {100 * ORACLE_TOLERANCE:g} % of the time of 'oracle' "
             "in every mass bin",
             paper="(beyond the paper)",
             measured={"worst_bin_ratio": worst[0], "worst_bin_lo_kg": worst[1]},
@@ -331,8 +334,8 @@ def rank_correlation(x: pd.Series, y: pd.Series) -> Number:
     return float(np.corrcoef(rx, ry)[0, 1])
 
 
-def case_claims(case: Case, violation_n: float, drop_n: float) -> list[Claim]:
-    """Paper Fig. 9: at the case mass, original drops, proposed stays within the limit and beats
+def case_claims(case: Case, violation_n: float, drop_n: float, learned: str = "proposed") -> list[Claim]:
+    """Paper Fig. 9: at the case mass, original drops, the learned method stays within the limit and beats
     speed-adjust (each claim only if its methods were evaluated)."""
     methods = case.methods
     peak = {method: max(c.peak_fx_n, c.peak_fy_n) for method, c in methods.items()}
@@ -349,14 +352,14 @@ def case_claims(case: Case, violation_n: float, drop_n: float) -> list[Claim]:
                 passed=peak["original"] > drop_n and original.dropped,
             )
         )
-    if "proposed" not in methods:
+    if learned not in methods:
         return found
-    proposed = methods["proposed"]
-    stable = peak["proposed"] <= violation_n and not proposed.dropped
+    proposed = methods[learned]
+    stable = peak[learned] <= violation_n and not proposed.dropped
     found.append(
         Claim(
-            id="proposed-within-limit-at-case",
-            statement=f"{mass} 'proposed' stays within +-{violation_n:g} N and does not drop",
+            id=f"{learned}-within-limit-at-case",
+            statement=f"{mass} '{learned}' stays within +-{violation_n:g} N and does not drop",
             paper="within +-15 N, no fall",
             measured={"peak_fx_n": proposed.peak_fx_n, "peak_fy_n": proposed.peak_fy_n, "dropped": proposed.dropped},
             passed=stable,
@@ -367,8 +370,8 @@ def case_claims(case: Case, violation_n: float, drop_n: float) -> list[Claim]:
         shorter = 1.0 - proposed.time_s / adjusted.time_s
         found.append(
             Claim(
-                id="proposed-faster-than-speed-adjust-at-case",
-                statement=f"{mass} 'proposed' completes within the limit and faster than 'speed-adjust'",
+                id=f"{learned}-faster-than-speed-adjust-at-case",
+                statement=f"{mass} '{learned}' completes within the limit and faster than 'speed-adjust'",
                 paper="1.7 s vs 2.6 s, 35 % shorter",
                 measured={
                     "proposed_time_s": proposed.time_s,
@@ -401,30 +404,30 @@ def reducing_share_claim(policy: pd.DataFrame) -> Claim:
     )
 
 
-def light_claim(trials: pd.DataFrame) -> Claim:
+def light_claim(trials: pd.DataFrame, learned: str = "proposed") -> Claim:
     """Paper Fig. 8: below ~2 kg the policy keeps the original speed (time within 5 %, no drop)."""
     time, dropped = paired(trials, "executed_time_s"), paired(trials, "dropped").astype(bool)
-    light = paired(trials, "mass_kg")["proposed"] < LIGHT_KG
-    completed = ~(dropped["original"] | dropped["proposed"])
-    slowdown = (time["proposed"] / time["original"] - 1.0)[light & completed]
+    light = paired(trials, "mass_kg")[learned] < LIGHT_KG
+    completed = ~(dropped["original"] | dropped[learned])
+    slowdown = (time[learned] / time["original"] - 1.0)[light & completed]
     kept = bool(completed[light].all() and slowdown.max() <= LIGHT_TOLERANCE)
     return Claim(
-        id="proposed-light-matches-original",
-        statement=f"below {LIGHT_KG:g} kg 'proposed' is within {100 * LIGHT_TOLERANCE:g} % of the time of 'original'",
+        id=f"{learned}-light-matches-original",
+        statement=f"below {LIGHT_KG:g} kg '{learned}' is within {100 * LIGHT_TOLERANCE:g} % of the time of 'original'",
         paper="acceleration unchanged up to 2.0 kg (Fig. 8)",
         measured={"max_slowdown_pct": number(100.0 * slowdown.max()), "trials": int(light.sum())},
         passed=kept if light.any() else None,
     )
 
 
-def oracle_claim(bins: list[TimeRatios], proposed: MethodStats) -> Claim:
+def oracle_claim(bins: list[TimeRatios], proposed: MethodStats, learned: str = "proposed") -> Claim:
     """Beyond the paper: the policy's time within 10 % of the oracle's in every mass bin, safely."""
     measured = [b for b in bins if b.proposed_over_oracle is not None]
     worst = max(measured, key=lambda b: b.proposed_over_oracle, default=None)
     safe = proposed.violations == 0 and proposed.drops == 0
     return Claim(
-        id="proposed-near-oracle",
-        statement=f"'proposed' within {100 * ORACLE_TOLERANCE:g} % of the time of 'oracle' in every mass bin, "
+        id=f"{learned}-near-oracle",
+        statement=f"'{learned}' within {100 * ORACLE_TOLERANCE:g} % of the time of 'oracle' in every mass bin, "
         "with no violations and no drops",
         paper="(beyond the paper)",
         measured={
@@ -443,16 +446,17 @@ def claims(
     stats: dict[str, MethodStats],
     bins: list[TimeRatios],
     limits: LimitsSection,
+    learned: str = "proposed",
 ) -> list[Claim]:
     """The paper's claims of Section IV-B and one beyond it, each with its measured values: those whose
     methods were evaluated."""
-    case_found = case_claims(case, limits.violation_n, limits.drop_n)
-    if "proposed" not in stats:
+    case_found = case_claims(case, limits.violation_n, limits.drop_n, learned)
+    if learned not in stats:
         return case_found
-    proposed = stats["proposed"]
+    proposed = stats[learned]
     no_drops = Claim(
-        id="proposed-no-drops",
-        statement="over the trials 'proposed' never drops the object",
+        id=f"{learned}-no-drops",
+        statement=f"over the trials '{learned}' never drops the object",
         paper="no fall over 50 trials",
         measured={"drops": proposed.drops, "trials": proposed.episodes},
         passed=proposed.drops == 0,
@@ -460,15 +464,18 @@ def claims(
     return [
         *case_found,
         no_drops,
-        reducing_share_claim(trials[trials.method == "proposed"]),
-        *([light_claim(trials)] if "original" in stats else []),
-        *([oracle_claim(bins, proposed)] if "oracle" in stats else []),
+        reducing_share_claim(trials[trials.method == learned]),
+        *([light_claim(trials, learned)] if "original" in stats else []),
+        *([oracle_claim(bins, proposed, learned)] if "oracle" in stats else []),
     ]
 
 
-def summarize(episodes: pd.DataFrame, recipe: Recipe, model_dir: Path, n_actions: int) -> dict:
-    """``summary.json`` from the rows of ``episodes.parquet`` (any of the methods; the policy has
-    ``n_actions`` actions). The paper's figures and claims are the meander's."""
+def summarize(
+    episodes: pd.DataFrame, recipe: Recipe, model_dir: Path, n_actions: int, learned: str = "proposed"
+) -> dict:
+    """``summary.json`` from the rows of ``episodes.parquet`` (any of the methods; the policy, ``learned``:
+    ``proposed`` or ``shear-budget``, has ``n_actions`` actions; ratios and claims are about it). The
+    paper's figures and claims are the meander's."""
     meander = episodes[episodes.path_set == MEANDER]
     trials, cases = meander[~meander.case], meander[meander.case]
     edges = mass_bins(recipe)
@@ -476,7 +483,7 @@ def summarize(episodes: pd.DataFrame, recipe: Recipe, model_dir: Path, n_actions
     case = Case(
         mass_kg=float(cases.mass_kg.iloc[0]), methods={row.method: case_result(row) for row in cases.itertuples()}
     )
-    bins = time_ratios(trials, edges)
+    bins = time_ratios(trials, edges, learned)
     sets = {
         name: path_set(runs[~runs.case], edges, n_actions)
         for name, runs in ((MEANDER, meander), (HELDOUT, episodes[episodes.path_set == HELDOUT]))
@@ -496,12 +503,12 @@ def summarize(episodes: pd.DataFrame, recipe: Recipe, model_dir: Path, n_actions
         mass_bin_kg=recipe.eval.bin_width_kg,
         methods=stats,
         case=case,
-        action_rate_by_mass=action_rates(trials[trials.method == "proposed"], edges, n_actions),
+        action_rate_by_mass=action_rates(trials[trials.method == learned], edges, n_actions),
         ratios=bins,
         path_sets=sets,
         claims=[
-            *claims(trials, case, stats, bins, recipe.limits),
-            *(heldout_claims(sets.get(HELDOUT)) if "proposed" in set(episodes.method) else []),
+            *claims(trials, case, stats, bins, recipe.limits, learned),
+            *(heldout_claims(sets.get(HELDOUT), learned) if learned in set(episodes.method) else []),
         ],
     )
     return summary.model_dump(mode="json")

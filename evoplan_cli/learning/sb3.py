@@ -167,6 +167,8 @@ def train_sb3(cell: Cell, run_dir: Path, resume: bool = False, on_round: RoundCa
     learner = algorithm_class(cfg.algorithm)
     if resume:
         raise InputError(f"--resume: train.algorithm {cfg.algorithm} keeps no checkpoints: train without --resume")
+    if cfg.method != "proposed":
+        raise InputError(f"{recipe.source}: train.method: {cfg.method} trains with train.algorithm lstm-dqn only")
     if cfg.replan_every_episodes:
         raise InputError(f"{recipe.source}: train.replan_every_episodes: not supported with {cfg.algorithm}")
     started, seed = time.perf_counter(), training_seed(recipe)

@@ -87,6 +87,60 @@ def _static_bound(rows: IntervalRows, x_bound: np.ndarray) -> tuple[np.ndarray, 
     return bound, g, p_low, p_up
 
 
+def velocity_bound(dq: np.ndarray, velocity_limit: np.ndarray) -> np.ndarray:
+    """(N+1,) the largest x = sdot^2 under the joint velocity limits (nq,) rad/s at each grid point,
+    ``dq`` (N+1, nq) = q'(s) there."""
+    return np.min((velocity_limit / np.maximum(np.abs(dq), 1e-12)) ** 2, axis=1)
+
+
+class Bands:
+    """The rows of every interval as bands of lines in (x_i, x_{i+1}) and their controllable curve.
+
+    ``g``, ``p_low``, ``p_up`` (N, M): x_{i+1} lies in [g x_i + p_low, g x_i + p_up] for every row (+-inf
+    intercepts for pure state rows); ``x_max`` (list, N+1): the backward pass, the largest x at each grid
+    point from which the path still comes to rest at its end under the rows and ``x_bound`` (N+1,)."""
+
+    def __init__(self, rows: IntervalRows, x_bound: np.ndarray) -> None:
+        static, g, p_low, p_up = _static_bound(rows, x_bound)
+        self.g, self.p_low, self.p_up = g, p_low, p_up
+        rising = g > 0.0
+        with np.errstate(divide="ignore"):
+            w = np.where(rising, 1.0 / np.where(rising, g, 1.0), 0.0)
+        # only rising lower lines bound x_i through X_{i+1}; falling ones hold at rest, hence everywhere
+        back_rows = [list(zip(pl[r].tolist(), wi[r].tolist())) for pl, wi, r in zip(p_low, w, rising)]
+        n = len(rows.delta)
+        x_max = [0.0] * (n + 1)
+        bound = 0.0
+        for i in range(n - 1, -1, -1):
+            lowest = static[i]
+            for p, wk in back_rows[i]:
+                candidate = (bound - p) * wk
+                if candidate < lowest:
+                    lowest = candidate
+            bound = max(lowest, 0.0)
+            x_max[i] = bound
+        self.x_max = x_max
+
+    def highest(self, i: int, x: float) -> float:
+        """The largest x_{i+1} the rows of interval i allow from x_i = x (not clipped to ``x_max``)."""
+        return float((self.g[i] * x + self.p_up[i]).min())
+
+    def lowest(self, i: int, x: float) -> float:
+        """The smallest x_{i+1} the rows of interval i allow from x_i = x."""
+        return float((self.g[i] * x + self.p_low[i]).max())
+
+    def step(self, i: int, x: float) -> float:
+        """The greedy (time-optimal) x_{i+1} from x_i = x <= x_max[i]."""
+        return max(0.0, min(self.x_max[i + 1], self.highest(i, x)))
+
+
+def excludes_rest(rows: IntervalRows) -> None:
+    """:class:`InfeasiblePath` if a row does not hold at u = x = 0."""
+    if np.any(rows.lower > 0.0) or np.any(rows.upper < 0.0):
+        i, m = np.argwhere((rows.lower > 0.0) | (rows.upper < 0.0))[0]
+        raise InfeasiblePath(f"row {m} of interval {i} excludes rest")
+
+
 def reachability_profile(
     rows: IntervalRows, x_bound: np.ndarray, x_start: float = 0.0
 ) -> tuple[np.ndarray, np.ndarray, bool]:
@@ -94,31 +148,15 @@ def reachability_profile(
     (N+1,) (the velocity bound of x at each grid point), and whether it is certified time-optimal: no
     falling upper line (g < 0) bounds any step, so the profile is pointwise the highest feasible one.
     :class:`InfeasiblePath` if no profile exists."""
-    if np.any(rows.lower > 0.0) or np.any(rows.upper < 0.0):
-        i, m = np.argwhere((rows.lower > 0.0) | (rows.upper < 0.0))[0]
-        raise InfeasiblePath(f"row {m} of interval {i} excludes rest")
-    static, g, p_low, p_up = _static_bound(rows, x_bound)
-    rising = g > 0.0
-    with np.errstate(divide="ignore"):
-        w = np.where(rising, 1.0 / np.where(rising, g, 1.0), 0.0)
-    # only rising lower lines bound x_i through X_{i+1}; falling ones hold at rest, hence everywhere
-    back_rows = [list(zip(pl[r].tolist(), wi[r].tolist())) for pl, wi, r in zip(p_low, w, rising)]
-    n = len(rows.delta)
-    x_max = [0.0] * (n + 1)
-    bound = 0.0
-    for i in range(n - 1, -1, -1):
-        lowest = static[i]
-        for p, wk in back_rows[i]:
-            candidate = (bound - p) * wk
-            if candidate < lowest:
-                lowest = candidate
-        bound = max(lowest, 0.0)
-        x_max[i] = bound
+    excludes_rest(rows)
+    bands = Bands(rows, x_bound)
+    g, p_up, x_max = bands.g, bands.p_up, bands.x_max
     if x_start > x_max[0] * (1.0 + 1e-12):
         raise InfeasiblePath(f"x_start {x_start:g} above the controllable bound {x_max[0]:g}")
     moving = np.isfinite(p_up)
     upward = [list(zip(gi[m].tolist(), pi[m].tolist())) for gi, pi, m in zip(g, p_up, moving & (g >= 0.0))]
     falling = [list(zip(gi[m].tolist(), pi[m].tolist())) for gi, pi, m in zip(g, p_up, moving & (g < 0.0))]
+    n = len(rows.delta)
     x, certified = [min(x_start, x_max[0])], True
     for i in range(n):
         xi, highest = x[-1], x_max[i + 1]

@@ -1,0 +1,261 @@
+"""The shear-budget method: its retimer against IPOPT and the joint-limited timing, a 1 kHz re-check of
+its budgets, a controller built from observations only, and its randomization keys and draws."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from evoplan_cli.baselines.oracle import oracle_trajectory
+from evoplan_cli.cell import Cell
+from evoplan_cli.fmu import build_fmu
+from evoplan_cli.learning.agent import QNetwork
+from evoplan_cli.learning.budget import PLAN_BLOCKS, Shaping, ShearBudgetPlan, plan_names
+from evoplan_cli.learning.env import EpisodeSampler, PlantDraw
+from evoplan_cli.learning.policy import GreedyController
+from evoplan_cli.learning.train import draw_columns
+from evoplan_cli.plant import Payload, strut_wrench
+from evoplan_cli.recipe import PlantSection, load_recipe
+from evoplan_cli.simulation.executor import Execution, execute
+from evoplan_cli.simulation.observation import ObservationBuilder
+from evoplan_cli.simulation.plant_interface import PinocchioStrutPlant
+from evoplan_cli.timing.actions import ActionSpace
+from evoplan_cli.timing.budget import BudgetRetimer, ShapedBudget
+from evoplan_cli.timing.parameterize import path_grid
+from evoplan_cli.timing.shaping import Shaper, TimeLaw, range_shaper, zv_shaper
+from evoplan_cli.timing.shear import ShearConstraint
+from tests.evoplan_run import evoplan_main
+
+LIMIT = 15.0
+
+
+@pytest.fixture(scope="module")
+def cell() -> Cell:
+    return Cell.from_recipe(load_recipe("recipes/robust-quick.yaml"))
+
+
+@pytest.fixture(scope="module")
+def fmu_section(tmp_path_factory: pytest.TempPathFactory) -> PlantSection:
+    target = build_fmu("fmus/suction_gripper", tmp_path_factory.mktemp("fmu") / "suction_gripper.fmu")
+    return PlantSection(kind="fmu", fmu=target)
+
+
+def _retimer(cell: Cell, mass: float, limit: float = LIMIT) -> tuple[BudgetRetimer, ShearConstraint]:
+    tr = cell.meander
+    shear = ShearConstraint.on_grid(
+        cell.plant, path_grid(tr.path, tr.grid_per_segment), cell.plant.payload_body(Payload(mass))
+    )
+    return BudgetRetimer(tr, shear, limit), shear
+
+
+def _dense_shear(cell: Cell, trajectory, mass: float) -> tuple[np.ndarray, np.ndarray]:
+    """Times (1 kHz) and max(|F_x|, |F_y|) of the rigid strut wrench there, recomputed with Pinocchio."""
+    t = np.arange(0.0, trajectory.duration, 1e-3)
+    q, qd, qdd = trajectory.sample(t)
+    cell.plant.set_payload(mass)
+    try:
+        force = strut_wrench(cell.plant, q, qd, qdd).force
+    finally:
+        cell.plant.set_payload(0.0)
+    return t, np.abs(force[:, :2]).max(axis=1)
+
+
+def test_a_full_budget_is_the_ipopt_oracle_and_no_budget_the_joint_limited_timing(cell: Cell) -> None:
+    retimer, shear = _retimer(cell, 4.89)
+    full = retimer.run(np.ones(retimer.n_segments))
+    oracle, _ = oracle_trajectory(cell.plant, cell.meander, cell.plant.payload_body(Payload(4.89)), LIMIT)
+    assert full.duration == pytest.approx(oracle.duration, rel=2e-3)  # reachability vs IPOPT, same grid and margin
+    assert shear.profile(full).max() <= 0.99 * LIMIT + 1e-9
+    free, _ = _retimer(cell, 4.89, limit=1e6)
+    np.testing.assert_allclose(free.run(np.ones(free.n_segments)).x_grid, cell.meander.original().x_grid, atol=1e-9)
+
+
+def test_mixed_budgets_hold_on_a_1khz_recheck_and_stop_at_the_end(cell: Cell) -> None:
+    mass = 4.0
+    retimer, _ = _retimer(cell, mass)
+    fractions = np.array([1.0, 0.55, 0.9, 0.6, 1.0, 0.7, 0.55, 1.0, 0.8])
+    sdot, start = 0.0, 0.0
+    for k, f in enumerate(fractions):
+        segment = retimer.segment(k, sdot, f)
+        t, peak = _dense_shear(cell, segment, mass)
+        assert peak.max() <= 1.02 * LIMIT  # the full budget (1 % margin) holds between grid points within 2 %
+        if not segment.fallback:  # no braking after a larger budget: this segment's own budget holds
+            assert peak.max() <= 1.02 * f * LIMIT, (k, f, peak.max())
+        sdot, start = segment.sdot_end, start + segment.duration
+    assert sdot == 0.0
+    assert sum(bool(retimer.segment(k, 0.0, f).fallback) for k, f in enumerate(fractions)) == 0  # from rest: none
+
+
+def _network(actions) -> QNetwork:
+    torch.manual_seed(0)
+    return QNetwork(len(plan_names(actions)), 16, actions, PLAN_BLOCKS).eval()
+
+
+@pytest.mark.parametrize("shaper", ["none", "range"])
+def test_the_controller_reads_observations_only_never_the_true_payload(
+    cell: Cell, fmu_section: PlantSection, shaper: str
+) -> None:
+    """An episode's readings replayed into fresh plans and controllers give the episode's actions, whatever
+    payload the arm model carries meanwhile (shaped or not: the shaper reads the nominal cup only)."""
+    shaping = Shaping(shaper, cell.cup_model(fmu_section))
+    tr, settings, actions = cell.meander, cell.settings, cell.actions
+    planned = np.diff(tr.original().t_grid[tr.original().knot_index])
+    network = _network(actions)
+
+    class RecordingPlan(ShearBudgetPlan):
+        def sense(self, readings) -> None:
+            self.readings = [*getattr(self, "readings", []), readings]
+            super().sense(readings)
+
+    def fresh() -> tuple[RecordingPlan, GreedyController]:
+        plan = RecordingPlan(tr, cell.plant, settings.violation_n, actions, planned, shaping)
+        return plan, GreedyController(network, actions, ObservationBuilder(settings.feature_mask, plan))
+
+    recorded, controller = fresh()
+    plant = PinocchioStrutPlant(Cell.from_recipe(cell.recipe).plant)
+    run = Execution(recorded, plant, Payload(3.3), tr.q_start, settings, 5)
+    observations = []
+    while not run.done:
+        observations.append(run.observation)
+        run.step(controller(run.k, run.observation))
+    replayed = []
+    for carried in (Payload(0.5), Payload(4.9, (0.02, 0.0, 0.0))):
+        cell.plant.set_payload(carried.mass_kg, carried.com_offset_m)
+        try:
+            plan, replay = fresh()
+            plan.sense(recorded.readings[0])
+            for k, (observation, segment) in enumerate(zip(observations, recorded.readings[1:])):
+                sdot = replay.observer.sdot
+                plan.segment(k, sdot, replay(k, observation))
+                plan.sense(segment)
+        finally:
+            cell.plant.set_payload(0.0)
+        replayed.append(replay.actions)
+    assert replayed[0] == replayed[1] == controller.actions
+    assert plan.identified is not None and plan.identified.mass_kg == pytest.approx(3.3, abs=0.05)
+
+
+def test_randomization_draws_are_seeded_within_their_ranges_and_logged() -> None:
+    recipe = load_recipe("recipes/robust-quick.yaml")
+    ranges = recipe.train.randomize
+    assert ranges is not None
+    draws = [PlantDraw.sample(ranges, np.random.default_rng(7)) for _ in range(2)]
+    assert draws[0] == draws[1]
+    many = [PlantDraw.sample(ranges, rng) for rng in [np.random.default_rng(1)] for _ in range(200)]
+    stiffness = np.array([d.stiffness_factor for d in many])
+    assert ranges.stiffness_factor[0] <= stiffness.min() and stiffness.max() <= ranges.stiffness_factor[1]
+    assert 0.1 < np.mean([d.rigid for d in many]) < 0.3  # rigid_share 0.2
+    row = draw_columns(many[0])
+    assert row["stiffness_factor"] == many[0].stiffness_factor and row["plant_rigid"] == many[0].rigid
+    sampler = EpisodeSampler(recipe.train, recipe.limits.violation_n, seed=3)
+    assert isinstance(sampler.train.randomize, type(ranges))
+
+
+@pytest.mark.parametrize(
+    "override, key",
+    [
+        ("train.randomize.stiffness_factor=[3.0, 0.3]", "train.randomize.stiffness_factor"),
+        ("train.randomize.friction_coefficient=[-0.1, 0.5]", "train.randomize.friction_coefficient"),
+        ("train.randomize.rigid_share=1.5", "train.randomize.rigid_share"),
+        ("train.budget_fractions=[0.6, 0.9]", "train.budget_fractions"),
+        ("plant.kind=pinocchio", "train.randomize"),
+        ("train.shaper=zvv", "train.shaper"),
+        ("train.shaper_stiffness_range=[3.0, 0.3]", "train.shaper_stiffness_range"),
+    ],
+)
+def test_bad_randomization_exits_2_naming_the_key(override: str, key: str) -> None:
+    code, out, err = evoplan_main("recipe", "check", "recipes/robust-quick.yaml", "--set", override)
+    assert code == 2
+    assert key in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
+
+
+# --- input shaping (train.shaper) ---------------------------------------------------------------------
+
+
+def _mode_residual(shaper, omega: float, zeta: float) -> float:
+    """Residual vibration amplitude of a unit step through ``shaper`` into the mode
+    y'' + 2 zeta omega y' + omega^2 y = omega^2 F, after the last impulse: the mode integrated by RK4 at
+    10 us (independent of the shaper's closed form)."""
+
+    def rate(y: np.ndarray, force: float) -> np.ndarray:
+        return np.array([y[1], omega**2 * (force - y[0]) - 2.0 * zeta * omega * y[1]])
+
+    y, dt = np.zeros(2), 1e-5
+    for t in np.arange(0.0, shaper.duration + dt, dt):
+        force = float(shaper.amplitudes[shaper.delays <= t + 1e-12].sum())
+        k1 = rate(y, force)
+        k2 = rate(y + 0.5 * dt * k1, force)
+        k3 = rate(y + 0.5 * dt * k2, force)
+        y = y + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + rate(y + dt * k3, force))
+    damped = omega * np.sqrt(1.0 - zeta**2)
+    return float(np.hypot(y[0] - 1.0, (y[1] + zeta * omega * (y[0] - 1.0)) / damped))
+
+
+def test_zv_and_zvd_leave_no_residual_vibration_at_their_mode_and_range_covers_its_band() -> None:
+    omega, zeta = 2 * np.pi * 14.4, 0.113
+    unshaped = _mode_residual(Shaper(np.ones(1), np.zeros(1)), omega, zeta)
+    assert unshaped > 0.9  # a bare step rings with (nearly) its own height
+    for shaper in (zv_shaper(omega, zeta), zv_shaper(omega, zeta, 1)):
+        assert shaper.amplitudes.sum() == pytest.approx(1.0) and np.all(shaper.amplitudes > 0)
+        assert _mode_residual(shaper, omega, zeta) < 0.01 * unshaped
+    wide = range_shaper(omega * np.sqrt(0.3), omega * np.sqrt(3.0), zeta, 3)
+    for factor in (0.3, 1.0, 3.0):  # zero at the ends and the middle of the stiffness range
+        assert _mode_residual(wide, omega * np.sqrt(factor), zeta) < 0.02 * unshaped
+    for factor in (0.5, 2.0):  # small between (ZV alone at the nominal leaves ~half)
+        assert _mode_residual(wide, omega * np.sqrt(factor), zeta) < 0.25 * unshaped
+        assert _mode_residual(zv_shaper(omega, zeta), omega * np.sqrt(factor), zeta) > 0.3 * unshaped
+
+
+def _shaped_run(cell: Cell, mass: float, fractions: np.ndarray, shaper) -> tuple[list, ShapedBudget]:
+    retimer, _ = _retimer(cell, mass)
+    shaped = ShapedBudget(retimer, shaper)
+    state, pieces = shaped.start(), []
+    for f in fractions:
+        step = shaped.step(state, float(f))
+        pieces.append(step.piece)
+        state = step.after
+    return pieces, shaped
+
+
+def test_the_shaped_motion_is_the_raw_one_delayed_and_averaged(cell: Cell) -> None:
+    mass, f = 4.89, 0.9
+    retimer, _ = _retimer(cell, mass)
+    raw = retimer.run(np.full(retimer.n_segments, f))
+    shaper = zv_shaper(2 * np.pi * 14.4, 0.113)
+    pieces, _ = _shaped_run(cell, mass, np.full(retimer.n_segments, f), shaper)
+    knots = raw.s_grid[raw.knot_index]
+    for k, piece in enumerate(pieces):  # segment k runs from knot k to knot k+1, continuous in sdot
+        assert piece.s_grid[0] == knots[k] and piece.s_grid[-1] == knots[k + 1]
+        if k:
+            assert piece.x_grid[0] == pieces[k - 1].x_grid[-1]
+    assert pieces[-1].x_grid[-1] == pytest.approx(0.0, abs=1e-9)
+    total = sum(p.duration for p in pieces)
+    assert total == pytest.approx(raw.duration + shaper.duration, abs=5e-3)  # the shaper's delay, once
+    law, t = TimeLaw(raw.s_grid, raw.x_grid), 0.0  # s(t) of the pieces against the shaper's sum, recomputed
+    for piece in pieces:
+        times = np.linspace(0.0, piece.duration, 7)
+        expected = sum(a * law.at(t + times - d)[0] for a, d in zip(shaper.amplitudes, shaper.delays))
+        q, _, _ = piece.sample(times)
+        np.testing.assert_allclose(q, piece.path.evaluate(expected)[0], atol=2e-3)
+        t += piece.duration
+    peak = max(_dense_shear(cell, p, mass)[1].max() for p in pieces)
+    # on the rigid strut the shaped motion exceeds its budget by 7.5 % (measured: the path coefficients and
+    # sdot change over the shaper's 35 ms; the policy learns the margin), never by 10 %
+    assert f * LIMIT < peak <= 1.10 * f * LIMIT
+
+
+def test_shaping_keeps_the_object_on_the_nominal_fmu_where_the_same_budget_unshaped_loses_it(
+    cell: Cell, fmu_section: PlantSection
+) -> None:
+    tr, settings, mass = cell.meander, cell.settings, 4.89
+    planned = np.diff(tr.original().t_grid[tr.original().knot_index])
+    cup = cell.cup_model(fmu_section)
+    episodes = {}
+    for kind in ("none", "zv"):
+        plan = ShearBudgetPlan(tr, cell.plant, LIMIT, ActionSpace(np.array([0.9])), planned, Shaping(kind, cup))
+        fmu = cell.strut_plant(fmu_section)
+        episodes[kind] = execute(plan, fmu, Payload(mass), tr.q_start, settings, controller=lambda k, o: 0.9, seed=1)
+    assert episodes["none"].dropped
+    assert not episodes["zv"].dropped and episodes["zv"].violations == 0
+    assert episodes["zv"].executed_time_s < 1.05 * 3.457  # oracle-compliant's 3.457 s (benchmarks/results)
