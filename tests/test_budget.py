@@ -13,7 +13,7 @@ from evoplan_cli.fmu import build_fmu
 from evoplan_cli.learning.agent import QNetwork
 from evoplan_cli.learning.budget import PLAN_BLOCKS, Shaping, ShearBudgetPlan, plan_names
 from evoplan_cli.learning.env import EpisodeSampler, PlantDraw
-from evoplan_cli.learning.policy import GreedyController
+from evoplan_cli.learning.policy import GreedyController, QDecider
 from evoplan_cli.learning.train import draw_columns
 from evoplan_cli.plant import Payload, strut_wrench
 from evoplan_cli.recipe import PlantSection, load_recipe
@@ -110,7 +110,7 @@ def test_the_controller_reads_observations_only_never_the_true_payload(
 
     def fresh() -> tuple[RecordingPlan, GreedyController]:
         plan = RecordingPlan(tr, cell.plant, settings.violation_n, actions, planned, shaping)
-        return plan, GreedyController(network, actions, ObservationBuilder(settings.feature_mask, plan))
+        return plan, GreedyController(QDecider(network), actions, ObservationBuilder(settings.feature_mask, plan))
 
     recorded, controller = fresh()
     plant = PinocchioStrutPlant(Cell.from_recipe(cell.recipe).plant)
