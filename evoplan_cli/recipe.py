@@ -16,7 +16,7 @@ one field on :class:`Recipe`.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated, Literal
+from typing import Annotated, Literal, get_args
 
 import yaml
 from pydantic import Field, ValidationError, field_validator, model_validator
@@ -34,6 +34,9 @@ Fraction = Annotated[Real, Field(gt=0, le=1)]  # a factor in (0, 1]
 Planner = Literal["RRTConnect", "RRT", "RRTstar", "InformedRRTstar", "PRM", "PRMstar"]
 #: The largest hidden state of the LSTM: what a recipe may ask for and a model.pt may hold.
 MAX_HIDDEN_SIZE = 4096
+#: The learned methods: the paper's (``proposed``) and the shear budget (``train.method``).
+LearnedMethod = Literal["proposed", "shear-budget"]
+LEARNED_METHODS: tuple[str, ...] = get_args(LearnedMethod)
 
 
 class Section(InputModel):
@@ -229,7 +232,7 @@ class TrainSection(Section):
     """The learner: ``lstm-dqn`` (the paper's recurrent DQN, every key below), or a Stable-Baselines3
     peer on the same environment (``pip install evoplan[rl]``): ``sb3-recurrent-ppo`` (sb3-contrib's
     RecurrentPPO) or ``sb3-dqn`` (:mod:`~evoplan_cli.learning.sb3` lists the keys they read)."""
-    method: Literal["proposed", "shear-budget"] = "proposed"
+    method: LearnedMethod = "proposed"
     """``proposed``: the paper's method (six acceleration reductions per waypoint); ``shear-budget``: a
     shear budget per waypoint, a fraction of ``limits.violation_n`` that a force-constrained retiming
     enforces for the load identified at rest (:mod:`~evoplan_cli.learning.budget`)."""

@@ -16,6 +16,8 @@ evaluation stage. This module is the registry of the baselines: the simulation s
 
 from __future__ import annotations
 
+from typing import get_args
+
 import numpy as np
 
 from evoplan_cli.baselines.compliant_oracle import CupModel, compliant_oracle_trajectory
@@ -25,6 +27,7 @@ from evoplan_cli.baselines.oracle import oracle_trajectory
 from evoplan_cli.baselines.speed_adjust import SpeedAdjustment, speed_adjust
 from evoplan_cli.errors import InputError
 from evoplan_cli.plant import Payload, Plant
+from evoplan_cli.recipe import LEARNED_METHODS, EvalMethod
 from evoplan_cli.simulation.executor import (
     Episode,
     ExecutionSettings,
@@ -36,15 +39,8 @@ from evoplan_cli.simulation.executor import (
 from evoplan_cli.simulation.plant_interface import StrutPlant
 from evoplan_cli.timing.transfer import Transfer
 
-BASELINES: tuple[str, ...] = (
-    "original",
-    "speed-adjust",
-    "speed-adjust-worst-case",
-    "oracle",
-    "identify-oracle",
-    "oracle-compliant",
-    "jerk-limited",
-)
+#: every evaluation method but the learned ones (which the learning stage adds), in table order
+BASELINES: tuple[str, ...] = tuple(m for m in get_args(EvalMethod) if m not in LEARNED_METHODS)
 
 
 def baseline_timing(

@@ -52,12 +52,12 @@ from evoplan_cli.cell import Cell, HeldOut, heldout_seed
 from evoplan_cli.data import atomic_write, write_meta, write_table
 from evoplan_cli.errors import InputError, RunFailure
 from evoplan_cli.evaluation.summary import HELDOUT, MEANDER, SUMMARY_FILE, summarize
-from evoplan_cli.learning.policy import LEARNED_METHODS, LearnedPolicy
+from evoplan_cli.learning.policy import LearnedPolicy
 from evoplan_cli.learning.transfers import run_heldout
 from evoplan_cli.plant import FEATURE_NAMES, Payload
 from evoplan_cli.processes import WorkerPool, cores
 from evoplan_cli.progress import tracked
-from evoplan_cli.recipe import EvalMethod, PlantSection, Recipe
+from evoplan_cli.recipe import LEARNED_METHODS, EvalMethod, PlantSection, Recipe
 from evoplan_cli.simulation.dataset import EPISODES_SCHEMA, EpisodeInfo, episode_row, ticks_table
 from evoplan_cli.simulation.executor import Controller, Episode, RetimedTiming, TimingSource, execute, full_speed
 from evoplan_cli.timing.actions import ActionSpace

@@ -34,14 +34,13 @@ from evoplan_cli.learning.agent import QNetwork
 from evoplan_cli.learning.budget import NO_SHAPING, Shaping, ShearBudgetPlan, observation_layout
 from evoplan_cli.learning.preview import PlanPreview
 from evoplan_cli.plant import Plant
-from evoplan_cli.recipe import MAX_HIDDEN_SIZE
+from evoplan_cli.recipe import LEARNED_METHODS, MAX_HIDDEN_SIZE
 from evoplan_cli.simulation.executor import RetimedTiming, TimingSource
 from evoplan_cli.simulation.observation import ObservationBuilder
 from evoplan_cli.timing.actions import ActionSpace
 from evoplan_cli.timing.transfer import Transfer
 
 MODEL_FILE = "model.pt"
-LEARNED_METHODS = ("proposed", "shear-budget")  # train.method; model.pt's "method" (absent: proposed)
 MODEL_FORMAT = "evoplan-lstm-dqn/2"  # 2: the preview's 30 values and the limit they measure excess against
 MODEL_KEYS = (
     "state_dict",
