@@ -37,6 +37,9 @@ from evoplan_cli.evaluation.summary import (
 from evoplan_cli.recipe import load_recipe
 from evoplan_cli.timing.actions import PAPER_ACTIONS
 
+#: the methods an evaluation of a `proposed` model runs (the other learned method needs its own model)
+EVALUATED = tuple(m for m in METHODS if m != "shear-budget")
+
 MEANDER = """
 evaluation_path:
   height_m: 0.3
@@ -373,16 +376,16 @@ def test_episodes_and_ticks_agree(run: tuple[Path, Path]) -> None:
     ticks = pd.read_parquet(run_dir / "eval" / "ticks.parquet")
     assert set(EPISODE_COLUMNS) <= set(everything.columns) and set(TICK_COLUMNS) <= set(ticks.columns)
     heldout = everything[everything.path_set == "heldout"]  # 2 transfers x 3 trials, no ticks
-    assert len(heldout) == len(METHODS) * 2 * 3 and not heldout.case.any() and heldout.path.nunique() == 2
+    assert len(heldout) == len(EVALUATED) * 2 * 3 and not heldout.case.any() and heldout.path.nunique() == 2
     assert set(ticks.episode_index) == set(everything.episode_index[everything.path_set == "meander"])
     episodes = everything[everything.path_set == "meander"]
     for column, width in TICK_COLUMNS.items():
         if width is not None:
             assert ticks[column].map(len).eq(width).all(), column
-    assert len(episodes) == len(METHODS) * 4 and list(episodes.method.unique()) == list(METHODS)
+    assert len(episodes) == len(EVALUATED) * 4 and list(episodes.method.unique()) == list(EVALUATED)
     by_trial = episodes.groupby("trial")
     assert by_trial.mass_kg.nunique().eq(1).all() and by_trial.seed.nunique().eq(1).all()  # same trial for every method
-    assert episodes[episodes.case].mass_kg.eq(4.89).all() and episodes.case.sum() == len(METHODS)
+    assert episodes[episodes.case].mass_kg.eq(4.89).all() and episodes.case.sum() == len(EVALUATED)
     # dense re-check: every episode's peaks, drop and time from its own ticks
     for row in episodes.itertuples():
         mine = ticks[ticks.episode_index == row.episode_index]
@@ -401,7 +404,7 @@ def test_summary_is_the_episodes_recomputed(run: tuple[Path, Path]) -> None:
     _, run_dir = run
     summary = read_summary(run_dir / "eval")
     assert set(summary) >= {"trials", "methods", "case", "action_rate_by_mass", "ratios", "path_sets", "claims"}
-    assert summary["trials"] == 3 and set(summary["methods"]) == set(METHODS) == set(summary["case"]["methods"])
+    assert summary["trials"] == 3 and set(summary["methods"]) == set(EVALUATED) == set(summary["case"]["methods"])
     episodes = pd.read_parquet(run_dir / "eval" / "episodes.parquet")
     episodes = episodes[episodes.path_set == "meander"]
     trials = episodes[~episodes.case]
