@@ -16,12 +16,14 @@ import ctypes
 import multiprocessing
 import os
 import signal
+import subprocess
 import sys
 import threading
 import time
 from collections.abc import Callable, Iterator
 from concurrent.futures import ProcessPoolExecutor
 from contextlib import contextmanager
+from pathlib import Path
 
 POLL_S = 0.2  # s between two looks at the parent's pid
 _PR_SET_PDEATHSIG = 1  # linux/prctl.h
@@ -68,15 +70,52 @@ def _watch(parent_pid: int) -> None:
     os._exit(1)
 
 
+def _signal_at_parent_death(signum: int, parent_pid: int) -> None:
+    """This process gets ``signum`` when its parent ends (Linux; kept across ``exec``); it ends now
+    if its parent, process ``parent_pid``, has already."""
+    if sys.platform.startswith("linux"):
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(_PR_SET_PDEATHSIG, signum, 0, 0, 0)
+    if os.getppid() != parent_pid:  # the parent died before the line above
+        os._exit(1)
+
+
 def die_with_parent(parent_pid: int) -> None:
     """In a worker process (first thing): end when process ``parent_pid`` ends; leave Ctrl-C to it."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    if sys.platform.startswith("linux"):
-        libc = ctypes.CDLL(None, use_errno=True)
-        libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
-    if os.getppid() != parent_pid:  # the parent died before the line above
-        os._exit(1)
+    _signal_at_parent_death(signal.SIGKILL, parent_pid)
     threading.Thread(target=_watch, args=(parent_pid,), name="watch-parent", daemon=True).start()
+
+
+@contextmanager
+def child_process(args: list[str], log: Path, stop_s: float = 10.0) -> Iterator[subprocess.Popen]:
+    """The command ``args`` (output into the file ``log``) in a process group of its own, so that a
+    terminal's Ctrl-C reaches only this process; sent SIGTERM when this process ends, however it ends
+    (Linux, ``PR_SET_PDEATHSIG``), and when the block ends, after which whatever is left of its group
+    ``stop_s`` seconds later is killed. For a program that stops its own children on SIGTERM."""
+    parent = os.getpid()
+    with open(log, "wb") as out:
+        process = subprocess.Popen(
+            args,
+            stdin=subprocess.DEVNULL,
+            stdout=out,
+            stderr=subprocess.STDOUT,
+            process_group=0,
+            preexec_fn=lambda: _signal_at_parent_death(signal.SIGTERM, parent),
+        )
+    try:
+        yield process
+    finally:
+        process.terminate()
+        try:
+            process.wait(stop_s)
+        except subprocess.TimeoutExpired:
+            pass
+        try:
+            os.killpg(process.pid, signal.SIGKILL)  # the group keeps its id while any member lives
+        except ProcessLookupError:
+            pass
+        process.wait()
 
 
 @contextmanager

@@ -12,6 +12,7 @@ import shutil
 import signal
 import subprocess
 import sys
+import tempfile
 import time
 import uuid
 from pathlib import Path
@@ -70,11 +71,11 @@ def wait_for(process: subprocess.Popen, token: str, count: int, timeout: float =
     time.sleep(1.0)  # the workers past their imports, at work
 
 
-def assert_all_gone(token: str) -> float:
-    """Every marked process ends within GONE_S; returns how long that took, s."""
+def assert_all_gone(token: str, within: float = GONE_S) -> float:
+    """Every marked process ends within ``within`` s; returns how long that took, s."""
     started = time.monotonic()
     while marked(token):
-        assert time.monotonic() - started < GONE_S, f"survivors: {marked(token)}"
+        assert time.monotonic() - started < within, f"survivors: {marked(token)}"
         time.sleep(0.1)
     return time.monotonic() - started
 
@@ -133,6 +134,55 @@ def test_sweep_workers_and_their_environment_workers_die_with_a_killed_parent(
     process.communicate(timeout=30)
     assert_all_gone(token)
     assert not list((tmp_path / "out").rglob("done.json"))
+
+
+RAY_AGENTS = ("dashboard/agent.py", "runtime_env/agent/main.py")  # the scripts of Ray's two agents
+
+
+def agents(pids: list[int]) -> int:
+    """How many of ``pids`` are Ray's agents: ``ray::DashboardAgent`` and ``ray::RuntimeEnvAgent``, or
+    before they rename themselves, the command lines running their scripts."""
+    found = 0
+    for pid in pids:
+        try:
+            argv = Path(f"/proc/{pid}/cmdline").read_bytes().decode(errors="replace").split("\0")
+        except OSError:
+            continue
+        found += (argv[0].startswith("ray::") and "Agent" in argv[0]) or any(a.endswith(RAY_AGENTS) for a in argv)
+    return found
+
+
+def test_the_local_ray_cluster_of_a_killed_sweep_ends_with_it(
+    tiny_recipe: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """kill -9 of `sweep --executor ray` once a run is at work and Ray's agents are up (or 30 s later; they
+    outlived the command by a minute when it let ``ray.init`` start the cluster): head, GCS, raylet,
+    agents and the run's worker all end within seconds."""
+    pytest.importorskip("ray", reason="the ray extra is not installed")
+    ray_tmp = Path(tempfile.mkdtemp(prefix="ray", dir="/tmp"))  # short: Ray's socket paths have a length limit
+    monkeypatch.setenv("RAY_TMPDIR", str(ray_tmp))  # the cluster's session folder, left by a killed command
+    recipe = yaml.safe_load(tiny_recipe.read_text())
+    recipe["train"].update(episodes=20_000)  # never finishes here
+    path = tmp_path / "sweep.yaml"
+    path.write_text(yaml.safe_dump(recipe))
+    out = tmp_path / "out"
+    process, token = start("sweep", str(path), "--seeds", "0", "--executor", "ray", "--out", str(out))
+    try:
+        deadline = time.monotonic() + 300.0  # Ray starts slowly on a busy machine
+        while not (out / "runs").is_dir():  # a run at work
+            assert process.poll() is None, process.communicate()
+            assert time.monotonic() < deadline, "no run started within 300 s"
+            time.sleep(0.2)
+        deadline = time.monotonic() + 30.0  # the agents, which Ray starts late and sometimes not at all
+        while agents(marked(token)) < 2 and time.monotonic() < deadline:
+            assert process.poll() is None, process.communicate()
+            time.sleep(0.2)
+        process.kill()
+        process.communicate(timeout=30)
+        assert_all_gone(token, within=10.0)
+        assert not list(out.rglob("done.json"))
+    finally:
+        shutil.rmtree(ray_tmp, ignore_errors=True)
 
 
 FAILING_TRAINING = """
