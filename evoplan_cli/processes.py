@@ -64,6 +64,28 @@ def signals_raise() -> Iterator[None]:
             signal.signal(signum, handler)
 
 
+@contextmanager
+def signals_deferred() -> Iterator[Callable[[], None]]:
+    """In the main thread: inside, SIGINT and SIGTERM are only noted; the yielded ``check()`` raises
+    :class:`Interrupted` for the first one where it is called (around waits inside extension code, such
+    as Ray's, which an exception raised by a handler in the middle would break)."""
+    received: list[int] = []
+    previous = {
+        signum: signal.signal(signum, lambda number, frame: received.append(number))
+        for signum in (signal.SIGINT, signal.SIGTERM)
+    }
+
+    def check() -> None:
+        if received:
+            raise Interrupted(received[0])
+
+    try:
+        yield check
+    finally:
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
+
+
 def _watch(parent_pid: int) -> None:
     while os.getppid() == parent_pid:
         time.sleep(POLL_S)

@@ -152,12 +152,13 @@ def agents(pids: list[int]) -> int:
     return found
 
 
+@pytest.mark.parametrize("signum", [signal.SIGKILL, signal.SIGTERM])
 def test_the_local_ray_cluster_of_a_killed_sweep_ends_with_it(
-    tiny_recipe: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+    tiny_recipe: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, signum: int
 ) -> None:
-    """kill -9 of `sweep --executor ray` once a run is at work and Ray's agents are up (or 30 s later; they
-    outlived the command by a minute when it let ``ray.init`` start the cluster): head, GCS, raylet,
-    agents and the run's worker all end within seconds."""
+    """kill -9 (or SIGTERM) of `sweep --executor ray` once a run is at work and Ray's agents are up (or 30 s
+    later; they outlived the command by a minute when it let ``ray.init`` start the cluster): head, GCS,
+    raylet, agents and the run's worker all end within seconds; SIGTERM is exit 143 with one line."""
     pytest.importorskip("ray", reason="the ray extra is not installed")
     ray_tmp = Path(tempfile.mkdtemp(prefix="ray", dir="/tmp"))  # short: Ray's socket paths have a length limit
     monkeypatch.setenv("RAY_TMPDIR", str(ray_tmp))  # the cluster's session folder, left by a killed command
@@ -177,8 +178,11 @@ def test_the_local_ray_cluster_of_a_killed_sweep_ends_with_it(
         while agents(marked(token)) < 2 and time.monotonic() < deadline:
             assert process.poll() is None, process.communicate()
             time.sleep(0.2)
-        process.kill()
-        process.communicate(timeout=30)
+        process.send_signal(signum)
+        _, err = process.communicate(timeout=30)
+        if signum == signal.SIGTERM:
+            assert process.returncode == 143, err
+            assert err.strip().splitlines() == ["interrupted (SIGTERM)"], err
         assert_all_gone(token, within=10.0)
         assert not list(out.rglob("done.json"))
     finally:

@@ -31,7 +31,7 @@ from evoplan_cli.cell import Cell
 from evoplan_cli.data import FolderLock, atomic_write, publish, verify_manifest, write_table
 from evoplan_cli.errors import InputError, RunFailure
 from evoplan_cli.evaluation.pipeline import train_and_evaluate
-from evoplan_cli.processes import WorkerPool, child_process, cores
+from evoplan_cli.processes import WorkerPool, child_process, cores, signals_deferred
 from evoplan_cli.progress import tracked
 from evoplan_cli.recipe import Recipe, load_recipe
 from evoplan_cli.sweep.grid import RunSpec
@@ -145,8 +145,14 @@ def _run_ray(
             joined = address or stack.enter_context(local_ray_cluster(workers * cpus))
             ray.init(address=joined, log_to_driver=False, configure_logging=False)  # never what RAY_ADDRESS names
             stack.callback(ray.shutdown)  # before the cluster stops
+        interrupted = stack.enter_context(signals_deferred())  # (ray.init also replaced our handlers)
         task = ray.remote(num_cpus=cpus)(execute_run)
-        return ray.get([task.remote(recipe_path, spec, str(sweep_dir), cpus) for spec in specs])
+        refs = [task.remote(recipe_path, spec, str(sweep_dir), cpus) for spec in specs]
+        pending = refs
+        while pending:  # short waits: a signal is raised as Interrupted here, between Ray's own waits
+            _, pending = ray.wait(pending, num_returns=len(pending), timeout=0.5)
+            interrupted()
+        return ray.get(refs)
 
 
 def merge_dataset(sweep_dir: Path, records: list[dict], into: Path) -> int:
