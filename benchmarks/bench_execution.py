@@ -26,6 +26,7 @@ import time
 import mujoco
 import numpy as np
 import pinocchio as pin
+from timer import best_time
 
 from evoplan_cli.baselines.methods import run_baseline
 from evoplan_cli.cell import Cell
@@ -35,15 +36,6 @@ from evoplan_cli.simulation.executor import FixedTiming, RetimedTiming, execute
 from evoplan_cli.simulation.plant_interface import PinocchioStrutPlant
 
 METHODS = ("original", "speed-adjust", "oracle", "identify-oracle")
-
-
-def _best_time(fn, repeats: int = 5) -> float:
-    best = float("inf")
-    for _ in range(repeats):
-        start = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - start)
-    return best
 
 
 def _interleaved(functions: dict, repeats: int) -> dict[str, float]:
@@ -130,7 +122,7 @@ def main() -> None:
     for k in range(retimer.n_segments - 1):
         sdots.append(retimer.segment(k, sdots[-1], 0.7).sdot_end)
     calls = 200
-    retime_s = _best_time(
+    retime_s = best_time(
         lambda: [retimer.segment(k % retimer.n_segments, sdots[k % retimer.n_segments], 0.7) for k in range(calls)]
     )
 

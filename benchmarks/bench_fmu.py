@@ -12,9 +12,9 @@ from __future__ import annotations
 
 import argparse
 import json
-import time
 
 import numpy as np
+from timer import best_time
 
 from evoplan_cli.cell import Cell
 from evoplan_cli.fmu import FmuStrutPlant, build_fmu, fmu_inputs, open_fmu
@@ -26,12 +26,7 @@ from evoplan_cli.simulation.plant_interface import PinocchioStrutPlant
 
 def best_rate(run, n: int, repeats: int) -> float:
     """Best-of-``repeats`` ticks per second of ``run()``, which handles ``n`` ticks."""
-    best = float("inf")
-    for _ in range(repeats):
-        start = time.perf_counter()
-        run()
-        best = min(best, time.perf_counter() - start)
-    return n / best
+    return n / best_time(run, repeats)
 
 
 def main() -> None:

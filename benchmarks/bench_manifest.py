@@ -9,23 +9,13 @@ from __future__ import annotations
 import argparse
 import json
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
 import pyarrow as pa
+from timer import best_time
 
 from evoplan_cli.data import publish, verify_manifest, write_table
-
-
-def _best(fn, repeats: int = 3) -> float:
-    """Best-of-``repeats`` wall time of ``fn()``, s."""
-    best = float("inf")
-    for _ in range(repeats):
-        start = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - start)
-    return best
 
 
 def main() -> None:
@@ -47,8 +37,8 @@ def main() -> None:
                 for i, table in enumerate(tables):
                     write_table(staging / f"t{i}.parquet", table)
 
-        t_plain, t_published = _best(write_plain), _best(write_published)
-        t_verify = _best(lambda: verify_manifest(published))
+        t_plain, t_published = best_time(write_plain, 3), best_time(write_published, 3)
+        t_verify = best_time(lambda: verify_manifest(published), 3)
         size = sum(p.stat().st_size for p in published.glob("*.parquet")) / 1e6
     print(
         json.dumps(

@@ -9,22 +9,17 @@ from __future__ import annotations
 
 import argparse
 import json
-import time
 
 import numpy as np
 import pinocchio as pin
+from timer import best_time
 
 from evoplan_cli.plant import load_plant, strut_wrench
 
 
 def _rate(fn, n: int, repeats: int = 5) -> float:
     """Best-of-``repeats`` calls per second of ``fn`` that handles ``n`` samples per call."""
-    best = float("inf")
-    for _ in range(repeats):
-        start = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - start)
-    return n / best
+    return n / best_time(fn, repeats)
 
 
 def main() -> None:
