@@ -27,6 +27,7 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, replace
 from functools import lru_cache
+from typing import NamedTuple
 
 import casadi as ca
 import numpy as np
@@ -105,6 +106,20 @@ def _solver(n: int, nq: int) -> ca.Function:
     return ca.nlpsol("oracle", "ipopt", nlp, options)
 
 
+class OracleProblem(NamedTuple):
+    """One force-limited time-optimal problem on grid ``s`` (N+1,) rad: q'(s), q''(s) there (N+1, nq), the
+    joint limits (nq,) rad/s and rad/s^2, the strut shear on the grid, the limit (N) and x = sdot^2 at s_0."""
+
+    s: np.ndarray
+    dq: np.ndarray
+    ddq: np.ndarray
+    velocity_limit: np.ndarray
+    acceleration_limit: np.ndarray
+    shear: ShearConstraint
+    force_limit_n: float
+    x_start: float
+
+
 def solve_oracle(
     path: JointPath,
     s: np.ndarray,
@@ -119,29 +134,22 @@ def solve_oracle(
     """Solve the force-limited time-optimal problem on grid ``s`` (rad); ``shear`` is given on ``s``.
     ``solver``: ``topp`` or ``ipopt`` (module docstring); ``x_guess`` warm-starts IPOPT only."""
     _, dq, ddq = path.evaluate(s)
+    problem = OracleProblem(s, dq, ddq, velocity_limit, acceleration_limit, shear, force_limit_n, x_start)
     if solver == "topp":
-        fast = _solve_topp(s, dq, ddq, velocity_limit, acceleration_limit, shear, force_limit_n, x_start)
+        fast = _solve_topp(problem)
         if fast.status != "greedy-uncertified":
             return fast
         # the polish could not run: IPOPT from the feasible greedy profile
-        slow = _solve_ipopt(s, dq, ddq, velocity_limit, acceleration_limit, shear, force_limit_n, x_start, fast.x)
+        slow = _solve_ipopt(problem, fast.x)
         return replace(slow, solve_time_s=fast.solve_time_s + slow.solve_time_s)
     if solver == "ipopt":
-        return _solve_ipopt(s, dq, ddq, velocity_limit, acceleration_limit, shear, force_limit_n, x_start, x_guess)
+        return _solve_ipopt(problem, x_guess)
     raise InputError(f"solver: unknown oracle solver '{solver}' (known: {', '.join(SOLVERS)})")
 
 
-def _solve_topp(
-    s: np.ndarray,
-    dq: np.ndarray,
-    ddq: np.ndarray,
-    velocity_limit: np.ndarray,
-    acceleration_limit: np.ndarray,
-    shear: ShearConstraint,
-    force_limit_n: float,
-    x_start: float,
-) -> OracleSolution:
+def _solve_topp(problem: OracleProblem) -> OracleSolution:
     """The TOPP-RA passes (and the polish) over the joint acceleration and strut shear rows at both ends."""
+    s, dq, ddq, velocity_limit, acceleration_limit, shear, force_limit_n, x_start = problem
     start = time.perf_counter()
     rows = force_limited_rows(s, dq, ddq, acceleration_limit, shear, force_limit_n)
     try:
@@ -164,18 +172,9 @@ def _solve_topp(
     )
 
 
-def _solve_ipopt(
-    s: np.ndarray,
-    dq: np.ndarray,
-    ddq: np.ndarray,
-    velocity_limit: np.ndarray,
-    acceleration_limit: np.ndarray,
-    shear: ShearConstraint,
-    force_limit_n: float,
-    x_start: float,
-    x_guess: np.ndarray | None,
-) -> OracleSolution:
-    """IPOPT over x with u eliminated (the cross-check)."""
+def _solve_ipopt(problem: OracleProblem, x_guess: np.ndarray | None) -> OracleSolution:
+    """IPOPT over x with u eliminated (the cross-check), warm-started from ``x_guess`` where given."""
+    s, dq, ddq, velocity_limit, acceleration_limit, shear, force_limit_n, x_start = problem
     n, nq = len(s) - 1, dq.shape[1]
     ds = np.diff(s)
     x_max = velocity_bound(dq, velocity_limit)
