@@ -19,9 +19,9 @@ from pathlib import Path
 import pyarrow.parquet as pq
 
 from evoplan_cli.cell import Cell
-from evoplan_cli.evaluation.runner import METHODS, EpisodeRunner, Run, eval_trials, run_eval
+from evoplan_cli.evaluation.runner import METHODS, EpisodeRunner, Run, check_model, eval_trials, run_eval
 from evoplan_cli.learning.train import train
-from evoplan_cli.recipe import load_recipe
+from evoplan_cli.recipe import LEARNED_METHODS, load_recipe
 
 STAND_IN = ["train.episodes=64", "train.learning_starts=16", "train.n_envs=8", "planning.queries=4"]
 
@@ -30,8 +30,9 @@ def per_episode(recipe_path: str, model: Path, trials: int) -> dict[str, float]:
     recipe = load_recipe(recipe_path)
     runner = EpisodeRunner(Cell.from_recipe(recipe), model)
     chosen = [Run(trial) for trial in eval_trials(recipe)[:trials]]
+    learned = check_model(recipe, model).method  # the learned method the model is, not the other one
     seconds = {}
-    for method in METHODS:
+    for method in (m for m in METHODS if m not in LEARNED_METHODS or m == learned):
         runner.episode(method, chosen[0], 0)  # warm caches (retimer scales, worst-case tuning)
         start = time.perf_counter()
         for run in chosen:
