@@ -14,6 +14,7 @@ from evoplan_cli.cell import Cell
 from evoplan_cli.depalletize.registry import load_registry
 from evoplan_cli.depalletize.shift import STRATEGIES, heaviest_object, shift_picks, shift_transfers
 from evoplan_cli.errors import InputError
+from evoplan_cli.fmu import build_fmu
 from evoplan_cli.plant import Payload, mount_motion, wrench_from_motion
 from evoplan_cli.recipe import load_recipe
 from evoplan_cli.timing.parameterize import Trajectory
@@ -52,7 +53,7 @@ def test_totals_equal_the_sum_over_picks(shift: Path) -> None:
         cycle = (rows.executed_time_s + rows.return_time_s + rows.handling_time_s).sum()
         assert totals["cycle_time_s"] == pytest.approx(cycle)
         assert totals["picks_per_hour"] == pytest.approx(3600 * totals["completed"] / cycle)
-    mixed = picks[picks.strategy == "registry+proposed"]
+    mixed = picks[picks.strategy == "registry+learned"]
     assert set(mixed[mixed.registered].timing) == {"hand-tuned"} and set(mixed[~mixed.registered].timing) == {
         "proposed"
     }
@@ -122,7 +123,7 @@ def test_tuned_registry_keeps_every_shift_transfer_under_the_limit(
     )
     assert proc.returncode == 0, proc.stderr
     picks = pd.read_parquet(tmp_path / "shift" / "shift.parquet")
-    registered = picks[picks.strategy == "registry+proposed"]
+    registered = picks[picks.strategy == "registry+learned"]
     assert registered.registered.all() and registered.violations.sum() == 0
     assert registered[["peak_fx_n", "peak_fy_n"]].to_numpy().max() <= limit
 
@@ -152,3 +153,25 @@ def test_bad_registry_is_one_line(tmp_path: Path, text: str, fragment: str) -> N
         load_registry(path)
     proc = evoplan("depalletize", "recipes/quickstart.yaml", "--registry", str(path), "--model", str(tmp_path))
     assert proc.returncode == 2 and len(proc.stderr.strip().splitlines()) == 1 and "registry.yaml" in proc.stderr
+
+
+def test_a_shear_budget_model_times_the_unknown_picks_and_the_oracle_is_the_plants_limit(
+    tmp_path_factory: pytest.TempPathFactory,
+) -> None:
+    """With a ``shear-budget`` model on the FMU plant, unknown picks run its budget plan and the oracle
+    strategy is the compliant cup's limit (``oracle-compliant``); the FMU keeps every pick on the gripper."""
+    root = tmp_path_factory.mktemp("budget-shift")
+    fmu = build_fmu("fmus/suction_gripper", root / "suction_gripper.fmu")
+    small = [f"plant.fmu={fmu}", "train.episodes=8", "train.learning_starts=4", "planning.queries=2"]
+    sets = [a for s in small for a in ("--set", s)]
+    train = evoplan("train", "recipes/robust-quick.yaml", *sets, "--out", str(root / "run"))
+    assert train.returncode == 0, train.stderr
+    shift_sets = [*sets, "--set", "depalletize.picks=4", "--set", "depalletize.transfers=1"]
+    shift_sets += ["--set", "depalletize.unknown_share=1.0"]
+    args = ["--registry", "recipes/registry.yaml", "--model", str(root / "run"), "--out", str(root / "shift")]
+    proc = evoplan("depalletize", "recipes/robust-quick.yaml", *shift_sets, *args)
+    assert proc.returncode == 0, proc.stderr
+    picks = pd.read_parquet(root / "shift" / "shift.parquet")
+    assert set(picks[picks.strategy == "registry+learned"].timing) == {"shear-budget"}
+    assert set(picks[picks.strategy == "oracle"].timing) == {"oracle-compliant"}
+    assert not picks[picks.strategy == "oracle"].dropped.any()

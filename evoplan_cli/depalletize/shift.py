@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import pyarrow as pa
 
-from evoplan_cli.baselines.oracle import oracle_trajectory
+from evoplan_cli.baselines.methods import baseline_timing
 from evoplan_cli.baselines.speed_adjust import SpeedAdjustment, speed_adjust
 from evoplan_cli.cell import Cell
 from evoplan_cli.data import atomic_write, write_meta, write_table
@@ -28,11 +28,14 @@ from evoplan_cli.learning.transfers import run_heldout
 from evoplan_cli.plant import Payload
 from evoplan_cli.progress import tracked
 from evoplan_cli.recipe import Recipe
-from evoplan_cli.simulation.executor import Episode, FixedTiming, RetimedTiming, TimingSource, execute
+from evoplan_cli.simulation.executor import Episode, FixedTiming, TimingSource, execute
 from evoplan_cli.simulation.plant_interface import StrutPlant
 from evoplan_cli.timing.transfer import Transfer
 
-STRATEGIES: tuple[str, ...] = ("registry+proposed", "worst-case", "oracle")
+#: registered objects at their tuned override and unknown ones under the model (``proposed`` or
+#: ``shear-budget``, its ``timing`` column says which); every object at the worst-case override; the plant's
+#: limit with the true mass (``oracle``, on an FMU plant the compliant cup's, ``oracle-compliant``)
+STRATEGIES: tuple[str, ...] = ("registry+learned", "worst-case", "oracle")
 SHIFT_SCHEMA = pa.schema(
     [
         ("strategy", pa.string()),
@@ -117,18 +120,23 @@ class ShiftRunner:
 
     def __init__(self, cell: Cell, policy: LearnedPolicy, strut: StrutPlant, transfers: list[ShiftTransfer]) -> None:
         self.cell, self.policy, self.strut, self.transfers = cell, policy, strut, transfers
+        self.cup = cell.cup_model()  # the recipe plant's compliant cup (None: the rigid strut)
 
     def _timing(self, strategy: str, pick: Pick) -> tuple[TimingSource, str, object]:
         tr = self.transfers[pick.transfer].transfer
         if strategy == "worst-case":
             return self.transfers[pick.transfer].worst_case, "worst-case override", None
         if strategy == "oracle":
-            body = self.cell.plant.payload_body(pick.payload)
-            trajectory, _ = oracle_trajectory(self.cell.plant, tr, body, self.cell.settings.violation_n)
-            return FixedTiming(trajectory), "oracle", None
+            method = "oracle" if self.cup is None else "oracle-compliant"
+            cell = self.cell
+            timing, _ = baseline_timing(
+                method, tr, cell.plant, self.strut, pick.payload, cell.settings, cell.worst_case, cup=self.cup
+            )
+            return timing, method, None
         if pick.registered:
             return FixedTiming(tr.scaled(pick.override)), "hand-tuned", None
-        return RetimedTiming(tr.retimer()), "proposed", self.policy.controller(tr, self.cell.plant)
+        timing, controller = self.policy.episode(tr, self.cell.plant)
+        return timing, self.policy.method, controller
 
     def run(self, strategy: str, pick: Pick) -> tuple[dict, Episode]:
         timing, label, controller = self._timing(strategy, pick)
