@@ -6,8 +6,10 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from evoplan_cli.baselines import speed_adjust as speed_adjust_module
 from evoplan_cli.baselines.identify import identify_payload
 from evoplan_cli.baselines.methods import run_baseline
+from evoplan_cli.baselines.speed_adjust import MIN_OVERRIDE, speed_adjust
 from evoplan_cli.cell import Cell
 from evoplan_cli.plant import Payload, Plant, load_plant, mount_motion, strut_wrench
 from evoplan_cli.recipe import ExecutionSection, LimitsSection, ServoSection, load_recipe
@@ -69,6 +71,34 @@ def test_every_method_respects_joint_limits(plant: Plant, meander: Transfer, met
     assert np.all(episode.q >= plant.lower) and np.all(episode.q <= plant.upper)
     assert np.all(np.abs(episode.qd) <= meander.velocity_limit * (1 + LIMIT_TOLERANCE))
     assert np.all(np.abs(episode.qdd) <= meander.acceleration_limit * (1 + LIMIT_TOLERANCE))
+
+
+@pytest.mark.parametrize("mass", [2.7, 3.5, 4.89])
+def test_speed_adjust_finds_the_bisection_override_with_fewer_executions(
+    plant: Plant, meander: Transfer, mass: float, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The secant-guided search ends at the safe side of the crossing that plain bisection brackets: within
+    one resolution of bisection's override, its own peak under the limit and one resolution more over it."""
+    strut, payload = PinocchioStrutPlant(plant), Payload(mass)
+
+    def peak(c: float) -> float:
+        return float(
+            execute(FixedTiming(meander.scaled(c)), strut, payload, meander.q_start, SETTINGS).peak_shear.max()
+        )
+
+    low, high = MIN_OVERRIDE, 1.0  # plain bisection, 14 steps, the reference
+    for _ in range(14):
+        mid = 0.5 * (low + high)
+        low, high = (mid, high) if peak(mid) <= SETTINGS.violation_n else (low, mid)
+    resolution = (1.0 - MIN_OVERRIDE) / 2**14
+    executions = []
+    counting = speed_adjust_module.execute
+    monkeypatch.setattr(speed_adjust_module, "execute", lambda *a, **k: executions.append(1) or counting(*a, **k))
+    found = speed_adjust(meander, strut, payload, SETTINGS)
+    assert found.feasible and abs(found.override - low) <= resolution
+    assert found.peak_shear_n == pytest.approx(peak(found.override)) and found.peak_shear_n <= SETTINGS.violation_n
+    assert peak(found.override + resolution) > SETTINGS.violation_n
+    assert len(executions) < 16  # bisection's: 1.0, the lowest override, 14 steps
 
 
 def test_oracle_is_never_slower_than_speed_adjust(plant: Plant, meander: Transfer) -> None:

@@ -30,7 +30,17 @@ class SpeedAdjustment:
 def speed_adjust(
     transfer: Transfer, plant: StrutPlant, payload: Payload, settings: ExecutionSettings, iterations: int = 14
 ) -> SpeedAdjustment:
-    """The largest override (to 2^-iterations) whose executed peak |F_x|, |F_y| is <= settings.violation_n."""
+    """The largest override c whose executed peak |F_x|, |F_y| is <= settings.violation_n, to the
+    resolution of ``iterations`` bisection steps on [MIN_OVERRIDE, 1], i.e. (1 - MIN_OVERRIDE) 2^-iterations.
+
+    The bracket [low, high] (low safe, high not) shrinks by probing a pair of overrides ``resolution`` apart
+    around the secant estimate of where the peak crosses the limit: near the crossing the peak is close
+    to linear in c, so the pair usually closes the bracket at once (about 6 executions instead of 16); a
+    step that does not halve the bracket is followed by a bisection step, so the search never takes more
+    than about twice bisection's executions.
+    """
+    limit = settings.violation_n
+    resolution = (1.0 - MIN_OVERRIDE) / 2**iterations
 
     def timed(c: float) -> tuple[Trajectory, float]:
         trajectory = transfer.scaled(c)
@@ -38,17 +48,30 @@ def speed_adjust(
         return trajectory, float(episode.peak_shear.max())
 
     best = timed(1.0)
-    if best[1] <= settings.violation_n:
+    if best[1] <= limit:
         return SpeedAdjustment(1.0, best[0], best[1], True)
-    low, high = MIN_OVERRIDE, 1.0
+    low, high, peak_high = MIN_OVERRIDE, 1.0, best[1]
     best = timed(low)
-    if best[1] > settings.violation_n:
+    if best[1] > limit:
         return SpeedAdjustment(low, best[0], best[1], False)
-    for _ in range(iterations):
-        mid = 0.5 * (low + high)
-        candidate = timed(mid)
-        if candidate[1] <= settings.violation_n:
-            low, best = mid, candidate
+    peak_low, secant = best[1], True
+    while high - low > resolution:
+        width = high - low
+        if secant:  # the chord's crossing of the limit, probed resolution/2 either side, inside the bracket
+            crossing = low + (limit - peak_low) / (peak_high - peak_low) * width
+            inside = (
+                min(max(crossing + d * resolution, low + resolution / 4), high - resolution / 4) for d in (-0.5, 0.5)
+            )
+            probes = sorted(set(inside))
         else:
-            high = mid
+            probes = [0.5 * (low + high)]
+        for c in probes:
+            if not low < c < high:
+                continue
+            candidate = timed(c)
+            if candidate[1] <= limit:
+                low, peak_low, best = c, candidate[1], candidate
+            else:
+                high, peak_high = c, candidate[1]
+        secant = high - low <= 0.5 * width
     return SpeedAdjustment(low, best[0], best[1], True)
