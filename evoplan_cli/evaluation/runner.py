@@ -162,6 +162,7 @@ class PathTimings:
     retimer: Retimer
     planned_time_s: float
     once: dict[str, tuple[TimingSource, dict]] = field(default_factory=dict)  # ONCE_PER_PATH methods' timings
+    oracle: tuple[Payload, tuple[TimingSource, dict]] | None = None  # the last payload's rigid oracle timing
 
 
 class EpisodeRunner:
@@ -214,6 +215,10 @@ class EpisodeRunner:
             if method not in path.once:
                 path.once[method] = self._baseline(method, path.transfer, self.cell.worst_case, seed)
             timing, found = path.once[method]
+        elif method == "oracle" or (method == "oracle-compliant" and self.cup is None):  # the same on the rigid strut
+            if path.oracle is None or path.oracle[0] != payload:
+                path.oracle = (payload, self._baseline("oracle", path.transfer, payload, seed))
+            timing, found = path.oracle[1]
         else:
             timing, found = self._baseline(method, path.transfer, payload, seed, adjusted)
         return timing, full_speed, found
