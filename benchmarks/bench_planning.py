@@ -1,7 +1,7 @@
 """Planning-stage benchmark: prints JSON.
 
 Over N random obstacle heights of a recipe (default paper-ur5, 100 queries): success rate, median
-and p95 RRT solve time, median time-parameterization time, median total time per query; collision
+and p95 RRT solve time, median and largest count of the planner's state checks (``planning.max_checks``), median time-parameterization time, median total time per query; collision
 checks per second (exact meshes and the planner's convex hulls); and the evaluation meander's peak
 horizontal payload acceleration and duration.
 
@@ -41,7 +41,7 @@ def main() -> None:
     cell = Cell.from_recipe(recipe)
     planner, plant, timing = cell.planner, cell.plant, recipe.timing
 
-    solve, total, parameterize, lengths, durations, reasons = [], [], [], [], [], []
+    solve, checks, total, parameterize, lengths, durations, reasons = [], [], [], [], [], [], []
     for plan_id, height in enumerate(obstacle_heights(recipe)):
         start = time.perf_counter()
         transfer = planner.plan(plan_id, float(height))
@@ -50,6 +50,7 @@ def main() -> None:
             reasons.append(transfer.plan.reason)
             continue
         solve.append(transfer.plan.solve_time_s)
+        checks.append(transfer.plan.state_checks)
         lengths.append(transfer.plan.path.length)
         durations.append(transfer.trajectory.duration)
         start = time.perf_counter()
@@ -73,6 +74,7 @@ def main() -> None:
         "success_rate": len(solve) / args.queries,
         "failure_reasons": sorted(set(reasons)),
         "rrt_solve_time_s": {"median": float(np.median(solve)), "p95": float(np.percentile(solve, 95))},
+        "rrt_state_checks": {"median": float(np.median(checks)), "max": int(np.max(checks))},
         "query_time_s": {"median": float(np.median(total)), "p95": float(np.percentile(total, 95))},
         "time_parameterization_s": {"median": float(np.median(parameterize))},
         "path_length_rad": {"median": float(np.median(lengths))},

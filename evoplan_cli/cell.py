@@ -19,10 +19,10 @@ Held-out transfers are planned from a seed stream of their own: :func:`heldout_s
 the recipe's seed in the namespace :data:`HELDOUT_STREAM` (three words of entropy, where the pools'
 derivations use two: ``planning.pool.query_seed``, ``learning.transfers.pool_seed``), query ``i`` named
 ``heldout-<i>``. A planned path whose waypoint hash (``planning.pool.waypoint_hash``) is in the given
-set of a run's pool hashes is refused and the next query planned instead. RRT queries run under a
-time limit, so a query may fail on a loaded machine and succeed on an idle one: the queries are kept
-(:data:`Query`, in a run folder by ``learning.transfers.load_heldout_queries``) so that every command
-on the same run sees the same held-out paths.
+set of a run's pool hashes is refused and the next query planned instead. RRT queries stop at a
+budget of collision checks (``planning.max_checks``), so they plan the same on any machine; the queries
+are kept all the same (:data:`Query`, in a run folder by ``learning.transfers.load_heldout_queries``), so
+that every command on the same run sees the same held-out paths, even after the planner's code changes.
 
 Transfer limits (``timing``): ``velocity_scaling`` and ``acceleration_scaling`` are fractions of the
 plant's joint limits and apply to every RRT transfer (the planned pool, the training transfers,

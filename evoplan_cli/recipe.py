@@ -94,8 +94,12 @@ class PlanningSection(Section):
     """``free`` searches all of joint space (the tool may tilt on the way); ``level`` only the
     configurations that keep the tool pointing down (the plant's ``level_tool``), so a suction-held
     object is carried level."""
-    time_limit_s: Real = Field(1.0, gt=0)
-    """Planning time per query, s."""
+    max_checks: Integer = Field(100_000, ge=1)
+    """State-validity checks per query (the planner's collision checks, counted): the query stops at this
+    budget, the same on any machine and under any load, so that the same recipe and seed plan the same pool."""
+    time_limit_s: Real = Field(60.0, gt=0)
+    """Wall-clock safety net per query, s: it stops a query only when the check budget takes far longer than
+    it should (a stalled machine); leave it generous, since a query it stops depends on the machine's speed."""
     queries: Integer = Field(100, ge=1)
     """Planning queries (obstacle heights) in the pool."""
     n_waypoints: Integer = Field(40, ge=2, le=1000)

@@ -12,7 +12,6 @@ scene:
 planning:
   planner: RRTConnect
   tool_orientation: level  # the payload is carried level, as in paper-ur5.yaml
-  time_limit_s: 1.0
   queries: 20
   n_waypoints: 10
   # planning box: +-pi on every joint (the UR "joint_limited" convention), inside the URDF's +-2 pi

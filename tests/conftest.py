@@ -31,7 +31,7 @@ def ur5() -> Plant:
 TINY_RECIPE = """
 robot: ur5
 seed: 0
-planning: {time_limit_s: 1.0, queries: 2, n_waypoints: 12,
+planning: {queries: 2, n_waypoints: 12,
   joint_lower_rad: [-3.14159, -3.14159, -3.14159, -3.14159, -3.14159, -3.14159],
   joint_upper_rad: [3.14159, 3.14159, 3.14159, 3.14159, 3.14159, 3.14159]}
 evaluation_path:

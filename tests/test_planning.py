@@ -8,6 +8,7 @@ trajectory for the limits and for the meander's payload acceleration.
 from __future__ import annotations
 
 import os
+import time
 from pathlib import Path
 
 import coal
@@ -232,12 +233,50 @@ def test_blocked_goal_is_a_failed_row_and_the_cli_exits_0(tmp_path):
     assert meta["recipe"]["planning"]["queries"] == 1 and meta["code_version"]
 
 
-def test_planner_timeout_is_a_failed_record():
+def test_planner_safety_net_is_a_failed_record():
     recipe = load_recipe(QUICKSTART, ["planning.time_limit_s=0.001"])
     transfer = Cell.from_recipe(recipe).planner.plan(0, 0.95)  # the tall obstacle needs > 10 ms of RRTConnect
     assert not transfer.ok and transfer.trajectory is None
-    assert transfer.plan.reason.startswith("no path within 0.001 s")
+    assert transfer.plan.reason.startswith("no path: stopped by the 0.001 s wall-clock safety net after ")
     assert transfer.row()["status"] == "failed" and np.isnan(transfer.row()["duration_s"])
+
+
+def slowed_planning_scenes(monkeypatch: pytest.MonkeyPatch, planner, delay_s: float) -> None:
+    """Make every collision check of ``planner``'s planning scenes ``delay_s`` slower (a loaded machine)."""
+    build = planner.workcell.planning_scene
+
+    def slowed(obstacle_height_m: float):
+        scene = build(obstacle_height_m)
+        exact = scene.is_valid
+
+        def is_valid(q: np.ndarray) -> bool:
+            time.sleep(delay_s)
+            return exact(q)
+
+        scene.is_valid = is_valid
+        return scene
+
+    monkeypatch.setattr(planner.workcell, "planning_scene", slowed)
+
+
+def test_a_slow_machine_plans_the_same_path(planner, transfers, monkeypatch):
+    """Checks 0.5 ms slower each: the solve takes over 1 s (a wall-clock limit of 1 s, quickstart's
+    before the check budget, would have stopped it), and the path is the same to the bit."""
+    slowed_planning_scenes(monkeypatch, planner, 5e-4)
+    slow = planner.plan(0, 0.3)
+    assert slow.plan.solve_time_s > 1.0 and slow.plan.solve_time_s > 10 * transfers[0].plan.solve_time_s
+    assert slow.plan.state_checks == transfers[0].plan.state_checks
+    assert np.array_equal(slow.plan.path.waypoints, transfers[0].plan.path.waypoints)
+
+
+def test_the_check_budget_stops_a_query_at_the_same_count_at_any_speed(monkeypatch):
+    planner = Cell.from_recipe(load_recipe(QUICKSTART, ["planning.max_checks=2000"])).planner
+    fast = planner.plan(1, 0.95)  # the tall obstacle needs about 10^4 checks
+    slowed_planning_scenes(monkeypatch, planner, 5e-4)
+    slow = planner.plan(1, 0.95)
+    assert not fast.ok and fast.plan.reason.startswith("no path within 2000 state checks")
+    assert slow.plan.reason == fast.plan.reason and slow.plan.state_checks == fast.plan.state_checks >= 2000
+    assert slow.plan.solve_time_s > 1.0 + fast.plan.solve_time_s
 
 
 # --- evaluation meander ------------------------------------------------------------------------

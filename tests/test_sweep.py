@@ -83,12 +83,13 @@ def test_rerun_after_a_kill_completes_only_the_missing_run(
 
 
 def test_a_failed_run_is_reported_and_the_others_finish(recipe: Path, tmp_path: Path) -> None:
-    """A run that fails while it runs (no transfer can be planned in 0.1 ms) is reported; the other finishes."""
-    report = _sweep(recipe, tmp_path, "--seeds", "0", "--set", "planning.time_limit_s=1.0,0.0001", "--workers", "1")
-    assert report["executed"] == ["seed=0,planning.time_limit_s=0.0001", "seed=0,planning.time_limit_s=1.0"]
-    assert [f["run_id"] for f in report["failed"]] == ["seed=0,planning.time_limit_s=0.0001"]
+    """A run that fails while it runs (no transfer can be planned in one collision check) is reported; the other
+    finishes."""
+    report = _sweep(recipe, tmp_path, "--seeds", "0", "--set", "planning.max_checks=100000,1", "--workers", "1")
+    assert report["executed"] == ["seed=0,planning.max_checks=1", "seed=0,planning.max_checks=100000"]
+    assert [f["run_id"] for f in report["failed"]] == ["seed=0,planning.max_checks=1"]
     assert "no transfer of pool 0 could be planned" in report["failed"][0]["error"]
-    assert set(_dataset(tmp_path)["run"]) == {"seed=0,planning.time_limit_s=1.0"}
+    assert set(_dataset(tmp_path)["run"]) == {"seed=0,planning.max_checks=100000"}
 
 
 def test_a_bad_setting_anywhere_in_the_grid_is_refused_before_any_run(recipe: Path, tmp_path: Path) -> None:

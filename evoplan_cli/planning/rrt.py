@@ -21,11 +21,15 @@ Simplification: ``reduceVertices`` then ``ropeShortcutPath`` (both deterministic
 on this cell they give paths as short as ``SimpleSetup.simplifySolution`` at about a third of its
 collision checks.
 
-Determinism: OMPL's global seed is reset before each query, so the same seed gives the same path
-for the exact-solution planners (RRTConnect, RRT); planners that optimise until the time limit
-(RRTstar, PRM, ...) depend on the machine's speed. All OMPL objects stay local to a query: nanobind
-reports objects still alive at interpreter exit as leaks, and its switch to silence that
-(``nb::set_leak_warnings``) is not exposed by the ``ompl`` module.
+Determinism: OMPL's global seed is reset before each query, and a query stops at a budget of state
+checks (``planning.max_checks``, counted in the validity checker) rather than at a time: the same
+recipe and seed give the same path, or the same failure, on any machine and under any load, for the
+single-threaded planners (RRTConnect, RRT, and RRTstar, InformedRRTstar, which optimise until the
+budget stops them); PRM and PRMstar grow their roadmap in a thread of their own, so theirs still
+depends on the machine's timing. The wall-clock limit ``planning.time_limit_s`` stays only as a
+generous safety net for a stalled machine; a query it stops says so in its reason. All OMPL objects
+stay local to a query: nanobind reports objects still alive at interpreter exit as leaks, and its
+switch to silence that (``nb::set_leak_warnings``) is not exposed by the ``ompl`` module.
 """
 
 from __future__ import annotations
@@ -60,6 +64,15 @@ class GeometricPlan:
     planner: str
     solve_time_s: float
     path: JointPath | None = None  # the verified spline; its waypoints (K, nq) rad
+    state_checks: int = 0  # the planner's state-validity checks until it stopped (``planning.max_checks`` at most)
+
+
+@dataclass(frozen=True)
+class SolveStats:
+    """What the planner spent on one query: wall time (s) and state-validity checks."""
+
+    time_s: float
+    checks: int
 
 
 def dense_samples(path: JointPath, lever_arms: np.ndarray, step_m: float) -> tuple[np.ndarray, np.ndarray]:
@@ -181,9 +194,11 @@ def solve_polyline(
     upper: np.ndarray,
     seed: int,
     space: JointSubspace,
-) -> tuple[np.ndarray | None, float, str]:
+) -> tuple[np.ndarray | None, SolveStats, str]:
     """OMPL query in the planning scene, on the coordinates of ``space``: the simplified,
-    interpolated polyline (K, nq) or None, the solve time (s) and OMPL's status text."""
+    interpolated polyline (K, nq) or None, the solver's time and checks and, for None, the reason (which
+    condition stopped the planner: ``config.max_checks`` state checks or the ``config.time_limit_s``
+    wall-clock safety net, and OMPL's status)."""
     ou.RNG.setSeed(int(seed) + 1)  # OMPL seeds must be > 0
     m = space.dimension
     arms = space.lever_arms(planning_scene.geometry_lever_arms())
@@ -191,8 +206,11 @@ def solve_polyline(
     setup = og.SimpleSetup(ompl_space)
 
     offset, basis_t, is_valid = space.offset, space.basis.T, planning_scene.is_valid
+    checks = 0
 
     def valid(state: ob.State) -> bool:  # JointSubspace.joints and the box, inlined: called ~10^4 times a query
+        nonlocal checks
+        checks += 1
         q = offset + np.array(state[0:m]) @ basis_t
         return bool((q >= lower).all() and (q <= upper).all()) and is_valid(q)
 
@@ -204,17 +222,22 @@ def solve_polyline(
         _state(ompl_space, space.coordinates(start)), _state(ompl_space, space.coordinates(goal))
     )
     setup.setPlanner(getattr(og, config.planner)(info))
-    status = setup.solve(config.time_limit_s)
-    solve_time = setup.getLastPlanComputationTime()
+    budget = ob.PlannerTerminationCondition(lambda: checks >= config.max_checks)
+    safety_net = ob.timedPlannerTerminationCondition(config.time_limit_s)
+    status = setup.solve(ob.plannerOrTerminationCondition(budget, safety_net))
+    solve = SolveStats(setup.getLastPlanComputationTime(), checks)
     if not setup.haveExactSolutionPath():
-        return None, solve_time, status.asString()
+        if checks >= config.max_checks:
+            return None, solve, f"no path within {config.max_checks} state checks ({status.asString().lower()})"
+        stop = f"the {config.time_limit_s:g} s wall-clock safety net" if safety_net() else "the planner"
+        return None, solve, f"no path: stopped by {stop} after {checks} state checks ({status.asString().lower()})"
     path = setup.getSolutionPath()
     simplifier = setup.getPathSimplifier()
     simplifier.reduceVertices(path)
     simplifier.ropeShortcutPath(path)
     path.interpolate(config.n_waypoints)
     polyline = np.array([path.getState(i)[0:m] for i in range(path.getStateCount())])
-    return space.joints(polyline), solve_time, status.asString()
+    return space.joints(polyline), solve, ""
 
 
 def plan_joint_path(
@@ -240,12 +263,11 @@ def plan_joint_path(
             pairs = ", ".join(f"{a} / {b}" for a, b in planning_scene.colliding_pairs(q)[:3])
             return GeometricPlan("failed", f"{name} configuration in collision ({pairs})", config.planner, 0.0)
     space = space if space is not None else JointSubspace.full(len(start))
-    polyline, solve_time, status = solve_polyline(planning_scene, start, goal, config, lower, upper, seed, space)
+    polyline, solve, reason = solve_polyline(planning_scene, start, goal, config, lower, upper, seed, space)
     if polyline is None:
-        reason = f"no path within {config.time_limit_s:g} s ({status.lower()})"
-        return GeometricPlan("failed", reason, config.planner, solve_time)
+        return GeometricPlan("failed", reason, config.planner, solve.time_s, state_checks=solve.checks)
     path, s_bad = verified_spline(scene, polyline, config.verify_step_m, lower, upper, clearance)
     if path is None:
         reason = f"spline leaves free space at s = {s_bad:.3f} rad after {MAX_REFINEMENTS} refinements"
-        return GeometricPlan("failed", reason, config.planner, solve_time)
-    return GeometricPlan("success", "", config.planner, solve_time, path)
+        return GeometricPlan("failed", reason, config.planner, solve.time_s, state_checks=solve.checks)
+    return GeometricPlan("success", "", config.planner, solve.time_s, path, solve.checks)
