@@ -242,40 +242,45 @@ def test_planner_safety_net_is_a_failed_record():
 
 
 def slowed_planning_scenes(monkeypatch: pytest.MonkeyPatch, planner, delay_s: float) -> None:
-    """Make every collision check of ``planner``'s planning scenes ``delay_s`` slower (a loaded machine)."""
-    build = planner.workcell.planning_scene
+    """Make every collision check of ``planner``'s planning and certifying scenes ``delay_s`` slower (a
+    loaded machine)."""
 
-    def slowed(obstacle_height_m: float):
-        scene = build(obstacle_height_m)
-        exact = scene.is_valid
+    def slowed(build):
+        def scene(obstacle_height_m: float):
+            built = build(obstacle_height_m)
+            exact = built.is_valid
 
-        def is_valid(q: np.ndarray) -> bool:
-            time.sleep(delay_s)
-            return exact(q)
+            def is_valid(q: np.ndarray) -> bool:
+                time.sleep(delay_s)
+                return exact(q)
 
-        scene.is_valid = is_valid
+            built.is_valid = is_valid
+            return built
+
         return scene
 
-    monkeypatch.setattr(planner.workcell, "planning_scene", slowed)
+    for name in ("planning_scene", "certifying_scene"):
+        monkeypatch.setattr(planner.workcell, name, slowed(getattr(planner.workcell, name)))
 
 
 def test_a_slow_machine_plans_the_same_path(planner, transfers, monkeypatch):
-    """Checks 0.5 ms slower each: the solve takes over 1 s (a wall-clock limit of 1 s, quickstart's
-    before the check budget, would have stopped it), and the path is the same to the bit."""
-    slowed_planning_scenes(monkeypatch, planner, 5e-4)
-    slow = planner.plan(0, 0.3)
-    assert slow.plan.solve_time_s > 1.0 and slow.plan.solve_time_s > 10 * transfers[0].plan.solve_time_s
-    assert slow.plan.state_checks == transfers[0].plan.state_checks
-    assert np.array_equal(slow.plan.path.waypoints, transfers[0].plan.path.waypoints)
+    """Checks slowed so that the solve takes over 1 s (a wall-clock limit of 1 s, quickstart's before the
+    check budget, would have stopped it): the path is the same to the bit."""
+    fast = transfers[0].plan
+    slowed_planning_scenes(monkeypatch, planner, 1.2 / fast.state_checks)
+    slow = planner.plan(0, 0.3).plan
+    assert slow.solve_time_s > 1.0 and slow.solve_time_s > 10 * fast.solve_time_s
+    assert slow.state_checks == fast.state_checks
+    assert np.array_equal(slow.path.waypoints, fast.path.waypoints)
 
 
 def test_the_check_budget_stops_a_query_at_the_same_count_at_any_speed(monkeypatch):
-    planner = Cell.from_recipe(load_recipe(QUICKSTART, ["planning.max_checks=2000"])).planner
-    fast = planner.plan(1, 0.95)  # the tall obstacle needs about 10^4 checks
-    slowed_planning_scenes(monkeypatch, planner, 5e-4)
+    planner = Cell.from_recipe(load_recipe(QUICKSTART, ["planning.max_checks=300"])).planner
+    fast = planner.plan(1, 0.95)  # the tall obstacle needs about 1300 checks
+    slowed_planning_scenes(monkeypatch, planner, 1.2 / fast.plan.state_checks)
     slow = planner.plan(1, 0.95)
-    assert not fast.ok and fast.plan.reason.startswith("no path within 2000 state checks")
-    assert slow.plan.reason == fast.plan.reason and slow.plan.state_checks == fast.plan.state_checks >= 2000
+    assert not fast.ok and fast.plan.reason.startswith("no path within 300 state checks")
+    assert slow.plan.reason == fast.plan.reason and slow.plan.state_checks == fast.plan.state_checks >= 300
     assert slow.plan.solve_time_s > 1.0 + fast.plan.solve_time_s
 
 

@@ -177,9 +177,21 @@ class TransferPlanner:
                 ends.append(self._ik(pose, positions[name], planning_scene.is_valid, rng))
             except IKError as e:
                 return PlannedTransfer(*query, GeometricPlan("failed", f"{name}: {e}", planner, 0.0))
-        clearance = self.workcell.clearance_scene(obstacle_height_m)
+        clearance, certifying = (
+            self.workcell.clearance_scene(obstacle_height_m),
+            self.workcell.certifying_scene(obstacle_height_m),
+        )
         plan = plan_joint_path(
-            scene, planning_scene, *ends, recipe.planning, self.lower, self.upper, seed, self.space, clearance
+            scene,
+            planning_scene,
+            *ends,
+            recipe.planning,
+            self.lower,
+            self.upper,
+            seed,
+            self.space,
+            clearance,
+            certifying,
         )
         if plan.path is None:
             return PlannedTransfer(*query, plan)

@@ -26,6 +26,7 @@ from evoplan_cli.recipe import Box, SceneSection
 FLOOR_THICKNESS_M = 0.1
 FLOOR_HALF_WIDTH_M = 3.0
 STRUT, OBJECT = "payload_strut", "payload_object"
+CERTIFYING_MARGIN_M = 0.02  # the certifying scene's growth beyond the planning scene's, m (chosen by measurement)
 
 
 def payload_geometries(plant: Plant) -> list[pin.GeometryObject]:
@@ -109,6 +110,7 @@ class Scene:
     broad_phase: pin.BroadPhaseManager_DynamicAABBTreeCollisionManager
     obstacle_height_m: float
     environment: tuple[str, ...]
+    pair_margins_m: np.ndarray  # (pairs,) m: a pair collides when its distance is below this (:func:`build_scene`)
 
     def is_valid(self, q: np.ndarray) -> bool:
         """Collision-free at q (rad); stops at the first colliding pair."""
@@ -195,6 +197,7 @@ def build_scene(
     obstacle_height_m: float,
     robot: pin.GeometryModel | None = None,
     margin_m: float = 0.0,
+    extra_m: np.ndarray | None = None,
 ) -> Scene:
     """The cell with an obstacle of ``obstacle_height_m`` (m); ``robot`` from :func:`robot_geometry`
     (the meshes are loaded if None).
@@ -202,7 +205,9 @@ def build_scene(
     ``margin_m`` grows every robot and payload body: a pair counts as colliding when its distance is
     below ``margin_m`` (against the environment) or ``2 margin_m`` (two robot bodies, both may
     move). If no robot point moves more than ``2 margin_m`` between two checked states, every state
-    in between is then collision-free.
+    in between is then collision-free. ``extra_m`` (bodies x bodies, m, by geometry index: the robot's,
+    then the boxes of :func:`environment_boxes` in order) adds to each pair's margin (the certifying
+    scene, :meth:`Workcell.certifying_scene`).
     """
     geometry = (robot if robot is not None else robot_geometry(plant)).copy()
     robot_ids = list(range(geometry.ngeoms))
@@ -217,10 +222,11 @@ def build_scene(
             if objects[a].parentJoint != objects[e].parentJoint:
                 geometry.addCollisionPair(pin.CollisionPair(a, e))
     geometry_data = geometry.createData()
-    if margin_m > 0:
-        is_environment = np.zeros(geometry.ngeoms, dtype=bool)
-        is_environment[env_ids] = True
-        margins = np.where(is_environment[:, None] | is_environment[None, :], margin_m, 2.0 * margin_m)
+    is_environment = np.zeros(geometry.ngeoms, dtype=bool)
+    is_environment[env_ids] = True
+    touches_environment = is_environment[:, None] | is_environment[None, :]
+    margins = np.where(touches_environment, margin_m, 2.0 * margin_m) + (0.0 if extra_m is None else extra_m)
+    if margins.any():
         geometry_data.setSecurityMargins(geometry, margins)
     data = plant.model.createData()
     return Scene(
@@ -231,6 +237,7 @@ def build_scene(
         broad_phase=pin.BroadPhaseManager_DynamicAABBTreeCollisionManager(plant.model, geometry, geometry_data),
         obstacle_height_m=float(obstacle_height_m),
         environment=tuple(boxes),
+        pair_margins_m=np.array([request.security_margin for request in geometry_data.collisionRequests]),
     )
 
 
@@ -247,6 +254,21 @@ class Workcell:
         self.plant, self.config, self.margin_m = plant, config, margin_m
         self.meshes = robot_geometry(plant)
         self.hulls = robot_geometry(plant, convex=True)
+        self.certifying_extra_m = self._certifying_extra_margins()
+
+    def _certifying_extra_margins(self) -> np.ndarray:
+        """(bodies x bodies) m, by geometry index of a scene with the obstacle: the certifying scene's extra
+        margin of each pair, :data:`CERTIFYING_MARGIN_M`, or half the pair's spare clearance at home if
+        less for the pairs whose clearance the obstacle does not set (some bodies, such as the base and
+        the upper arm or the shoulder and the floor, are always about two centimetres apart: a larger
+        margin would never certify anything)."""
+        planning, clearance = self.planning_scene(0.0), self.clearance_scene(0.0)  # no obstacle: its last box
+        spare = 0.5 * (clearance.pair_distances(self.plant.home) - planning.pair_margins_m)
+        n = planning.geometry_model.ngeoms
+        extra = np.full((n + 1, n + 1), CERTIFYING_MARGIN_M)
+        for pair, room in zip(planning.geometry_model.collisionPairs, spare):
+            extra[pair.first, pair.second] = np.clip(room, 0.0, CERTIFYING_MARGIN_M)
+        return extra
 
     def scene(self, obstacle_height_m: float) -> Scene:
         return build_scene(self.plant, self.config, obstacle_height_m, self.meshes)
@@ -257,3 +279,10 @@ class Workcell:
 
     def planning_scene(self, obstacle_height_m: float) -> Scene:
         return build_scene(self.plant, self.config, obstacle_height_m, self.hulls, self.margin_m)
+
+    def certifying_scene(self, obstacle_height_m: float) -> Scene:
+        """The planning scene with larger margins (:meth:`_certifying_extra_margins`): a state free there
+        proves the states around it free in the planning scene (``planning.rrt.CertifiedMotionValidator``)."""
+        n = self.hulls.ngeoms + len(environment_boxes(self.config, obstacle_height_m))
+        extra = self.certifying_extra_m[:n, :n]
+        return build_scene(self.plant, self.config, obstacle_height_m, self.hulls, self.margin_m, extra)
