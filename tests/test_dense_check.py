@@ -1,5 +1,5 @@
 """The fast checks against checking every state: the dense re-check that skips samples proven free by hull
-distances, and the planner's motion check that skips states proven free by the certifying scene."""
+distances, and the planner's motion check that skips states proven free by the certifying scenes."""
 
 from __future__ import annotations
 
@@ -65,18 +65,19 @@ def test_skipping_proven_free_samples_finds_the_same_first_invalid_sample(planne
     assert found >= 2  # some paths collide after their start: the skipping stops at the right sample
 
 
-def test_a_state_free_in_the_certifying_scene_has_every_pair_beyond_its_margin(planner: TransferPlanner) -> None:
+def test_a_state_free_in_a_certifying_scene_has_every_pair_beyond_its_margin(planner: TransferPlanner) -> None:
     """What the certified motion check relies on, beside the pair lever arms: coal's broad and narrow phase
     honour every pair's margin (``pair_margins_m``), on the hulls' exact distances."""
     rng = np.random.default_rng(4)
     for height in (0.0, 0.5, 0.9):
-        certifying, clearance = planner.workcell.certifying_scene(height), planner.workcell.clearance_scene(height)
-        margins = certifying.pair_margins_m
-        assert np.all(margins >= planner.workcell.planning_scene(height).pair_margins_m)
-        for q in rng.uniform(planner.lower, planner.upper, (150, len(planner.lower))):
-            distances = clearance.pair_distances(q)
-            if np.all(np.abs(distances - margins) > 1e-6):
-                assert certifying.is_valid(q) == bool(np.all(distances > margins))
+        clearance = planner.workcell.clearance_scene(height)
+        for certifying in planner.workcell.certifying_scenes(height):
+            margins = certifying.pair_margins_m
+            assert np.all(margins >= planner.workcell.planning_scene(height).pair_margins_m)
+            for q in rng.uniform(planner.lower, planner.upper, (100, len(planner.lower))):
+                distances = clearance.pair_distances(q)
+                if np.all(np.abs(distances - margins) > 1e-6):
+                    assert certifying.is_valid(q) == bool(np.all(distances > margins))
 
 
 def test_certified_motion_check_agrees_with_checking_every_state(
@@ -86,15 +87,14 @@ def test_certified_motion_check_agrees_with_checking_every_state(
     between random free states: the certifying anchors give the answer of checking every state of the
     segment in the planning scene."""
     asked: list[tuple[float, np.ndarray, np.ndarray, int]] = []
-    motion_valid = StateChecker.motion_valid
+    motion_valid, height = StateChecker.motion_valid, 0.0
 
     def recorded(self: StateChecker, z1: np.ndarray, z2: np.ndarray, n: int) -> bool:
-        asked.append((self.certifying.obstacle_height_m, z1, z2, n))
+        asked.append((height, z1, z2, n))
         return motion_valid(self, z1, z2, n)
 
     monkeypatch.setattr(StateChecker, "motion_valid", recorded)
-    heights = obstacle_heights(planner.recipe)[:2]
-    for plan_id, height in enumerate(heights):
+    for plan_id, height in enumerate(obstacle_heights(planner.recipe)[:2]):
         planner.plan(plan_id, float(height))
     monkeypatch.undo()
     recipe, space, rng = planner.recipe, planner.space, np.random.default_rng(3)
@@ -102,7 +102,7 @@ def test_certified_motion_check_agrees_with_checking_every_state(
     planning = planner.workcell.planning_scene(0.5)
     resolution = recipe.planning.max_motion_step_m / np.linalg.norm(space.lever_arms(planning.geometry_lever_arms()))
     lo, hi = space.bounds(planner.lower, planner.upper)
-    exact = StateChecker(planning, None, space, planner.lower, planner.upper)
+    exact = StateChecker(planning, [], space, planner.lower, planner.upper)
     free = [z for z in rng.uniform(lo, hi, (300, len(lo))) if exact.motion_valid(z, z, 1)]  # free states
     for z1, other in zip(free[0::2], free[1::2]):
         for fraction in (0.05, 0.3, 1.0):  # part of the way to the other free state
@@ -110,8 +110,8 @@ def test_certified_motion_check_agrees_with_checking_every_state(
             segments.append((0.5, z1, z2, max(1, int(np.ceil(np.linalg.norm(z2 - z1) / resolution)))))
     answers, checks = [], np.zeros(2)
     for height, z1, z2, n in segments:
-        planning, certifying = planner.workcell.planning_scene(height), planner.workcell.certifying_scene(height)
-        exact = StateChecker(planning, None, space, planner.lower, planner.upper)
+        planning, certifying = planner.workcell.planning_scene(height), planner.workcell.certifying_scenes(height)
+        exact = StateChecker(planning, [], space, planner.lower, planner.upper)
         certified = StateChecker(planning, certifying, space, planner.lower, planner.upper)
         q = exact.joints(z1 + (z2 - z1) * (np.arange(1, n + 1) / n)[:, None])
         every = bool(exact.inside(q).all()) and all(planning.is_valid(qi) for qi in q)
@@ -128,7 +128,7 @@ def test_certified_motion_check_plans_the_paths_of_ompls_own_check(
 ) -> None:
     """The same queries with OMPL's DiscreteMotionValidator (no certifying scene): the same waypoints."""
     certified = [planner.plan(i, float(h)) for i, h in enumerate(obstacle_heights(planner.recipe))]
-    monkeypatch.setattr(pool, "plan_joint_path", lambda *args: plan_joint_path(*args[:-1]))  # certifying=None
+    monkeypatch.setattr(pool, "plan_joint_path", lambda *args: plan_joint_path(*args[:-1]))  # no certifying scenes
     reference = [planner.plan(i, float(h)) for i, h in enumerate(obstacle_heights(planner.recipe))]
     assert sum(tr.ok for tr in reference) >= 2
     for fast, exact in zip(certified, reference):

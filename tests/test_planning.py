@@ -245,22 +245,21 @@ def slowed_planning_scenes(monkeypatch: pytest.MonkeyPatch, planner, delay_s: fl
     """Make every collision check of ``planner``'s planning and certifying scenes ``delay_s`` slower (a
     loaded machine)."""
 
-    def slowed(build):
-        def scene(obstacle_height_m: float):
-            built = build(obstacle_height_m)
-            exact = built.is_valid
+    def slow(scene):
+        exact = scene.is_valid
 
-            def is_valid(q: np.ndarray) -> bool:
-                time.sleep(delay_s)
-                return exact(q)
+        def is_valid(q: np.ndarray) -> bool:
+            time.sleep(delay_s)
+            return exact(q)
 
-            built.is_valid = is_valid
-            return built
-
+        scene.is_valid = is_valid
         return scene
 
-    for name in ("planning_scene", "certifying_scene"):
-        monkeypatch.setattr(planner.workcell, name, slowed(getattr(planner.workcell, name)))
+    planning_scene, certifying_scenes = planner.workcell.planning_scene, planner.workcell.certifying_scenes
+    monkeypatch.setattr(planner.workcell, "planning_scene", lambda height: slow(planning_scene(height)))
+    monkeypatch.setattr(
+        planner.workcell, "certifying_scenes", lambda height: list(map(slow, certifying_scenes(height)))
+    )
 
 
 def test_a_slow_machine_plans_the_same_path(planner, transfers, monkeypatch):

@@ -179,7 +179,7 @@ class TransferPlanner:
                 return PlannedTransfer(*query, GeometricPlan("failed", f"{name}: {e}", planner, 0.0))
         clearance, certifying = (
             self.workcell.clearance_scene(obstacle_height_m),
-            self.workcell.certifying_scene(obstacle_height_m),
+            self.workcell.certifying_scenes(obstacle_height_m),
         )
         plan = plan_joint_path(
             scene,

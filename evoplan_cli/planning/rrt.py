@@ -13,14 +13,15 @@ joint-space resolution (L2) of ``max_motion_step_m / ||arms||``, so no point mov
 links, see :class:`~evoplan_cli.planning.scene.Workcell`) is grown by half of that: the whole
 segment between two checked states is then collision-free for the exact meshes too.
 
-Fewer checks of a segment, the same answer (:class:`CertifiedMotionValidator`, about 7 x fewer collision
-checks on paper-ur5 and the same paths to the bit): the segment's states are first checked at
-anchors in a *certifying* scene, the planning scene with larger margins (2 cm against the
+Fewer checks of a segment, the same answer (:class:`CertifiedMotionValidator`; on paper-ur5 about a
+tenth of the collision checks and the same paths to the bit): the segment's states are first checked
+at anchors in a *certifying* scene, the planning scene with larger margins (2 cm against the
 environment, less for pairs of bodies that are always close). An anchor free there has every pair
 farther apart than the planning scene needs by that pair's extra margin; the pair lever arms
 (:meth:`Scene.pair_lever_arms`) bound how much each pair's distance changes per state along the
 segment, so the neighbouring states within that bound are free in the planning scene without a check.
-Only the states of an anchor that is not free are checked one by one.
+Around an anchor that is not free, a second certifying scene (5 mm) does the same on closer anchors;
+what neither proves free is checked state by state.
 
 Level tool (``planning.tool_orientation: level``): the query runs on the coordinates z of the
 level-tool set q = offset + B z (:mod:`~evoplan_cli.planning.level`), with the lever arms |B|^T arms
@@ -44,6 +45,7 @@ switch to silence that (``nb::set_leak_warnings``) is not exposed by the ``ompl`
 from __future__ import annotations
 
 from collections import deque
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -64,6 +66,7 @@ CLEARANCE_TOLERANCE_M = 1e-4  # distances below this count as contact (coal's di
 CLEARANCE_WINDOW = 256  # samples tried after each distance query
 CLEARANCE_MIN_SKIP = 4  # at most this many samples proven free: check exactly for a while instead
 CLEARANCE_EXACT_RUN = 32  # samples then checked one by one before the next distance query
+BOX_SLACK_RAD = 1e-9  # ends of a segment this far inside the joint box: every interpolated state is inside too
 
 
 @dataclass(frozen=True)
@@ -218,23 +221,26 @@ class StateChecker:
 
     :meth:`motion_valid` is the planner's motion check: every state of a straight segment at OMPL's
     resolution valid, the same answer as OMPL's ``DiscreteMotionValidator`` (which checks the same
-    states), with fewer collision checks through ``certifying`` (see :class:`CertifiedMotionValidator`).
+    states), with fewer collision checks through the ``certifying`` scenes, coarsest first (see
+    :class:`CertifiedMotionValidator`).
     """
 
     def __init__(
         self,
         scene: Scene,
-        certifying: Scene | None,
+        certifying: Sequence[Scene],
         space: JointSubspace,
         lower: np.ndarray,
         upper: np.ndarray,
     ) -> None:
-        self.is_valid, self.certifying = scene.is_valid, certifying
+        self.is_valid, self.certifying = scene.is_valid, [level.is_valid for level in certifying]
         self.offset, self.basis_t, self.m = space.offset, space.basis.T, space.dimension
         self.lower, self.upper = lower, upper
-        if certifying is not None:  # per pair: the change of distance an anchor free in ``certifying`` allows
-            self.spare_m = certifying.pair_margins_m - scene.pair_margins_m - CLEARANCE_TOLERANCE_M
-            self.pair_arms = certifying.pair_lever_arms() @ np.abs(space.basis)  # (pairs, m) m/rad, on z
+        # per level and pair: the change of distance a state free in that scene allows (m)
+        self.spare_m = np.array(
+            [level.pair_margins_m - scene.pair_margins_m - CLEARANCE_TOLERANCE_M for level in certifying]
+        )
+        self.pair_arms = scene.pair_lever_arms() @ np.abs(space.basis)  # (pairs, m) m/rad, on z
         self.checks = 0
 
     def joints(self, z: np.ndarray) -> np.ndarray:
@@ -253,57 +259,87 @@ class StateChecker:
         q = self.joints(np.array([state[0 : self.m]]))[0]
         return bool(self.inside(q)) and self.is_valid(q)
 
-    def certified_radius(self, dz: np.ndarray) -> int:
-        """How many states of step ``dz`` (m,) away from an anchor free in the certifying scene are proven
-        free in the planning scene: no pair's distance changes more than its spare margin."""
+    def certified_radii(self, dz: np.ndarray) -> list[int]:
+        """Per certifying scene: how many states of step ``dz`` (m,) away from a state free there are proven
+        free in the planning scene (no pair's distance changes more than its spare margin)."""
         change = self.pair_arms @ dz  # (pairs,) m per state
         moving = change > 0
         if not moving.any():
-            return 1 << 30
-        return int(np.floor(np.min(self.spare_m[moving] / change[moving])))
+            return [1 << 30] * len(self.certifying)
+        return [int(np.floor(np.min(spare[moving] / change[moving]))) for spare in self.spare_m]
 
     def motion_valid(self, z1: np.ndarray, z2: np.ndarray, n: int) -> bool:
         """Whether z1 + (z2 - z1) k / n is valid for k = 1 .. n (z1 valid, as OMPL assumes).
 
-        The end state first (as OMPL). Then the certifying scene at anchors 2 r + 1 states apart, where r
-        states of motion (lever-arm bound) stay within ``certified_m``: an anchor free there proves its r
-        neighbours on each side free in the planning scene; the states of an anchor that is not free
-        are checked one by one.
+        The end state first (as OMPL), then the joint box (:meth:`segment_inside`), then the states
+        1 .. n - 1 by :meth:`range_valid`; without certifying scenes, every state in OMPL's order.
         """
-        z = z1 + (z2 - z1) * (np.arange(n + 1) / n)[:, None]  # OMPL's interpolation, z1 + (z2 - z1) t
-        z[n] = z2  # OMPL checks the end state itself
-        q = self.joints(z)
-        if not self.inside(q[1:]).all():
-            return False
+        dz = z2 - z1
+
+        def states(k: np.ndarray) -> np.ndarray:  # OMPL's interpolation, z1 + (z2 - z1) t, t = k / n
+            return self.joints(z1 + dz * (k / n)[:, None])
+
+        q1, q2 = self.joints(np.array([z1, z2]))  # OMPL checks the end state itself, not z1 + (z2 - z1) 1
         self.checks += 1
-        if not self.is_valid(q[n]):
+        if not (self.inside(q2) and self.is_valid(q2)) or not self.segment_inside(q1, q2, n, states):
             return False
-        r = self.certified_radius(np.abs(z2 - z1) / n) if self.certifying is not None else 0
-        if r < 1:
-            for i in bisection_order(n):
-                self.checks += 1
-                if not self.is_valid(q[i]):
-                    return False
-            return True
-        anchors = np.arange(1 + r, n + r, 2 * r + 1).clip(max=n - 1)
-        for a in anchors[np.array(bisection_order(len(anchors) + 1), dtype=int) - 1]:
+        radii = self.certified_radii(np.abs(dz) / n)
+        if not self.certifying or radii[0] < 1:
+            return self.all_valid(states(np.array(bisection_order(n), dtype=int)))
+        return self.range_valid(1, n - 1, 0, radii, states)
+
+    def all_valid(self, q: np.ndarray) -> bool:
+        """Every state of q (K, nq) free in the planning scene, checked in order until one is not."""
+        for qi in q:
             self.checks += 1
-            if self.certifying.is_valid(q[a]):
-                continue
-            for i in range(max(a - r, 1), min(a + r, n - 1) + 1):
-                self.checks += 1
-                if not self.is_valid(q[i]):
-                    return False
+            if not self.is_valid(qi):
+                return False
         return True
+
+    def range_valid(self, lo: int, hi: int, level: int, radii: list[int], states: Callable) -> bool:
+        """States lo .. hi of a segment free in the planning scene, by the certifying scene ``level`` at
+        anchors 2 r + 1 states apart (r = ``radii[level]``): an anchor free there proves its r neighbours on
+        each side free; an anchor that is not is checked in the planning scene (most such anchors lie
+        in an obstacle) and, once every anchor is, its neighbours by the next finer level, or one by one."""
+        if lo > hi:
+            return True
+        r = radii[level] if level < len(radii) else 0
+        if r < 1:
+            return self.all_valid(states(np.arange(lo, hi + 1)))
+        anchors = np.arange(lo + r, hi + r + 1, 2 * r + 1).clip(max=hi)
+        anchors = anchors[np.array(bisection_order(len(anchors) + 1), dtype=int) - 1]
+        uncertified = []
+        for a, qa in zip(anchors, states(anchors)):
+            self.checks += 1
+            if self.certifying[level](qa):
+                continue
+            self.checks += 1
+            if not self.is_valid(qa):
+                return False
+            uncertified.append(a)
+        return all(
+            self.range_valid(max(a - r, lo), a - 1, level + 1, radii, states)
+            and self.range_valid(a + 1, min(a + r, hi), level + 1, radii, states)
+            for a in uncertified
+        )
+
+    def segment_inside(self, q1: np.ndarray, q2: np.ndarray, n: int, states: Callable) -> bool:
+        """Every state 1 .. n - 1 of the segment q1 -> q2 inside the joint box: the box is convex, so
+        when both ends are inside by more than :data:`BOX_SLACK_RAD` (far above the interpolation's
+        rounding) so is every state; otherwise each state of ``states`` is tested."""
+        if min((np.minimum(q1, q2) - self.lower).min(), (self.upper - np.maximum(q1, q2)).min()) > BOX_SLACK_RAD:
+            return True
+        return bool(self.inside(states(np.arange(1, n))).all())
 
 
 class CertifiedMotionValidator(ob.MotionValidator):
     """OMPL's motion check through :meth:`StateChecker.motion_valid`, on OMPL's segment count.
 
-    The certifying scene is the planning scene grown by ``certified_m`` more: a state free there has
-    every pair at least that much farther apart than the planning scene needs (robot pairs twice as
-    much, as both bodies move), so every state within ``certified_m`` of robot-point motion of it is
-    free in the planning scene (less :data:`CLEARANCE_TOLERANCE_M` for coal's accuracy).
+    A certifying scene is the planning scene with larger pair margins: a state free there has every pair
+    farther apart than the planning scene needs by at least the difference (less
+    :data:`CLEARANCE_TOLERANCE_M` for coal's accuracy), and the pair lever arms bound how much each pair's
+    distance changes per state of the segment, so the states within that many steps are free in the
+    planning scene too.
     """
 
     def __init__(self, info: ob.SpaceInformation, space: ob.RealVectorStateSpace, checker: StateChecker) -> None:
@@ -325,7 +361,7 @@ def solve_polyline(
     upper: np.ndarray,
     seed: int,
     space: JointSubspace,
-    certifying: Scene | None = None,
+    certifying: Sequence[Scene] = (),
 ) -> tuple[np.ndarray | None, SolveStats, str]:
     """OMPL query in the planning scene, on the coordinates of ``space``: the simplified,
     interpolated polyline (K, nq) or None, the solver's time and checks and, for None, the reason (which
@@ -342,7 +378,7 @@ def solve_polyline(
     info = setup.getSpaceInformation()
     resolution = config.max_motion_step_m / np.linalg.norm(arms)  # coordinate step (L2) per check
     info.setStateValidityCheckingResolution(resolution / ompl_space.getMaximumExtent())  # OMPL: fraction of the extent
-    if certifying is not None:
+    if certifying:
         info.setMotionValidator(CertifiedMotionValidator(info, ompl_space, checker))
     setup.setStartAndGoalStates(
         _state(ompl_space, space.coordinates(start)), _state(ompl_space, space.coordinates(goal))
@@ -378,14 +414,14 @@ def plan_joint_path(
     seed: int,
     space: JointSubspace | None = None,
     clearance: Scene | None = None,
-    certifying: Scene | None = None,
+    certifying: Sequence[Scene] = (),
 ) -> GeometricPlan:
     """Plan from ``start`` to ``goal`` (rad) inside [lower, upper] in ``planning_scene`` (conservative,
     grown by half of ``config.max_motion_step_m``), among the configurations of ``space`` (default
     all; start and goal must lie in it); the spline is verified densely in ``scene`` (skipping the
     samples that ``clearance`` proves free, :func:`first_invalid`). ``certifying``: the planning scene
-    grown further, for fewer checks of straight motions (:class:`CertifiedMotionValidator`; the same
-    plans as without it)."""
+    with larger margins, coarsest first, for fewer checks of straight motions
+    (:class:`CertifiedMotionValidator`; the same plans as without them)."""
     for name, q in (("start", start), ("goal", goal)):
         if np.any(q < lower) or np.any(q > upper):
             return GeometricPlan("failed", f"{name} configuration outside the planning box", config.planner, 0.0)

@@ -26,7 +26,7 @@ from evoplan_cli.recipe import Box, SceneSection
 FLOOR_THICKNESS_M = 0.1
 FLOOR_HALF_WIDTH_M = 3.0
 STRUT, OBJECT = "payload_strut", "payload_object"
-CERTIFYING_MARGIN_M = 0.02  # the certifying scene's growth beyond the planning scene's, m (chosen by measurement)
+CERTIFYING_MARGINS_M = (0.02, 0.005)  # the certifying scenes' growth beyond the planning scene's, m (measured)
 
 
 def payload_geometries(plant: Plant) -> list[pin.GeometryObject]:
@@ -254,20 +254,20 @@ class Workcell:
         self.plant, self.config, self.margin_m = plant, config, margin_m
         self.meshes = robot_geometry(plant)
         self.hulls = robot_geometry(plant, convex=True)
-        self.certifying_extra_m = self._certifying_extra_margins()
+        self.certifying_extra_m = [self._certifying_extra_margins(extra) for extra in CERTIFYING_MARGINS_M]
 
-    def _certifying_extra_margins(self) -> np.ndarray:
-        """(bodies x bodies) m, by geometry index of a scene with the obstacle: the certifying scene's extra
-        margin of each pair, :data:`CERTIFYING_MARGIN_M`, or half the pair's spare clearance at home if
-        less for the pairs whose clearance the obstacle does not set (some bodies, such as the base and
-        the upper arm or the shoulder and the floor, are always about two centimetres apart: a larger
-        margin would never certify anything)."""
+    def _certifying_extra_margins(self, extra_m: float) -> np.ndarray:
+        """(bodies x bodies) m, by geometry index of a scene with the obstacle: a certifying scene's extra
+        margin of each pair, ``extra_m``, or half the pair's spare clearance at home if less for the
+        pairs whose clearance the obstacle does not set (some bodies, such as the base and the upper arm
+        or the shoulder and the floor, are always about two centimetres apart: a larger margin would
+        never certify anything)."""
         planning, clearance = self.planning_scene(0.0), self.clearance_scene(0.0)  # no obstacle: its last box
         spare = 0.5 * (clearance.pair_distances(self.plant.home) - planning.pair_margins_m)
         n = planning.geometry_model.ngeoms
-        extra = np.full((n + 1, n + 1), CERTIFYING_MARGIN_M)
+        extra = np.full((n + 1, n + 1), extra_m)
         for pair, room in zip(planning.geometry_model.collisionPairs, spare):
-            extra[pair.first, pair.second] = np.clip(room, 0.0, CERTIFYING_MARGIN_M)
+            extra[pair.first, pair.second] = np.clip(room, 0.0, extra_m)
         return extra
 
     def scene(self, obstacle_height_m: float) -> Scene:
@@ -280,9 +280,12 @@ class Workcell:
     def planning_scene(self, obstacle_height_m: float) -> Scene:
         return build_scene(self.plant, self.config, obstacle_height_m, self.hulls, self.margin_m)
 
-    def certifying_scene(self, obstacle_height_m: float) -> Scene:
-        """The planning scene with larger margins (:meth:`_certifying_extra_margins`): a state free there
-        proves the states around it free in the planning scene (``planning.rrt.CertifiedMotionValidator``)."""
+    def certifying_scenes(self, obstacle_height_m: float) -> list[Scene]:
+        """The planning scene with larger margins (:data:`CERTIFYING_MARGINS_M`, coarsest first, see
+        :meth:`_certifying_extra_margins`): a state free there proves the states around it free in the
+        planning scene (``planning.rrt.CertifiedMotionValidator``)."""
         n = self.hulls.ngeoms + len(environment_boxes(self.config, obstacle_height_m))
-        extra = self.certifying_extra_m[:n, :n]
-        return build_scene(self.plant, self.config, obstacle_height_m, self.hulls, self.margin_m, extra)
+        return [
+            build_scene(self.plant, self.config, obstacle_height_m, self.hulls, self.margin_m, extra[:n, :n])
+            for extra in self.certifying_extra_m
+        ]
