@@ -48,16 +48,15 @@ def test_skipping_proven_free_samples_finds_the_same_first_invalid_sample(planne
         transfer = planner.plan(plan_id, float(height))
         if not transfer.ok:
             continue
-        scene, clearance = planner.workcell.scene(float(height)), planner.workcell.clearance_scene(float(height))
+        scene, workcell = planner.workcell.scene(float(height)), planner.workcell
+        levels = [*workcell.certifying_scenes(float(height)), workcell.planning_scene(float(height))]
         waypoints = transfer.plan.path.waypoints
         paths = [transfer.plan.path] + [
             JointPath(waypoints + rng.normal(0.0, sigma, waypoints.shape)) for sigma in (0.1, 0.3)
         ]
         for path in paths:
             every = first_invalid(scene, path, recipe.planning.verify_step_m, planner.lower, planner.upper)
-            skipping = first_invalid(
-                scene, path, recipe.planning.verify_step_m, planner.lower, planner.upper, clearance
-            )
+            skipping = first_invalid(scene, path, recipe.planning.verify_step_m, planner.lower, planner.upper, levels)
             assert every == skipping
             found += every is not None and every > 0.0
         s, q = dense_samples(transfer.plan.path, scene.geometry_lever_arms(), recipe.planning.verify_step_m)

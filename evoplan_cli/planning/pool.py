@@ -177,10 +177,7 @@ class TransferPlanner:
                 ends.append(self._ik(pose, positions[name], planning_scene.is_valid, rng))
             except IKError as e:
                 return PlannedTransfer(*query, GeometricPlan("failed", f"{name}: {e}", planner, 0.0))
-        clearance, certifying = (
-            self.workcell.clearance_scene(obstacle_height_m),
-            self.workcell.certifying_scenes(obstacle_height_m),
-        )
+        certifying = self.workcell.certifying_scenes(obstacle_height_m)
         plan = plan_joint_path(
             scene,
             planning_scene,
@@ -190,7 +187,6 @@ class TransferPlanner:
             self.upper,
             seed,
             self.space,
-            clearance,
             certifying,
         )
         if plan.path is None:

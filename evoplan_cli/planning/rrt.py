@@ -63,9 +63,8 @@ ou.setLogLevel(ou.LOG_NONE)
 
 MAX_REFINEMENTS = 8
 CLEARANCE_TOLERANCE_M = 1e-4  # distances below this count as contact (coal's distance accuracy is far finer)
-CLEARANCE_WINDOW = 256  # samples tried after each distance query
-CLEARANCE_MIN_SKIP = 4  # at most this many samples proven free: check exactly for a while instead
-CLEARANCE_EXACT_RUN = 32  # samples then checked one by one before the next distance query
+CLEARANCE_WINDOW = 64  # samples tried after each sample proven free by a certifying scene
+CLEARANCE_EXACT_RUN = 16  # samples checked one by one after one that no certifying scene proves free
 BOX_SLACK_RAD = 1e-9  # ends of a segment this far inside the joint box: every interpolated state is inside too
 
 
@@ -108,40 +107,45 @@ def first_invalid(
     step_m: float,
     lower: np.ndarray,
     upper: np.ndarray,
-    clearance: Scene | None = None,
+    certifying: Sequence[Scene] = (),
 ) -> float | None:
     """The first path parameter s where the spline leaves the joint box or collides, else None.
 
-    Every dense sample is checked on ``scene``'s meshes, except those that ``clearance`` (a scene whose
-    bodies contain the meshes, e.g. their convex hulls, with the same pairs) proves free: from a sample
-    q_i with pair distances d, a later sample q_j is free when ``pair_lever_arms() . |q_j - q_i|`` stays
-    below d - ``CLEARANCE_TOLERANCE_M`` for every pair. Skipping only proven-free samples, the result
-    is that of checking every sample.
+    Every dense sample is checked on ``scene``'s meshes, except those that ``certifying`` proves free:
+    scenes whose bodies contain the meshes (their convex hulls) with the same pairs and larger margins,
+    tried coarsest first. A sample q_i free in one of them has every pair farther apart than its margin
+    there, so a later sample q_j is free when ``pair_lever_arms() . |q_j - q_i|`` stays below that margin
+    (less ``CLEARANCE_TOLERANCE_M``) for every pair. Skipping only proven-free samples, the result is that
+    of checking every sample.
     """
     s, q = dense_samples(path, scene.geometry_lever_arms(), step_m)
     outside = np.any((q < lower) | (q > upper), axis=1)
-    if clearance is None:
+    if not certifying:
         for si, qi, out in zip(s, q, outside):
             if out or not scene.is_valid(qi):
                 return float(si)
         return None
-    arms = clearance.pair_lever_arms()
+    arms = certifying[0].pair_lever_arms()
+    levels = [
+        (level.is_valid, level.pair_margins_m - scene.pair_margins_m - CLEARANCE_TOLERANCE_M) for level in certifying
+    ]
     i, exact_until = 0, 0
     while i < len(s):
         if outside[i]:
             return float(s[i])
         if i >= exact_until:
-            margin = clearance.pair_distances(q[i]) - CLEARANCE_TOLERANCE_M
-            if margin.min() > 0.0:  # q[i] is free; so is every following sample within the margins
-                free = np.all(np.abs(q[i + 1 : i + 1 + CLEARANCE_WINDOW] - q[i]) @ arms.T < margin, axis=1)
-                stop = i + 1 + (len(free) if free.all() else int(np.argmin(free)))
-                if np.any(outside[i + 1 : stop]):
-                    return float(s[i + 1 + int(np.argmax(outside[i + 1 : stop]))])
-                if stop - i <= CLEARANCE_MIN_SKIP:  # close to contact: check one by one for a while
-                    exact_until = stop + CLEARANCE_EXACT_RUN
-                i = stop
+            for is_valid, margin in levels:
+                if is_valid(q[i]):  # q[i] is free; so is every following sample within the margins
+                    free = np.all(np.abs(q[i + 1 : i + 1 + CLEARANCE_WINDOW] - q[i]) @ arms.T < margin, axis=1)
+                    stop = i + 1 + (len(free) if free.all() else int(np.argmin(free)))
+                    if np.any(outside[i + 1 : stop]):
+                        return float(s[i + 1 + int(np.argmax(outside[i + 1 : stop]))])
+                    i = stop
+                    break
+            else:  # close to contact: check one by one for a while
+                exact_until = i + CLEARANCE_EXACT_RUN
+            if i >= exact_until:
                 continue
-            exact_until = i + CLEARANCE_EXACT_RUN
         if not scene.is_valid(q[i]):
             return float(s[i])
         i += 1
@@ -168,14 +172,14 @@ def verified_spline(
     step_m: float,
     lower: np.ndarray,
     upper: np.ndarray,
-    clearance: Scene | None = None,
+    certifying: Sequence[Scene] = (),
 ) -> tuple[JointPath | None, float | None]:
     """The spline through the collision-free ``polyline`` (K, nq), re-checked every ``step_m`` of
     robot motion and refined where it leaves free space: (path, None), or (None, last bad s).
-    ``clearance``: see :func:`first_invalid`."""
+    ``certifying``: see :func:`first_invalid`."""
     for _ in range(MAX_REFINEMENTS + 1):
         path = JointPath(polyline)
-        s_bad = first_invalid(scene, path, step_m, lower, upper, clearance)
+        s_bad = first_invalid(scene, path, step_m, lower, upper, certifying)
         if s_bad is None:
             return path, None
         polyline = subdivide_around(polyline, path.knots, s_bad)
@@ -413,15 +417,14 @@ def plan_joint_path(
     upper: np.ndarray,
     seed: int,
     space: JointSubspace | None = None,
-    clearance: Scene | None = None,
     certifying: Sequence[Scene] = (),
 ) -> GeometricPlan:
     """Plan from ``start`` to ``goal`` (rad) inside [lower, upper] in ``planning_scene`` (conservative,
     grown by half of ``config.max_motion_step_m``), among the configurations of ``space`` (default
     all; start and goal must lie in it); the spline is verified densely in ``scene`` (skipping the
-    samples that ``clearance`` proves free, :func:`first_invalid`). ``certifying``: the planning scene
-    with larger margins, coarsest first, for fewer checks of straight motions
-    (:class:`CertifiedMotionValidator`; the same plans as without them)."""
+    samples that the certifying scenes and the planning scene prove free, :func:`first_invalid`).
+    ``certifying``: the planning scene with larger margins, coarsest first, for fewer checks of straight
+    motions (:class:`CertifiedMotionValidator`) and of the spline; the same plans as without them."""
     for name, q in (("start", start), ("goal", goal)):
         if np.any(q < lower) or np.any(q > upper):
             return GeometricPlan("failed", f"{name} configuration outside the planning box", config.planner, 0.0)
@@ -432,7 +435,8 @@ def plan_joint_path(
     polyline, solve, reason = solve_polyline(planning_scene, start, goal, config, lower, upper, seed, space, certifying)
     if polyline is None:
         return GeometricPlan("failed", reason, config.planner, solve.time_s, state_checks=solve.checks)
-    path, s_bad = verified_spline(scene, polyline, config.verify_step_m, lower, upper, clearance)
+    levels = [*certifying, planning_scene] if certifying else []
+    path, s_bad = verified_spline(scene, polyline, config.verify_step_m, lower, upper, levels)
     if path is None:
         reason = f"spline leaves free space at s = {s_bad:.3f} rad after {MAX_REFINEMENTS} refinements"
         return GeometricPlan("failed", reason, config.planner, solve.time_s, state_checks=solve.checks)
