@@ -94,7 +94,7 @@ class PlanningSection(Section):
     """``free`` searches all of joint space (the tool may tilt on the way); ``level`` only the
     configurations that keep the tool pointing down (the plant's ``level_tool``), so a suction-held
     object is carried level."""
-    max_checks: Integer = Field(100_000, ge=1)
+    max_checks: Integer = Field(20_000, ge=1)
     """State-validity checks per query (the planner's collision checks, counted): the query stops at this
     budget, the same on any machine and under any load, so that the same recipe and seed plan the same pool."""
     time_limit_s: Real = Field(60.0, gt=0)

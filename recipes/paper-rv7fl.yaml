@@ -21,7 +21,7 @@ scene:
 planning:
   planner: RRTConnect
   tool_orientation: level    # the object is carried level (plants/rv7fl.yaml level_tool: J4 = 0, J5 = pi - J2 - J3)
-  max_checks: 100000         # collision checks per query (the most any of its 100 queries needs: 32.5 k)
+  max_checks: 20000          # collision checks per query (the most any of its 100 queries needs: 4.1 k)
   queries: 100
   n_waypoints: 10           # decisions about as far apart as on the meander, as in paper-ur5.yaml
   max_motion_step_m: 0.005

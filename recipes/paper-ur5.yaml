@@ -16,7 +16,7 @@ scene:
 planning:
   planner: RRTConnect
   tool_orientation: level   # keep the suction-held object level (no gravity shear on the strut)
-  max_checks: 100000        # collision checks per query (the most any of its 100 queries needs: 19.7 k)
+  max_checks: 20000         # collision checks per query (the most any of its 100 queries needs: 2.8 k)
   queries: 100
   n_waypoints: 10           # decisions about as far apart as on the meander (10 points)
   max_motion_step_m: 0.005   # no point of arm or payload moves more than 5 mm between checks

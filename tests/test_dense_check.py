@@ -7,9 +7,8 @@ import numpy as np
 import pytest
 
 from evoplan_cli.cell import Cell
-from evoplan_cli.planning import pool
 from evoplan_cli.planning.pool import TransferPlanner, obstacle_heights
-from evoplan_cli.planning.rrt import CLEARANCE_TOLERANCE_M, StateChecker, dense_samples, first_invalid, plan_joint_path
+from evoplan_cli.planning.rrt import CLEARANCE_TOLERANCE_M, StateChecker, dense_samples, first_invalid
 from evoplan_cli.recipe import load_recipe
 from evoplan_cli.timing.path import JointPath
 
@@ -122,13 +121,12 @@ def test_certified_motion_check_agrees_with_checking_every_state(
     assert checks[0] < 0.5 * checks[1]  # and it saved checks
 
 
-def test_certified_motion_check_plans_the_paths_of_ompls_own_check(
-    planner: TransferPlanner, monkeypatch: pytest.MonkeyPatch
-) -> None:
-    """The same queries with OMPL's DiscreteMotionValidator (no certifying scene): the same waypoints."""
+def test_certified_motion_check_plans_the_paths_of_ompls_own_check(planner: TransferPlanner) -> None:
+    """The same queries with OMPL's DiscreteMotionValidator and a dense check of every sample (no certifying
+    scenes): the same waypoints."""
+    exact = TransferPlanner(planner.recipe, planner.plant, certify=False)
     certified = [planner.plan(i, float(h)) for i, h in enumerate(obstacle_heights(planner.recipe))]
-    monkeypatch.setattr(pool, "plan_joint_path", lambda *args: plan_joint_path(*args[:-1]))  # no certifying scenes
-    reference = [planner.plan(i, float(h)) for i, h in enumerate(obstacle_heights(planner.recipe))]
+    reference = [exact.plan(i, float(h)) for i, h in enumerate(obstacle_heights(planner.recipe))]
     assert sum(tr.ok for tr in reference) >= 2
     for fast, exact in zip(certified, reference):
         assert fast.ok == exact.ok

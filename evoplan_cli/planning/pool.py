@@ -134,11 +134,18 @@ def obstacle_heights(recipe: Recipe) -> np.ndarray:
 
 
 class TransferPlanner:
-    """Plans pallet -> conveyor transfers for one recipe on ``plant`` (collision models loaded once)."""
+    """Plans pallet -> conveyor transfers for one recipe on ``plant`` (collision models loaded once).
 
-    def __init__(self, recipe: Recipe, plant: Plant) -> None:
+    ``certify=False`` plans without the certifying scenes: OMPL's own motion check and a dense re-check
+    of every sample, the exact reference the fast checks are tested and benchmarked against (the same
+    paths, several times slower; it counts every state of a motion against ``planning.max_checks``, so
+    give it a larger budget).
+    """
+
+    def __init__(self, recipe: Recipe, plant: Plant, certify: bool = True) -> None:
         self.recipe = recipe
         self.plant = plant
+        self.certify = certify
         self.lower, self.upper = planning_box(self.plant, recipe)
         self.space = planning_space(self.plant, recipe)
         self.workcell = Workcell(self.plant, recipe.scene, 0.5 * recipe.planning.max_motion_step_m)
@@ -177,7 +184,7 @@ class TransferPlanner:
                 ends.append(self._ik(pose, positions[name], planning_scene.is_valid, rng))
             except IKError as e:
                 return PlannedTransfer(*query, GeometricPlan("failed", f"{name}: {e}", planner, 0.0))
-        certifying = self.workcell.certifying_scenes(obstacle_height_m)
+        certifying = self.workcell.certifying_scenes(obstacle_height_m) if self.certify else []
         plan = plan_joint_path(
             scene,
             planning_scene,
