@@ -249,8 +249,8 @@ class StateChecker:
 
     def joints(self, z: np.ndarray) -> np.ndarray:
         """q (K, nq) of coordinates z (K, m), a row at a time (the same bits whatever K)."""
-        q = np.broadcast_to(self.offset, (len(z), len(self.offset))).copy()
-        for k in range(self.m):
+        q = self.offset + z[:, :1] * self.basis_t[0]
+        for k in range(1, self.m):
             q += z[:, k : k + 1] * self.basis_t[k]
         return q
 
