@@ -14,7 +14,7 @@ links, see :class:`~evoplan_cli.planning.scene.Workcell`) is grown by half of th
 segment between two checked states is then collision-free for the exact meshes too.
 
 Fewer checks of a segment, the same answer (:class:`CertifiedMotionValidator`; on paper-ur5 about a
-tenth of the collision checks and the same paths to the bit): the segment's states are first checked
+seventh of the collision checks and the same paths to the bit): the segment's states are first checked
 at anchors in a *certifying* scene, the planning scene with larger margins (2 cm against the
 environment, less for pairs of bodies that are always close). An anchor free there has every pair
 farther apart than the planning scene needs by that pair's extra margin; the pair lever arms
@@ -221,10 +221,10 @@ def bisection_order(n: int) -> tuple[int, ...]:
 
 class StateChecker:
     """State validity of the planner's coordinates z (``space``): inside the joint box [lower, upper] and
-    collision-free in ``scene``; counts every check it makes (``checks``), the planner's budget.
+    collision-free in ``scene``; counts every collision check it makes (``checks``, the planner's budget).
 
-    :meth:`motion_valid` is the planner's motion check: every state of a straight segment at OMPL's
-    resolution valid, the same answer as OMPL's ``DiscreteMotionValidator`` (which checks the same
+    :meth:`motion_valid` is the planner's motion check: whether every state of a straight segment at
+    OMPL's resolution is valid, the answer of OMPL's ``DiscreteMotionValidator`` (which checks the same
     states), with fewer collision checks through the ``certifying`` scenes, coarsest first (see
     :class:`CertifiedMotionValidator`).
     """
@@ -264,8 +264,8 @@ class StateChecker:
         return bool(self.inside(q)) and self.is_valid(q)
 
     def certified_radii(self, dz: np.ndarray) -> list[int]:
-        """Per certifying scene: how many states of step ``dz`` (m,) away from a state free there are proven
-        free in the planning scene (no pair's distance changes more than its spare margin)."""
+        """Per certifying scene: how many states of step ``dz`` (m,) rad away from a state free there are
+        proven free in the planning scene (no pair's distance changes more than its spare margin)."""
         change = self.pair_arms @ dz  # (pairs,) m per state
         moving = change > 0
         if not moving.any():

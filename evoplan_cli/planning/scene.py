@@ -245,7 +245,8 @@ class Workcell:
     """The cell's two collision models, loaded once, and the scenes built from them per obstacle height.
 
     ``scene(h)``: the exact URDF meshes, for verification; ``planning_scene(h)``: convex hulls grown
-    by ``margin_m``, the conservative model the planner checks (free there implies free in ``scene``).
+    by ``margin_m``, the conservative model the planner checks (free there implies free in ``scene``);
+    ``certifying_scenes(h)``: the same hulls grown further, whose free states prove their neighbours free.
     A check costs about 25 us on the meshes and 11 us on the grown hulls (coal's security margins
     on mesh-mesh pairs would cost 80 us).
     """
