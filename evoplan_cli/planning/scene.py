@@ -207,7 +207,7 @@ def build_scene(
     move). If no robot point moves more than ``2 margin_m`` between two checked states, every state
     in between is then collision-free. ``extra_m`` (bodies x bodies, m, by geometry index: the robot's,
     then the boxes of :func:`environment_boxes` in order) adds to each pair's margin (the certifying
-    scene, :meth:`Workcell.certifying_scene`).
+    scenes, :meth:`Workcell.certifying_scenes`).
     """
     geometry = (robot if robot is not None else robot_geometry(plant)).copy()
     robot_ids = list(range(geometry.ngeoms))
