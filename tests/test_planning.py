@@ -8,6 +8,7 @@ trajectory for the limits and for the meander's payload acceleration.
 from __future__ import annotations
 
 import os
+import time
 from pathlib import Path
 
 import coal
@@ -232,12 +233,54 @@ def test_blocked_goal_is_a_failed_row_and_the_cli_exits_0(tmp_path):
     assert meta["recipe"]["planning"]["queries"] == 1 and meta["code_version"]
 
 
-def test_planner_timeout_is_a_failed_record():
+def test_planner_safety_net_is_a_failed_record():
     recipe = load_recipe(QUICKSTART, ["planning.time_limit_s=0.001"])
     transfer = Cell.from_recipe(recipe).planner.plan(0, 0.95)  # the tall obstacle needs > 10 ms of RRTConnect
     assert not transfer.ok and transfer.trajectory is None
-    assert transfer.plan.reason.startswith("no path within 0.001 s")
+    assert transfer.plan.reason.startswith("no path: stopped by the 0.001 s wall-clock safety net after ")
     assert transfer.row()["status"] == "failed" and np.isnan(transfer.row()["duration_s"])
+
+
+def slowed_planning_scenes(monkeypatch: pytest.MonkeyPatch, planner, delay_s: float) -> None:
+    """Make every collision check of ``planner``'s planning and certifying scenes ``delay_s`` slower (a
+    loaded machine)."""
+
+    def slow(scene):
+        exact = scene.is_valid
+
+        def is_valid(q: np.ndarray) -> bool:
+            time.sleep(delay_s)
+            return exact(q)
+
+        scene.is_valid = is_valid
+        return scene
+
+    planning_scene, certifying_scenes = planner.workcell.planning_scene, planner.workcell.certifying_scenes
+    monkeypatch.setattr(planner.workcell, "planning_scene", lambda height: slow(planning_scene(height)))
+    monkeypatch.setattr(
+        planner.workcell, "certifying_scenes", lambda height: list(map(slow, certifying_scenes(height)))
+    )
+
+
+def test_a_slow_machine_plans_the_same_path(planner, transfers, monkeypatch):
+    """Checks slowed so that the solve takes over 1 s (a wall-clock limit of 1 s, quickstart's before the
+    check budget, would have stopped it): the path is the same to the bit."""
+    fast = transfers[0].plan
+    slowed_planning_scenes(monkeypatch, planner, 1.2 / fast.state_checks)
+    slow = planner.plan(0, 0.3).plan
+    assert slow.solve_time_s > 1.0  # the sleeps alone take about 1.2 s
+    assert slow.state_checks == fast.state_checks
+    assert np.array_equal(slow.path.waypoints, fast.path.waypoints)
+
+
+def test_the_check_budget_stops_a_query_at_the_same_count_at_any_speed(monkeypatch):
+    planner = Cell.from_recipe(load_recipe(QUICKSTART, ["planning.max_checks=300"])).planner
+    fast = planner.plan(1, 0.95)  # the tall obstacle needs about 1300 checks
+    slowed_planning_scenes(monkeypatch, planner, 1.2 / fast.plan.state_checks)
+    slow = planner.plan(1, 0.95)
+    assert not fast.ok and fast.plan.reason.startswith("no path within 300 state checks")
+    assert slow.plan.reason == fast.plan.reason and slow.plan.state_checks == fast.plan.state_checks >= 300
+    assert slow.plan.solve_time_s > 1.0  # the sleeps alone take about 1.2 s
 
 
 # --- evaluation meander ------------------------------------------------------------------------
