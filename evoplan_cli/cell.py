@@ -59,9 +59,10 @@ HELDOUT_STREAM = 0x68656C64  # "held": the seed-derivation namespace of the held
 HELDOUT_ATTEMPTS = 8  # planning queries tried per held-out transfer asked for, at most
 
 
-def heldout_seed(seed: int) -> int:
-    """The planning seed (31 bits) of the held-out transfers of a recipe with ``seed`` (module docstring)."""
-    return int(np.random.SeedSequence([seed, HELDOUT_STREAM, 0]).generate_state(1)[0] % (2**31 - 1))
+def heldout_seed(seed: int, stream: int = HELDOUT_STREAM) -> int:
+    """The planning seed (31 bits) of the held-out transfers of a recipe with ``seed`` (module docstring);
+    ``stream``: another namespace of three words' entropy (the benchmark suite's)."""
+    return int(np.random.SeedSequence([seed, stream, 0]).generate_state(1)[0] % (2**31 - 1))
 
 
 Query = tuple[float, JointPath | None]  # a held-out planning query: obstacle height (m), its path (None: failed)
@@ -191,14 +192,17 @@ class Cell:
         keep: Callable[[Transfer], bool] | None = None,
         strict: bool = True,
         queries: dict[int, Query] | None = None,
+        stream: int = HELDOUT_STREAM,
+        prefix: str = "heldout",
     ) -> HeldOut:
         """``count`` RRT transfers of the held-out stream (module docstring), in query order: failed
         queries, paths in ``exclude`` (waypoint hashes of the run's pools) and transfers ``keep`` rejects
         are skipped. Obstacle heights are drawn uniformly in ``scene.obstacle_height_m`` from the same
         stream. Fewer than ``count`` in ``HELDOUT_ATTEMPTS * count`` queries: :class:`InputError` naming
         ``key`` if ``strict``, else the ones found. ``queries``: the queries planned before, by plan id,
-        used instead of planning again; the new ones are added to it."""
-        seed = heldout_seed(self.recipe.seed)
+        used instead of planning again; the new ones are added to it. ``stream`` and ``prefix``: another
+        seed namespace and name (``<prefix>-<i>``): the benchmark suite's transfers."""
+        seed = heldout_seed(self.recipe.seed, stream)
         low, high = self.recipe.scene.obstacle_height_m
         heights = np.random.default_rng(seed)
         queries = {} if queries is None else queries
@@ -213,7 +217,7 @@ class Cell:
             height, path = queries[plan_id]
             if path is None:
                 continue
-            transfer = self.rrt_transfer(f"heldout-{plan_id}", path, height)
+            transfer = self.rrt_transfer(f"{prefix}-{plan_id}", path, height)
             fingerprint = waypoint_hash(transfer.path.waypoints)
             if fingerprint in exclude:
                 refused += 1

@@ -15,15 +15,20 @@ from __future__ import annotations
 import ctypes
 import multiprocessing
 import os
+import shutil
 import signal
 import subprocess
 import sys
+import tempfile
 import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor
-from contextlib import contextmanager
+from contextlib import ExitStack, contextmanager
 from pathlib import Path
+from typing import Any
+
+from evoplan_cli.errors import InputError, RunFailure
 
 POLL_S = 0.2  # s between two looks at the parent's pid
 _PR_SET_PDEATHSIG = 1  # linux/prctl.h
@@ -186,3 +191,68 @@ class WorkerPool(ProcessPoolExecutor):
         if exc_type is not None:
             self.kill()
         return super().__exit__(exc_type, exc, traceback)
+
+
+@contextmanager
+def local_ray_cluster(cpus: int, start_s: float = 300.0) -> Iterator[str]:
+    """A fresh single-node Ray cluster of ``cpus`` cores, every process of which ends with this one
+    (kill -9 included); yields its address. Its head, ``ray start --block``, is a
+    :func:`child_process` (it stops the cluster on SIGTERM) with a temporary
+    folder of its own under ``RAY_TMPDIR`` or /tmp (short: Ray's socket paths have a length limit), where
+    it writes its address once the cluster is up (within ``start_s`` seconds)."""
+    temp = Path(tempfile.mkdtemp(prefix="evoplan-ray-", dir=os.environ.get("RAY_TMPDIR", "/tmp")))
+    log = temp / "head.log"
+    ray_start = [sys.executable, "-m", "ray.scripts.scripts", "start", "--head", "--block", "--disable-usage-stats"]
+    options = {
+        "port": 0,
+        "num-cpus": cpus,
+        "num-gpus": 0,
+        "temp-dir": temp,
+        "node-ip-address": "127.0.0.1",
+        "include-dashboard": "false",
+    }
+    try:
+        with child_process([*ray_start, *(f"--{k}={v}" for k, v in options.items())], log) as head:
+            started = time.monotonic()
+            address_file = temp / "ray_current_cluster"
+            while not (address_file.is_file() and address_file.read_text().strip()):
+                if head.poll() is not None or time.monotonic() - started > start_s:
+                    lines = log.read_text(errors="replace").strip().splitlines() or ["no output"]
+                    raise RunFailure(f"--executor ray: the local Ray cluster did not start: {lines[-1]}")
+                time.sleep(0.1)
+            yield address_file.read_text().strip()
+    finally:
+        shutil.rmtree(temp, ignore_errors=True)
+
+
+def ray_map(
+    function: Callable[..., Any], calls: Sequence[tuple], address: str | None, cluster_cpus: int, task_cpus: int = 1
+) -> Iterator[Any]:
+    """``function(*call)`` for every call as Ray tasks of ``task_cpus`` cores each, the results yielded in
+    call order: on a fresh local cluster of ``cluster_cpus`` cores (:func:`local_ray_cluster`), or on the
+    cluster at ``address`` (which has its own cores, and which nothing here stops); a caller's own Ray
+    connection is used as it is. A task's :class:`InputError` or :class:`RunFailure` is raised here as
+    itself; SIGINT and SIGTERM as :class:`Interrupted` between Ray's short waits."""
+    try:
+        import ray
+    except ImportError:
+        raise InputError('--executor ray: Ray is not installed (pip install -e ".[ray]")') from None
+    with ExitStack() as stack:
+        if not ray.is_initialized():  # else a caller's own connection
+            joined = address or stack.enter_context(local_ray_cluster(cluster_cpus))
+            ray.init(address=joined, log_to_driver=False, configure_logging=False)  # never what RAY_ADDRESS names
+            stack.callback(ray.shutdown)  # before the cluster stops
+        interrupted = stack.enter_context(signals_deferred())  # (ray.init also replaced our handlers)
+        task = ray.remote(num_cpus=task_cpus)(function)
+        refs = [task.remote(*call) for call in calls]
+        for ref in refs:
+            while not ray.wait([ref], timeout=0.5)[0]:  # short waits: a signal is raised here, between them
+                interrupted()
+            try:
+                result = ray.get(ref)
+            except ray.exceptions.RayTaskError as e:
+                if isinstance(e.cause, (InputError, RunFailure)):
+                    raise e.cause from None
+                raise
+            interrupted()
+            yield result

@@ -90,12 +90,18 @@ EVAL_EPISODES_SCHEMA = pa.schema(
 
 @dataclass(frozen=True)
 class Trial:
-    """One evaluation condition: object mass (kg) and sensor-noise seed."""
+    """One evaluation condition: object mass (kg), sensor-noise seed and centre-of-mass offset (m, sensor
+    frame; the evaluation's trials keep it at the nominal place, the benchmark suite's cases draw it)."""
 
     index: int
     mass_kg: float
     seed: int
     case: bool = False
+    com_offset_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+    @property
+    def payload(self) -> Payload:
+        return Payload(self.mass_kg, self.com_offset_m)
 
 
 @dataclass(frozen=True)
@@ -197,7 +203,7 @@ class EpisodeRunner:
     def adjust(self, run: Run) -> SpeedAdjustment:
         """The known-mass speed adjustment of ``run`` (its reach, and the ``speed-adjust`` method's timing)."""
         transfer = self.path(run.transfer).transfer
-        return speed_adjust(transfer, self.strut_plant, Payload(run.trial.mass_kg), self.cell.settings)
+        return speed_adjust(transfer, self.strut_plant, run.trial.payload, self.cell.settings)
 
     def timing(
         self, method: str, path: PathTimings, payload: Payload, seed: int, adjusted: SpeedAdjustment | None = None
@@ -250,7 +256,7 @@ class EpisodeRunner:
         """Execute one episode (``adjusted``: the run's known-mass speed adjustment, where found); its row
         of ``episodes.parquet`` and its ticks."""
         trial, path = run.trial, self.path(run.transfer)
-        payload = Payload(trial.mass_kg)
+        payload = trial.payload
         timing, controller, found = self.timing(method, path, payload, trial.seed, adjusted)
         episode = execute(
             timing, self.strut_plant, payload, path.transfer.q_start, self.cell.settings, controller, trial.seed
@@ -276,7 +282,7 @@ class EpisodeRunner:
             self.cell.plant.name,
             method,
             path.transfer.name,
-            Payload(trial.mass_kg),
+            trial.payload,
             path.transfer.obstacle_height_m,
             trial.seed,
             path.planned_time_s,

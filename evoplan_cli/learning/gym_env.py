@@ -94,10 +94,13 @@ class StrutTransferEnv(gymnasium.Env[np.ndarray, np.int64]):
         self._done = True
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:
-        """A new episode drawn by the sampler, whose generator is ``np_random`` (``seed`` re-seeds it)."""
+        """A new episode drawn by the sampler, whose generator is ``np_random`` (``seed`` re-seeds it); or
+        the :class:`~evoplan_cli.learning.env.EpisodeSpec` ``options["episode"]`` as given (its transfer an
+        index into the pool: the benchmark suite's cases)."""
         super().reset(seed=seed)
         self.sampler.rng = self.np_random
-        observation = self.core.reset(self.sampler.sample(self.pool))
+        given = (options or {}).get("episode")
+        observation = self.core.reset(given if given is not None else self.sampler.sample(self.pool))
         self._done = False
         return observation.astype(np.float32), self._info(None)
 

@@ -77,6 +77,12 @@ class TransferPool:
     transfers: list[Transfer]
     slowest_shear: list[np.ndarray]
 
+    @classmethod
+    def of(cls, cell: Cell, transfers: list[Transfer]) -> "TransferPool":
+        """The pool of ``transfers``, their shear profiles at the cell's largest reduction."""
+        slowest = cell.actions.scale(len(cell.actions) - 1)
+        return cls(transfers, [shear_profile(cell.plant, tr, slowest) for tr in transfers])
+
     @property
     def slowest_peak(self) -> np.ndarray:
         """(n,) N/kg: the least peak shear per kg each transfer allows."""
@@ -196,8 +202,7 @@ def load_pool(run_dir: Path, cell: Cell, train_seed: int, index: int) -> Transfe
         raise InputError(f"{folder}: unreadable transfer pool ({e}); delete the folder to re-plan") from None
     if not transfers:
         raise InputError(f"{cell.recipe.source}: planning.queries: no transfer of pool {index} could be planned")
-    slowest = cell.actions.scale(len(cell.actions) - 1)
-    return TransferPool(transfers, [shear_profile(cell.plant, tr, slowest) for tr in transfers])
+    return TransferPool.of(cell, transfers)
 
 
 def run_heldout(

@@ -13,14 +13,7 @@ combination of swept settings, the mean and standard deviation across seeds of t
 from __future__ import annotations
 
 import json
-import os
-import shutil
-import sys
-import tempfile
-import time
 import traceback
-from collections.abc import Iterator
-from contextlib import ExitStack, contextmanager
 from pathlib import Path
 
 import pandas as pd
@@ -29,9 +22,9 @@ import pyarrow.dataset as ds
 
 from evoplan_cli.cell import Cell
 from evoplan_cli.data import FolderLock, atomic_write, publish, verify_manifest, write_table
-from evoplan_cli.errors import InputError, RunFailure
+from evoplan_cli.errors import InputError
 from evoplan_cli.evaluation.pipeline import train_and_evaluate
-from evoplan_cli.processes import WorkerPool, child_process, cores, signals_deferred
+from evoplan_cli.processes import WorkerPool, cores, ray_map
 from evoplan_cli.progress import tracked
 from evoplan_cli.recipe import Recipe, load_recipe
 from evoplan_cli.sweep.grid import RunSpec
@@ -98,61 +91,13 @@ def _run_local(recipe_path: str, specs: list[RunSpec], sweep_dir: Path, workers:
         return list(tracked(runs, "sweep", n, "runs"))
 
 
-@contextmanager
-def local_ray_cluster(cpus: int, start_s: float = 300.0) -> Iterator[str]:
-    """A fresh single-node Ray cluster of ``cpus`` cores, every process of which ends with this one
-    (kill -9 included); yields its address. Its head, ``ray start --block``, is a
-    :func:`~evoplan_cli.processes.child_process` (it stops the cluster on SIGTERM) with a temporary
-    folder of its own under ``RAY_TMPDIR`` or /tmp (short: Ray's socket paths have a length limit), where
-    it writes its address once the cluster is up (within ``start_s`` seconds)."""
-    temp = Path(tempfile.mkdtemp(prefix="evoplan-ray-", dir=os.environ.get("RAY_TMPDIR", "/tmp")))
-    log = temp / "head.log"
-    ray_start = [sys.executable, "-m", "ray.scripts.scripts", "start", "--head", "--block", "--disable-usage-stats"]
-    options = {
-        "port": 0,
-        "num-cpus": cpus,
-        "num-gpus": 0,
-        "temp-dir": temp,
-        "node-ip-address": "127.0.0.1",
-        "include-dashboard": "false",
-    }
-    try:
-        with child_process([*ray_start, *(f"--{k}={v}" for k, v in options.items())], log) as head:
-            started = time.monotonic()
-            address_file = temp / "ray_current_cluster"
-            while not (address_file.is_file() and address_file.read_text().strip()):
-                if head.poll() is not None or time.monotonic() - started > start_s:
-                    lines = log.read_text(errors="replace").strip().splitlines() or ["no output"]
-                    raise RunFailure(f"--executor ray: the local Ray cluster did not start: {lines[-1]}")
-                time.sleep(0.1)
-            yield address_file.read_text().strip()
-    finally:
-        shutil.rmtree(temp, ignore_errors=True)
-
-
 def _run_ray(
     recipe_path: str, specs: list[RunSpec], sweep_dir: Path, address: str | None, workers: int, cpus: int
 ) -> list[dict]:
-    """The runs as Ray tasks of ``cpus`` cores each: on a fresh local cluster of ``workers`` x ``cpus``
-    cores (:func:`local_ray_cluster`), or on the cluster at ``address`` (which has its own cores, and
-    which nothing here stops)."""
-    try:
-        import ray
-    except ImportError:
-        raise InputError('--executor ray: Ray is not installed (pip install -e ".[ray]")') from None
-    with ExitStack() as stack:
-        if not ray.is_initialized():  # else a caller's own connection
-            joined = address or stack.enter_context(local_ray_cluster(workers * cpus))
-            ray.init(address=joined, log_to_driver=False, configure_logging=False)  # never what RAY_ADDRESS names
-            stack.callback(ray.shutdown)  # before the cluster stops
-        interrupted = stack.enter_context(signals_deferred())  # (ray.init also replaced our handlers)
-        task = ray.remote(num_cpus=cpus)(execute_run)
-        refs = [task.remote(recipe_path, spec, str(sweep_dir), cpus) for spec in specs]
-        pending = refs
-        while pending:  # short waits: a signal is raised as Interrupted here, between Ray's own waits
-            _, pending = ray.wait(pending, num_returns=len(pending), timeout=0.5)
-            interrupted()
-        return ray.get(refs)
+    """The runs as Ray tasks of ``cpus`` cores each (:func:`~evoplan_cli.processes.ray_map`): on a fresh
+    local cluster of ``workers`` x ``cpus`` cores, or on the cluster at ``address``."""
+    calls = [(recipe_path, spec, str(sweep_dir), cpus) for spec in specs]
+    return list(ray_map(execute_run, calls, address, workers * cpus, cpus))
 
 
 def merge_dataset(sweep_dir: Path, records: list[dict], into: Path) -> int:
