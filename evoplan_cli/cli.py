@@ -457,6 +457,81 @@ def sweep_cmd(
     _emit(command.run(recipe, seeds, list(grid), executor, address, workers, out), as_json)
 
 
+@cli.group("suite")
+def suite_group() -> None:
+    """The frozen benchmark suite: build it once, score any policy on it."""
+
+
+@suite_group.command("build")
+@click.argument("recipe")
+@click.option("--transfers", type=click.IntRange(min=1), required=True, help="RRT transfers (held-out stream).")
+@click.option("--masses", type=click.IntRange(min=1), required=True, help="Masses per transfer (stratified).")
+@click.option("--seed", type=SEED, default=None, help="Seed of the transfers and cases (default: the recipe's).")
+@click.option(
+    "--com-fraction",
+    type=Finite(),
+    default=0.5,
+    show_default=True,
+    help="Centre-of-mass offsets drawn within this fraction of the object's radius and half height.",
+)
+@click.option("--workers", type=click.IntRange(min=0), default=0, help="Processes for the limits (0: one per core).")
+@click.option(
+    "--out",
+    type=click.Path(file_okay=False, path_type=Path),
+    default=None,
+    help="Suite folder (default datasets/suite-<recipe stem>-<N>x<M>).",
+)
+@click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE", help="Override a recipe value (repeatable).")
+@click.option("--json", "as_json", is_flag=True, help="Print suite.json.")
+def suite_build_cmd(
+    recipe: str,
+    transfers: int,
+    masses: int,
+    seed: int | None,
+    com_fraction: float,
+    workers: int,
+    out: Path | None,
+    overrides: tuple[str, ...],
+    as_json: bool,
+) -> None:
+    """Freeze a suite: TRANSFERS RRT transfers x MASSES masses of RECIPE, each case with its limit time
+    (oracle; oracle-compliant on the FMU); Parquet, suite.json and a manifest."""
+    from evoplan_cli.commands import suite as command
+
+    _emit(command.build(recipe, list(overrides), transfers, masses, seed, com_fraction, workers, out), as_json)
+
+
+@suite_group.command("score")
+@click.argument("suite", type=click.Path(path_type=Path))
+@click.option("--model", type=click.Path(path_type=Path), default=None, help="Run folder of `evoplan train`.")
+@click.option("--policy", default=None, metavar="MODULE:CALLABLE", help="An external policy (Gymnasium API).")
+@click.option("--method", default=None, help="A built-in method (original, speed-adjust, oracle, ...).")
+@click.option("--executor", type=click.Choice(["local", "ray"]), default="local", show_default=True)
+@click.option("--workers", type=click.IntRange(min=0), default=0, help="Processes or Ray cores (0: one per core).")
+@click.option(
+    "--out",
+    type=click.Path(file_okay=False, path_type=Path),
+    default=None,
+    help="Score folder (default SUITE/scores/<kind>-<name>).",
+)
+@click.option("--json", "as_json", is_flag=True, help="Print score.json.")
+def suite_score_cmd(
+    suite: Path,
+    model: Path | None,
+    policy: str | None,
+    method: str | None,
+    executor: str,
+    workers: int,
+    out: Path | None,
+    as_json: bool,
+) -> None:
+    """Score one policy on every case of SUITE: score.json (time over the limit, per mass bin, violating
+    runs and drops with 95 % Wilson intervals, episodes/s) and cases.parquet."""
+    from evoplan_cli.commands import suite as command
+
+    _emit(command.score(suite, model, policy, method, executor, workers, out), as_json)
+
+
 @cli.group("recipe")
 def recipe_group() -> None:
     """The recipe schema, and a recipe checked without running it."""

@@ -26,7 +26,7 @@ LAYERS: tuple[frozenset[str], ...] = tuple(
         "cell",
         "learning",
         "evaluation",
-        "depalletize sweep export",
+        "depalletize sweep export suite",
         "commands",
         "cli",
     )

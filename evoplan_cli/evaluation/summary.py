@@ -144,11 +144,15 @@ class Summary(Schema):
     claims: list[Claim]
 
 
+def bin_edges(lo: float, hi: float, width: float) -> np.ndarray:
+    """Bin edges from ``lo`` over [lo, hi], ``width`` apart (kg; the last edge at or above ``hi``)."""
+    count = max(1, int(math.ceil((hi - lo) / width - 1e-9)))
+    return lo + width * np.arange(count + 1)
+
+
 def mass_bins(recipe: Recipe) -> np.ndarray:
     """Bin edges over the recipe's mass range, ``eval.bin_width_kg`` apart (kg)."""
-    lo, hi = recipe.eval.mass_range_kg
-    count = max(1, int(math.ceil((hi - lo) / recipe.eval.bin_width_kg - 1e-9)))
-    return lo + recipe.eval.bin_width_kg * np.arange(count + 1)
+    return bin_edges(*recipe.eval.mass_range_kg, recipe.eval.bin_width_kg)
 
 
 def summary_bins(summary: dict) -> np.ndarray:
