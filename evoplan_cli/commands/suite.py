@@ -10,8 +10,8 @@ from evoplan_cli.data import publish
 from evoplan_cli.errors import InputError
 from evoplan_cli.recipe import load_recipe, resolve_recipe_path
 from evoplan_cli.suite.executor import EXECUTORS
-from evoplan_cli.suite.frozen import build_suite
-from evoplan_cli.suite.score import Entrant, default_label, score_suite
+from evoplan_cli.suite.frozen import build_suite, read_suite
+from evoplan_cli.suite.score import Entrant, check_entrant, default_label, score_suite
 
 
 def default_suite_out(recipe_path: str, transfers: int, masses: int) -> Path:
@@ -70,9 +70,11 @@ def score(
     entrant = parse_entrant(model, policy, method)
     if executor not in EXECUTORS:
         raise InputError(f"--executor: {executor}: expected one of {', '.join(EXECUTORS)}")
+    frozen = read_suite(suite)
+    check_entrant(frozen, entrant)  # before the output folder is made
     folder = Path(out) if out is not None else Path(suite) / "scores" / default_label(entrant)
     with claim_output(folder), publish(folder) as staging:
-        result = score_suite(Path(suite), entrant, staging, executor, workers)
+        result = score_suite(frozen, entrant, staging, executor, workers)
     ratio = "–" if result["time_ratio"] is None else f"{result['time_ratio']:.4f}"
     v, d, t = result["violating"], result["drops"], result["throughput"]
     text = (

@@ -291,8 +291,6 @@ def check_entrant(suite: Suite, entrant: Entrant) -> tuple[str, int | None]:
     if entrant.kind == "method":
         if entrant.value not in BASELINES:
             raise InputError(f"--method: unknown method '{entrant.value}' (known: {', '.join(BASELINES)})")
-        if entrant.value == "jerk-limited" and recipe.timing.jerk_limit_rad_s3 is None:
-            raise InputError("--method jerk-limited: the suite's recipe has no timing.jerk_limit_rad_s3")
         return entrant.value, None
     if entrant.kind == "model":
         policy = check_model(recipe, Path(entrant.value))
@@ -302,11 +300,11 @@ def check_entrant(suite: Suite, entrant: Entrant) -> tuple[str, int | None]:
     return entrant.value, None
 
 
-def score_suite(folder: Path, entrant: Entrant, staging: Path, executor: str, workers: int) -> dict:
-    """Score ``entrant`` on the suite in ``folder`` (checked first), writing ``score.json`` and
-    ``cases.parquet`` into ``staging``; returns ``score.json``'s content. ``workers``: 0 = one per core."""
-    suite = read_suite(folder)
+def score_suite(suite: Suite, entrant: Entrant, staging: Path, executor: str, workers: int) -> dict:
+    """Score ``entrant`` (checked first) on ``suite``, writing ``score.json`` and ``cases.parquet`` into
+    ``staging``; returns ``score.json``'s content. ``workers``: 0 = one per core."""
     method, in_pools = check_entrant(suite, entrant)
+    folder = suite.folder
     workers = workers or cores()
     started = time.perf_counter()
     calls = [(str(folder), entrant, k) for k in range(len(suite.transfers))]
