@@ -8,6 +8,9 @@ Workers are started with SIGINT ignored (inherited through ``exec``), so that Ct
 terminal sends to the whole process group, reaches only the main process: :func:`signals_raise`
 turns SIGINT and SIGTERM there into :class:`Interrupted`, the pools kill their workers on the way
 out (:class:`WorkerPool`), and the command line exits with ``128 + signal`` and one line.
+
+Ray tasks (``sweep`` and ``suite score`` with ``--executor ray``) go through :func:`ray_map`, on a fresh
+local cluster whose head is a :func:`child_process` (:func:`local_ray_cluster`) or on a given one.
 """
 
 from __future__ import annotations

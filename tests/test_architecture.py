@@ -13,7 +13,8 @@ PACKAGE = Path(evoplan_cli.__file__).parent
 LAYERS: tuple[frozenset[str], ...] = tuple(
     frozenset(layer.split())
     for layer in (
-        "__init__ errors paths processes progress",
+        "errors",
+        "__init__ paths processes progress",
         "inputs",
         "data",
         "plant",
