@@ -216,3 +216,21 @@ def test_bad_arguments_exit_2_with_one_line_before_any_work(
     result = evoplan("suite", *filled, "--out", str(tmp_path / "out"), cwd=REPO, timeout=60)
     assert words in one_line_error(result, 2)
     assert not (tmp_path / "out").exists()
+
+
+def test_on_the_fmu_the_limit_is_the_compliant_oracle(tmp_path: Path) -> None:
+    """With the FMU as the recipe's plant every case also runs ``oracle-compliant``, and that is the limit."""
+    fmu = tmp_path / "suction_gripper.fmu"
+    assert evoplan("fmu", "build", "fmus/suction_gripper", "--out", str(fmu), cwd=REPO).returncode == 0
+    folder = tmp_path / "suite"
+    plant = ["--set", "plant.kind=fmu", "--set", f"plant.fmu={fmu}"]
+    result = evoplan(
+        "suite", "build", "quickstart", "--transfers", "1", "--masses", "1", "--workers", "1", "--out", str(folder),
+        *plant, cwd=REPO,
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    frozen = read_suite(folder)
+    assert (frozen.info.plant, frozen.info.limit) == ("fmu", "oracle-compliant")
+    case = frozen.cases.iloc[0]
+    assert case.limit_time_s == case.compliant_time_s and case.compliant_peak_shear_n <= 15.0
+    assert not case.compliant_dropped and case.oracle_time_s > 0
