@@ -48,6 +48,7 @@ def main() -> None:
     parser.add_argument("--suite", type=Path, default=None, help="Score this suite instead of building one.")
     parser.add_argument("--workers", type=int, default=2)
     args = parser.parse_args()
+    load_before = os.getloadavg()[0]
     if not (args.model / "model.pt").is_file():
         evoplan("train", args.recipe, "--out", str(args.model))
     with tempfile.TemporaryDirectory(prefix="bench-suite-") as temp:
@@ -69,7 +70,11 @@ def main() -> None:
     rate = score["throughput"]["episodes_per_s"]
     projected = published / rate
     result = {
-        "machine": {"cpus": os.cpu_count(), "python": platform.python_version()},
+        "machine": {
+            "cpus": os.cpu_count(),
+            "python": platform.python_version(),
+            "load_average_1min": {"before": load_before, "after": os.getloadavg()[0]},  # other jobs on the machine
+        },
         "recipe": args.recipe,
         "suite": {"transfers": info["transfers"], "masses": info["masses"], "cases": cases, "limit": info["limit"]},
         "build_wall_s": build_s,
