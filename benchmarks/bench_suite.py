@@ -6,7 +6,9 @@ suite of ``--recipe`` (default 20 x 10 of the quickstart) with ``evoplan suite b
 reads ``--suite DIR``), then scores the trained model ``--model RUN`` (default ``runs/quickstart``, trained
 there with ``evoplan train RECIPE`` if it has no model.pt) with ``evoplan suite score --workers 2``
 (local executor). Measured: the build's wall time, the scoring's episodes/s as ``score.json`` reports it
-(the episodes only) and the whole command's wall time (start-up and suite check included); projected:
+(the episodes only), the whole command's wall time (start-up and suite check included) and the CPU
+seconds per episode of the same work in this process (``--cpu-transfers`` transfers; independent of
+the machine's other load, so the time on 2 idle cores is projected from it too); projected:
 the time of the same work on 1000 x 10 cases, extrapolated linearly in the number of cases (at the same
 masses per transfer the build's planning scales alike).
 
@@ -39,6 +41,19 @@ def evoplan(*args: str) -> float:
     return time.perf_counter() - start
 
 
+def cpu_seconds_per_episode(suite: Path, model: Path, transfers: int) -> float:
+    """CPU seconds of this process per episode of ``model`` on the suite's first ``transfers`` transfers,
+    scored in-process (the task the workers run; the load of other processes does not count)."""
+    from evoplan_cli.suite.score import Entrant, score_transfer, suite_id
+
+    entrant, identity = Entrant("model", str(model)), suite_id(suite)
+    score_transfer(str(suite), identity, entrant, 0)  # the suite, model and first path built outside the timing
+    start, episodes = time.process_time(), 0
+    for transfer in range(1, transfers + 1):
+        episodes += len(score_transfer(str(suite), identity, entrant, transfer))
+    return (time.process_time() - start) / episodes
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--recipe", default="recipes/quickstart.yaml")
@@ -47,6 +62,7 @@ def main() -> None:
     parser.add_argument("--model", type=Path, default=Path("runs/quickstart"))
     parser.add_argument("--suite", type=Path, default=None, help="Score this suite instead of building one.")
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--cpu-transfers", type=int, default=5, help="Transfers scored in-process for the CPU time.")
     args = parser.parse_args()
     load_before = os.getloadavg()[0]
     if not (args.model / "model.pt").is_file():
@@ -66,6 +82,7 @@ def main() -> None:
             "suite", "score", str(suite), "--model", str(args.model), "--workers", str(args.workers), "--out", str(out)
         )
         score = json.loads((out / "score.json").read_text())
+        cpu_per_episode = cpu_seconds_per_episode(suite, args.model, args.cpu_transfers)
     cases, published = info["cases"], PUBLISHED[0] * PUBLISHED[1]
     rate = score["throughput"]["episodes_per_s"]
     projected = published / rate
@@ -85,12 +102,14 @@ def main() -> None:
             "episodes_wall_s": score["throughput"]["wall_s"],
             "command_wall_s": score_s,
             "time_ratio": score["time_ratio"],
+            "cpu_s_per_episode_in_process": cpu_per_episode,
         },
         "projected_1000x10": {
             "note": f"extrapolated linearly from the {cases} cases measured here",
             "score_s": projected,
             "score_command_s": score_s * published / cases,
             "build_s": build_s * published / cases if build_s is not None else None,
+            "score_on_2_idle_cores_s": published * cpu_per_episode / 2,
             "target_score_s": TARGET_S,
             "meets_target": projected <= TARGET_S,
         },

@@ -185,12 +185,13 @@ class BuiltinRunner:
         return rows
 
 
-_scorers: dict[tuple[str, Entrant], PolicyRunner | BuiltinRunner] = {}  # per process
+_scorers: dict[tuple[str, str, Entrant], PolicyRunner | BuiltinRunner] = {}  # per process
 
 
-def score_transfer(folder: str, entrant: Entrant, transfer: int) -> list[dict]:
-    """The entrant's rows of every case on ``transfer`` (a task: the suite and runner built once per process)."""
-    key = (folder, entrant)
+def score_transfer(folder: str, identity: str, entrant: Entrant, transfer: int) -> list[dict]:
+    """The entrant's rows of every case on ``transfer`` (a task: the suite and runner built once per process
+    for the suite of this :func:`suite_id`)."""
+    key = (folder, identity, entrant)
     if key not in _scorers:
         suite = read_suite(folder)
         _scorers[key] = PolicyRunner(suite, entrant) if entrant.kind == "policy" else BuiltinRunner(suite, entrant)
@@ -307,7 +308,8 @@ def score_suite(suite: Suite, entrant: Entrant, staging: Path, executor: str, wo
     folder = suite.folder
     workers = workers or cores()
     started = time.perf_counter()
-    calls = [(str(folder), entrant, k) for k in range(len(suite.transfers))]
+    identity = suite_id(folder)
+    calls = [(str(folder), identity, entrant, k) for k in range(len(suite.transfers))]
     found = map_transfers(score_transfer, calls, "suite score", len(suite.cases), workers, executor)
     wall = time.perf_counter() - started
     scored = pd.DataFrame([row for rows in found for row in rows]).sort_values("case").reset_index(drop=True)
@@ -322,7 +324,7 @@ def score_suite(suite: Suite, entrant: Entrant, staging: Path, executor: str, wo
     score = Score(
         schema_version=SCORE_VERSION,
         suite=str(folder),
-        suite_id=suite_id(folder),
+        suite_id=identity,
         recipe_hash=info.recipe_hash,
         entrant={"kind": entrant.kind, "value": entrant.value},
         method=method,
