@@ -18,7 +18,7 @@ from evoplan_cli.planning.pool import waypoint_hash
 from evoplan_cli.plant.checks import check_com_offset
 from evoplan_cli.recipe import load_recipe
 from evoplan_cli.suite.frozen import SUITE_STREAM, draw_cases, read_suite
-from tests.evoplan_run import evoplan
+from tests.evoplan_run import evoplan, evoplan_main
 
 REPO = Path(__file__).resolve().parents[1]
 TRANSFERS, MASSES = 3, 2
@@ -38,11 +38,12 @@ TINY_TRAIN = [
 ]
 
 
-def one_line_error(result, code: int) -> str:
-    """The single stderr line of a failed command with exit ``code`` (no traceback)."""
-    assert result.returncode == code, result.stderr
-    lines = result.stderr.strip().splitlines()
-    assert len(lines) == 1 and "Traceback" not in result.stderr, result.stderr
+def one_line_error(result: tuple[int, str, str], code: int) -> str:
+    """The single stderr line of a failed command (:func:`evoplan_main`'s result) with exit ``code``."""
+    returncode, _, stderr = result
+    assert returncode == code, stderr
+    lines = stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in stderr, stderr
     return lines[0]
 
 
@@ -167,28 +168,25 @@ def test_a_changed_suite_file_is_refused(suite: Path, tmp_path: Path) -> None:
     table = pq.read_table(changed / "cases.parquet").to_pandas()
     table.loc[0, "mass_kg"] = 0.1
     table.to_parquet(changed / "cases.parquet")
-    result = evoplan("suite", "score", str(changed), "--method", "original", cwd=REPO)
-    line = one_line_error(result, 2)
+    line = one_line_error(evoplan_main("suite", "score", str(changed), "--method", "original"), 2)
     assert "cases.parquet" in line and "does not match" in line
     assert not (changed / "scores").exists()
 
 
 @pytest.mark.parametrize(
-    ("policy", "code", "words"),
+    ("policy", "workers", "code", "words"),
     [
-        ("raising", 1, "raised ValueError: this policy is broken (case 0, waypoint 0)"),
-        ("out_of_range", 2, "returned 6 at case 0, not an action of Discrete(6)"),
-        ("first_waypoint_float", 2, "returned 0.0 at case 0"),
+        ("raising", "2", 1, "raised ValueError: this policy is broken (case 0, waypoint 0)"),  # in a worker process
+        ("out_of_range", "2", 2, "returned 6 at case 0, not an action of Discrete(6)"),
+        ("first_waypoint_float", "1", 2, "returned 0.0 at case 0"),  # in this process
     ],
 )
 def test_a_failing_policy_is_one_line_and_writes_no_score(
-    suite: Path, tmp_path: Path, policy: str, code: int, words: str
+    suite: Path, tmp_path: Path, policy: str, workers: str, code: int, words: str
 ) -> None:
     out = tmp_path / "out"
-    result = evoplan(
-        "suite", "score", str(suite), "--policy", f"tests.suite_policies:{policy}", "--out", str(out), cwd=REPO
-    )
-    assert words in one_line_error(result, code)
+    entrant = ["--policy", f"tests.suite_policies:{policy}", "--workers", workers]
+    assert words in one_line_error(evoplan_main("suite", "score", str(suite), *entrant, "--out", str(out)), code)
     assert not out.exists()
 
 
@@ -213,8 +211,7 @@ def test_bad_arguments_exit_2_with_one_line_before_any_work(
     suite: Path, tmp_path: Path, args: list[str], words: str
 ) -> None:
     filled = [a.format(suite=suite, tmp=tmp_path) for a in args]
-    result = evoplan("suite", *filled, "--out", str(tmp_path / "out"), cwd=REPO, timeout=60)
-    assert words in one_line_error(result, 2)
+    assert words in one_line_error(evoplan_main("suite", *filled, "--out", str(tmp_path / "out")), 2)
     assert not (tmp_path / "out").exists()
 
 
