@@ -48,6 +48,7 @@ from evoplan_cli.evaluation.schema import Schema
 from evoplan_cli.inputs import read_text
 from evoplan_cli.planning.pool import waypoint_hash
 from evoplan_cli.plant import Payload
+from evoplan_cli.progress import Progress
 from evoplan_cli.recipe import Recipe
 from evoplan_cli.suite.executor import map_transfers
 from evoplan_cli.timing.path import JointPath
@@ -204,9 +205,16 @@ def build_suite(
     into ``staging``; returns ``suite.json``'s content."""
     recipe = cell.recipe
     heaviest = Payload(cell.plant.payload_config.mass_range_kg[1])
-    keep = lambda tr: carried_at_rest(cell, tr, heaviest)
+    bar = Progress("suite plan", transfers, "transfers")
+
+    def keep(transfer: Transfer) -> bool:
+        kept = carried_at_rest(cell, transfer, heaviest)
+        bar.update(bar.done + kept)
+        return kept
+
     seeded = cell if seed == recipe.seed else Cell.from_recipe(recipe.model_copy(update={"seed": seed}))
     planned = seeded.heldout_transfers(transfers, "--transfers", (), keep, stream=SUITE_STREAM, prefix="suite")
+    bar.close()
     drawn = draw_cases(cell, transfers, masses, seed, com_fraction)
     by_transfer = [[t for i, t in drawn if i == k] for k in range(transfers)]
     calls = [(recipe, tr, trials) for tr, trials in zip(planned.transfers, by_transfer)]
