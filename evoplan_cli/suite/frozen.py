@@ -12,7 +12,8 @@ every reader checks (:func:`read_suite`: a changed, missing or unlisted file is 
   where that plant is the FMU, ``oracle-compliant``'s (the compliant cup's limit); ``limit_time_s`` is
   the limit's time (NaN where the limit itself dropped);
 - ``suite.json`` (:class:`SuiteInfo`): the format, the recipe as validated (JSON, so the suite needs no
-  recipe file to be scored) and its SHA-256, the seeds, the counts, the mass range and bin width.
+  recipe file to be scored) and its SHA-256, the seeds, the counts, the mass range and bin width;
+- ``meta/info.json`` as every dataset folder has it.
 
 Transfers are the held-out stream of :meth:`~evoplan_cli.cell.Cell.heldout_transfers` in a namespace of
 their own, :data:`SUITE_STREAM`, planned from ``--seed`` (default the recipe's): none is a training
@@ -41,7 +42,7 @@ from pydantic import ValidationError
 
 from evoplan_cli import __version__
 from evoplan_cli.cell import Cell, heldout_seed
-from evoplan_cli.data import atomic_write, read_table, verify_manifest, write_table
+from evoplan_cli.data import atomic_write, read_table, verify_manifest, write_meta, write_table
 from evoplan_cli.errors import InputError
 from evoplan_cli.evaluation.runner import EpisodeRunner, Run, Trial, carried_at_rest
 from evoplan_cli.evaluation.schema import Schema
@@ -266,6 +267,7 @@ def build_suite(
     ).model_dump(mode="json")
     text = json.dumps(info, indent=2).encode()
     atomic_write(staging / SUITE_FILE, lambda file: file.write(text))
+    write_meta(staging, recipe, tables=[TRANSFERS_FILE, CASES_FILE])
     return info
 
 

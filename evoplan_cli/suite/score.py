@@ -21,7 +21,7 @@ written.
 completed cases of T / T_limit (the suite's ``limit_time_s``: the rigid oracle, or ``oracle-compliant``
 on the FMU), violating-run and drop rates with 95 % Wilson intervals; ``throughput`` (wall time,
 episodes/s) is the only part that depends on the machine. ``cases.parquet`` (:data:`SCORED_SCHEMA`): one
-row per case.
+row per case; ``meta/info.json``.
 """
 
 from __future__ import annotations
@@ -41,7 +41,7 @@ import pandas as pd
 import pyarrow as pa
 
 from evoplan_cli.baselines.methods import BASELINES
-from evoplan_cli.data import atomic_write, read_manifest, write_table
+from evoplan_cli.data import atomic_write, read_manifest, write_meta, write_table
 from evoplan_cli.errors import InputError, RunFailure, shown
 from evoplan_cli.evaluation.runner import EpisodeRunner, Run, check_model
 from evoplan_cli.evaluation.schema import Number, Rate, Schema, number, rate
@@ -337,6 +337,7 @@ def score_suite(suite: Suite, entrant: Entrant, staging: Path, executor: str, wo
     write_table(staging / SCORED_FILE, scored[SCORED_SCHEMA.names].to_dict("records"), SCORED_SCHEMA)
     text = json.dumps(score, indent=2).encode()
     atomic_write(staging / SCORE_FILE, lambda file: file.write(text))
+    write_meta(staging, suite.cell.recipe, tables=[SCORED_FILE], suite=str(folder), entrant=score["entrant"])
     return score
 
 
