@@ -262,7 +262,8 @@ class TrainSection(Section):
     n_envs: Integer = Field(16, ge=1)
     """Environments stepped in lock-step, one batched forward pass."""
     workers: Integer = Field(0, ge=0)
-    """Simulation processes (0: in-process)."""
+    """Simulation processes (0: in-process). The ``sb3-*`` learners run one process per environment, so
+    they use processes only where ``workers >= n_envs`` and step in-process otherwise."""
     threads: Integer = Field(1, ge=1)
     """Torch CPU threads."""
     mass_range_kg: MassRange = (0.0, 5.0)

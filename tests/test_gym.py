@@ -140,14 +140,16 @@ def test_make_vec_steps_every_environment_and_autoresets(tiny_recipe: Path, pool
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("algorithm", ["sb3-recurrent-ppo", "sb3-dqn"])
-def test_an_sb3_run_writes_a_run_folder_that_eval_accepts(tmp_path: Path, algorithm: str) -> None:
-    """A tiny SB3 training through the CLI: model.pt + the SB3 zip, a train_log row per episode, and an
-    evaluation of it as 'proposed' beside the lstm-dqn-free baselines, then beside itself by name."""
+@pytest.mark.parametrize(("algorithm", "workers"), [("sb3-recurrent-ppo", 0), ("sb3-dqn", 4)])
+def test_an_sb3_run_writes_a_run_folder_that_eval_accepts(tmp_path: Path, algorithm: str, workers: int) -> None:
+    """A tiny SB3 training through the CLI (in-process, or one worker process per environment): model.pt +
+    the SB3 zip, a train_log row per episode, and an evaluation of it as 'proposed' beside the lstm-dqn-free
+    baselines, then beside itself by name."""
     recipe = tmp_path / "tiny.yaml"
     recipe.write_text(TINY_RECIPE)
     run = tmp_path / "run"
-    result = evoplan("train", str(recipe), "--out", str(run), "--set", f"train.algorithm={algorithm}", "--quiet")
+    sets = ["--set", f"train.algorithm={algorithm}", "--set", f"train.workers={workers}"]
+    result = evoplan("train", str(recipe), "--out", str(run), *sets, "--quiet")
     assert result.returncode == 0, result.stderr
     assert (run / "model.pt").is_file() and (run / "sb3_model.zip").is_file()
     log = pd.read_parquet(run / "train_log.parquet")

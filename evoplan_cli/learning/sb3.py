@@ -15,7 +15,8 @@ episodes (:func:`~evoplan_cli.learning.agent.normalizer_stats`, as ``lstm-dqn`` 
 after ``train.episodes`` finished episodes or ``train.time_budget_s`` (the callback ends ``learn``). The recipe keys each reads
 (``mean_len``: the mean decisions per episode of the pool, ``max_len`` the most):
 
-- both: ``seed``, ``n_envs``, ``workers`` (0: in-process ``DummyVecEnv``, else ``SubprocVecEnv``),
+- both: ``seed``, ``n_envs``, ``workers`` (``SubprocVecEnv`` where ``workers >= n_envs``: Stable-Baselines3
+  runs one process per environment; else the ``n_envs`` environments step in-process, ``DummyVecEnv``),
   ``threads``, ``lr``, ``gamma``, ``hidden_size``, ``grad_clip``, ``normalizer_episodes``;
 - ``sb3-dqn`` (an MLP Q-network of two ``hidden_size`` layers: it sees one observation, no memory):
   ``replay_episodes`` x max_len transitions, ``learning_starts`` x mean_len, ``batch_size`` x mean_len,
@@ -31,6 +32,7 @@ import functools
 import importlib
 import os
 import time
+import warnings
 from collections.abc import Callable
 from pathlib import Path
 
@@ -186,7 +188,7 @@ def train_sb3(cell: Cell, run_dir: Path, resume: bool = False, on_round: RoundCa
     lengths = [r.n_segments for r in shared[1].retimers]
     mean_len, max_len = float(np.mean(lengths)), max(lengths)
 
-    if cfg.workers == 0:
+    if cfg.workers < cfg.n_envs:  # SB3 cannot share a process between environments: in-process instead
         make = [lambda: FixedNormalization(StrutTransferEnv(cell, shared=shared), mean, std)] * cfg.n_envs
         envs = DummyVecEnv(make)
     else:
@@ -257,7 +259,9 @@ def load_sb3(run_dir: Path, contents: dict) -> tuple[torch.nn.Module, Callable[[
     if not path.is_file():
         raise InputError(f"{path}: missing (the Stable-Baselines3 model of {run_dir / MODEL_FILE})")
     try:
-        model = algorithm_class(name).load(path, device="cpu")
+        with warnings.catch_warnings():  # load re-runs the setup with the saved n-step buffer: nothing is ignored
+            warnings.filterwarnings("ignore", message="`n_steps=.*` is ignored because a custom `replay_buffer_class`")
+            model = algorithm_class(name).load(path, device="cpu")
     except InputError:
         raise
     except Exception as e:
