@@ -23,8 +23,8 @@ from evoplan_cli.simulation.plant_interface import PinocchioStrutPlant
 from evoplan_cli.timing.actions import ActionSpace
 from evoplan_cli.timing.budget import BudgetRetimer, ShapedBudget
 from evoplan_cli.timing.parameterize import path_grid
-from evoplan_cli.timing.shaping import Shaper, TimeLaw, range_shaper, zv_shaper
-from evoplan_cli.timing.shear import ShearConstraint
+from evoplan_cli.timing.shaping import Shaper, TimeLaw, range_shaper, shaped_law, zv_shaper
+from evoplan_cli.timing.shear import ShearConstraint, ShearProfile
 from tests.evoplan_run import evoplan_main
 
 LIMIT = 15.0
@@ -209,7 +209,8 @@ def test_zv_and_zvd_leave_no_residual_vibration_at_their_mode_and_range_covers_i
 
 def _shaped_run(cell: Cell, mass: float, fractions: np.ndarray, shaper) -> tuple[list, ShapedBudget]:
     retimer, _ = _retimer(cell, mass)
-    shaped = ShapedBudget(retimer, shaper)
+    body = cell.plant.payload_body(Payload(mass))
+    shaped = ShapedBudget(retimer, shaper, ShearProfile.on_path(cell.plant, cell.meander.path, body, 200))
     state, pieces = shaped.start(), []
     for f in fractions:
         step = shaped.step(state, float(f))
@@ -220,10 +221,9 @@ def _shaped_run(cell: Cell, mass: float, fractions: np.ndarray, shaper) -> tuple
 
 def test_the_shaped_motion_is_the_raw_one_delayed_and_averaged(cell: Cell) -> None:
     mass, f = 4.89, 0.9
-    retimer, _ = _retimer(cell, mass)
-    raw = retimer.run(np.full(retimer.n_segments, f))
     shaper = zv_shaper(2 * np.pi * 14.4, 0.113)
-    pieces, _ = _shaped_run(cell, mass, np.full(retimer.n_segments, f), shaper)
+    pieces, shaped = _shaped_run(cell, mass, np.full(9, f), shaper)
+    raw = shaped.retimer.run(np.full(shaped.n_segments, f))  # the raw motion under the shaped run's weights
     knots = raw.s_grid[raw.knot_index]
     for k, piece in enumerate(pieces):  # segment k runs from knot k to knot k+1, continuous in sdot
         assert piece.s_grid[0] == knots[k] and piece.s_grid[-1] == knots[k + 1]
@@ -240,9 +240,48 @@ def test_the_shaped_motion_is_the_raw_one_delayed_and_averaged(cell: Cell) -> No
         np.testing.assert_allclose(q, piece.path.evaluate(expected)[0], atol=2e-3)
         t += piece.duration
     peak = max(_dense_shear(cell, p, mass)[1].max() for p in pieces)
-    # on the rigid strut the shaped motion exceeds its budget by 7.5 % (measured: the path coefficients and
-    # sdot change over the shaper's 35 ms; the policy learns the margin), never by 10 %
-    assert f * LIMIT < peak <= 1.10 * f * LIMIT
+    assert peak <= f * LIMIT + 0.05  # the weighted budgets (shaped_weights) hold for the shaped motion, 1 kHz Pinocchio
+
+
+@pytest.mark.parametrize("mass", [2.5, 4.89])
+def test_the_shaped_motion_keeps_its_budget_on_the_rigid_strut_recomputed_at_1khz(cell: Cell, mass: float) -> None:
+    """Unweighted, the range-shaped motion at budget 1 exceeds the limit on the rigid strut by 6-17 %; with
+    :func:`shaped_weights` the full budget holds, recomputed with Pinocchio at 1 kHz (an independent
+    evaluation of the strut wrench, not the interpolated profile), at a cost of at most 6 % in time over
+    the oracle; switching budgets stays within 0.5 % of the limit; the predicted peaks are the recomputed ones."""
+    tr, body = cell.meander, cell.plant.payload_body(Payload(mass))
+    retimer, _ = _retimer(cell, mass)
+    fine = ShearProfile.on_path(cell.plant, tr.path, body, 200)
+    shaper = range_shaper(2 * np.pi * 14.4 * np.sqrt(0.3), 2 * np.pi * 14.4 * np.sqrt(3.0), 0.113, 3)
+    unweighted = retimer.run(np.ones(retimer.n_segments))
+    law = TimeLaw(unweighted.s_grid, unweighted.x_grid)
+    t = np.arange(0.0, law.duration + shaper.duration, 1e-3)
+    s, sdot = shaped_law(law, shaper, t)
+    assert fine.interval_peaks(s, sdot**2).max() > 1.05 * LIMIT  # the problem the weights solve
+    oracle, _ = oracle_trajectory(cell.plant, tr, body, LIMIT)
+    for fractions in (np.ones(9), np.array([1.0, 0.8, 1.0, 0.9, 1.0, 0.8, 0.8, 1.0, 0.9])):
+        pieces, shaped = _shaped_run(cell, mass, fractions, shaper)
+        dense = [_dense_shear(cell, p, mass)[1].max() for p in pieces]
+        # a switch down from a larger budget brakes under the full one; shaped, that exceeds it by < 0.5 %
+        assert max(dense) <= 1.005 * LIMIT, (fractions, dense)
+        if fractions.min() == 1.0:
+            assert max(dense) <= 0.99 * LIMIT + 0.05  # the planned 1 % margin, within the 1 kHz sampling
+            assert sum(p.duration for p in pieces) <= 1.06 * oracle.duration
+        steps, state = [], shaped.start()
+        for f in fractions:
+            steps.append(shaped.step(state, float(f)))
+            state = steps[-1].after
+        np.testing.assert_allclose([st.planned_peak_n for st in steps], dense, atol=0.15)
+
+
+def test_the_shear_profile_interpolates_the_exact_coefficients(cell: Cell) -> None:
+    """Between the points of a fine profile its coefficients are the exact ones of a grid through those
+    positions (three batched strut wrenches) to 1e-3 of their range."""
+    tr, body = cell.meander, cell.plant.payload_body(Payload(4.0))
+    fine = ShearProfile.on_path(cell.plant, tr.path, body, 200)
+    exact = ShearConstraint.on_grid(cell.plant, path_grid(tr.path, 7), body)  # other positions than the fine grid
+    for got, want in zip(fine.coefficients(path_grid(tr.path, 7).s), (exact.a, exact.b, exact.c)):
+        np.testing.assert_allclose(got, want, atol=1e-3 * np.abs(want).max())
 
 
 def test_shaping_keeps_the_object_on_the_nominal_fmu_where_the_same_budget_unshaped_loses_it(

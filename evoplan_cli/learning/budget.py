@@ -17,7 +17,8 @@ preview at once, and it reads only what the controller may read:
    the lateral mode of the nominal cup (the recipe's FMU parameters, not the plant's true ones) for the
    identified mass (:class:`~evoplan_cli.timing.budget.ShapedBudget`): the cup is barely excited, so a
    budget near 1 holds on the compliant cup too, and the policy learns the residual margin for the
-   stiffness it is not told (the shaped motion itself exceeds the rigid budget by up to ~8 %).
+   stiffness it is not told. The shaped motion is re-timed against its own rigid shear on the identified
+   load, so a budget holds on the rigid strut too.
 3. Observation (:data:`plan_names`): the paper's 24 sensor features, then the identified mass (kg), the
    peak |F_x|, |F_y| the sensor measured during the last segment and the peak the plan predicted for
    it (N; their ratio is the cup's overshoot), and two blocks of one value per action: the time cost
@@ -45,12 +46,13 @@ from evoplan_cli.timing.budget import BudgetRetimer, ShapedBudget, ShapedState, 
 from evoplan_cli.timing.parameterize import Trajectory, path_grid
 from evoplan_cli.timing.retime import Segment
 from evoplan_cli.timing.shaping import Shaper, range_shaper, zv_shaper
-from evoplan_cli.timing.shear import ShearConstraint
+from evoplan_cli.timing.shear import ShearConstraint, ShearProfile
 from evoplan_cli.timing.transfer import Transfer
 
 MIN_SHAPED_MASS_KG = 0.1  # below it the shaper is tuned for this mass (a light object barely loads the cup)
 RANGE_SHAPERS = 3  # ZV shapers of ``range``: both ends and the middle (geometric) of the stiffness range
 PLAN_BLOCKS = 2  # blocks of one value per action: time cost, predicted peak shear
+SHAPED_CHECK_PER_SEGMENT = 200  # grid intervals per segment of the shaped motion's rigid-shear check
 PLAN_SCALARS = ("identified_mass_kg", "last_segment_measured_peak_n", "last_segment_planned_peak_n")
 
 
@@ -163,7 +165,9 @@ class ShearBudgetPlan:
             self.retimer = BudgetRetimer(self.transfer, self.shear, self.limit_n)
             shaper = self.shaping.shaper(self.identified.mass_kg)
             if shaper is not None:
-                self.shaped = ShapedBudget(self.retimer, shaper)
+                body = self.kinematics.payload_body(self.identified)
+                fine = ShearProfile.on_path(self.kinematics, self.transfer.path, body, SHAPED_CHECK_PER_SEGMENT)
+                self.shaped = ShapedBudget(self.retimer, shaper, fine)
                 self._state = self.shaped.start()
             return
         measured = float(np.abs(readings.measured_force[:, :2]).max()) if len(readings.force) else 0.0

@@ -25,7 +25,8 @@ import numpy as np
 import pinocchio as pin
 
 from evoplan_cli.plant import Plant, mount_motion, wrench_from_motion
-from evoplan_cli.timing.parameterize import PathGrid, Trajectory
+from evoplan_cli.timing.parameterize import PathGrid, Trajectory, path_grid
+from evoplan_cli.timing.path import JointPath
 from evoplan_cli.timing.reachability import IntervalRows
 from evoplan_cli.timing.retime import Segment
 
@@ -100,3 +101,39 @@ def force_limited_rows(
         np.hstack([-acceleration, -force_limit_n - shear.c]),
         np.hstack([acceleration, force_limit_n - shear.c]),
     )
+
+
+@dataclass(frozen=True)
+class ShearProfile:
+    """The shear coefficients of one payload on a fine grid ``s`` (N+1,) rad of a path, anywhere on the path
+    by linear interpolation between its points (for motions off the retimer's grid, e.g. a shaped one)."""
+
+    s: np.ndarray
+    shear: ShearConstraint
+
+    @classmethod
+    def on_path(cls, kinematics: Plant, path: JointPath, body: pin.Inertia, per_segment: int) -> "ShearProfile":
+        """The shear of ``body`` on ``path`` with ``per_segment`` grid intervals between knots."""
+        grid = path_grid(path, per_segment)
+        return cls(grid.s, ShearConstraint.on_grid(kinematics, grid, body))
+
+    def coefficients(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """a, b, c (n, 2) at the path positions ``s`` (n,) rad."""
+
+        def at(values: np.ndarray) -> np.ndarray:
+            return np.stack([np.interp(s, self.s, values[:, j]) for j in range(values.shape[1])], axis=1)
+
+        return at(self.shear.a), at(self.shear.b), at(self.shear.c)
+
+    def interval_peaks(self, s: np.ndarray, x: np.ndarray) -> np.ndarray:
+        """(n,) peak max(|F_x|, |F_y|) (N) on each interval of a motion through the points ``s`` (n+1,) rad
+        with x = sdot^2 ``x`` (n+1,) there, followed with constant sddot between them: at both ends of
+        the interval (one at rest, ds = 0: its static shear)."""
+        s, x = np.asarray(s, dtype=float), np.asarray(x, dtype=float)
+        a, b, c = self.coefficients(s)
+        ds = np.diff(s)
+        moving = ds > 1e-12
+        u = (np.where(moving, np.diff(x) / (2.0 * np.where(moving, ds, 1.0)), 0.0))[:, None]
+        begin = a[:-1] * u + b[:-1] * x[:-1, None] + c[:-1]
+        end = a[1:] * u + b[1:] * x[1:, None] + c[1:]
+        return np.maximum(np.abs(begin).max(axis=1), np.abs(end).max(axis=1))
