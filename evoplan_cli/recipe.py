@@ -487,8 +487,20 @@ class EvalSection(Section):
     """Processes (0: one per CPU core the command may use; in a sweep, the cores of the run's share)."""
     plant: PlantSection | None = None
     """The evaluation plant (null: the recipe's ``plant``, the one training uses)."""
+    both_plants: bool = False
+    """Also run the meander trials (and the case) on the training plant ``plant``, of the other kind than
+    ``eval.plant`` (rigid and FMU): summary.json ``plants`` has both, each against its own limit."""
+    methods: list[EvalMethod] | None = None
+    """The methods of the trials, each once (null: every method; a learned method runs with its model)."""
     weights: WeightsSection | None = None
     """The weights study (paper V-A) instead of the random trials."""
+
+    @field_validator("methods")
+    @classmethod
+    def _methods_once(cls, v: list[str] | None) -> list[str] | None:
+        if v is not None and (not v or len(set(v)) != len(v)):
+            raise ValueError("list each method once, at least one")
+        return v
 
 
 class Recipe(Section):
@@ -526,6 +538,9 @@ class Recipe(Section):
             raise ValueError("train.shaper: is tuned at the nominal cup of the FMU, needs plant.kind: fmu")
         if self.train.randomize is not None and self.plant.kind != "fmu":
             raise ValueError("train.randomize: draws FMU parameters, needs plant.kind: fmu")
+        evaluated = self.eval.plant or self.plant
+        if self.eval.both_plants and evaluated.kind == self.plant.kind:
+            raise ValueError(f"eval.both_plants: eval.plant and plant are both of kind '{self.plant.kind}'")
         return self
 
 

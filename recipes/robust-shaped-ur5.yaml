@@ -1,8 +1,10 @@
 # The robust learned method `shear-budget` with its motion input-shaped (train.shaper: range, tuned at the
 # nominal cup for the mass identified at rest), UR5, trained on the compliant FMU gripper with its
 # parameters randomized per episode; a shorter training than robust-ur5.yaml (2 shared cores); evaluated on
-# the rigid strut (the default) and, with
-# --set eval.plant.kind=fmu --set eval.plant.fmu=fmus/suction_gripper.fmu, on the nominal FMU.
+# the rigid strut (eval.plant) and on the nominal FMU (the training plant, eval.both_plants), each against
+# its own limit (oracle, oracle-compliant). The FMU alone: --set eval.plant.kind=fmu
+# --set eval.plant.fmu=fmus/suction_gripper.fmu --set eval.both_plants=false; a cup-stiffness setting of the
+# robustness sweep on top: --set eval.plant.parameters.stiffness_lateral=12000 (0.3 x; nominal 40000 N/m).
 robot: ur5
 seed: 0
 scene:
@@ -41,7 +43,10 @@ eval:
   case_mass_kg: 4.89
   bin_width_kg: 0.5
   workers: 0               # processes; 0 = one per CPU core
-  plant: {kind: pinocchio}  # the rigid strut; --set eval.plant.kind=fmu --set eval.plant.fmu=fmus/suction_gripper.fmu: the FMU
+  transfers: 0             # no held-out RRT transfers (not measured for this method yet)
+  plant: {kind: pinocchio}  # the rigid strut
+  both_plants: true         # and the training plant, the FMU (meander trials)
+  methods: [original, shear-budget, speed-adjust, oracle, oracle-compliant]
 plant:
   kind: fmu                  # training plant: the compliant suction cup (built from fmus/suction_gripper)
   fmu: fmus/suction_gripper.fmu

@@ -101,6 +101,7 @@ FIGURES = [
     "fig8_sensor_by_mass.png",
     "fig9_force_at_case.png",
     "transport_time_by_mass.png",
+    "plants_by_mass.png",
 ]
 
 
@@ -156,6 +157,7 @@ def _episodes() -> pd.DataFrame:
                     "dropped": bool(dropped[trial]),
                     "actions": actions[trial] if method == "proposed" else [],
                     "path_set": "meander",
+                    "plant": "rigid",
                     "reachable": method != "original" or violations[trial] == 0,
                 }
             )
@@ -164,7 +166,7 @@ def _episodes() -> pd.DataFrame:
 
 def test_summary_matches_hand_computation(tmp_path: Path) -> None:
     recipe = load_recipe(write_recipe(tmp_path, MEANDER + "eval: {trials: 4, bin_width_kg: 2.5}\n"))
-    summary = summarize(_episodes(), recipe, tmp_path, len(PAPER_ACTIONS))
+    summary = summarize(_episodes(), recipe, tmp_path, PAPER_ACTIONS)
     Summary.model_validate(summary)
     json.dumps(summary, allow_nan=False)  # valid JSON: no NaN anywhere
 
@@ -191,8 +193,8 @@ def test_summary_matches_hand_computation(tmp_path: Path) -> None:
     assert heavy["rates"] == pytest.approx([1 / 8, 2 / 8, 3 / 8, 2 / 8, 0, 0])
 
     low, high = summary["ratios"]
-    assert low["proposed_over_oracle"] == pytest.approx((1 + 3.1 / 3) / 2)
-    assert high["proposed_over_oracle"] == pytest.approx((3.6 / 3.3 + 3.9 / 3.5) / 2)
+    assert low["proposed_over_limit"] == pytest.approx((1 + 3.1 / 3) / 2)
+    assert high["proposed_over_limit"] == pytest.approx((3.6 / 3.3 + 3.9 / 3.5) / 2)
     assert high["proposed_over_speed_adjust"] == pytest.approx((3.6 / 3.8 + 3.9 / 4.2) / 2)
 
     claims = {c["id"]: c for c in summary["claims"]}
@@ -207,10 +209,8 @@ def test_summary_matches_hand_computation(tmp_path: Path) -> None:
     assert rise["measured"]["share_above_heavy"] == pytest.approx(0.875)
     light_claim = claims["proposed-light-matches-original"]  # 3.1 s vs 3.0 s: 3.3 % slower
     assert light_claim["passed"] is True and light_claim["measured"]["max_slowdown_pct"] == pytest.approx(100 / 30)
-    near = claims["proposed-near-oracle"]  # the heavy bin is 10.3 % slower than the oracle
-    assert near["passed"] is False and near["measured"]["worst_bin_ratio"] == pytest.approx(
-        high["proposed_over_oracle"]
-    )
+    near = claims["proposed-near-limit"]  # the heavy bin is 10.3 % slower than the oracle
+    assert near["passed"] is False and near["measured"]["worst_bin_ratio"] == pytest.approx(high["proposed_over_limit"])
     meander_claims = {k: c["passed"] for k, c in claims.items() if not k.startswith("heldout-")}
     assert meander_claims == claims_from_episodes(_episodes(), recipe)  # the helper
     assert all(c["passed"] is None for k, c in claims.items() if k.startswith("heldout-"))  # no held-out rows
@@ -220,9 +220,9 @@ def test_summary_matches_hand_computation(tmp_path: Path) -> None:
     original = meander["methods"]["original"]  # violating at 3 and 4 kg (where it cannot reach), dropped at 4 kg
     assert original["violating"]["count"] == 2 and original["drops"]["count"] == 1 and original["runs"] == 4
     assert (original["violating_reachable"]["runs"], original["violating_unreachable"]["count"]) == (2, 2)
-    assert original["time_over_oracle"] == pytest.approx((1 + 1 + 3 / 3.3) / 3)  # the dropped run left out
+    assert original["time_over_limit"] == pytest.approx((1 + 1 + 3 / 3.3) / 3)  # the dropped run left out
     light_bin, heavy_bin = (b["methods"]["proposed"] for b in meander["by_mass"])
-    assert heavy_bin["time_over_oracle"] == pytest.approx(high["proposed_over_oracle"])
+    assert heavy_bin["time_over_limit"] == pytest.approx(high["proposed_over_limit"])
     assert light_bin["violating"] == {
         "count": 0,
         "runs": 2,
@@ -235,12 +235,45 @@ def test_summary_matches_hand_computation(tmp_path: Path) -> None:
     assert len(heldout) == 3 and all(c["passed"] is None for c in heldout)
 
 
+def test_on_the_fmu_the_limit_is_oracle_compliant_and_plants_has_every_plant(tmp_path: Path) -> None:
+    """The same hand-made episodes with ``oracle`` renamed ``oracle-compliant`` on the FMU: every ratio is
+    over it (the figures of the rigid summary's oracle); with ``eval.both_plants`` the rigid copy of the
+    episodes is ``plants.rigid``, against ``oracle``, and leaves the evaluation plant's figures alone."""
+    fmu = "eval: {trials: 4, bin_width_kg: 2.5, plant: {kind: fmu, fmu: x.fmu}}\n"
+    recipe = load_recipe(write_recipe(tmp_path, MEANDER + fmu))
+    rigid = summarize(
+        _episodes(),
+        load_recipe(write_recipe(tmp_path, MEANDER + "eval: {trials: 4, bin_width_kg: 2.5}\n")),
+        tmp_path,
+        PAPER_ACTIONS,
+    )
+    on_fmu = _episodes().assign(plant="fmu").replace({"method": {"oracle": "oracle-compliant"}})
+    summary = summarize(on_fmu, recipe, tmp_path, PAPER_ACTIONS)
+    assert (summary["plant"], summary["limit"], list(summary["plants"])) == ("fmu", "oracle-compliant", ["fmu"])
+    assert (
+        summary["ratios"] == rigid["ratios"] and summary["plants"]["fmu"]["meander"] == summary["path_sets"]["meander"]
+    )
+    assert (
+        summary["plants"]["fmu"]["parameters"] == {} and summary["path_sets"]["meander"]["limit"] == "oracle-compliant"
+    )
+    claims = {c["id"]: c for c in summary["claims"]}
+    assert (
+        claims["proposed-near-limit"]["measured"]
+        == {c["id"]: c for c in rigid["claims"]}["proposed-near-limit"]["measured"]
+    )
+    both = load_recipe(write_recipe(tmp_path, MEANDER + fmu.replace("}}", "}, both_plants: true}")))
+    together = summarize(pd.concat([on_fmu, _episodes()]), both, tmp_path, PAPER_ACTIONS)
+    assert list(together["plants"]) == ["fmu", "rigid"] and together["plants"]["rigid"]["limit"] == "oracle"
+    assert together["plants"]["rigid"]["meander"] == rigid["path_sets"]["meander"]
+    assert {k: v for k, v in together.items() if k != "plants"} == {k: v for k, v in summary.items() if k != "plants"}
+
+
 def test_claims_fail_when_the_policy_misbehaves(tmp_path: Path) -> None:
     recipe = load_recipe(write_recipe(tmp_path, MEANDER + "eval: {trials: 4, bin_width_kg: 2.5}\n"))
     episodes = _episodes()
     case = (episodes.method == "proposed") & episodes.case
     episodes.loc[case, ["peak_fy_n", "executed_time_s", "dropped"]] = [26.0, 1.1, True]
-    claims = {c["id"]: c["passed"] for c in summarize(episodes, recipe, tmp_path, len(PAPER_ACTIONS))["claims"]}
+    claims = {c["id"]: c["passed"] for c in summarize(episodes, recipe, tmp_path, PAPER_ACTIONS)["claims"]}
     assert claims["proposed-within-limit-at-case"] is False
     assert claims["proposed-faster-than-speed-adjust-at-case"] is False  # 1.1 s, but dropped
     assert claims["proposed-no-drops"] is True  # the case is not one of the trials
@@ -256,10 +289,10 @@ CLAIM_METHODS = {
     "proposed-no-drops": {"proposed"},
     "reducing-actions-rise-with-mass": {"proposed"},
     "proposed-light-matches-original": {"proposed", "original"},
-    "proposed-near-oracle": {"proposed", "oracle"},
+    "proposed-near-limit": {"proposed", "oracle"},
     "heldout-proposed-no-drops": {"proposed"},  # null without held-out transfers, present with proposed
     "heldout-proposed-safe-where-reachable": {"proposed"},
-    "heldout-proposed-near-oracle": {"proposed"},
+    "heldout-proposed-near-limit": {"proposed"},
 }
 
 
@@ -278,8 +311,8 @@ def test_a_summary_of_some_methods_is_the_full_one_restricted_to_them(tmp_path: 
     their methods."""
     recipe = load_recipe(write_recipe(tmp_path, MEANDER + "eval: {trials: 4, bin_width_kg: 2.5}\n"))
     episodes = _episodes()
-    full = summarize(episodes, recipe, tmp_path, len(PAPER_ACTIONS))
-    part = summarize(episodes[episodes.method.isin(methods)], recipe, tmp_path, len(PAPER_ACTIONS))
+    full = summarize(episodes, recipe, tmp_path, PAPER_ACTIONS)
+    part = summarize(episodes[episodes.method.isin(methods)], recipe, tmp_path, PAPER_ACTIONS)
     Summary.model_validate(part)
     json.dumps(part, allow_nan=False)
     assert part["methods"] == {m: full["methods"][m] for m in methods}
@@ -287,7 +320,7 @@ def test_a_summary_of_some_methods_is_the_full_one_restricted_to_them(tmp_path: 
     expected = [c for c in full["claims"] if CLAIM_METHODS[c["id"]] <= set(methods)]
     assert part["claims"] == expected
     for ours, theirs in zip(part["ratios"], full["ratios"]):
-        for ratio, other in (("proposed_over_oracle", "oracle"), ("proposed_over_speed_adjust", "speed-adjust")):
+        for ratio, other in (("proposed_over_limit", "oracle"), ("proposed_over_speed_adjust", "speed-adjust")):
             wanted = theirs[ratio] if {"proposed", other} <= set(methods) else None
             assert ours[ratio] == wanted
     if "proposed" not in methods:
@@ -309,7 +342,7 @@ def test_a_summary_of_schema_version_1_is_one_line_naming_the_file(tmp_path: Pat
     """Version 1 called the case ``case_4_89kg`` (one entry per method with its mass): readers refuse
     it with the version, not a KeyError."""
     recipe = load_recipe(write_recipe(tmp_path, MEANDER + "eval: {trials: 4, bin_width_kg: 2.5}\n"))
-    summary = summarize(_episodes(), recipe, tmp_path, len(PAPER_ACTIONS))
+    summary = summarize(_episodes(), recipe, tmp_path, PAPER_ACTIONS)
     case = summary.pop("case")
     old = summary | {
         "schema_version": 1,
@@ -317,7 +350,7 @@ def test_a_summary_of_schema_version_1_is_one_line_naming_the_file(tmp_path: Pat
     }
     (tmp_path / "eval").mkdir()
     (tmp_path / "eval" / "summary.json").write_text(json.dumps(old))
-    with pytest.raises(InputError, match=r"summary.json: .*schema version 1, this code reads version 3"):
+    with pytest.raises(InputError, match=r"summary.json: .*schema version 1, this code reads version 4"):
         read_summary(tmp_path / "eval")
     result = evoplan("report", str(tmp_path))  # an evaluation folder of an older evoplan: no manifest either
     assert result.returncode == 2 and len(result.stderr.strip().splitlines()) == 1, result.stderr
@@ -457,7 +490,7 @@ def claims_from_episodes(episodes: pd.DataFrame, recipe) -> dict[str, bool | Non
         "proposed-light-matches-original": None
         if not light.any()
         else bool(completed[light].all() and slowdown[light & completed].max() <= LIGHT_TOLERANCE),
-        "proposed-near-oracle": None if bin_ratios.empty else bool(bin_ratios.max() <= 1 + ORACLE_TOLERANCE and safe),
+        "proposed-near-limit": None if bin_ratios.empty else bool(bin_ratios.max() <= 1 + ORACLE_TOLERANCE and safe),
     }
 
 
@@ -507,7 +540,7 @@ def test_path_sets_are_the_episodes_recomputed(run: tuple[Path, Path]) -> None:
                 ratio = (done.executed_time_s.to_numpy() / reference.executed_time_s.to_numpy())[
                     ~reference.dropped.to_numpy()
                 ]
-                assert st["time_over_oracle"] == (pytest.approx(ratio.mean()) if len(ratio) else None)
+                assert st["time_over_limit"] == (pytest.approx(ratio.mean()) if len(ratio) else None)
     # the reach column: the known-mass override against each method's strongest scale
     assert (episodes.reachable == (episodes.override_needed >= episodes.strongest_scale)).all()
     assert set(episodes.strongest_scale[episodes.method == "proposed"]) == {0.5}

@@ -18,7 +18,6 @@ import pandas as pd
 
 from evoplan_cli.evaluation.runner import METHODS
 from evoplan_cli.evaluation.summary import bin_index
-from evoplan_cli.timing.actions import PAPER_ACTIONS
 
 STYLE = {  # colour and marker per method, the same in every figure
     "original": ("tab:red", "o"),
@@ -29,6 +28,7 @@ STYLE = {  # colour and marker per method, the same in every figure
     "identify-oracle": ("tab:purple", "x"),
     "oracle-compliant": ("tab:gray", "P"),
     "jerk-limited": ("tab:orange", "*"),
+    "shear-budget": ("tab:cyan", "h"),
 }
 DPI = 120
 
@@ -54,24 +54,30 @@ def _limit_lines(axis: plt.Axes, violation_n: float, drop_n: float, symmetric: b
 
 
 def action_rates_figure(summary: dict, path: Path) -> Path:
-    """Paper Fig. 7: share of each action (acceleration reduction 0..50 %) per mass bin, stacked."""
-    bins, actions = summary["action_rate_by_mass"], PAPER_ACTIONS
+    """Paper Fig. 7: share of each action of the learned method (acceleration reduction 0..50 %, or shear
+    budget) per mass bin, stacked."""
+    bins, names = summary["action_rate_by_mass"], summary["action_labels"]
     labels = [f"{b['mass_lo_kg']:.1f}–{b['mass_hi_kg']:.1f}\nn={b['episodes']}" for b in bins]
-    rates = np.array([b["rates"] or [0.0] * len(actions) for b in bins])
-    reducing = plt.get_cmap("YlOrRd")(np.linspace(0.25, 1.0, len(actions) - 1))  # darker = stronger reduction
+    rates = np.array([b["rates"] or [0.0] * len(names) for b in bins])
+    reducing = plt.get_cmap("YlOrRd")(np.linspace(0.25, 1.0, len(names) - 1))  # darker = stronger reduction
     colours = [(0.82, 0.82, 0.82, 1.0), *reducing]  # grey: the original acceleration
     figure, axis = plt.subplots(figsize=(8, 4.2))
     bottom = np.zeros(len(bins))
-    for k in range(len(actions)):
-        axis.bar(labels, 100 * rates[:, k], bottom=bottom, color=colours[k], label=actions.label(k))
+    for k, name in enumerate(names):
+        axis.bar(labels, 100 * rates[:, k], bottom=bottom, color=colours[k], label=name)
         bottom += 100 * rates[:, k]
     axis.set(
         xlabel="object mass (kg), n = episodes",
         ylabel="share of waypoints (%)",
         ylim=(0, 100),
-        title="Selected action rate by mass, proposed (paper Fig. 7)",
+        title=f"Selected action rate by mass, {summary['learned']} (paper Fig. 7)",
     )
-    axis.legend(title="acceleration", bbox_to_anchor=(1.01, 1), loc="upper left", fontsize=9)
+    axis.legend(
+        title="acceleration" if summary["learned"] == "proposed" else "shear budget",
+        bbox_to_anchor=(1.01, 1),
+        loc="upper left",
+        fontsize=9,
+    )
     axis.tick_params(axis="x", labelsize=8)
     return _save(figure, path)
 
@@ -88,7 +94,7 @@ def sensor_by_mass_figure(episodes: pd.DataFrame, summary: dict, edges: np.ndarr
     ]
     figure, axes = plt.subplots(2, 2, figsize=(10, 6.5), sharex=True)
     for axis, (column, label) in zip(axes.flat, panels):
-        for method in ("original", "proposed"):
+        for method in ("original", summary["learned"]):
             mean = trials[trials.method == method].groupby("bin")[column].mean()
             colour, marker = STYLE[method]
             axis.plot(centre[mean.index], mean.to_numpy(), color=colour, marker=marker, label=method)
@@ -108,7 +114,7 @@ def force_at_case_figure(episodes: pd.DataFrame, ticks: pd.DataFrame, summary: d
     """Paper Fig. 9: strut shear F_x, F_y over time at the case mass for original, proposed, speed-adjust."""
     case = episodes[episodes.case].set_index("method")
     figure, axes = plt.subplots(2, 1, figsize=(9, 6.5), sharex=True)
-    for method in ("original", "proposed", "speed-adjust"):
+    for method in [m for m in ("original", summary["learned"], "speed-adjust") if m in case.index]:
         row = case.loc[method]
         force = np.vstack(ticks.force[ticks.episode_index == row.episode_index].to_numpy())
         t = ticks.timestamp[ticks.episode_index == row.episode_index].to_numpy()
@@ -155,6 +161,36 @@ def transport_time_figure(episodes: pd.DataFrame, summary: dict, path: Path) -> 
     )
     axis.grid(alpha=0.3)
     axis.legend(fontsize=8, bbox_to_anchor=(1.01, 1), loc="upper left")
+    return _save(figure, path)
+
+
+def plants_figure(episodes: pd.DataFrame, summary: dict, path: Path) -> Path:
+    """Per plant of ``summary['plants']`` (a column each): transport time and peak shear max(|F_x|, |F_y|)
+    against mass on the meander trials, every method; the plant's limit (its ``limit`` method) as a thick
+    black curve; a drop hollow at the time and peak it happened."""
+    plants = list(summary["plants"])
+    figure, axes = plt.subplots(2, len(plants), figsize=(7 * len(plants), 8), sharex=True, squeeze=False)
+    trials = episodes[~episodes.case]
+    for column, plant in enumerate(plants):
+        limit = summary["plants"][plant]["limit"]
+        runs = trials[trials.plant == plant].assign(peak=lambda d: np.maximum(d.peak_fx_n, d.peak_fy_n))
+        for method in [m for m in METHODS if m in set(runs.method)]:
+            mine = runs[runs.method == method].sort_values("mass_kg")
+            colour, marker = STYLE[method]
+            wide = {"color": "black", "lw": 2.5, "zorder": 3} if method == limit else {"color": colour, "lw": 0.8}
+            name = f"{method} (the limit)" if method == limit else method
+            done, dropped = mine[~mine.dropped], mine[mine.dropped]
+            for axis, value in zip(axes[:, column], ("executed_time_s", "peak")):
+                axis.plot(done.mass_kg, done[value], marker=marker, ms=4, label=name, **wide)
+                if len(dropped):
+                    axis.scatter(dropped.mass_kg, dropped[value], facecolors="none", edgecolors=colour, s=40)
+        _limit_lines(axes[1, column], summary["violation_n"], summary["drop_n"], symmetric=False)
+        axes[0, column].set(title=f"{plant} plant (limit: {limit})", ylabel="transport time (s)")
+        axes[1, column].set(xlabel="object mass (kg)", ylabel="peak shear max(|F_x|, |F_y|) (N)")
+        for axis in axes[:, column]:
+            axis.grid(alpha=0.3)
+    axes[0, -1].legend(fontsize=7, bbox_to_anchor=(1.01, 1), loc="upper left")
+    figure.suptitle("Time and peak shear against mass per plant (hollow: dropped, at the drop)")
     return _save(figure, path)
 
 

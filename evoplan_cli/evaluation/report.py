@@ -19,6 +19,7 @@ from evoplan_cli.evaluation.figures import (
     action_rates_figure,
     force_at_case_figure,
     gap_figure,
+    plants_figure,
     sensor_by_mass_figure,
     transport_time_figure,
     weights_figure,
@@ -26,13 +27,13 @@ from evoplan_cli.evaluation.figures import (
 from evoplan_cli.evaluation.runner import METHODS
 from evoplan_cli.evaluation.summary import HELDOUT, MEANDER, SUMMARY_FILE, rate_text, read_summary, summary_bins
 from evoplan_cli.evaluation.transfer_study import STUDY_FILE, read_study
-from evoplan_cli.timing.actions import PAPER_ACTIONS
 
 FIGURES = {  # file name -> caption
     "fig7_action_rate_by_mass.png": "Selected action rate by mass (paper Fig. 7)",
     "fig8_sensor_by_mass.png": "Mean peak acceleration and force by mass, original vs proposed (paper Fig. 8)",
     "fig9_force_at_case.png": "Strut force over time at the case mass (paper Fig. 9)",
     "transport_time_by_mass.png": "Transport time by mass, every method",
+    "plants_by_mass.png": "Time and peak shear against mass per plant, with the plant's limit",
 }
 
 
@@ -88,14 +89,14 @@ def _share(x: float | None) -> str:
 
 
 def path_set_table(path_set: dict, methods: list[str]) -> str:
-    """Every method per mass bin (and over all masses) on one path set: time over the oracle's, violating
-    runs and drops with 95 % Wilson intervals, violating runs where the method can and cannot reach the
+    """Every method per mass bin (and over all masses) on one path set: time over the plant's limit's,
+    violating runs and drops with 95 % Wilson intervals, violating runs where the method can and cannot reach the
     limit, and (proposed) its share of strongest actions where it cannot."""
     header = [
         "mass (kg)",
         "method",
         "runs",
-        "T / oracle",
+        f"T / {path_set['limit']}",
         "violating runs",
         "drops",
         "violating, reachable",
@@ -108,7 +109,7 @@ def path_set_table(path_set: dict, methods: list[str]) -> str:
             label,
             m,
             st["runs"],
-            st["time_over_oracle"],
+            st["time_over_limit"],
             rate_text(st["violating"]),
             rate_text(st["drops"]),
             rate_text(st["violating_reachable"]),
@@ -133,9 +134,21 @@ def path_sets_text(summary: dict, methods: list[str]) -> str:
     return "\n\n".join(parts)
 
 
+def plants_text(summary: dict, methods: list[str]) -> str:
+    """One table per plant the trials ran on (its limit, the FMU parameters the recipe set)."""
+    parts = []
+    for name, plant in summary["plants"].items():
+        set_ = ", ".join(f"{k} = {v:g}" for k, v in plant["parameters"].items()) or "none"
+        parts.append(
+            f"### The {name} plant (limit `{plant['limit']}`; parameters set: {set_})\n\n"
+            f"{path_set_table(plant['meander'], methods)}"
+        )
+    return "\n\n".join(parts)
+
+
 def report_text(summary: dict, figures: dict[str, str]) -> str:
     """The report as Markdown; ``figures`` maps captions to paths relative to the report."""
-    s, actions = summary, PAPER_ACTIONS
+    s, labels = summary, summary["action_labels"]
     case_mass = s["case"]["mass_kg"]
     methods = [m for m in METHODS if m in s["methods"]]
     claims = _table(
@@ -183,19 +196,19 @@ def report_text(summary: dict, figures: dict[str, str]) -> str:
         ],
     )
     actions = _table(
-        ["mass (kg)", "episodes", *map(actions.label, range(len(actions)))],
+        ["mass (kg)", "episodes", *labels],
         [
             [
                 _bin(b),
                 b["episodes"],
-                *([f"{100 * r:.0f} %" for r in b["rates"]] if b["rates"] else [None] * len(actions)),
+                *([f"{100 * r:.0f} %" for r in b["rates"]] if b["rates"] else [None] * len(labels)),
             ]
             for b in s["action_rate_by_mass"]
         ],
     )
     ratios = _table(
-        ["mass (kg)", "episodes", "proposed / oracle", "proposed / speed-adjust"],
-        [[_bin(b), b["episodes"], b["proposed_over_oracle"], b["proposed_over_speed_adjust"]] for b in s["ratios"]],
+        ["mass (kg)", "episodes", f"proposed / {s['limit']}", "proposed / speed-adjust"],
+        [[_bin(b), b["episodes"], b["proposed_over_limit"], b["proposed_over_speed_adjust"]] for b in s["ratios"]],
     )
     passed = sum(c["passed"] is True for c in s["claims"])
     pictures = "\n\n".join(f"![{caption}]({path})\n\n*{caption}.*" for caption, path in figures.items())
@@ -218,7 +231,7 @@ original timing takes {s["planned_time_s"]:.3f} s. Times are transport times of 
 
 {case}
 
-## Actions of the proposed method by mass (Fig. 7)
+## Actions of {s["learned"]} by mass (Fig. 7)
 
 {actions}
 
@@ -229,8 +242,9 @@ original timing takes {s["planned_time_s"]:.3f} s. Times are transport times of 
 ## Path sets: the meander and the held-out transfers
 
 Held-out transfers are RRT paths of their own seed stream, none in a training pool of the model
-(waypoint hashes), each run with every trial's mass. Per 0.5 kg bin: T / oracle is the mean over the
-completed runs of the time over the oracle's on the same path and mass (the plant's limit); rates are
+(waypoint hashes), each run with every trial's mass. Per 0.5 kg bin: T / limit is the mean over the
+completed runs of the time over the plant's limit on the same path and mass (`{s["limit"]}` on the
+{s["plant"]} plant); rates are
 k/n runs with their 95 % Wilson interval. A run is *reachable* where the method's strongest uniform
 acceleration scale (proposed: its largest reduction; original: none; the others: any override) meets
 the limit at the known mass (the override `speed-adjust` needs); where it is not, no action of the
@@ -238,6 +252,10 @@ method could have prevented a violation, and the last column says how often `pro
 strongest action there.
 
 {path_sets_text(s, methods)}
+
+## Per plant: the meander trials against each plant's limit
+
+{plants_text(s, methods)}
 
 ## Figures
 
@@ -426,7 +444,8 @@ def run_report(run_dir: Path) -> Path:
         return run_study_report(run_dir, folder)
     summary = read_summary(folder)
     episodes = read_table(folder / "episodes.parquet").to_pandas()
-    episodes = episodes[episodes.path_set == MEANDER]  # the paper's figures are the meander's
+    meander = episodes[episodes.path_set == MEANDER]
+    episodes = meander[meander.plant == summary["plant"]]  # the paper's figures: the meander, evaluation plant
     case_ids = episodes.episode_index[episodes.case].tolist()
     ticks = read_table(
         folder / "ticks.parquet",
@@ -440,6 +459,7 @@ def run_report(run_dir: Path) -> Path:
             sensor_by_mass_figure(episodes, summary, summary_bins(summary), staging / paths[1]),
             force_at_case_figure(episodes, ticks, summary, staging / paths[2]),
             transport_time_figure(episodes, summary, staging / paths[3]),
+            plants_figure(meander, summary, staging / paths[4]),
         ]
     figures = {FIGURES[p.name]: os.path.relpath(_final(p, staging, folder / "figures"), run_dir) for p in drawn}
     text = report_text(summary, figures).encode()

@@ -22,7 +22,9 @@ under the violation limit (``override_needed``, the bisection of
 :func:`~evoplan_cli.baselines.speed_adjust.speed_adjust`; NaN where none down to ``MIN_OVERRIDE`` does)
 is compared with each method's strongest uniform scale (:func:`strongest_scale`): ``reachable`` says
 whether the method's actions can meet the limit there at all (the ``speed-adjust`` method times the
-run with that same adjustment).
+run with that same adjustment). Reach is computed where the held-out claims need it or it costs nothing
+more: with held-out transfers, or ``speed-adjust`` among the methods; else its columns are null (the
+bisection executes the run a dozen times, a cost on the FMU).
 
 Episodes are independent and seeded, so they run in a process pool and are gathered in task order:
 the output does not depend on the number of workers.
@@ -43,6 +45,7 @@ from typing import get_args
 import numpy as np
 import pandas as pd
 import pyarrow as pa
+import pyarrow.compute as pc
 import torch
 
 from evoplan_cli.baselines.methods import baseline_timing
@@ -51,7 +54,7 @@ from evoplan_cli.baselines.speed_adjust import MIN_OVERRIDE, SpeedAdjustment, sp
 from evoplan_cli.cell import Cell, HeldOut, heldout_seed
 from evoplan_cli.data import atomic_write, write_meta, write_table
 from evoplan_cli.errors import InputError, RunFailure
-from evoplan_cli.evaluation.summary import HELDOUT, MEANDER, SUMMARY_FILE, summarize
+from evoplan_cli.evaluation.summary import HELDOUT, MEANDER, SUMMARY_FILE, evaluation_plants, plant_name, summarize
 from evoplan_cli.learning.policy import LearnedPolicy
 from evoplan_cli.learning.transfers import run_heldout
 from evoplan_cli.plant import FEATURE_NAMES, Payload
@@ -81,6 +84,7 @@ EVAL_EPISODES_SCHEMA = pa.schema(
         ("override", pa.float64()),  # speed-adjust acceleration override (NaN for other methods)
         ("identified_mass_kg", pa.float64()),  # identify-oracle's mass estimate (NaN for other methods)
         ("path_set", pa.string()),  # "meander" or "heldout" (the held-out RRT transfers)
+        ("plant", pa.string()),  # "rigid" or "fmu": the plant the episode ran on (summary.evaluation_plants)
         ("override_needed", pa.float64()),  # known-mass uniform override meeting the limit (NaN: none; module doc)
         ("strongest_scale", pa.float64()),  # the method's strongest uniform acceleration scale
         ("reachable", pa.bool_()),  # override_needed >= strongest_scale (null where reach was not computed)
@@ -179,6 +183,7 @@ class EpisodeRunner:
     ) -> None:
         self.cell = cell
         section = section if section is not None else cell.evaluation_plant
+        self.plant_name = plant_name(section)
         self.strut_plant = cell.strut_plant(section)
         self.cup = cell.cup_model(section)
         self.policies = {name: load_policy(folder) for name, folder in (models or {}).items()}
@@ -291,6 +296,7 @@ class EpisodeRunner:
             "override": found.get("override", float("nan")),
             "identified_mass_kg": found.get("identified_mass_kg", float("nan")),
             "path_set": run.path_set,
+            "plant": self.plant_name,
             "override_needed": float("nan"),
             "strongest_scale": self.strongest(method),
             "reachable": None,
@@ -343,6 +349,14 @@ def run_episodes(
     return list(rows), pa.concat_tables(ticks)
 
 
+def shifted(rows: list[dict], ticks: pa.Table, offset: int, **columns: object) -> tuple[list[dict], pa.Table]:
+    """Episodes of a further :func:`run_episodes` call numbered from ``offset`` on (rows and ticks), each
+    row with ``columns`` set."""
+    index = ticks.schema.get_field_index("episode_index")
+    ticks = ticks.set_column(index, "episode_index", pc.add(ticks["episode_index"], offset))
+    return [row | {"episode_index": row["episode_index"] + offset} | columns for row in rows], ticks
+
+
 def check_model(recipe: Recipe, model_dir: Path) -> LearnedPolicy:
     """The model must exist and observe what the recipe's executor gives it (same feature mask)."""
     policy = load_policy(model_dir)
@@ -382,13 +396,16 @@ def run_eval(
     cell: Cell,
     model_dir: Path,
     folder: Path,
-    methods: tuple[str, ...] = METHODS,
+    methods: tuple[str, ...] | None = None,
     models: dict[str, Path] | None = None,
 ) -> dict:
-    """Run ``methods`` on the meander and the held-out transfers and write the evaluation into ``folder``;
-    returns the summary (see :mod:`evoplan_cli.evaluation.summary`) with ``out``. ``models``: further
-    trained models (name -> run folder), each evaluated as a method of that name after ``methods``."""
+    """Run ``methods`` (default ``eval.methods``, else every method) on the meander and the held-out
+    transfers on the evaluation plant, and with ``eval.both_plants`` on the meander on the training plant
+    too, and write the evaluation into ``folder``; returns the summary (see
+    :mod:`evoplan_cli.evaluation.summary`) with ``out``. ``models``: further trained models (name -> run
+    folder), each evaluated as a method of that name after ``methods``."""
     recipe = cell.recipe
+    methods = tuple(recipe.eval.methods or METHODS) if methods is None else methods
     unknown = [m for m in methods if m not in METHODS]
     if not methods:
         raise InputError(f"--method: no method given (known: {', '.join(METHODS)})")
@@ -410,9 +427,14 @@ def run_eval(
     trials, heldout = eval_trials(recipe), heldout_set(cell, model_dir)
     runs = [Run(t) for t in trials] + [Run(t, tr) for tr in heldout.transfers for t in trials if not t.case]
     methods = (*methods, *models)
-    rows, ticks = run_episodes(cell, model_dir if uses_model else None, methods, runs, models=models)
-    n_actions = len(load_policy(model_dir).actions) if uses_model else len(cell.actions)
-    summary = summarize(pd.DataFrame(rows), recipe, model_dir, n_actions, learned)
+    model, reach = model_dir if uses_model else None, bool(heldout.transfers) or "speed-adjust" in methods
+    rows, ticks = run_episodes(cell, model, methods, runs, reach=reach, models=models)
+    for section in list(evaluation_plants(recipe).values())[1:]:  # the training plant: the meander trials
+        more, more_ticks = run_episodes(cell, model, methods, [Run(t) for t in trials], section, reach, models)
+        more, more_ticks = shifted(more, more_ticks, len(rows))
+        rows, ticks = rows + more, pa.concat_tables([ticks, more_ticks])
+    actions = load_policy(model_dir).actions if uses_model else cell.actions
+    summary = summarize(pd.DataFrame(rows), recipe, model_dir, actions, learned)
     write_evaluation(
         folder,
         recipe,

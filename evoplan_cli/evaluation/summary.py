@@ -1,4 +1,4 @@
-"""``summary.json``: the evaluation in numbers, a contract for scripts (schema version 3).
+"""``summary.json``: the evaluation in numbers, a contract for scripts (schema version 4).
 
 The pydantic models below are the schema (``Summary.model_json_schema()`` prints it as JSON Schema).
 Times in s, forces in N (strut shear in the sensor frame), masses in kg. A value that the trials give
@@ -7,6 +7,11 @@ no evidence for is ``null`` (never NaN).
 Top level, :class:`Summary`:
 
 - ``schema_version``, ``robot``, ``path`` ("meander"), ``recipe`` (file), ``model`` (run folder);
+  ``plant``: the evaluation plant (``eval.plant``), ``rigid`` or ``fmu``, whose episodes every field but
+  ``plants`` is about; ``limit``: that plant's limit, the method every time ratio is over (rigid:
+  ``oracle``; FMU: ``oracle-compliant``, the compliant cup's known-plant optimum); ``learned``: the
+  learned method the model is (``proposed`` or ``shear-budget``) and ``action_labels`` its actions (the
+  change of the acceleration, or of the shear budget, e.g. "−10 %");
   ``trials``: number of random trials; ``heldout_requested``: ``eval.transfers`` (``path_sets``
   says how many were planned); ``planned_time_s``: the original timing's duration;
   ``violation_n``, ``drop_n``: the force limits; ``mass_bin_kg``: width of the mass bins.
@@ -21,17 +26,23 @@ Top level, :class:`Summary`:
   last bin includes its upper edge): ``episodes``, ``decisions`` (waypoints), ``rates`` (share of
   actions 0..5 = reductions 0..50 %, summing to 1) of ``proposed``.
 - ``ratios``: [:class:`TimeRatios`] per bin: mean over the bin's trials of the per-trial time ratios
-  ``proposed_over_oracle`` and ``proposed_over_speed_adjust`` (trials where ``proposed`` completed).
+  ``proposed_over_limit`` and ``proposed_over_speed_adjust`` (trials where ``proposed`` completed).
 - ``path_sets``: {``meander`` | ``heldout``: :class:`PathSet`} every method on each path set (the
   meander's random trials; the held-out RRT transfers x the random trials' masses, absent with
   ``eval.transfers: 0``): ``transfers`` (paths), ``methods`` {method: :class:`PathSetStats`} over all
-  masses and ``by_mass`` [:class:`MassBin`] per bin: ``runs``, ``completed``, ``time_over_oracle``
-  (mean over the completed runs of T / T_oracle on the same path and trial: the plant's limit),
+  masses and ``by_mass`` [:class:`MassBin`] per bin: ``runs``, ``completed``, ``time_over_limit``
+  (mean over the completed runs of T / T_limit on the same path and trial, where the limit completed;
+  ``limit``: the limit's method),
   ``violating`` and ``drops`` (:class:`~evoplan_cli.evaluation.schema.Rate`: count, runs, rate and
   95 % Wilson interval), ``violating_reachable`` / ``violating_unreachable`` (the same, split by
   whether the method's strongest uniform scale can meet the limit, ``reachable`` in
   episodes.parquet), ``strongest_share_reachable`` / ``strongest_share_unreachable`` (``proposed``:
   share of its decisions at its strongest action; null for the other methods).
+- ``plants``: {``rigid`` | ``fmu``: :class:`PlantResult`} every plant the trials ran on: the evaluation
+  plant, and with ``eval.both_plants`` the training plant (meander trials only): its ``kind``, the FMU
+  ``parameters`` the recipe sets (e.g. a cup stiffness of a robustness sweep), its ``limit`` and the
+  :class:`PathSet` of its meander trials (per bin: time over its limit, violating runs and drops with
+  95 % Wilson intervals, every method).
 - The learned method of these ratios, rates and claims is ``proposed``, or ``shear-budget`` for a
   model of that kind (the field names keep ``proposed``).
 - ``claims``: [:class:`Claim`] the paper's claims (Section IV-B, on the meander), one beyond it, and
@@ -40,7 +51,9 @@ Top level, :class:`Summary`:
   2 kg, no held-out transfers); a claim about a method that was not evaluated
   (``run_eval(methods=...)``) is left out, its ratios are ``null``.
 
-Version 3 added ``path_sets`` and the held-out claims; version 2 named the case ``case``.
+Version 4 added ``plant``, ``limit``, ``learned``, ``action_labels``, ``plants`` and renamed ``time_over_oracle`` / ``proposed_over_oracle``
+to ``time_over_limit`` / ``proposed_over_limit`` (the plant's limit; the near-limit claims' ids followed);
+version 3 added ``path_sets`` and the held-out claims; version 2 named the case ``case``.
 """
 
 from __future__ import annotations
@@ -52,15 +65,38 @@ import numpy as np
 import pandas as pd
 
 from evoplan_cli.evaluation.schema import MethodStats, Number, Rate, Schema, method_stats, number, rate, read_contract
-from evoplan_cli.recipe import LimitsSection, Recipe
+from evoplan_cli.recipe import LimitsSection, PlantSection, Recipe
+from evoplan_cli.timing.actions import ActionSpace
 
-SCHEMA_VERSION = 3  # 2: ``case`` (with its mass) instead of ``case_4_89kg``; 3: ``path_sets``, held-out claims
+SCHEMA_VERSION = 4  # 2: ``case`` instead of ``case_4_89kg``; 3: ``path_sets``, held-out claims; 4: ``plants``
 SUMMARY_FILE = "summary.json"
 MEANDER, HELDOUT = "meander", "heldout"  # the path sets (``path_set`` in episodes.parquet)
 LIGHT_KG = 2.0  # paper: acceleration kept "until the weight ... is 2.0 kg"
 HEAVY_KG = 2.5  # paper: reduced "when the weight ... exceeds 2.5 kg"
 LIGHT_TOLERANCE = 0.05  # proposed within 5 % of original's time below LIGHT_KG
-ORACLE_TOLERANCE = 0.10  # beyond the paper: proposed within 10 % of the oracle at every mass bin
+ORACLE_TOLERANCE = 0.10  # beyond the paper: proposed within 10 % of the plant's limit at every mass bin
+RIGID, FMU = "rigid", "fmu"  # plant names (``plant`` in episodes.parquet)
+LIMITS = {"pinocchio": "oracle", "fmu": "oracle-compliant"}  # the limit method of each plant kind
+
+
+def plant_name(section: PlantSection) -> str:
+    """``rigid`` (the Pinocchio strut) or ``fmu``."""
+    return RIGID if section.kind == "pinocchio" else FMU
+
+
+def limit_method(section: PlantSection) -> str:
+    """The method whose time is the plant's limit (the known-plant optimum)."""
+    return LIMITS[section.kind]
+
+
+def evaluation_plants(recipe: Recipe) -> dict[str, PlantSection]:
+    """The plants of the trials by name: ``eval.plant`` (default ``plant``), then with ``eval.both_plants``
+    the training plant ``plant`` (of the other kind, checked by the recipe)."""
+    evaluated = recipe.eval.plant or recipe.plant
+    plants = {plant_name(evaluated): evaluated}
+    if recipe.eval.both_plants:
+        plants[plant_name(recipe.plant)] = recipe.plant
+    return plants
 
 
 class CaseResult(Schema):
@@ -88,7 +124,7 @@ class TimeRatios(Schema):
     mass_lo_kg: float
     mass_hi_kg: float
     episodes: int
-    proposed_over_oracle: Number
+    proposed_over_limit: Number
     proposed_over_speed_adjust: Number
 
 
@@ -103,7 +139,7 @@ class Claim(Schema):
 class PathSetStats(Schema):
     runs: int
     completed: int
-    time_over_oracle: Number
+    time_over_limit: Number
     violating: Rate
     drops: Rate
     violating_reachable: Rate
@@ -120,8 +156,16 @@ class MassBin(Schema):
 
 class PathSet(Schema):
     transfers: int
+    limit: str
     methods: dict[str, PathSetStats]
     by_mass: list[MassBin]
+
+
+class PlantResult(Schema):
+    kind: str
+    parameters: dict[str, float]
+    limit: str
+    meander: PathSet
 
 
 class Summary(Schema):
@@ -130,6 +174,10 @@ class Summary(Schema):
     path: str
     recipe: str
     model: str
+    plant: str
+    limit: str
+    learned: str
+    action_labels: list[str]
     trials: int
     heldout_requested: int
     planned_time_s: float
@@ -141,6 +189,7 @@ class Summary(Schema):
     action_rate_by_mass: list[ActionRates]
     ratios: list[TimeRatios]
     path_sets: dict[str, PathSet]
+    plants: dict[str, PlantResult]
     claims: list[Claim]
 
 
@@ -199,15 +248,17 @@ def paired(trials: pd.DataFrame, column: str) -> pd.DataFrame:
     return trials.pivot(index="trial", columns="method", values=column)
 
 
-def time_ratios(trials: pd.DataFrame, edges: np.ndarray, learned: str = "proposed") -> list[TimeRatios]:
-    """Per-trial learned/oracle and learned/speed-adjust time ratios (completed runs of ``learned``), per bin."""
+def time_ratios(
+    trials: pd.DataFrame, edges: np.ndarray, learned: str = "proposed", limit: str = "oracle"
+) -> list[TimeRatios]:
+    """Per-trial learned/limit and learned/speed-adjust time ratios (completed runs of ``learned``), per bin."""
     time, dropped, mass = paired(trials, "executed_time_s"), paired(trials, "dropped"), paired(trials, "mass_kg")
     missing = pd.Series(np.nan, index=time.index)  # a method that was not evaluated
     learned_time = time.get(learned, missing)
     ratio = pd.DataFrame(
         {
             "mass_kg": mass.max(axis=1),  # the trial's mass, the same for every method
-            "oracle": learned_time / time.get("oracle", missing),
+            "limit": learned_time / time.get(limit, missing),
             "speed_adjust": learned_time / time.get("speed-adjust", missing),
         }
     )[~dropped.get(learned, pd.Series(True, index=time.index)).astype(bool)]  # completed runs of the learned method
@@ -217,18 +268,18 @@ def time_ratios(trials: pd.DataFrame, edges: np.ndarray, learned: str = "propose
             mass_lo_kg=edges[b],
             mass_hi_kg=edges[b + 1],
             episodes=int((bins == b).sum()),
-            proposed_over_oracle=number(ratio.oracle[bins == b].mean()),
+            proposed_over_limit=number(ratio.limit[bins == b].mean()),
             proposed_over_speed_adjust=number(ratio.speed_adjust[bins == b].mean()),
         )
         for b in range(len(edges) - 1)
     ]
 
 
-def oracle_ratio(runs: pd.DataFrame) -> pd.Series:
-    """Per row: executed time over the ``oracle``'s on the same path and trial (NaN where either dropped,
-    or no oracle ran)."""
-    oracle = runs[runs.method == "oracle"].set_index(["path", "trial"])
-    reference = oracle.executed_time_s.where(~oracle.dropped.astype(bool))
+def limit_ratio(runs: pd.DataFrame, limit: str) -> pd.Series:
+    """Per row: executed time over the ``limit`` method's on the same path and trial (NaN where either
+    dropped, or the limit did not run)."""
+    reference_runs = runs[runs.method == limit].set_index(["path", "trial"])
+    reference = reference_runs.executed_time_s.where(~reference_runs.dropped.astype(bool))
     keys = pd.MultiIndex.from_frame(runs[["path", "trial"]])
     ratio = runs.executed_time_s.to_numpy() / reference.reindex(keys).to_numpy(dtype=float)
     return pd.Series(np.where(runs.dropped.astype(bool), np.nan, ratio), index=runs.index)
@@ -241,14 +292,14 @@ def strongest_share(proposed: pd.DataFrame, n_actions: int) -> Number:
 
 
 def path_set_stats(runs: pd.DataFrame, ratio: pd.Series, n_actions: int, method: str) -> PathSetStats:
-    """One method over some runs of a path set; ``ratio``: their :func:`oracle_ratio`."""
+    """One method over some runs of a path set; ``ratio``: their :func:`limit_ratio`."""
     violating, reach = runs.violations > 0, runs.reachable
     can, cannot = reach.eq(True), reach.eq(False)
     share = (lambda rows: strongest_share(rows, n_actions)) if method == "proposed" else (lambda rows: None)
     return PathSetStats(
         runs=len(runs),
         completed=int((~runs.dropped.astype(bool)).sum()),
-        time_over_oracle=number(ratio.mean()) if ratio.notna().any() else None,
+        time_over_limit=number(ratio.mean()) if ratio.notna().any() else None,
         violating=rate(violating),
         drops=rate(runs.dropped),
         violating_reachable=rate(violating[can]),
@@ -258,9 +309,10 @@ def path_set_stats(runs: pd.DataFrame, ratio: pd.Series, n_actions: int, method:
     )
 
 
-def path_set(runs: pd.DataFrame, edges: np.ndarray, n_actions: int) -> PathSet:
-    """:class:`PathSet` of the (random-trial) runs of one path set, every method, overall and per mass bin."""
-    ratio, bins = oracle_ratio(runs), bin_index(runs.mass_kg, edges)
+def path_set(runs: pd.DataFrame, edges: np.ndarray, n_actions: int, limit: str) -> PathSet:
+    """:class:`PathSet` of the (random-trial) runs of one path set, every method, overall and per mass bin;
+    times over the ``limit`` method's."""
+    ratio, bins = limit_ratio(runs, limit), bin_index(runs.mass_kg, edges)
     methods = list(dict.fromkeys(runs.method))
 
     def stats(mask: np.ndarray) -> dict[str, PathSetStats]:
@@ -269,6 +321,7 @@ def path_set(runs: pd.DataFrame, edges: np.ndarray, n_actions: int) -> PathSet:
 
     return PathSet(
         transfers=int(runs.path.nunique()),
+        limit=limit,
         methods=stats(np.ones(len(runs), bool)),
         by_mass=[
             MassBin(mass_lo_kg=edges[b], mass_hi_kg=edges[b + 1], methods=stats(bins == b))
@@ -279,11 +332,11 @@ def path_set(runs: pd.DataFrame, edges: np.ndarray, n_actions: int) -> PathSet:
 
 def heldout_claims(heldout: PathSet | None, learned: str = "proposed") -> list[Claim]:
     """Beyond the paper, on transfers no method was trained or tuned on: the learned method never drops,
-    never violates where its actions can meet the limit, and stays within 10 % of the oracle in every
-    mass bin."""
+    never violates where its actions can meet the limit, and stays within 10 % of the plant's limit in
+    every mass bin."""
     proposed = heldout.methods.get(learned) if heldout is not None else None
     ran = proposed is not None and proposed.runs > 0
-    bins = [(b.methods[learned].time_over_oracle, b.mass_lo_kg) for b in heldout.by_mass] if ran else []
+    bins = [(b.methods[learned].time_over_limit, b.mass_lo_kg) for b in heldout.by_mass] if ran else []
     worst = max(((r, lo) for r, lo in bins if r is not None), default=(None, None))
     where = f"on the {heldout.transfers if heldout else 0} held-out transfers"
     drops = proposed.drops if ran else None
@@ -316,9 +369,9 @@ def heldout_claims(heldout: PathSet | None, learned: str = "proposed") -> list[C
             passed=unsafe.count == 0 if unsafe and unsafe.runs else None,
         ),
         Claim(
-            id=f"heldout-{learned}-near-oracle",
-            statement=f"{where} '{learned}' within {100 * ORACLE_TOLERANCE:g} % of the time of 'oracle' "
-            "in every mass bin",
+            id=f"heldout-{learned}-near-limit",
+            statement=f"{where} '{learned}' within {100 * ORACLE_TOLERANCE:g} % of the time of "
+            f"'{heldout.limit if heldout else 'oracle'}' (the plant's limit) in every mass bin",
             paper="(beyond the paper)",
             measured={"worst_bin_ratio": worst[0], "worst_bin_lo_kg": worst[1]},
             passed=worst[0] <= 1 + ORACLE_TOLERANCE if worst[0] is not None else None,
@@ -420,23 +473,25 @@ def light_claim(trials: pd.DataFrame, learned: str = "proposed") -> Claim:
     )
 
 
-def oracle_claim(bins: list[TimeRatios], proposed: MethodStats, learned: str = "proposed") -> Claim:
-    """Beyond the paper: the policy's time within 10 % of the oracle's in every mass bin, safely."""
-    measured = [b for b in bins if b.proposed_over_oracle is not None]
-    worst = max(measured, key=lambda b: b.proposed_over_oracle, default=None)
+def limit_claim(
+    bins: list[TimeRatios], proposed: MethodStats, learned: str = "proposed", limit: str = "oracle"
+) -> Claim:
+    """Beyond the paper: the policy's time within 10 % of the plant's limit (``limit``) in every mass bin, safely."""
+    measured = [b for b in bins if b.proposed_over_limit is not None]
+    worst = max(measured, key=lambda b: b.proposed_over_limit, default=None)
     safe = proposed.violations == 0 and proposed.drops == 0
     return Claim(
-        id=f"{learned}-near-oracle",
-        statement=f"'{learned}' within {100 * ORACLE_TOLERANCE:g} % of the time of 'oracle' in every mass bin, "
-        "with no violations and no drops",
+        id=f"{learned}-near-limit",
+        statement=f"'{learned}' within {100 * ORACLE_TOLERANCE:g} % of the time of '{limit}' (the plant's limit) "
+        "in every mass bin, with no violations and no drops",
         paper="(beyond the paper)",
         measured={
-            "worst_bin_ratio": worst.proposed_over_oracle if worst else None,
+            "worst_bin_ratio": worst.proposed_over_limit if worst else None,
             "worst_bin_lo_kg": worst.mass_lo_kg if worst else None,
             "violations": proposed.violations,
             "drops": proposed.drops,
         },
-        passed=bool(worst.proposed_over_oracle <= 1 + ORACLE_TOLERANCE and safe) if worst else None,
+        passed=bool(worst.proposed_over_limit <= 1 + ORACLE_TOLERANCE and safe) if worst else None,
     )
 
 
@@ -447,6 +502,7 @@ def claims(
     bins: list[TimeRatios],
     limits: LimitsSection,
     learned: str = "proposed",
+    limit: str = "oracle",
 ) -> list[Claim]:
     """The paper's claims of Section IV-B and one beyond it, each with its measured values: those whose
     methods were evaluated."""
@@ -466,35 +522,59 @@ def claims(
         no_drops,
         reducing_share_claim(trials[trials.method == learned]),
         *([light_claim(trials, learned)] if "original" in stats else []),
-        *([oracle_claim(bins, proposed, learned)] if "oracle" in stats else []),
+        *([limit_claim(bins, proposed, learned, limit)] if limit in stats else []),
     ]
 
 
+def plant_result(runs: pd.DataFrame, edges: np.ndarray, n_actions: int, section: PlantSection) -> PlantResult:
+    """:class:`PlantResult` of one plant's meander runs (random trials)."""
+    limit = limit_method(section)
+    return PlantResult(
+        kind=section.kind,
+        parameters={k: float(v) for k, v in section.parameters.items()},
+        limit=limit,
+        meander=path_set(runs, edges, n_actions, limit),
+    )
+
+
 def summarize(
-    episodes: pd.DataFrame, recipe: Recipe, model_dir: Path, n_actions: int, learned: str = "proposed"
+    episodes: pd.DataFrame, recipe: Recipe, model_dir: Path, actions: ActionSpace, learned: str = "proposed"
 ) -> dict:
     """``summary.json`` from the rows of ``episodes.parquet`` (any of the methods; the policy, ``learned``:
-    ``proposed`` or ``shear-budget``, has ``n_actions`` actions; ratios and claims are about it). The
-    paper's figures and claims are the meander's."""
-    meander = episodes[episodes.path_set == MEANDER]
+    ``proposed`` or ``shear-budget``, has the scales ``actions``; ratios and claims are about it). The
+    paper's figures and claims are the meander's on the evaluation plant; ``plants`` has every plant's."""
+    plants, n_actions = evaluation_plants(recipe), len(actions)
+    name, section = next(iter(plants.items()))
+    limit = limit_method(section)
+    on_plant = episodes[episodes.plant == name]
+    meander = on_plant[on_plant.path_set == MEANDER]
     trials, cases = meander[~meander.case], meander[meander.case]
     edges = mass_bins(recipe)
     stats = {m: method_stats(group) for m, group in trials.groupby("method", sort=False)}
     case = Case(
         mass_kg=float(cases.mass_kg.iloc[0]), methods={row.method: case_result(row) for row in cases.itertuples()}
     )
-    bins = time_ratios(trials, edges, learned)
+    bins = time_ratios(trials, edges, learned, limit)
     sets = {
-        name: path_set(runs[~runs.case], edges, n_actions)
-        for name, runs in ((MEANDER, meander), (HELDOUT, episodes[episodes.path_set == HELDOUT]))
+        set_name: path_set(runs[~runs.case], edges, n_actions, limit)
+        for set_name, runs in ((MEANDER, meander), (HELDOUT, on_plant[on_plant.path_set == HELDOUT]))
         if len(runs)
     }
+    per_plant = {}
+    for plant, plant_section in plants.items():
+        runs = episodes[(episodes.plant == plant) & (episodes.path_set == MEANDER) & ~episodes.case.astype(bool)]
+        if len(runs):
+            per_plant[plant] = plant_result(runs, edges, n_actions, plant_section)
     summary = Summary(
         schema_version=SCHEMA_VERSION,
         robot=str(meander.robot.iloc[0]),
         path=MEANDER,
         recipe=str(recipe.source),
         model=str(model_dir),
+        plant=name,
+        limit=limit,
+        learned=learned,
+        action_labels=[actions.label(a) for a in range(n_actions)],
         trials=recipe.eval.trials,
         heldout_requested=recipe.eval.transfers,
         planned_time_s=float(meander.planned_time_s.iloc[0]),
@@ -506,9 +586,10 @@ def summarize(
         action_rate_by_mass=action_rates(trials[trials.method == learned], edges, n_actions),
         ratios=bins,
         path_sets=sets,
+        plants=per_plant,
         claims=[
-            *claims(trials, case, stats, bins, recipe.limits, learned),
-            *(heldout_claims(sets.get(HELDOUT), learned) if learned in set(episodes.method) else []),
+            *claims(trials, case, stats, bins, recipe.limits, learned, limit),
+            *(heldout_claims(sets.get(HELDOUT), learned) if learned in set(on_plant.method) else []),
         ],
     )
     return summary.model_dump(mode="json")
@@ -541,11 +622,24 @@ def summary_text(summary: dict) -> str:
             f"held-out: {heldout['transfers']} transfers (of {summary['heldout_requested']} asked for) x the trials' masses:"
         )
         for method, st in heldout["methods"].items():
-            ratio = "–" if st["time_over_oracle"] is None else f"{st['time_over_oracle']:.3f}"
+            ratio = "–" if st["time_over_limit"] is None else f"{st['time_over_limit']:.3f}"
             lines.append(
-                f"  {method:<24} T/oracle {ratio:>6}  violating runs {rate_text(st['violating'])}  "
+                f"  {method:<24} T/{heldout['limit']} {ratio:>6}  violating runs {rate_text(st['violating'])}  "
                 f"drops {rate_text(st['drops'])}  violating where reachable {rate_text(st['violating_reachable'])}, "
                 f"unreachable {rate_text(st['violating_unreachable'])}"
+            )
+    for plant, result in summary["plants"].items():
+        meander, limit = result["meander"], result["limit"]
+        lines.append(f"on the {plant} plant (limit {limit}), meander trials, worst 0.5 kg bin / all masses:")
+        for method, st in meander["methods"].items():
+            worst = max(
+                (b["methods"][method]["time_over_limit"] or 0.0 for b in meander["by_mass"] if method in b["methods"]),
+                default=0.0,
+            )
+            ratio = "–" if st["time_over_limit"] is None else f"{worst:.3f} / {st['time_over_limit']:.3f}"
+            lines.append(
+                f"  {method:<24} T/{limit} {ratio:>13}  violating runs {rate_text(st['violating'])}  "
+                f"drops {rate_text(st['drops'])}"
             )
     lines.append("claims:")
     for claim in summary["claims"]:

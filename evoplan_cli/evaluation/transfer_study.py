@@ -27,11 +27,18 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pyarrow as pa
-import pyarrow.compute as pc
 
 from evoplan_cli.cell import Cell
 from evoplan_cli.errors import InputError
-from evoplan_cli.evaluation.runner import EVAL_EPISODES_SCHEMA, Run, Trial, check_model, run_episodes, write_evaluation
+from evoplan_cli.evaluation.runner import (
+    EVAL_EPISODES_SCHEMA,
+    Run,
+    Trial,
+    check_model,
+    run_episodes,
+    shifted,
+    write_evaluation,
+)
 from evoplan_cli.evaluation.schema import MethodStats, Number, Schema, method_stats, number, read_contract
 from evoplan_cli.recipe import PlantSection, Recipe, WeightsSection
 
@@ -42,7 +49,7 @@ LIGHT_UP_TO_KG = 2.0  # paper V-B: "2.0 kg or less", time increase "5 % or less"
 
 STUDY_EPISODES_SCHEMA = pa.schema(
     [
-        *EVAL_EPISODES_SCHEMA,
+        *(f for f in EVAL_EPISODES_SCHEMA if f.name != "plant"),  # the study names its plants by role:
         ("plant", pa.string()),  # "simulator" (the training plant) or "machine" (eval.plant)
         ("repeat", pa.int64()),  # run number at this mass, 0 .. repeats - 1
         ("n_weights", pa.float64()),  # (mass - lightest mass) / weight_kg: the paper's "number of weights"
@@ -156,18 +163,12 @@ def run_plants(cell: Cell, model_dir: Path) -> tuple[list[dict], pa.Table]:
     for p, (role, section) in enumerate(study_plants(cell).items()):
         offset = p * len(methods) * len(trials)
         plant_rows, plant_ticks = run_episodes(cell, model_dir, methods, [Run(t) for t in trials], section, reach=False)
+        plant_rows, plant_ticks = shifted(plant_rows, plant_ticks, offset, plant=role)
         rows += [
-            row
-            | {
-                "episode_index": row["episode_index"] + offset,
-                "plant": role,
-                "repeat": row["trial"] % weights.repeats,
-                "n_weights": float(n_weights(row["mass_kg"], weights)),
-            }
+            row | {"repeat": row["trial"] % weights.repeats, "n_weights": float(n_weights(row["mass_kg"], weights))}
             for row in plant_rows
         ]
-        index = plant_ticks.schema.get_field_index("episode_index")
-        ticks.append(plant_ticks.set_column(index, "episode_index", pc.add(plant_ticks["episode_index"], offset)))
+        ticks.append(plant_ticks)
     return rows, pa.concat_tables(ticks)
 
 

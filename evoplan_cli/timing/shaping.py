@@ -16,8 +16,9 @@ the vibration at its own frequency.
 
 The rigid force F_r = a(s) sddot + b(s) sdot^2 + c(s) is linear in sddot but not in sdot^2, so the
 shaped F_r is the convex combination of the delayed F_r only up to the change of sdot and of the path
-coefficients over the shaper's duration (a few tens of ms): the shaped motion is re-checked by executing
-it (tests/test_budget.py, benchmarks/bench_budget_reach.py).
+coefficients over the shaper's duration (a few tens of ms): the budget retimer re-weights its budgets
+along the path against the shaped motion's own rigid shear (:func:`~evoplan_cli.timing.budget.shaped_weights`),
+re-checked by executing it (tests/test_budget.py, benchmarks/bench_budget_reach.py).
 """
 
 from __future__ import annotations
