@@ -1,8 +1,10 @@
 # The robust learned method `shear-budget` with its motion input-shaped (train.shaper: range, tuned at the
 # nominal cup for the mass identified at rest), UR5, trained on the compliant FMU gripper with its
 # parameters randomized per episode; a shorter training than robust-ur5.yaml (2 shared cores); evaluated on
-# the rigid strut (the default) and, with
-# --set eval.plant.kind=fmu --set eval.plant.fmu=fmus/suction_gripper.fmu, on the nominal FMU.
+# the rigid strut (eval.plant) and on the nominal FMU (the training plant, eval.both_plants), each against
+# its own limit (oracle, oracle-compliant). The FMU alone: --set eval.plant.kind=fmu
+# --set eval.plant.fmu=fmus/suction_gripper.fmu --set eval.both_plants=false; a cup-stiffness setting of the
+# robustness sweep on top: --set eval.plant.parameters.stiffness_lateral=12000 (0.3 x; nominal 40000 N/m).
 robot: ur5
 seed: 0
 scene:
@@ -40,14 +42,19 @@ eval:
   case_mass_kg: 4.89
   bin_width_kg: 0.5
   workers: 0               # processes; 0 = one per CPU core
-  plant: {kind: pinocchio}  # the rigid strut; --set eval.plant.kind=fmu --set eval.plant.fmu=fmus/suction_gripper.fmu: the FMU
+  transfers: 0             # no held-out RRT transfers (not measured for this method yet)
+  plant: {kind: pinocchio}  # the rigid strut
+  both_plants: true         # and the training plant, the FMU (meander trials)
+  methods: [original, shear-budget, speed-adjust, oracle, oracle-compliant]
 plant:
   kind: fmu                  # training plant: the compliant suction cup (built from fmus/suction_gripper)
   fmu: fmus/suction_gripper.fmu
 train:
-  method: shear-budget       # per waypoint a shear budget, 1.0 ... 0.8 x 15 N, on the load identified at rest
+  method: shear-budget       # per waypoint a shear budget, 0.9 ... 0.8 x 15 N, on the load identified at rest
   shaper: range              # ZV shapers at 0.3, 1 and 3 x the nominal cup stiffness, convolved
-  budget_fractions: [1.0, 0.95, 0.9, 0.85, 0.8]   # shaped: constant 0.85 is safe at 0-5 kg and 0.3-3 x stiffness (benchmarks/results/budget_reach.json)
+  budget_fractions: [0.9, 0.875, 0.85, 0.825, 0.8]   # shaped and re-weighted against its rigid shear, constant 0.9 holds
+                             # at 1.5-5 kg, 0.3-3 x stiffness (one run at 5 kg, nominal cup, half damping: 15.2 N);
+                             # budgets up to 1.0 (faster on the rigid strut) let the policy violate on soft cups
   randomize:                 # per episode (recorded in train_log.parquet)
     stiffness_factor: [0.3, 3.0]
     damping_factor: [0.5, 2.0]
