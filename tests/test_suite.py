@@ -231,3 +231,14 @@ def test_on_the_fmu_the_limit_is_the_compliant_oracle(tmp_path: Path) -> None:
     case = frozen.cases.iloc[0]
     assert case.limit_time_s == case.compliant_time_s and case.compliant_peak_shear_n <= 15.0
     assert not case.compliant_dropped and case.oracle_time_s > 0
+
+
+def test_the_published_suite_matches_its_manifest_and_its_recipe() -> None:
+    """The shipped 1000 x 10 paper-ur5 suite: every file as its manifest lists it, every transfer's
+    waypoints as hashed at build, its recipe the shipped paper-ur5 recipe, 10 masses per transfer."""
+    suite = read_suite(Path("benchmarks/suites/ur5-1000x10"))
+    assert (suite.info.transfers, suite.info.masses, suite.info.cases) == (1000, 10, 10_000)
+    assert len(suite.transfers) == 1000 and len(suite.cases) == 10_000
+    assert suite.cases.groupby("transfer").size().eq(10).all()
+    shipped = load_recipe("recipes/paper-ur5.yaml").model_dump(mode="json", exclude={"source"})
+    assert suite.info.recipe == shipped
