@@ -52,6 +52,9 @@ class Finite(click.ParamType):
 
 
 SEED = click.IntRange(0, SEED_MAX)
+RECIPE_OVERRIDES = click.option(
+    "--set", "overrides", multiple=True, metavar="KEY=VALUE", help="Override a recipe value (repeatable)."
+)
 
 
 def _emit(output: tuple[dict, str], as_json: bool) -> None:
@@ -150,7 +153,7 @@ def plan_cmd(recipe: str, out: Path | None, seed: int | None, overrides: tuple[s
 @click.option(
     "--out", type=click.Path(path_type=Path), default=None, help="Output folder (default datasets/simulate-<method>)."
 )
-@click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE", help="Override a recipe value (repeatable).")
+@RECIPE_OVERRIDES
 @click.option("--json", "as_json", is_flag=True, help="Machine-readable output.")
 def simulate_cmd(
     recipe: str,
@@ -213,7 +216,7 @@ def train_cmd(
 @click.option(
     "--out", type=click.Path(file_okay=False, path_type=Path), default=None, help="Output folder (default MODEL/eval)."
 )
-@click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE", help="Override a recipe value (repeatable).")
+@RECIPE_OVERRIDES
 @click.option("--json", "as_json", is_flag=True, help="Print summary.json.")
 def eval_cmd(recipe: str, models: tuple[str, ...], out: Path | None, overrides: tuple[str, ...], as_json: bool) -> None:
     """Evaluate on the meander (paper IV): original, proposed, speed-adjust (per mass and worst case), oracle,
@@ -280,7 +283,7 @@ def compare_cmd(
     default=None,
     help="Run folder (default runs/<recipe stem>).",
 )
-@click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE", help="Override a recipe value (repeatable).")
+@RECIPE_OVERRIDES
 def run_cmd(recipe: str, out: Path | None, overrides: tuple[str, ...]) -> None:
     """Plan, train, evaluate and report RECIPE in one run folder: the main job."""
     from evoplan_cli.commands import run as command
@@ -372,7 +375,7 @@ def view_cmd(
     "--model", "model_dir", required=True, type=click.Path(path_type=Path), help="Run folder of `evoplan train`."
 )
 @click.option("--out", type=click.Path(path_type=Path), default=None, help="Output folder (default MODEL/depalletize).")
-@click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE", help="Override a recipe value (repeatable).")
+@RECIPE_OVERRIDES
 @click.option("--json", "as_json", is_flag=True, help="Machine-readable output.")
 def depalletize_cmd(
     recipe: str, registry_file: Path, model_dir: Path, out: Path | None, overrides: tuple[str, ...], as_json: bool
@@ -408,7 +411,7 @@ def registry() -> None:
 @click.option(
     "--out", type=click.Path(path_type=Path), default=None, help="Registry file to write (default REGISTRY.tuned.yaml)."
 )
-@click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE", help="Override a recipe value (repeatable).")
+@RECIPE_OVERRIDES
 @click.option("--json", "as_json", is_flag=True, help="Machine-readable output.")
 def registry_tune_cmd(
     recipe: str,
@@ -481,7 +484,7 @@ def suite_group() -> None:
     default=None,
     help="Suite folder (default datasets/suite-<recipe stem>-<N>x<M>).",
 )
-@click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE", help="Override a recipe value (repeatable).")
+@RECIPE_OVERRIDES
 @click.option("--json", "as_json", is_flag=True, help="Print suite.json.")
 def suite_build_cmd(
     recipe: str,
@@ -549,7 +552,7 @@ def recipe_keys_cmd(section: str | None, as_json: bool) -> None:
 
 @recipe_group.command("check")
 @click.argument("recipe_file", metavar="RECIPE")
-@click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE", help="Override a recipe value (repeatable).")
+@RECIPE_OVERRIDES
 @click.option("--json", "as_json", is_flag=True, help="Machine-readable output.")
 def recipe_check_cmd(recipe_file: str, overrides: tuple[str, ...], as_json: bool) -> None:
     """Load and check RECIPE and every file it names (plant, URDF, meshes, FMUs, evaluation path) as a run

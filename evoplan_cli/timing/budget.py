@@ -36,7 +36,7 @@ import numpy as np
 
 from evoplan_cli.timing.parameterize import Trajectory, path_grid
 from evoplan_cli.timing.reachability import Bands, velocity_bound
-from evoplan_cli.timing.retime import STATE_TOLERANCE, Segment
+from evoplan_cli.timing.retime import STATE_TOLERANCE, Segment, SegmentRetimer
 from evoplan_cli.timing.shaping import SAMPLE_S, Shaper, TimeLaw, shaped_law, shaped_piece
 from evoplan_cli.timing.shear import PLANNING_MARGIN, ShearConstraint, ShearProfile, force_limited_rows
 from evoplan_cli.timing.transfer import Transfer
@@ -45,9 +45,11 @@ GRAVITY_CLEARANCE_N = 0.1  # bound above the static shear where gravity alone ex
 WEIGHT_ITERATIONS = 8  # passes of :func:`shaped_weights`
 
 
-class BudgetRetimer:
+class BudgetRetimer(SegmentRetimer):
     """Per-waypoint shear budgets along one transfer for the payload whose ``shear`` is given (on the
     transfer's grid); budgets are fractions of ``limit_n`` (N), planned ``margin`` tight."""
+
+    values = "fractions"
 
     def __init__(
         self,
@@ -66,10 +68,6 @@ class BudgetRetimer:
         self._knot_index = self.grid.knot_index.tolist()
         self._limits: dict[float, Bands] = {}
         self._full = self.limits(1.0)
-
-    @property
-    def n_segments(self) -> int:
-        return len(self._knot_index) - 1
 
     def set_weights(self, fraction: float, weights: np.ndarray) -> None:
         """Scale the bound of budget ``fraction`` by ``weights`` (N+1,) in (0, 1] per grid point (default 1)."""
@@ -123,22 +121,6 @@ class BudgetRetimer:
         x_grid = np.array(profile)
         u_grid = np.diff(x_grid) / (2.0 * self.grid.delta[start:stop])
         return Segment(self.path, self.grid.s[start : stop + 1], x_grid, u_grid, k, fraction, np.array(applied))
-
-    def segment(self, k: int, sdot_k: float, fraction: float) -> Segment:
-        """Re-time segment k -> k+1 from path velocity ``sdot_k`` (rad/s) at knot k under budget ``fraction``."""
-        return self._segment(k, float(sdot_k) ** 2, float(fraction))
-
-    def run(self, fractions: np.ndarray) -> Trajectory:
-        """The whole path from rest, segment k under ``fractions[k]`` (one per segment), as one trajectory."""
-        fractions = np.asarray(fractions, dtype=float)
-        if fractions.shape != (self.n_segments,):
-            raise ValueError(f"fractions: need one per segment ({self.n_segments}), got shape {fractions.shape}")
-        x_grid, x = [0.0], 0.0
-        for k, fraction in enumerate(fractions.tolist()):
-            x_grid.extend(self._segment(k, x, fraction).x_grid[1:].tolist())
-            x = x_grid[-1]
-        x = np.array(x_grid)
-        return Trajectory(self.path, self.grid.s, x, np.diff(x) / (2.0 * self.grid.delta))
 
 
 @dataclass(frozen=True)

@@ -31,6 +31,7 @@ import numpy as np
 
 from evoplan_cli.timing.parameterize import (
     GRID_PER_SEGMENT,
+    PathGrid,
     ScaledLimits,
     Trajectory,
     box_constraints,
@@ -74,12 +75,50 @@ class Segment(Trajectory):
         return bool(np.any(self.applied_scale > self.scale))
 
 
-class Retimer:
+class SegmentRetimer:
+    """What both retimers share: a path re-timed one segment k -> k+1 at a time from the path velocity at
+    knot k, under one value per segment (an acceleration scale here, a shear budget in
+    :class:`~evoplan_cli.timing.budget.BudgetRetimer`). A subclass sets ``path``, ``grid`` and
+    ``_knot_index`` and implements ``_segment(k, x_k, value)`` with x_k = sdot_k^2; ``values`` names the
+    values in messages."""
+
+    values: str = "values"
+    path: JointPath
+    grid: PathGrid
+    _knot_index: list[int]
+
+    @property
+    def n_segments(self) -> int:
+        return len(self._knot_index) - 1
+
+    def _segment(self, k: int, x: float, value: float) -> Segment:
+        raise NotImplementedError
+
+    def segment(self, k: int, sdot_k: float, value: float) -> Segment:
+        """Re-time segment k -> k+1 from path velocity ``sdot_k`` (rad/s) at knot k under ``value``."""
+        return self._segment(k, float(sdot_k) ** 2, float(value))
+
+    def run(self, values: np.ndarray) -> Trajectory:
+        """The whole path from rest, segment k under ``values[k]`` (one per segment), as one trajectory."""
+        values = np.asarray(values, dtype=float)
+        if values.shape != (self.n_segments,):
+            raise ValueError(f"{self.values}: need one per segment ({self.n_segments}), got shape {values.shape}")
+        x_grid, x = [0.0], 0.0
+        for k, value in enumerate(values.tolist()):
+            x_grid.extend(self._segment(k, x, value).x_grid[1:].tolist())
+            x = x_grid[-1]
+        x_grid = np.array(x_grid)
+        return Trajectory(self.path, self.grid.s, x_grid, np.diff(x_grid) / (2.0 * self.grid.delta))
+
+
+class Retimer(SegmentRetimer):
     """Per-waypoint acceleration scaling along one path; same arguments as ``time_parameterize``.
 
     Scales are relative to the limits given here (after ``acceleration_scaling``). ``original`` is the
     trajectory at scale 1, as planned.
     """
+
+    values = "scales"
 
     def __init__(
         self,
@@ -102,10 +141,6 @@ class Retimer:
         self._full = self.limits(1.0)
         self._full_x_acceleration = (self._base_scale * self.constraints.x_acceleration).tolist()
         self.original = trajectory_from_rest(self._full, self.grid)
-
-    @property
-    def n_segments(self) -> int:
-        return len(self._knot_index) - 1
 
     def limits(self, scale: float) -> ScaledLimits:
         """The limits at ``scale`` with their controllable curve (cached per scale value)."""
@@ -206,20 +241,3 @@ class Retimer:
                 np.array(constraints.g_rows[start:stop]),
             )
         return rows
-
-    def segment(self, k: int, sdot_k: float, scale: float) -> Segment:
-        """Re-time segment k -> k+1 from path velocity ``sdot_k`` (rad/s) at knot k with acceleration ``scale``."""
-        return self._segment(k, float(sdot_k) ** 2, float(scale))
-
-    def run(self, scales: np.ndarray) -> Trajectory:
-        """The whole path from rest, segment k at ``scales[k]`` (one per segment), as one trajectory."""
-        scales = np.asarray(scales, dtype=float)
-        if scales.shape != (self.n_segments,):
-            raise ValueError(f"scales: need one per segment ({self.n_segments}), got shape {scales.shape}")
-        x_grid, x = [0.0], 0.0
-        for k, scale in enumerate(scales.tolist()):
-            segment = self._segment(k, x, scale)
-            x_grid.extend(segment.x_grid[1:].tolist())
-            x = x_grid[-1]
-        x_grid = np.array(x_grid)
-        return Trajectory(self.path, self.grid.s, x_grid, np.diff(x_grid) / (2.0 * self._delta))
