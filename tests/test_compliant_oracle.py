@@ -21,7 +21,7 @@ from evoplan_cli.baselines.compliant_oracle import (
     cup_response,
     mode_transition,
 )
-from evoplan_cli.baselines.jerk_limited import jerk_limited_trajectory
+from evoplan_cli.baselines.jerk_limited import JerkTrajectory, jerk_limited_trajectory, jerk_slowdown
 from evoplan_cli.baselines.oracle import oracle_trajectory
 from evoplan_cli.cell import Cell
 from evoplan_cli.errors import InputError
@@ -29,7 +29,7 @@ from evoplan_cli.fmu import build_fmu
 from evoplan_cli.plant import Payload
 from evoplan_cli.recipe import PlantSection, load_recipe
 from evoplan_cli.simulation.executor import FixedTiming, execute
-from evoplan_cli.timing.parameterize import Trajectory
+from evoplan_cli.timing.parameterize import Trajectory, path_grid
 
 LIMIT_N = 15.0
 
@@ -151,6 +151,29 @@ def test_jerk_limited_holds_its_jerk_and_joint_limits_on_a_fine_grid(cell: Cell)
     assert (np.abs(qd) / meander.velocity_limit).max() <= 1.01
     assert np.allclose(qd[[0, -1]], 0.0, atol=1e-6) and np.allclose(qdd[0], 0.0, atol=1e-6)
     assert trajectory.duration > meander.original().duration
+
+
+def test_the_fallback_start_is_the_timing_slowed_uniformly_into_the_jerk_bound(cell: Cell) -> None:
+    """The second warm start: slowing a jerk-continuous timing by k (v / k, a / k^2, tau k) stretches its
+    samples by k and divides its joint jerk, measured by finite differences, by k^3; the k `jerk_slowdown`
+    picks brings it 10 % inside a bound it exceeded."""
+    meander = cell.meander
+    fast, _ = jerk_limited_trajectory(meander, np.full(cell.plant.nq, 400.0))
+    grid = path_grid(meander.path, meander.grid_per_segment)
+    dddq = meander.path.third_derivative(0.5 * (grid.s[:-1] + grid.s[1:]))
+    bound = np.full(cell.plant.nq, 100.0)
+    k = jerk_slowdown(grid.dq_ds, grid.d2q_ds2, dddq, fast.sdot, fast.sddot, fast.tau, bound)
+    slow = JerkTrajectory(meander.path, grid.s, fast.sdot / k, fast.sddot / k**2, fast.tau * k)
+    dt = 1e-4
+
+    def jerk(trajectory: JerkTrajectory, times: np.ndarray) -> np.ndarray:
+        return np.diff(trajectory.sample(times)[2], axis=0) / dt
+
+    times = np.arange(0.0, fast.duration, dt)
+    assert k > 1.0 and slow.duration == pytest.approx(k * fast.duration)
+    assert np.allclose(slow.sample(k * times)[0], fast.sample(times)[0], atol=1e-9)
+    assert np.abs(jerk(slow, np.arange(0.0, slow.duration, dt))).max() <= 1.02 * 100.0 / 1.1**3
+    assert np.abs(jerk(fast, times)).max() > 100.0
 
 
 @pytest.mark.parametrize("value", ["0", "-5", "nan", "inf"])

@@ -14,7 +14,10 @@ a_i at the grid points and j_i = (a_{i+1} - a_i) / tau_i (Verscheure-style direc
 
 The rows hold at the grid points; between them the joint jerk can overshoot by O(Delta^2) like the
 acceleration rows of :mod:`~evoplan_cli.timing.parameterize` (the tests re-check it on a fine grid).
-IPOPT (CasADi) is warm-started from the joint-limited ``original``; the problem is not convex.
+IPOPT (CasADi) is warm-started from the joint-limited ``original``; the problem is not convex. Where
+IPOPT does not converge from there it starts again from the same timing slowed down uniformly by the factor
+k that brings its joint jerk at the grid points within the bound (v -> v / k, a -> a / k^2, tau -> k tau
+keep the two integration rows and scale every jerk term by 1 / k^3), a point near the feasible set.
 """
 
 from __future__ import annotations
@@ -125,13 +128,39 @@ def jerk_limited_trajectory(transfer: Transfer, jerk_limit: np.ndarray) -> tuple
     lbg = np.concatenate([np.zeros(2 * n), *(-limit for limit in limits)])
     solver = _solver(n, nq)
     params = np.concatenate([grid.delta, grid.dq_ds.T.ravel(), grid.d2q_ds2.T.ravel(), dddq.T.ravel()])
-    start = time.perf_counter()
-    result = solver(x0=np.concatenate([sdot, sddot, tau]), p=params, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+    slowed = jerk_slowdown(grid.dq_ds, grid.d2q_ds2, dddq, sdot, sddot, tau, jerk)
+    start, statuses = time.perf_counter(), []
+    for k in (1.0, slowed):  # the original's timing, then the same slowed down into the jerk bound
+        guess = np.concatenate([sdot / k, sddot / k**2, tau * k])
+        result = solver(x0=guess, p=params, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+        statuses.append(str(solver.stats()["return_status"]))
+        if statuses[-1] in ("Solve_Succeeded", "Solved_To_Acceptable_Level"):
+            break
+    else:
+        raise OracleError(f"jerk-limited: IPOPT returned {' then '.join(statuses)} (warm starts: original, slowed)")
     solve_time = time.perf_counter() - start
-    status = str(solver.stats()["return_status"])
-    if status not in ("Solve_Succeeded", "Solved_To_Acceptable_Level"):
-        raise OracleError(f"jerk-limited: IPOPT returned {status}")
     z = np.asarray(result["x"]).ravel()
     v = np.maximum(z[: n + 1], 0.0)
     trajectory = JerkTrajectory(path, grid.s, v, z[n + 1 : 2 * n + 2], z[2 * n + 2 :])
-    return trajectory, {"jerk_solve_time_s": solve_time}
+    return trajectory, {"jerk_solve_time_s": solve_time, "jerk_warm_starts": len(statuses)}
+
+
+def jerk_slowdown(
+    dq: np.ndarray,
+    ddq: np.ndarray,
+    dddq: np.ndarray,
+    sdot: np.ndarray,
+    sddot: np.ndarray,
+    tau: np.ndarray,
+    jerk_limit: np.ndarray,
+) -> float:
+    """The uniform slow-down k >= 1 that brings the joint jerk of the timing (sdot, sddot (n+1,), tau (n,))
+    within ``jerk_limit`` (nq,) at both ends of every interval (path derivatives (n+1, nq), ``dddq`` (n, nq)),
+    with 10 % to spare: every term of q''' scales by 1 / k^3."""
+    j = np.diff(sddot) / tau
+    worst = 0.0
+    for end in (slice(0, -1), slice(1, None)):
+        v, a = sdot[end, None], sddot[end, None]
+        qddd = dq[end] * j[:, None] + 3.0 * ddq[end] * v * a + dddq * v**3
+        worst = max(worst, float(np.max(np.abs(qddd) / jerk_limit)))
+    return max(1.0, 1.1 * np.cbrt(worst))
