@@ -453,7 +453,8 @@ class WeightsSection(Section):
     weight_kg: Real = Field(0.5, gt=0)
     """Mass of one weight, kg."""
     methods: list[EvalMethod] = ["original", "proposed", "oracle"]
-    """The methods compared; must list ``original`` and ``proposed``, each method once."""
+    """The methods compared; must list ``original`` and one learned method (``proposed`` or ``shear-budget``,
+    the one the model is), each method once."""
 
     @field_validator("masses_kg")
     @classmethod
@@ -465,8 +466,12 @@ class WeightsSection(Section):
     @field_validator("methods")
     @classmethod
     def _compared(cls, v: list[str]) -> list[str]:
-        if not {"original", "proposed"} <= set(v) or len(set(v)) != len(v):
-            raise ValueError("must list 'original' and 'proposed' (the compared pair), each method once")
+        learned = [m for m in v if m in LEARNED_METHODS]
+        if "original" not in v or len(learned) != 1 or len(set(v)) != len(v):
+            raise ValueError(
+                "must list 'original' and one learned method, 'proposed' or 'shear-budget' (the compared pair), "
+                "each method once"
+            )
         return v
 
 

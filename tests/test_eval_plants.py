@@ -4,14 +4,17 @@ summary.json recomputed from episodes.parquet with plain pandas, against each pl
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
 from evoplan_run import evoplan, evoplan_main
+from test_transfer_study import assert_tables_recomputed
 
 from evoplan_cli.evaluation.summary import read_summary
+from evoplan_cli.evaluation.transfer_study import TransferStudy
 from evoplan_cli.fmu import build_fmu
 
 METHODS = ["original", "shear-budget", "speed-adjust", "oracle", "oracle-compliant"]
@@ -137,3 +140,32 @@ def test_bad_plant_or_method_choices_exit_2_naming_the_key(override: str, key: s
     extra = both_fmu if key == "eval.both_plants" else []
     code, _, err = evoplan_main("recipe", "check", "recipes/robust-quick.yaml", "--set", override, *extra)
     assert code == 2 and key in err and len(err.strip().splitlines()) == 1, err
+
+
+@pytest.mark.slow
+def test_the_weights_study_compares_shear_budget_with_original_on_the_fmu_alone(
+    model: tuple[Path, Path], tmp_path: Path
+) -> None:
+    """The weights study (paper Fig. 11) with the shear-budget model, on the FMU that it was trained on
+    (robust-shaped-rv7fl.yaml's set-up): one plant, ``machine``; its table recomputed from the episodes."""
+    fmu, run = model
+    out = tmp_path / "study"
+    weights = "{masses_kg: [1.25, 4.0], repeats: 1, methods: [original, shear-budget, oracle-compliant]}"
+    result = evoplan(
+        "eval", "recipes/robust-quick.yaml", "--model", str(run), "--out", str(out), "--set", f"plant.fmu={fmu}",
+        "--set", f"eval.plant={{kind: fmu, fmu: {fmu}}}", "--set", f"eval.weights={weights}", "--set", "eval.workers=1",
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    data = json.loads((out / "transfer_study.json").read_text())
+    TransferStudy.model_validate(data)
+    assert data["learned"] == "shear-budget" and list(data["plants"]) == ["machine"]
+    assert data["plants"]["machine"]["plant"]["kind"] == "fmu"
+    episodes = pd.read_parquet(out / "episodes.parquet")
+    assert set(episodes.method) == {"original", "shear-budget", "oracle-compliant"} and len(episodes) == 6
+    assert_tables_recomputed(data, episodes)
+    assert "drops original/shear-budget" in result.stdout
+    code, _, err = evoplan_main(
+        "eval", "recipes/robust-quick.yaml", "--model", str(run), "--out", str(tmp_path / "bad"),
+        "--set", f"plant.fmu={fmu}", "--set", f"eval.weights={weights.replace('shear-budget', 'proposed')}",
+    )  # fmt: skip
+    assert code == 2 and "eval.weights.methods" in err and len(err.strip().splitlines()) == 1, err

@@ -90,6 +90,7 @@ def test_trials_are_the_mass_grid_with_a_seed_per_run(tmp_path: Path) -> None:
     [
         ("eval.weights.masses_kg=[2.0, 1.0]", "eval.weights.masses_kg"),
         ("eval.weights.methods=[original, oracle]", "eval.weights.methods"),
+        ("eval.weights.methods=[original, proposed, shear-budget]", "eval.weights.methods"),  # one learned method
         ("eval.weights.repeats=0", "eval.weights.repeats"),
         ("eval.plant.kind=gazebo", "eval.plant.kind"),
         ("eval.plant={kind: fmu}", "eval.plant"),
@@ -155,6 +156,32 @@ def test_episodes_cover_both_plants_the_grid_and_the_repeats(study) -> None:
     assert (shear.loc["machine"] > 1.2 * shear.loc["simulator"]).all()
 
 
+def assert_tables_recomputed(data: dict, episodes: pd.DataFrame) -> None:
+    """Every plant's Fig. 11 table (the study's learned method against original) and per-method figures of
+    ``transfer_study.json`` recomputed from ``episodes.parquet`` with plain pandas."""
+    for role, plant in data["plants"].items():
+        assert [r["mass_kg"] for r in plant["table"]] == data["masses_kg"]
+        for row in plant["table"]:
+            at = episodes[(episodes.plant == role) & (episodes.mass_kg == row["mass_kg"])]
+            original, learned = at[at.method == "original"], at[at.method == data["learned"]]
+            for axis in ("x", "y"):
+                expected = 100 * (1 - learned[f"peak_f{axis}_n"].mean() / original[f"peak_f{axis}_n"].mean())
+                assert row[f"force_reduction_{axis}_pct"] == pytest.approx(expected)
+            reference = original[~original.dropped].executed_time_s.mean()
+            if np.isnan(reference):
+                reference = original.planned_time_s.iloc[0]
+            done = learned[~learned.dropped].executed_time_s
+            assert row["original_time_s"] == pytest.approx(reference)
+            if len(done):
+                assert row["time_increase_pct"] == pytest.approx(100 * (done.mean() / reference - 1))
+            assert row["original_drops"] == original.dropped.sum() and row["learned_drops"] == learned.dropped.sum()
+        for method, stats in plant["methods"].items():  # the gap's figures per plant and method
+            mine = episodes[(episodes.plant == role) & (episodes.method == method)]
+            assert stats["episodes"] == len(mine) and stats["drops"] == mine.dropped.sum()
+            assert stats["violations"] == mine.violations.sum()
+            assert stats["max_abs_fx_n"] == pytest.approx(mine.peak_fx_n.max())
+
+
 @pytest.mark.slow
 def test_table_is_the_episodes_recomputed(study) -> None:
     _, run_dir, _ = study
@@ -165,29 +192,8 @@ def test_table_is_the_episodes_recomputed(study) -> None:
         data["plants"]["simulator"]["plant"]["kind"] == "pinocchio"
         and data["plants"]["machine"]["plant"]["kind"] == "fmu"
     )
-    assert data["masses_kg"] == MASSES and data["repeats"] == REPEATS
-    episodes = pd.read_parquet(run_dir / "eval" / "episodes.parquet")
-    for role, plant in data["plants"].items():
-        assert [r["mass_kg"] for r in plant["table"]] == MASSES
-        for row in plant["table"]:
-            at = episodes[(episodes.plant == role) & (episodes.mass_kg == row["mass_kg"])]
-            original, proposed = at[at.method == "original"], at[at.method == "proposed"]
-            for axis in ("x", "y"):
-                expected = 100 * (1 - proposed[f"peak_f{axis}_n"].mean() / original[f"peak_f{axis}_n"].mean())
-                assert row[f"force_reduction_{axis}_pct"] == pytest.approx(expected)
-            reference = original[~original.dropped].executed_time_s.mean()
-            if np.isnan(reference):
-                reference = original.planned_time_s.iloc[0]
-            done = proposed[~proposed.dropped].executed_time_s
-            assert row["original_time_s"] == pytest.approx(reference)
-            if len(done):
-                assert row["time_increase_pct"] == pytest.approx(100 * (done.mean() / reference - 1))
-            assert row["original_drops"] == original.dropped.sum() and row["proposed_drops"] == proposed.dropped.sum()
-        for method, stats in plant["methods"].items():  # the gap's figures per plant and method
-            mine = episodes[(episodes.plant == role) & (episodes.method == method)]
-            assert stats["episodes"] == len(mine) and stats["drops"] == mine.dropped.sum()
-            assert stats["violations"] == mine.violations.sum()
-            assert stats["max_abs_fx_n"] == pytest.approx(mine.peak_fx_n.max())
+    assert data["masses_kg"] == MASSES and data["repeats"] == REPEATS and data["learned"] == "proposed"
+    assert_tables_recomputed(data, pd.read_parquet(run_dir / "eval" / "episodes.parquet"))
     heavy = [r["force_reduction_x_pct"] for r in data["plants"]["machine"]["table"] if r["mass_kg"] >= 2.25]
     force_x = next(c for c in data["comparisons"] if c["id"] == "force-x-heavy")
     assert force_x["measured"]["machine"] == pytest.approx(max(heavy)) and force_x["paper"] == "up to 30 %"

@@ -275,12 +275,12 @@ def _pct(x: float | None) -> str:
 DROPPED_MARK = "†"  # a dropped original's peak stops at the drop: the reduction against it is understated
 
 
-def weights_table(plant: dict) -> str:
-    """Paper Fig. 11's table on one plant: proposed against original per mass (a reduction against an
-    original that dropped in some runs is marked with :data:`DROPPED_MARK`)."""
-    original, proposed = (plant["by_mass"][m] for m in ("original", "proposed"))
+def weights_table(plant: dict, learned: str) -> str:
+    """Paper Fig. 11's table on one plant: the ``learned`` method against original per mass (a reduction
+    against an original that dropped in some runs is marked with :data:`DROPPED_MARK`)."""
+    original, mine = (plant["by_mass"][m] for m in ("original", learned))
     rows = []
-    for r, o, p in zip(plant["table"], original, proposed):
+    for r, o, p in zip(plant["table"], original, mine):
         mark = DROPPED_MARK if o["drops"] else ""
         rows.append(
             [
@@ -299,11 +299,11 @@ def weights_table(plant: dict) -> str:
     header = [
         "weights",
         "mass (kg)",
-        "peak abs F_x (N), original → proposed",
+        f"peak abs F_x (N), original → {learned}",
         "F_x reduction",
-        "peak abs F_y (N), original → proposed",
+        f"peak abs F_y (N), original → {learned}",
         "F_y reduction",
-        "T (s), original → proposed",
+        f"T (s), original → {learned}",
         "time increase",
         "violating runs",
         "drops",
@@ -312,7 +312,8 @@ def weights_table(plant: dict) -> str:
 
 
 def gap_tables(study: dict) -> tuple[str, str]:
-    """The sim-to-real gap: every method on every plant over all runs, and proposed per mass side by side."""
+    """The sim-to-real gap: every method on every plant over all runs, and the learned method per mass side
+    by side."""
     plants = study["plants"]
     methods = [m for m in METHODS if m in next(iter(plants.values()))["methods"]]
     overall = _table(
@@ -344,7 +345,7 @@ def gap_tables(study: dict) -> tuple[str, str]:
         ],
     )
     roles = list(plants)
-    per_mass = zip(*(plants[role]["by_mass"]["proposed"] for role in roles))
+    per_mass = zip(*(plants[role]["by_mass"][study["learned"]] for role in roles))
     header = ["mass (kg)"] + [
         f"{q}, {' / '.join(roles)}"
         for q in ("mean T (s)", "mean peak abs F_x (N)", "mean peak abs F_y (N)", "violating runs", "drops")
@@ -375,7 +376,8 @@ def study_report_text(study: dict, figures: dict[str, str]) -> str:
         ["quantity", "paper (real RV-7FL)", *roles],
         [[c["quantity"], c["paper"], *(_pct(c["measured"][r]) for r in roles)] for c in s["comparisons"]],
     )
-    tables = "\n\n".join(f"### On the {role}\n\n{weights_table(plant)}" for role, plant in s["plants"].items())
+    learned = s["learned"]
+    tables = "\n\n".join(f"### On the {role}\n\n{weights_table(plant, learned)}" for role, plant in s["plants"].items())
     overall, per_mass = gap_tables(s)
     pictures = "\n\n".join(f"![{caption}]({path})\n\n*{caption}.*" for caption, path in figures.items())
     masses = ", ".join(f"{m:g}" for m in s["masses_kg"])
@@ -383,10 +385,10 @@ def study_report_text(study: dict, figures: dict[str, str]) -> str:
 
 Recipe `{s["recipe"]}`, model `{s["model"]}`, robot `{s["robot"]}`, path `{s["path"]}` (never used in training).
 Masses {masses} kg ({s["weight_kg"]:g} kg weights), {s["repeats"]} runs each with different sensor-noise
-seeds, the same masses and seeds on every plant. Plants: {plants} (`simulator` is the plant of training).
+seeds, the same masses and seeds on every plant. Plants: {plants} (the plant of training: `{roles[0]}`).
 Limits: violation ±{s["violation_n"]:g} N, drop ±{s["drop_n"]:g} N on the strut shear F_x, F_y (sensor frame);
 peaks are means over the runs (a dropped run's up to its drop), times those of the completed runs; the
-original timing takes {s["planned_time_s"]:.3f} s. A force reduction is 1 − proposed / original of the mean
+original timing takes {s["planned_time_s"]:.3f} s. A force reduction is 1 − {learned} / original of the mean
 peaks ({DROPPED_MARK}: the original dropped in some runs; a dropped run's peak stops at the drop, so the reduction
 is understated); the time increase is against the original's mean time (its planned duration where every
 original run dropped).
@@ -395,7 +397,7 @@ original run dropped).
 
 {paper}
 
-## Proposed against original by number of weights (Fig. 11)
+## {learned} against original by number of weights (Fig. 11)
 
 {tables}
 
@@ -405,7 +407,7 @@ Every method over all runs:
 
 {overall}
 
-The proposed method per mass:
+The learned method, {learned}, per mass:
 
 {per_mass}
 

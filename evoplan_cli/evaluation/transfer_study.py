@@ -2,18 +2,19 @@
 
 The recipe's ``eval.weights`` fixes the study: the evaluation meander at each mass of ``masses_kg``
 (the paper's 1.25 kg plus 0.5 kg weights, up to 5.0 kg), ``repeats`` runs per mass with different
-sensor-noise seeds, ``methods`` (``original``, ``proposed``, ``oracle``). Every run is made twice, with
-the same mass and seed, on two plants:
+sensor-noise seeds, ``methods`` (``original``, the learned method of the model: ``proposed`` or
+``shear-budget``, and any others). Every run is made on each plant of the study, with the same mass and seed:
 
-- ``simulator``: the recipe's ``plant``, the one the policy was trained on (the rigid Pinocchio strut);
+- ``simulator``: the recipe's ``plant``, the one the policy was trained on (paper-rv7fl.yaml: the rigid
+  Pinocchio strut), where it differs from ``eval.plant``;
 - ``machine``: ``eval.plant``, standing in for the paper's real RV-7FL (the vendor FMU: compliant
   suction cup, F/T sensor dynamics, seal failure).
 
-Per plant and mass (:class:`WeightRow`, the table of paper Fig. 11): the force reduction of
-``proposed`` against ``original``, 100 (1 - mean peak |F| proposed / mean peak |F| original) for F_x
-and F_y (peaks of the physical strut shear over all runs, a dropped run's up to its drop), and the
-time increase, 100 (T proposed / T original - 1) with T the mean transport time of the completed
-runs (the original's planned duration when every original run dropped). The gap between the plants
+Per plant and mass (:class:`WeightRow`, the table of paper Fig. 11): the force reduction of the learned
+method L against ``original``, 100 (1 - mean peak |F| L / mean peak |F| original) for F_x and F_y
+(peaks of the physical strut shear over all runs, a dropped run's up to its drop), and the time
+increase, 100 (T L / T original - 1) with T the mean transport time of the completed runs (the
+original's planned duration when every original run dropped). The gap between the plants
 is the same figures side by side. Writes into the output folder (default ``MODEL/eval``):
 ``episodes.parquet`` (:data:`STUDY_EPISODES_SCHEMA`, both plants), ``ticks.parquet``,
 ``transfer_study.json`` (:class:`TransferStudy`) and ``meta/info.json``.
@@ -40,9 +41,9 @@ from evoplan_cli.evaluation.runner import (
     write_evaluation,
 )
 from evoplan_cli.evaluation.schema import MethodStats, Number, Schema, method_stats, number, read_contract
-from evoplan_cli.recipe import PlantSection, Recipe, WeightsSection
+from evoplan_cli.recipe import LEARNED_METHODS, PlantSection, Recipe, WeightsSection
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2  # 2: the compared learned method (``learned``, ``learned_drops``)
 STUDY_FILE = "transfer_study.json"
 HEAVY_FROM_KG = 2.25  # paper V-B: the two methods differ "when the weight ... is 2.25 kg or more"
 LIGHT_UP_TO_KG = 2.0  # paper V-B: "2.0 kg or less", time increase "5 % or less"
@@ -81,7 +82,7 @@ class MassStats(Schema):
 
 
 class WeightRow(Schema):
-    """Paper Fig. 11 at one mass: ``proposed`` against ``original`` (percentages, see the module docstring)."""
+    """Paper Fig. 11 at one mass: the learned method against ``original`` (percentages, see the module docstring)."""
 
     mass_kg: float
     n_weights: float
@@ -90,7 +91,7 @@ class WeightRow(Schema):
     time_increase_pct: Number
     original_time_s: float  # the reference time of the increase
     original_drops: int
-    proposed_drops: int
+    learned_drops: int
 
 
 class PlantStudy(Schema):
@@ -122,6 +123,7 @@ class TransferStudy(Schema):
     masses_kg: list[float]
     repeats: int
     weight_kg: float
+    learned: str  # the learned method compared with ``original`` (``proposed`` or ``shear-budget``)
     methods: dict[str, MethodStats]  # = plants[last].methods: what `evoplan sweep` collects
     plants: dict[str, PlantStudy]
     comparisons: list[Comparison]
@@ -133,12 +135,16 @@ def weights_section(recipe: Recipe) -> WeightsSection:
     return recipe.eval.weights
 
 
+def learned_method(weights: WeightsSection) -> str:
+    """The learned method of the study (the recipe lists exactly one)."""
+    return next(m for m in weights.methods if m in LEARNED_METHODS)
+
+
 def study_plants(cell: Cell) -> dict[str, PlantSection]:
-    """The plants of the study by role: the training plant, then the evaluation plant if it differs."""
-    plants = {"simulator": cell.recipe.plant}
-    if cell.evaluation_plant != cell.recipe.plant:
-        plants["machine"] = cell.evaluation_plant
-    return plants
+    """The plants of the study by role: the training plant if it differs from the evaluation plant, then
+    the evaluation plant."""
+    plants = {"simulator": cell.recipe.plant} if cell.evaluation_plant != cell.recipe.plant else {}
+    return plants | {"machine": cell.evaluation_plant}
 
 
 def weight_trials(recipe: Recipe) -> list[Trial]:
@@ -190,28 +196,28 @@ def mass_stats(runs: pd.DataFrame) -> MassStats:
     )
 
 
-def reduction_pct(proposed: float, original: float) -> Number:
-    """How much lower ``proposed`` is than ``original``, %."""
-    return number(100.0 * (1.0 - proposed / original)) if original > 0 else None
+def reduction_pct(learned: float, original: float) -> Number:
+    """How much lower ``learned`` is than ``original``, %."""
+    return number(100.0 * (1.0 - learned / original)) if original > 0 else None
 
 
-def weight_row(original: MassStats, proposed: MassStats, planned_time_s: float) -> WeightRow:
+def weight_row(original: MassStats, learned: MassStats, planned_time_s: float) -> WeightRow:
     reference = original.mean_time_s if original.mean_time_s is not None else planned_time_s
-    increase = None if proposed.mean_time_s is None else 100.0 * (proposed.mean_time_s / reference - 1.0)
+    increase = None if learned.mean_time_s is None else 100.0 * (learned.mean_time_s / reference - 1.0)
     return WeightRow(
         mass_kg=original.mass_kg,
         n_weights=original.n_weights,
-        force_reduction_x_pct=reduction_pct(proposed.mean_peak_fx_n, original.mean_peak_fx_n),
-        force_reduction_y_pct=reduction_pct(proposed.mean_peak_fy_n, original.mean_peak_fy_n),
+        force_reduction_x_pct=reduction_pct(learned.mean_peak_fx_n, original.mean_peak_fx_n),
+        force_reduction_y_pct=reduction_pct(learned.mean_peak_fy_n, original.mean_peak_fy_n),
         time_increase_pct=number(increase),
         original_time_s=reference,
         original_drops=original.drops,
-        proposed_drops=proposed.drops,
+        learned_drops=learned.drops,
     )
 
 
-def plant_study(episodes: pd.DataFrame, section: PlantSection, planned_time_s: float) -> PlantStudy:
-    """The figures of one plant's episodes."""
+def plant_study(episodes: pd.DataFrame, section: PlantSection, planned_time_s: float, learned: str) -> PlantStudy:
+    """The figures of one plant's episodes, ``learned`` against ``original``."""
     by_mass = {
         method: [mass_stats(runs) for _, runs in group.groupby("mass_kg")]
         for method, group in episodes.groupby("method", sort=False)
@@ -223,7 +229,7 @@ def plant_study(episodes: pd.DataFrame, section: PlantSection, planned_time_s: f
         plant=info,
         methods={m: method_stats(group) for m, group in episodes.groupby("method", sort=False)},
         by_mass=by_mass,
-        table=[weight_row(o, p, planned_time_s) for o, p in zip(by_mass["original"], by_mass["proposed"])],
+        table=[weight_row(o, p, planned_time_s) for o, p in zip(by_mass["original"], by_mass[learned])],
     )
 
 
@@ -293,7 +299,7 @@ def summarize_study(episodes: pd.DataFrame, cell: Cell, model_dir: Path) -> dict
     weights = weights_section(recipe)
     planned = float(episodes.planned_time_s.iloc[0])
     plants = {
-        role: plant_study(episodes[episodes.plant == role], section, planned)
+        role: plant_study(episodes[episodes.plant == role], section, planned, learned_method(weights))
         for role, section in study_plants(cell).items()
     }
     study = TransferStudy(
@@ -308,6 +314,7 @@ def summarize_study(episodes: pd.DataFrame, cell: Cell, model_dir: Path) -> dict
         masses_kg=list(weights.masses_kg),
         repeats=weights.repeats,
         weight_kg=weights.weight_kg,
+        learned=learned_method(weights),
         methods=list(plants.values())[-1].methods,
         plants=plants,
         comparisons=comparisons(plants),
@@ -322,7 +329,11 @@ def run_transfer_study(cell: Cell, model_dir: Path, folder: Path) -> dict:
     weights = weights_section(recipe)
     model_dir, folder = Path(model_dir), Path(folder)
     cell.check_evaluation_plant()
-    check_model(recipe, model_dir)
+    learned, trained = learned_method(weights), check_model(recipe, model_dir).method
+    if trained != learned:
+        raise InputError(
+            f"--model {model_dir}: trained as '{trained}', but {recipe.source}: eval.weights.methods compares '{learned}'"
+        )
     rows, ticks = run_plants(cell, model_dir)
     study = summarize_study(pd.DataFrame(rows), cell, model_dir)
     meta = {"model": str(model_dir), "methods": list(weights.methods), "plants": list(study["plants"])}
@@ -347,12 +358,13 @@ def study_text(study: dict) -> str:
     ]
     for role, plant in study["plants"].items():
         lines.append(
-            f"  {role} ({plant['plant']['kind']}): mass, force reduction X / Y, time increase, drops orig/prop"
+            f"  {role} ({plant['plant']['kind']}): mass, force reduction X / Y, time increase, "
+            f"drops original/{study['learned']}"
         )
         for r in plant["table"]:
             lines.append(
                 f"    {r['mass_kg']:5.2f} kg  {_pct(r['force_reduction_x_pct']):>9} {_pct(r['force_reduction_y_pct']):>9}"
-                f"  {_pct(r['time_increase_pct']):>9}  {r['original_drops']}/{r['proposed_drops']}"
+                f"  {_pct(r['time_increase_pct']):>9}  {r['original_drops']}/{r['learned_drops']}"
             )
     for c in study["comparisons"]:
         measured = ", ".join(f"{role} {_pct(v)}" for role, v in c["measured"].items())
