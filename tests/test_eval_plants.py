@@ -164,6 +164,9 @@ def test_the_weights_study_compares_shear_budget_with_original_on_the_fmu_alone(
     assert set(episodes.method) == {"original", "shear-budget", "oracle-compliant"} and len(episodes) == 6
     assert_tables_recomputed(data, episodes)
     assert "drops original/shear-budget" in result.stdout
+    report = evoplan("report", str(out))
+    assert report.returncode == 0, report.stderr
+    assert "## shear-budget against original by number of weights (Fig. 11)" in (out / "report.md").read_text()
     code, _, err = evoplan_main(
         "eval", "recipes/robust-quick.yaml", "--model", str(run), "--out", str(tmp_path / "bad"),
         "--set", f"plant.fmu={fmu}", "--set", f"eval.weights={weights.replace('shear-budget', 'proposed')}",
