@@ -18,6 +18,7 @@ from evoplan_cli.planning.pool import waypoint_hash
 from evoplan_cli.plant.checks import check_com_offset
 from evoplan_cli.recipe import load_recipe
 from evoplan_cli.suite.frozen import SUITE_STREAM, draw_cases, read_suite
+from evoplan_cli.suite.score import suite_id
 from tests.evoplan_run import evoplan, evoplan_main
 
 REPO = Path(__file__).resolve().parents[1]
@@ -242,3 +243,17 @@ def test_the_published_suite_matches_its_manifest_and_its_recipe() -> None:
     assert suite.cases.groupby("transfer").size().eq(10).all()
     shipped = load_recipe("recipes/paper-ur5.yaml").model_dump(mode="json", exclude={"source"})
     assert suite.info.recipe == shipped
+
+
+def test_the_leaderboard_scores_are_of_the_published_suite_and_agree_with_their_bins() -> None:
+    """Each row of the README's leaderboard keeps its score.json in benchmarks/results: scored on the
+    shipped suite (its suite_id), every case once, and the overall rates the sums of the per-bin counts."""
+    published = Path("benchmarks/suites/ur5-1000x10")
+    scores = sorted(Path("benchmarks/results/suite-ur5-1000x10").glob("*.json"))
+    assert {p.stem for p in scores} >= {"method-oracle", "method-jerk-limited", "model-paper-ur5"}
+    for path in scores:
+        score = json.loads(path.read_text())
+        assert score["suite_id"] == suite_id(published), path
+        assert score["cases"] == 10_000 == sum(b["cases"] for b in score["by_mass"]), path
+        for rate in ("violating", "drops"):
+            assert score[rate]["count"] == sum(b[rate]["count"] for b in score["by_mass"]), (path, rate)
