@@ -121,6 +121,11 @@ class Cell:
         """The plant the evaluation runs on: ``eval.plant``, default the recipe's (training) ``plant``."""
         return self.recipe.eval.plant or self.recipe.plant
 
+    @property
+    def shift_plant(self) -> PlantSection:
+        """The plant a depalletizing shift runs on: ``depalletize.plant``, default the recipe's ``plant``."""
+        return self.recipe.depalletize.plant or self.recipe.plant
+
     def strut_plant(self, section: PlantSection | None = None) -> StrutPlant:
         """A fresh executor plant of ``section`` (default the recipe's ``plant``) on its own arm model."""
         section = section if section is not None else self.recipe.plant

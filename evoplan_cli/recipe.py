@@ -359,6 +359,8 @@ class DepalletizeSection(Section):
     """Suction grip and release per pick, s."""
     seed: Seed | None = None
     """Seed of the shift (default: the recipe's ``seed``)."""
+    plant: PlantSection | None = None
+    """The plant the shift's picks run on (null: the recipe's ``plant``, the one training uses)."""
 
 
 Names3 = tuple[str, str, str]  # FMU variable names of a vector's x, y, z (sensor frame)

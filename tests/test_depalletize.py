@@ -175,3 +175,19 @@ def test_a_shear_budget_model_times_the_unknown_picks_and_the_oracle_is_the_plan
     assert set(picks[picks.strategy == "registry+learned"].timing) == {"shear-budget"}
     assert set(picks[picks.strategy == "oracle"].timing) == {"oracle-compliant"}
     assert not picks[picks.strategy == "oracle"].dropped.any()
+    # the same model's shift on the rigid strut (depalletize.plant): the oracle is the rigid one, and the
+    # worst-case picks' peaks are the rigid strut's, re-checked from their trajectories at 1 kHz
+    rigid_sets = [*shift_sets, "--set", "depalletize.plant.kind=pinocchio"]
+    args[-1] = str(root / "rigid")
+    proc = evoplan("depalletize", "recipes/robust-quick.yaml", *rigid_sets, *args)
+    assert proc.returncode == 0, proc.stderr
+    rigid = pd.read_parquet(root / "rigid" / "shift.parquet")
+    assert set(rigid[rigid.strategy == "registry+learned"].timing) == {"shear-budget"}
+    assert set(rigid[rigid.strategy == "oracle"].timing) == {"oracle"}
+    cell = Cell.from_recipe(load_recipe("recipes/robust-quick.yaml", rigid_sets[1::2]))
+    assert cell.shift_plant.kind == "pinocchio"
+    heaviest = heaviest_object(cell.recipe, load_registry("recipes/registry.yaml"))
+    (transfer,) = shift_transfers(cell, cell.strut_plant(cell.shift_plant), heaviest, root / "run")
+    for pick in rigid[rigid.strategy == "worst-case"].itertuples():
+        expected = dense_peak(cell, transfer.worst_case.trajectory, Payload(pick.mass_kg))
+        assert max(pick.peak_fx_n, pick.peak_fy_n) == pytest.approx(expected, abs=0.05)

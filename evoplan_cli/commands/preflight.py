@@ -110,7 +110,12 @@ def preflight(
     for mass in masses_kg:
         check_mass("--mass", mass, payload)
     check_com_offset(f"{recipe.source}: train.com_offset_max_m", recipe.train.com_offset_max_m, payload)
-    for key, section in (("plant", recipe.plant), ("eval.plant", recipe.eval.plant)):
+    sections = (
+        ("plant", recipe.plant),
+        ("eval.plant", recipe.eval.plant),
+        ("depalletize.plant", recipe.depalletize.plant),
+    )
+    for key, section in sections:
         if section is not None and section.kind == "fmu":
             _check_fmu_plant(recipe, section, key, builds_fmus)
     if evaluation_path:

@@ -120,7 +120,7 @@ class ShiftRunner:
 
     def __init__(self, cell: Cell, policy: LearnedPolicy, strut: StrutPlant, transfers: list[ShiftTransfer]) -> None:
         self.cell, self.policy, self.strut, self.transfers = cell, policy, strut, transfers
-        self.cup = cell.cup_model()  # the recipe plant's compliant cup (None: the rigid strut)
+        self.cup = cell.cup_model(cell.shift_plant)  # the shift plant's compliant cup (None: the rigid strut)
 
     def _timing(self, strategy: str, pick: Pick) -> tuple[TimingSource, str, object]:
         tr = self.transfers[pick.transfer].transfer
@@ -184,7 +184,7 @@ def run_depalletize(cell: Cell, registry: Registry, policy: LearnedPolicy, model
     """The shift under every strategy; writes ``shift.parquet``, ``depalletize.json`` and
     ``meta/info.json`` into ``folder`` and returns the report."""
     recipe = cell.recipe
-    strut = cell.strut_plant()
+    strut = cell.strut_plant(cell.shift_plant)
     transfers = shift_transfers(cell, strut, heaviest_object(recipe, registry), model_dir)
     picks = shift_picks(recipe, registry, len(transfers))
     runner = ShiftRunner(cell, policy, strut, transfers)

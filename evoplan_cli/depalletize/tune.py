@@ -72,7 +72,7 @@ def tune_registry(
 ) -> tuple[Registry, list[TunedObject], list[str]]:
     """Every object of ``registry`` tuned on the shift's transfers (those of the run ``run_dir``, whose
     pools' paths they avoid, or of no run): the tuned registry, each object's tuning, the transfers' names."""
-    strut = cell.strut_plant()
+    strut = cell.strut_plant(cell.shift_plant)
     shift = shift_transfers(cell, strut, heaviest_object(cell.recipe, registry), run_dir)
     transfers = [t.transfer for t in shift]
     tuned = [tune_object(obj, transfers, strut, cell) for obj in registry.objects]
