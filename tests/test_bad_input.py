@@ -231,6 +231,15 @@ def test_a_missing_fmu_is_refused_before_the_pool_is_planned(tmp_path) -> None:
     assert not out.exists()
 
 
+def test_a_missing_shift_plant_fmu_is_refused_before_the_shift(tmp_path) -> None:
+    out, fmu = tmp_path / "shift", tmp_path / "none.fmu"
+    sets = ["--set", "depalletize.plant.kind=fmu", "--set", f"depalletize.plant.fmu={fmu}"]
+    args = ["--registry", str(REPO / "recipes" / "registry.yaml"), "--model", str(tmp_path), "--out", str(out)]
+    code, _, err = evoplan_main("depalletize", QUICKSTART, *sets, *args)
+    assert refused(code, err, "quickstart.yaml: depalletize.plant: ", "none.fmu: no such file"), err
+    assert not out.exists()
+
+
 @pytest.mark.parametrize("command", ["plan", "simulate"])
 def test_an_unwritable_or_file_out_is_refused_before_work(tmp_path, command) -> None:
     method = ["--method", "original"] if command == "simulate" else []
