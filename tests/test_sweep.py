@@ -51,6 +51,21 @@ def test_local_sweep_merges_every_run(local_sweep: tuple[Path, dict]) -> None:
     assert mean_time == pytest.approx(per_run.mean(), abs=1e-3)  # summary.json rounds times to 1 ms
 
 
+def test_a_sweep_run_folder_is_a_model(local_sweep: tuple[Path, dict], recipe: Path, tmp_path: Path) -> None:
+    """``runs/seed=0`` has a ``=`` in its name: ``eval --model`` takes an existing folder as the RUN, not NAME=RUN,
+    and evaluates it to the run's own figures (the same recipe, seed 0)."""
+    out, _ = local_sweep
+    proc = evoplan("eval", str(recipe), "--model", str(out / "runs" / "seed=0"), "--out", str(tmp_path / "eval"))
+    assert proc.returncode == 0, proc.stderr
+    columns = ["episode_index", "method", "mass_kg", "executed_time_s", "violations", "dropped"]
+    again, own = (
+        pd.read_parquet(folder / "episodes.parquet")[columns].sort_values("episode_index").reset_index(drop=True)
+        for folder in (tmp_path / "eval", out / "runs" / "seed=0" / "eval")
+    )
+    assert len(own) > 0
+    pd.testing.assert_frame_equal(again, own)
+
+
 def test_ray_local_mode_gives_the_same_dataset(
     recipe: Path, local_sweep: tuple[Path, dict], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:

@@ -23,13 +23,17 @@ def default_out(model_dir: Path) -> Path:
 
 def parse_models(values: Sequence[str]) -> tuple[Path, dict[str, Path]]:
     """The ``--model`` values: one ``RUN`` (or ``proposed=RUN``), the method ``proposed``, and any
-    ``NAME=RUN``, each a method of that name beside it."""
+    ``NAME=RUN``, each a method of that name beside it. A value that is an existing folder is a ``RUN``
+    whatever it contains (a sweep's run folder, ``runs/seed=0,...``, has a ``=`` in its name)."""
     proposed: list[Path] = []
     named: dict[str, Path] = {}
     for value in values:
         name, sep, folder = value.partition("=")
-        if not sep or name == "proposed":
-            proposed.append(Path(folder if sep else value))
+        if not sep or Path(value).is_dir():
+            proposed.append(Path(value))
+            continue
+        if name == "proposed":
+            proposed.append(Path(folder))
             continue
         if not MODEL_NAME.fullmatch(name) or not folder:
             raise InputError(f"--model {value}: expected RUN or NAME=RUN (NAME: letters, digits, _ . -)")
