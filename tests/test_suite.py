@@ -242,7 +242,8 @@ def test_the_published_suite_matches_its_manifest_and_its_recipe() -> None:
     assert len(suite.transfers) == 1000 and len(suite.cases) == 10_000
     assert suite.cases.groupby("transfer").size().eq(10).all()
     shipped = load_recipe("recipes/paper-ur5.yaml").model_dump(mode="json", exclude={"source"})
-    assert suite.info.recipe == shipped
+    # the frozen recipe read by today's schema (keys added since the build take their defaults)
+    assert suite.cell.recipe.model_dump(mode="json", exclude={"source"}) == shipped
 
 
 def test_the_leaderboard_scores_are_of_the_published_suite_and_agree_with_their_bins() -> None:
