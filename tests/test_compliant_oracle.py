@@ -29,7 +29,9 @@ from evoplan_cli.fmu import build_fmu
 from evoplan_cli.plant import Payload
 from evoplan_cli.recipe import PlantSection, load_recipe
 from evoplan_cli.simulation.executor import FixedTiming, execute
+from evoplan_cli.suite.frozen import read_suite
 from evoplan_cli.timing.parameterize import Trajectory, path_grid
+from evoplan_cli.timing.transfer import Transfer
 
 LIMIT_N = 15.0
 
@@ -139,18 +141,33 @@ def test_its_optimum_is_no_slower_than_the_fastest_uniform_override_the_model_al
     assert heavy[0].duration <= meander.scaled(low).duration
 
 
-def test_jerk_limited_holds_its_jerk_and_joint_limits_on_a_fine_grid(cell: Cell) -> None:
-    meander, jerk = cell.meander, 100.0
-    trajectory, _ = jerk_limited_trajectory(meander, np.full(cell.plant.nq, jerk))
+def assert_within_jerk_and_joint_limits(trajectory: JerkTrajectory, transfer: Transfer, jerk: float) -> None:
+    """Re-check a jerk-limited timing at 10 kHz by finite differences: consistent samples, joint jerk,
+    acceleration and velocity within their limits (the grid-point rows' small overshoot allowed)."""
     dt = 1e-4
     q, qd, qdd = trajectory.sample(np.arange(0.0, trajectory.duration, dt))
     assert np.abs(np.diff(q, axis=0) / dt - 0.5 * (qd[1:] + qd[:-1])).max() < 1e-5  # the samples are consistent
     assert np.abs(np.diff(qd, axis=0) / dt - 0.5 * (qdd[1:] + qdd[:-1])).max() < 1e-2
     assert np.abs(np.diff(qdd, axis=0) / dt).max() <= 1.01 * jerk  # no jumps of qdd anywhere
-    assert (np.abs(qdd) / meander.acceleration_limit).max() <= 1.03  # the grid-point rows' overshoot
-    assert (np.abs(qd) / meander.velocity_limit).max() <= 1.01
+    assert (np.abs(qdd) / transfer.acceleration_limit).max() <= 1.03  # the grid-point rows' overshoot
+    assert (np.abs(qd) / transfer.velocity_limit).max() <= 1.01
     assert np.allclose(qd[[0, -1]], 0.0, atol=1e-6) and np.allclose(qdd[0], 0.0, atol=1e-6)
-    assert trajectory.duration > meander.original().duration
+    assert trajectory.duration > transfer.original().duration
+
+
+def test_jerk_limited_holds_its_jerk_and_joint_limits_on_a_fine_grid(cell: Cell) -> None:
+    trajectory, found = jerk_limited_trajectory(cell.meander, np.full(cell.plant.nq, 100.0))
+    assert found["jerk_warm_starts"] == 1
+    assert_within_jerk_and_joint_limits(trajectory, cell.meander, 100.0)
+
+
+def test_the_published_suite_transfer_ipopt_failed_on_is_timed_from_the_slowed_start() -> None:
+    """Transfer 118 of the published suite: IPOPT does not converge from the original's timing
+    (Maximum_Iterations_Exceeded, which once stopped `suite score`); the slowed start times it."""
+    transfer = read_suite(Path("benchmarks/suites/ur5-1000x10")).transfers[118]
+    trajectory, found = jerk_limited_trajectory(transfer, np.full(transfer.path.nq, transfer.jerk_limit))
+    assert found["jerk_warm_starts"] == 2
+    assert_within_jerk_and_joint_limits(trajectory, transfer, transfer.jerk_limit)
 
 
 def test_the_fallback_start_is_the_timing_slowed_uniformly_into_the_jerk_bound(cell: Cell) -> None:
