@@ -232,10 +232,11 @@ class TrainSection(Section):
     ``T_original / T_executed - 1`` at the end, -``drop_penalty`` on a drop.
     """
 
-    algorithm: Literal["lstm-dqn", "sb3-recurrent-ppo", "sb3-dqn"] = "lstm-dqn"
+    algorithm: Literal["lstm-dqn", "sb3-recurrent-ppo", "sb3-dqn", "sb3-qrdqn"] = "lstm-dqn"
     """The learner: ``lstm-dqn`` (the paper's recurrent DQN, every key below), or a Stable-Baselines3
     peer on the same environment (``pip install evoplan[rl]``): ``sb3-recurrent-ppo`` (sb3-contrib's
-    RecurrentPPO) or ``sb3-dqn`` (:mod:`~evoplan_cli.learning.sb3` lists the keys they read)."""
+    RecurrentPPO), ``sb3-dqn`` or ``sb3-qrdqn`` (sb3-contrib's QR-DQN; :mod:`~evoplan_cli.learning.sb3` lists
+    the keys they read)."""
     method: LearnedMethod = "proposed"
     """``proposed``: the paper's method (six acceleration reductions per waypoint); ``shear-budget``: a
     shear budget per waypoint, a fraction of ``limits.violation_n`` that a force-constrained retiming

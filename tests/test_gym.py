@@ -140,7 +140,7 @@ def test_make_vec_steps_every_environment_and_autoresets(tiny_recipe: Path, pool
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize(("algorithm", "workers"), [("sb3-recurrent-ppo", 0), ("sb3-dqn", 4)])
+@pytest.mark.parametrize(("algorithm", "workers"), [("sb3-recurrent-ppo", 0), ("sb3-dqn", 4), ("sb3-qrdqn", 0)])
 def test_an_sb3_run_writes_a_run_folder_that_eval_accepts(tmp_path: Path, algorithm: str, workers: int) -> None:
     """A tiny SB3 training through the CLI (in-process, or one worker process per environment): model.pt +
     the SB3 zip, a train_log row per episode, and an evaluation of it as 'proposed' beside the lstm-dqn-free

@@ -1,4 +1,4 @@
-"""Stable-Baselines3 peers of the LSTM-Q learner: ``train.algorithm: sb3-recurrent-ppo | sb3-dqn``.
+"""Stable-Baselines3 peers of the LSTM-Q learner: ``train.algorithm: sb3-recurrent-ppo | sb3-dqn | sb3-qrdqn``.
 
 They train on the Gymnasium adapter (:mod:`~evoplan_cli.learning.gym_env`) of the environment
 ``lstm-dqn`` steps, on the same cached RRT pool, episodes and rewards, and write the same run folder:
@@ -18,7 +18,8 @@ after ``train.episodes`` finished episodes or ``train.time_budget_s`` (the callb
 - both: ``seed``, ``n_envs``, ``workers`` (``SubprocVecEnv`` where ``workers >= n_envs``: Stable-Baselines3
   runs one process per environment; else the ``n_envs`` environments step in-process, ``DummyVecEnv``),
   ``threads``, ``lr``, ``gamma``, ``hidden_size``, ``grad_clip``, ``normalizer_episodes``;
-- ``sb3-dqn`` (an MLP Q-network of two ``hidden_size`` layers: it sees one observation, no memory):
+- ``sb3-dqn`` (an MLP Q-network of two ``hidden_size`` layers: it sees one observation, no memory) and
+  ``sb3-qrdqn`` (sb3-contrib's quantile-regression DQN, the same network, 200 quantiles per action):
   ``replay_episodes`` x max_len transitions, ``learning_starts`` x mean_len, ``batch_size`` x mean_len,
   ``n_step``, ``updates_per_episode`` (gradient steps per collected episode), ``target_update_every``
   (gradient steps), the epsilon schedule (``epsilon_decay_episodes`` as a fraction of the run);
@@ -65,6 +66,7 @@ SB3_FILE = "sb3_model.zip"
 ALGORITHMS = {
     "sb3-recurrent-ppo": ("sb3_contrib", "RecurrentPPO", "MlpLstmPolicy"),
     "sb3-dqn": ("stable_baselines3", "DQN", "MlpPolicy"),
+    "sb3-qrdqn": ("sb3_contrib", "QRDQN", "MlpPolicy"),
 }
 
 
@@ -138,7 +140,7 @@ def episode_logger(episodes: int, pool: TransferPool, cell: Cell, started: float
 def _hyperparameters(cell: Cell, mean_len: float, max_len: int, seed: int) -> dict:
     cfg, name = cell.recipe.train, cell.recipe.train.algorithm
     common = {"learning_rate": cfg.lr, "gamma": cfg.gamma, "max_grad_norm": cfg.grad_clip, "seed": seed}
-    if name == "sb3-dqn":
+    if name in ("sb3-dqn", "sb3-qrdqn"):
         return common | {
             "buffer_size": cfg.replay_episodes * max_len,
             "learning_starts": int(cfg.learning_starts * mean_len),
