@@ -1,4 +1,4 @@
-"""The learners side by side at the same training wall-clock budget: lstm-dqn, sb3-recurrent-ppo, sb3-dqn.
+"""The learners side by side at the same training wall-clock budget: lstm-dqn, sb3-recurrent-ppo, sb3-dqn, sb3-qrdqn.
 
 Prints JSON (and writes it to ``benchmarks/results/learners-<recipe stem>.json``). Each learner trains
 on the recipe with ``train.time_budget_s = --budget`` (and ``--set`` overrides for all), on the same
@@ -31,7 +31,7 @@ from evoplan_cli.learning.train import train
 from evoplan_cli.learning.transfers import load_pool
 from evoplan_cli.recipe import load_recipe
 
-LEARNERS = ("lstm-dqn", "sb3-recurrent-ppo", "sb3-dqn")
+LEARNERS = ("lstm-dqn", "sb3-recurrent-ppo", "sb3-dqn", "sb3-qrdqn")
 
 
 def meander_figures(episodes: pd.DataFrame, method: str, edges: np.ndarray) -> dict:
