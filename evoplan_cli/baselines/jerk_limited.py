@@ -128,9 +128,9 @@ def jerk_limited_trajectory(transfer: Transfer, jerk_limit: np.ndarray) -> tuple
     lbg = np.concatenate([np.zeros(2 * n), *(-limit for limit in limits)])
     solver = _solver(n, nq)
     params = np.concatenate([grid.delta, grid.dq_ds.T.ravel(), grid.d2q_ds2.T.ravel(), dddq.T.ravel()])
-    slowed = jerk_slowdown(grid.dq_ds, grid.d2q_ds2, dddq, sdot, sddot, tau, jerk)
     start, statuses = time.perf_counter(), []
-    for k in (1.0, slowed):  # the original's timing, then the same slowed down into the jerk bound
+    for attempt in ("original", "slowed"):  # the original's timing, then the same slowed into the jerk bound
+        k = 1.0 if attempt == "original" else jerk_slowdown(grid.dq_ds, grid.d2q_ds2, dddq, sdot, sddot, tau, jerk)
         guess = np.concatenate([sdot / k, sddot / k**2, tau * k])
         result = solver(x0=guess, p=params, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
         statuses.append(str(solver.stats()["return_status"]))

@@ -26,6 +26,7 @@ limits and stops at the end; ``Segment.applied_scale`` records sigma per interva
 from __future__ import annotations
 
 import math
+from abc import ABC, abstractmethod
 
 import numpy as np
 
@@ -75,7 +76,7 @@ class Segment(Trajectory):
         return bool(np.any(self.applied_scale > self.scale))
 
 
-class SegmentRetimer:
+class SegmentRetimer(ABC):
     """What both retimers share: a path re-timed one segment k -> k+1 at a time from the path velocity at
     knot k, under one value per segment (an acceleration scale here, a shear budget in
     :class:`~evoplan_cli.timing.budget.BudgetRetimer`). A subclass sets ``path``, ``grid`` and
@@ -91,8 +92,9 @@ class SegmentRetimer:
     def n_segments(self) -> int:
         return len(self._knot_index) - 1
 
+    @abstractmethod
     def _segment(self, k: int, x: float, value: float) -> Segment:
-        raise NotImplementedError
+        """Segment k -> k+1 from x_k = sdot_k^2 (rad^2/s^2) at knot k under ``value``."""
 
     def segment(self, k: int, sdot_k: float, value: float) -> Segment:
         """Re-time segment k -> k+1 from path velocity ``sdot_k`` (rad/s) at knot k under ``value``."""
