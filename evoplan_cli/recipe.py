@@ -267,6 +267,11 @@ class TrainSection(Section):
     they use processes only where ``workers >= n_envs`` and step in-process otherwise."""
     threads: Integer = Field(1, ge=1)
     """Torch CPU threads."""
+    actors: bool = False
+    """Each round's episodes run whole in the environments on a numpy copy of the network sent at the
+    round's start (``lstm-dqn`` only), while the learner takes the last round's gradient steps: with
+    ``workers`` >= 1 nothing waits. The policy then acts with weights one round (``n_envs`` episodes)
+    old, a different learning curve from the same seed than without."""
     mass_range_kg: MassRange = (0.0, 5.0)
     """Range each episode's object mass is drawn from (uniform), kg; within the plant's payload definition."""
     com_offset_max_m: HalfWidths = (0.0, 0.0, 0.0)
@@ -327,6 +332,12 @@ class TrainSection(Section):
     def _schedule(self) -> "TrainSection":
         if self.epsilon_end > self.epsilon_start:
             raise ValueError("epsilon_end must be <= epsilon_start")
+        return self
+
+    @model_validator(mode="after")
+    def _actors(self) -> "TrainSection":
+        if self.actors and self.algorithm != "lstm-dqn":
+            raise ValueError("train.actors: only the lstm-dqn learner acts on a copy of its network")
         return self
 
     @model_validator(mode="after")

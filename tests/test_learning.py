@@ -20,11 +20,12 @@ from evoplan_run import evoplan
 from evoplan_cli.cell import Cell
 from evoplan_cli.data import write_manifest
 from evoplan_cli.errors import InputError
+from evoplan_cli.learning.actor import ActorNetwork
 from evoplan_cli.learning.agent import EpisodeReplay, QNetwork, td_loss
 from evoplan_cli.learning.env import EpisodeSampler, EpisodeSpec, PoolRuntime, TransferEnv
 from evoplan_cli.learning.policy import LearnedPolicy
 from evoplan_cli.learning.preview import PlanPreview, feature_names, preview_names
-from evoplan_cli.learning.train import train
+from evoplan_cli.learning.train import actor_weights, train
 from evoplan_cli.learning.transfers import TransferPool, load_pool, shear_profile
 from evoplan_cli.plant import FEATURE_GROUPS, FEATURE_NAMES, Payload, Plant, load_plant
 from evoplan_cli.recipe import Recipe, load_recipe
@@ -310,6 +311,24 @@ def test_td_targets_match_a_loop_over_the_double_dqn_n_step_definition() -> None
     assert loss.item() == pytest.approx(huber, rel=1e-5)
 
 
+@pytest.mark.parametrize("blocks", [0, 5])
+def test_the_actor_network_steps_as_the_q_network_runs_the_whole_sequence(blocks: int) -> None:
+    """The workers' numpy copy (one step at a time, carrying the LSTM state) against the torch network
+    on the whole sequence, with and without the per-action preview head, on a non-trivial normaliser."""
+    torch.manual_seed(1)
+    network = QNetwork(40, 16, PAPER_ACTIONS, action_blocks=blocks)
+    network.obs_mean.copy_(torch.randn(40))
+    network.obs_std.copy_(torch.rand(40) + 0.5)
+    obs = 3.0 * torch.randn(1, 12, 40)
+    reference = network(obs)[0][0].detach().numpy()
+    actor = ActorNetwork(actor_weights(network), len(PAPER_ACTIONS), blocks)
+    state, values = actor.initial_state(), []
+    for t in range(obs.shape[1]):
+        q, state = actor.step(obs[0, t].numpy(), state)
+        values.append(q)
+    np.testing.assert_allclose(np.array(values), reference, rtol=1e-5, atol=1e-6)
+
+
 def test_replay_state_round_trips_exactly() -> None:
     replay = EpisodeReplay(2)
     for length in (3, 4, 5):  # the third overwrites the first
@@ -429,6 +448,55 @@ def test_same_seed_gives_the_same_model_and_steps_with_or_without_workers(
     )
 
 
+@pytest.fixture(scope="module")
+def actors_run(tiny: Recipe, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """An uninterrupted run of the tiny recipe with ``train.actors``, in-process."""
+    out = tmp_path_factory.mktemp("actors")
+    train(Cell.from_recipe(_with_train(tiny, actors=True)), out, progress=False)
+    return out
+
+
+def _with_train(recipe: Recipe, **keys: object) -> Recipe:
+    return recipe.model_copy(update={"train": recipe.train.model_copy(update=keys)})
+
+
+def test_actors_give_the_same_model_and_steps_with_or_without_workers(
+    tiny: Recipe, actors_run: Path, reference_run: Path, tmp_path: Path
+) -> None:
+    train(Cell.from_recipe(_with_train(tiny, actors=True, workers=2)), tmp_path, progress=False)
+    _assert_same_weights(actors_run, tmp_path)
+    pd.testing.assert_frame_equal(
+        pd.read_parquet(actors_run / "steps.parquet"), pd.read_parquet(tmp_path / "steps.parquet")
+    )
+    log = pd.read_parquet(actors_run / "train_log.parquet")
+    assert log.loss.notna().sum() > 0 and len(log) == tiny.train.episodes
+    reference = pd.read_parquet(reference_run / "steps.parquet")
+    assert not reference["action"].equals(pd.read_parquet(actors_run / "steps.parquet")["action"])
+
+
+def test_a_resumed_run_with_actors_ends_with_the_weights_of_an_uninterrupted_one(
+    tiny: Recipe, actors_run: Path, tmp_path: Path
+) -> None:
+    """The kill comes between checkpoints, while a round's gradient steps are still due."""
+    cell = Cell.from_recipe(_with_train(tiny, actors=True, workers=2))
+
+    class Killed(Exception):
+        pass
+
+    def kill_after_80(episodes: int) -> None:  # between the checkpoints at 64 and 96
+        if episodes >= 80:
+            raise Killed
+
+    with pytest.raises(Killed):
+        train(cell, tmp_path, progress=False, on_round=kill_after_80)
+    train(cell, tmp_path, resume=True, progress=False)
+    _assert_same_weights(actors_run, tmp_path)
+    pd.testing.assert_frame_equal(
+        pd.read_parquet(actors_run / "train_log.parquet").drop(columns="wall_time_s"),
+        pd.read_parquet(tmp_path / "train_log.parquet").drop(columns="wall_time_s"),
+    )
+
+
 def test_replanning_switches_to_a_new_cached_pool(tmp_path: Path) -> None:
     recipe = load_recipe(_recipe_file(tmp_path, episodes=32, replan_every_episodes=16, checkpoint_every=32))
     train(Cell.from_recipe(recipe), tmp_path / "run", progress=False)
@@ -503,12 +571,19 @@ def test_the_policy_controller_drives_execute_and_execution_alike(
         ("train.time_reward=sometimes", "train.time_reward"),
         ("train.mass_range_kg=[3,1]", "train.mass_range_kg"),
         ("train.velocity_scalings=[0.5,1.5]", "train.velocity_scalings"),
+        ("train.actors=often", "train.actors"),
     ],
 )
 def test_bad_recipe_values_are_one_line_naming_the_key(tmp_path: Path, override: str, key: str) -> None:
     with pytest.raises(InputError) as error:
         load_recipe(_recipe_file(tmp_path), [override])
     assert key in str(error.value) and "\n" not in str(error.value)
+
+
+def test_actors_with_an_sb3_learner_are_one_line_naming_the_key(tmp_path: Path) -> None:
+    with pytest.raises(InputError, match="train.actors") as error:
+        load_recipe(_recipe_file(tmp_path), ["train.algorithm=sb3-dqn", "train.actors=true"])
+    assert "\n" not in str(error.value)
 
 
 def test_the_cli_exits_2_on_a_bad_recipe_value(tmp_path: Path) -> None:

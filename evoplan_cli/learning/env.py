@@ -23,7 +23,9 @@ time cost, from the current path velocity (the builder follows the path velocity
 does, by re-timing each segment at the chosen scale).
 
 Many environments run in lock-step (:class:`VecEnv`): in this process, or spread over worker
-processes that each hold some of them (``train.workers``); results do not depend on the split.
+processes that each hold some of them (``train.workers``); results do not depend on the split. With
+``train.actors`` each process instead runs whole episodes of an :class:`ActingRound` on its own copy of
+the network (:mod:`~evoplan_cli.learning.actor`), while the learner takes its gradient steps.
 """
 
 from __future__ import annotations
@@ -39,6 +41,7 @@ import numpy as np
 from evoplan_cli.cell import Cell
 from evoplan_cli.errors import RunFailure
 from evoplan_cli.fmu.plant import FmuStrutPlant
+from evoplan_cli.learning.actor import ActorNetwork
 from evoplan_cli.learning.budget import Shaping, ShearBudgetPlan
 from evoplan_cli.learning.preview import PlanPreview
 from evoplan_cli.learning.transfers import TransferPool
@@ -160,6 +163,24 @@ class EpisodeResult:
     def time_ratio(self) -> float:
         """T_original / T_executed (eq. 1 plus one); nan after a drop."""
         return float("nan") if self.dropped else self.planned_time_s / self.executed_time_s
+
+
+@dataclass(frozen=True)
+class ActingRound:
+    """One round of actors (``train.actors``): per slot the episode and its exploration seed, epsilon, and
+    the weights (``QNetwork.state_dict`` as numpy arrays) of the network they all act with."""
+
+    specs: dict[int, EpisodeSpec]
+    seeds: dict[int, int]
+    epsilon: float
+    weights: dict[str, np.ndarray]
+    action_blocks: int
+
+    def part(self, worker: int, workers: int) -> "ActingRound":
+        """The slots of ``worker`` (slot i runs in worker i mod ``workers``)."""
+        mine = [slot for slot in self.specs if slot % workers == worker]
+        specs, seeds = {s: self.specs[s] for s in mine}, {s: self.seeds[s] for s in mine}
+        return ActingRound(specs, seeds, self.epsilon, self.weights, self.action_blocks)
 
 
 class PoolRuntime:
@@ -302,6 +323,29 @@ class EnvGroup:
     def step(self, actions: dict[int, int]) -> dict[int, tuple[np.ndarray, EpisodeResult | None]]:
         return {slot: self.envs[slot].step(action) for slot, action in actions.items()}
 
+    def run_episodes(self, job: ActingRound) -> dict[int, EpisodeResult]:
+        """The round's episodes, stepped together, each slot epsilon-greedy on the round's network with
+        its own generator (two draws per decision: whether to explore, and the random action)."""
+        n_actions = len(self.cell.actions)
+        network = ActorNetwork(job.weights, n_actions, job.action_blocks)
+        rngs = {slot: np.random.default_rng(seed) for slot, seed in job.seeds.items()}
+        observations = self.reset(job.specs)
+        states = {slot: network.initial_state() for slot in job.specs}
+        results: dict[int, EpisodeResult] = {}
+        while len(results) < len(job.specs):
+            chosen = {}
+            for slot in job.specs:
+                if slot in results:
+                    continue
+                q, states[slot] = network.step(observations[slot], states[slot])
+                explore, random_action = rngs[slot].random() < job.epsilon, int(rngs[slot].integers(n_actions))
+                chosen[slot] = random_action if explore else int(np.argmax(q))
+            for slot, (observation, result) in self.step(chosen).items():
+                observations[slot] = observation
+                if result is not None:
+                    results[slot] = result
+        return results
+
 
 def _worker(connection, slots: list[int], cell: Cell, parent_pid: int) -> None:
     """A simulation process: runs commands on its :class:`EnvGroup` until told to close (the cell
@@ -351,6 +395,7 @@ class VecEnv:
     def __init__(self, n_envs: int, cell: Cell, workers: int = 0) -> None:
         self.n_envs = n_envs
         self.workers = min(workers, n_envs)
+        self._job: ActingRound | None = None  # in-process: the round start_episodes was given
         if self.workers == 0:
             self.local = EnvGroup(list(range(n_envs)), cell)
             return
@@ -418,6 +463,25 @@ class VecEnv:
 
     def step(self, actions: dict[int, int]) -> dict[int, tuple[np.ndarray, EpisodeResult | None]]:
         return self._call("step", actions)
+
+    def start_episodes(self, job: ActingRound) -> None:
+        """Start the round's episodes in the workers (:meth:`EnvGroup.run_episodes`) and return at once;
+        in-process they run in :meth:`finish_episodes`."""
+        if self.workers == 0:
+            self._job = job
+            return
+        self._send([("run_episodes", job.part(w, self.workers)) for w in range(self.workers)])
+
+    def finish_episodes(self) -> dict[int, EpisodeResult]:
+        """The episodes of the round :meth:`start_episodes` started, by slot."""
+        if self.workers == 0:
+            job, self._job = self._job, None
+            assert job is not None
+            return self.local.run_episodes(job)
+        merged: dict = {}
+        for part in self._gather():
+            merged |= part
+        return merged
 
     def close(self) -> None:
         """Stop the workers (those that do not end within a second are killed); idempotent."""

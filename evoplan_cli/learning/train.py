@@ -14,7 +14,11 @@
    to the replay and takes the gradient steps that ``updates_per_episode`` allows (double DQN,
    gradient clipping), the target network copied every ``target_update_every`` steps; the episodes
    go to the :class:`TrainingLog` (log and steps datasets); :func:`checkpoint` (datasets and state,
-   into ``checkpoints/``) once ``checkpoint_every`` more episodes are done.
+   into ``checkpoints/``) once ``checkpoint_every`` more episodes are done. With ``train.actors`` the
+   environments run the round's whole episodes on a numpy copy of the network (:func:`acting_round`)
+   while this process takes the previous round's gradient steps, so the policy acts with weights one
+   round old; before a checkpoint the round's own steps are taken at once, so a checkpoint holds no
+   step still due (a resumed run continues exactly).
 5. Outputs in the run folder, published together at the end (:func:`~evoplan_cli.data.publish`, with
    ``meta/manifest.json``; until then the previous run's stay as they were): ``model.pt`` (weights with
    the normaliser, feature names and mask, recipe, code version), ``train_log.parquet`` (one row per
@@ -42,7 +46,7 @@ from evoplan_cli.data import atomic_write, publish, table_from_columns, write_me
 from evoplan_cli.errors import InputError
 from evoplan_cli.learning.agent import EpisodeReplay, QNetwork, epsilon_at, td_loss
 from evoplan_cli.learning.budget import Shaping, observation_layout
-from evoplan_cli.learning.env import EpisodeResult, EpisodeSampler, PlantDraw, VecEnv, training_seed
+from evoplan_cli.learning.env import ActingRound, EpisodeResult, EpisodeSampler, PlantDraw, VecEnv, training_seed
 from evoplan_cli.learning.policy import MODEL_FILE, MODEL_FORMAT, model_metadata, rl_missing
 from evoplan_cli.learning.transfers import TransferPool, load_pool
 from evoplan_cli.progress import Progress
@@ -186,6 +190,20 @@ def collect(
     return [results[slot] for slot in range(n)]
 
 
+def actor_weights(network: QNetwork) -> dict[str, np.ndarray]:
+    """The network's ``state_dict`` as numpy arrays, for :class:`~evoplan_cli.learning.actor.ActorNetwork`."""
+    return {key: value.detach().numpy().copy() for key, value in network.state_dict().items()}
+
+
+def acting_round(state: TrainingState, pool: TransferPool, n: int, epsilon: float) -> ActingRound:
+    """The next ``n`` episodes (the sampler's draws, in slot order), one exploration seed per slot (from
+    ``state.rng``) and the online network's current weights."""
+    specs = {slot: state.sampler.sample(pool) for slot in range(n)}
+    seeds = state.rng.integers(2**63 - 1, size=n)
+    seeds_by_slot = {slot: int(seed) for slot, seed in enumerate(seeds)}
+    return ActingRound(specs, seeds_by_slot, epsilon, actor_weights(state.online), state.online.action_blocks)
+
+
 def fix_normalizer(
     state: TrainingState, envs: VecEnv, pool: TransferPool, cfg: TrainSection, actions: ActionSpace
 ) -> None:
@@ -194,17 +212,22 @@ def fix_normalizer(
     rounds: list[list[EpisodeResult]] = []
     while sum(len(r) for r in rounds) < cfg.normalizer_episodes:
         n = min(cfg.n_envs, cfg.normalizer_episodes - sum(len(r) for r in rounds))
-        rounds.append(collect(envs, state.online, state.sampler, pool, n, 1.0, state.rng, actions))
+        if cfg.actors:
+            envs.start_episodes(acting_round(state, pool, n, 1.0))
+            rounds.append([r for _, r in sorted(envs.finish_episodes().items())])
+        else:
+            rounds.append(collect(envs, state.online, state.sampler, pool, n, 1.0, state.rng, actions))
     state.online.set_normalizer(np.concatenate([r.observations for batch in rounds for r in batch]))
     state.target.load_state_dict(state.online.state_dict())
 
 
-def update(state: TrainingState, results: list[EpisodeResult], cfg: TrainSection) -> float:
+def update(state: TrainingState, results: list[EpisodeResult], cfg: TrainSection, episodes: int) -> list[float]:
     """Add a round's episodes to the replay, then take the gradient steps that ``updates_per_episode``
-    allows once they count (double DQN, gradient clipping, target copies); the mean loss (nan: none)."""
+    allows once ``episodes`` (these included) count (double DQN, gradient clipping, target copies); the
+    loss of each step."""
     for result in results:
         state.replay.add(result.observations, result.actions, result.rewards)
-    due = int(cfg.updates_per_episode * max(0, state.episodes + len(results) - cfg.learning_starts)) - state.updates
+    due = int(cfg.updates_per_episode * max(0, episodes - cfg.learning_starts)) - state.updates
     losses = []
     for _ in range(max(0, due)):
         loss = td_loss(
@@ -218,7 +241,7 @@ def update(state: TrainingState, results: list[EpisodeResult], cfg: TrainSection
         if state.updates % cfg.target_update_every == 0:
             state.target.load_state_dict(state.online.state_dict())
         losses.append(loss.item())
-    return float(np.mean(losses)) if losses else float("nan")
+    return losses
 
 
 # --- datasets ------------------------------------------------------------------------------------
@@ -523,23 +546,35 @@ def train(
     bar.update(state.episodes)
     board = tensorboard_writer(run_dir, state.episodes) if cfg.tensorboard else None
     next_checkpoint = (state.episodes // cfg.checkpoint_every + 1) * cfg.checkpoint_every
+    pending: list[EpisodeResult] = []  # actors: the last round's episodes, not yet learned from
     while state.episodes < cfg.episodes and not out_of_time(state.wall_time_s, cfg):
         if cfg.replan_every_episodes and state.episodes // cfg.replan_every_episodes != state.pool_index:
             state.pool_index = state.episodes // cfg.replan_every_episodes
             pool = load_pool(run_dir, cell, seed, state.pool_index)
             envs.load(pool)
         n, epsilon = min(cfg.n_envs, cfg.episodes - state.episodes), epsilon_at(state.episodes, cfg)
-        results = collect(envs, state.online, state.sampler, pool, n, epsilon, state.rng, actions)
-        loss = update(state, results, cfg)
+        if cfg.actors:  # the last round's gradient steps while the actors run this one
+            envs.start_episodes(acting_round(state, pool, n, epsilon))
+            losses = update(state, pending, cfg, state.episodes)
+            pending = [r for _, r in sorted(envs.finish_episodes().items())]
+            results = pending
+        else:
+            results = collect(envs, state.online, state.sampler, pool, n, epsilon, state.rng, actions)
+            losses = update(state, results, cfg, state.episodes + n)
         state.wall_time_s = wall_before + time.perf_counter() - started
+        last = state.episodes + n == cfg.episodes or out_of_time(state.wall_time_s, cfg)
+        checkpointing = state.episodes + n >= next_checkpoint or last
+        if pending and checkpointing:  # a checkpoint holds no step still due
+            losses += update(state, pending, cfg, state.episodes + n)
+            pending = []
+        loss = float(np.mean(losses)) if losses else float("nan")  # of the steps taken this round
         log.record(state, results, pool, epsilon, loss)
         state.episodes += n
         recent = log.rows[-100:]
         bar.update(state.episodes, ret=f"{np.mean([r['return'] for r in recent]):+.3f}", eps=f"{epsilon:.2f}")
         if board is not None:
             log_round(board, state.episodes, log.rows[-n:])
-        last = state.episodes == cfg.episodes or out_of_time(state.wall_time_s, cfg)
-        if state.episodes >= next_checkpoint or last:
+        if checkpointing:
             next_checkpoint = (state.episodes // cfg.checkpoint_every + 1) * cfg.checkpoint_every
             checkpoint(run_dir, state, log, recipe, names)
         if on_round is not None:
