@@ -7,8 +7,10 @@ batched forward pass. Then the time of one gradient step (double-DQN loss, backw
 on a replay of those episodes. Optional:
 
     python benchmarks/bench_training.py [--episodes 64] [--updates 50]
-    python benchmarks/bench_training.py --train recipes/paper-ur5.yaml [--out DIR]
-        # + wall time, peak RSS, decisions and gradient steps per second of that run, and its meander
+    python benchmarks/bench_training.py --train recipes/paper-ur5.yaml [--out DIR] [--against OLD_CHECKOUT]
+        # + that run from scratch in a child process: wall and CPU time (workers included), the load
+        # average, peak RSS, decisions and gradient steps per second, and its meander; with --against the
+        # same with another checkout's code right after it, and whether both wrote the same model.pt
     python benchmarks/bench_training.py --meander RUN_DIR [--recipe recipes/paper-ur5.yaml]
 
 ``--meander`` evaluates a trained policy on the evaluation meander (never seen in training) at
@@ -20,9 +22,14 @@ plan), the bound of any policy over the six reductions.
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
+import os
 import platform
 import resource
+import shutil
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -37,7 +44,7 @@ from evoplan_cli.learning.agent import EpisodeReplay, QNetwork, td_loss
 from evoplan_cli.learning.env import EpisodeSampler, VecEnv
 from evoplan_cli.learning.policy import LearnedPolicy
 from evoplan_cli.learning.preview import feature_names
-from evoplan_cli.learning.train import collect, train
+from evoplan_cli.learning.train import collect
 from evoplan_cli.learning.transfers import load_pool, shear_per_kg
 from evoplan_cli.plant import Payload, Plant
 from evoplan_cli.recipe import PlantSection, load_recipe
@@ -45,6 +52,7 @@ from evoplan_cli.simulation.executor import RetimedTiming, execute
 from evoplan_cli.timing.actions import ActionSpace
 from evoplan_cli.timing.transfer import Transfer
 
+REPOSITORY = Path(__file__).resolve().parents[1]  # the checkout this script belongs to
 MEANDER_MASSES = (0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0, 4.5, 4.89, 5.0)
 
 
@@ -117,26 +125,50 @@ def throughput(episodes: int, updates: int) -> dict:
     }
 
 
-def full_training(recipe_path: str, out: str | None) -> dict:
-    """Train the recipe from scratch: wall time, peak RSS (this process and its workers) and the run's
-    rates (decisions and gradient steps per second of wall time, simulation and learning together)."""
-    recipe = load_recipe(recipe_path)
+def full_training(recipe_path: str, out: str, code: Path) -> dict:
+    """``evoplan train RECIPE`` from scratch (pool planning included) with the checkout ``code`` (its
+    ``evoplan_cli`` on PYTHONPATH) in a child process: wall time, CPU time (user + system, the child and
+    its workers), the 1-minute load average before and after (the machine is shared), peak RSS of the
+    largest process, and the run's rates."""
+    shutil.rmtree(out, ignore_errors=True)
+    command = [sys.executable, "-m", "evoplan_cli.cli", "train", str(Path(recipe_path).resolve())]
+    environment = os.environ | {"PYTHONPATH": str(code.resolve())}
+    before, load_before = resource.getrusage(resource.RUSAGE_CHILDREN), os.getloadavg()[0]
     start = time.perf_counter()
-    summary = train(Cell.from_recipe(recipe), Path(out) if out else Path("runs") / recipe.source.stem, progress=False)
+    done = subprocess.run([*command, "--out", out, "--quiet", "--json"], env=environment, capture_output=True)
     wall = time.perf_counter() - start
-    peak_kib = (
-        resource.getrusage(resource.RUSAGE_SELF).ru_maxrss + resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
-    )
-    env_steps = pq.read_metadata(Path(summary["run_dir"]) / "steps.parquet").num_rows
+    after, load_after = resource.getrusage(resource.RUSAGE_CHILDREN), os.getloadavg()[0]
+    if done.returncode:
+        raise SystemExit(f"{code}: evoplan train failed: {done.stderr.decode()[-2000:]}")
+    summary = json.loads(done.stdout)
+    env_steps = pq.read_metadata(Path(out) / "steps.parquet").num_rows
     return {
+        "code": str(code),
         "recipe": recipe_path,
         "wall_time_s": wall,
-        "peak_rss_mib": peak_kib / 1024.0,
+        "cpu_time_s": (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime),
+        "load_1min": [load_before, load_after],
+        "peak_rss_mib": after.ru_maxrss / 1024.0,
         "env_steps": env_steps,
         "env_steps_per_s": env_steps / wall,
         "gradient_steps_per_s": summary["updates"] / wall,
+        "model_sha256": hashlib.sha256((Path(out) / "model.pt").read_bytes()).hexdigest(),
         "summary": summary,
     }
+
+
+def compare_training(recipe_path: str, out: str, against: str | None) -> dict:
+    """:func:`full_training` with this checkout and, with ``against``, another one (the old code) right
+    after it; each run's meander, and whether the two ``model.pt`` are the same bytes."""
+    runs = {"new": full_training(recipe_path, out, REPOSITORY)}
+    if against is not None:
+        runs["old"] = full_training(recipe_path, f"{out}-old", Path(against))
+    report: dict = {"runs": runs}
+    if against is not None:
+        report["same_model"] = runs["new"]["model_sha256"] == runs["old"]["model_sha256"]
+        report["cpu_ratio_old_over_new"] = runs["old"]["cpu_time_s"] / runs["new"]["cpu_time_s"]
+    report["meander"] = {name: meander(run["summary"]["run_dir"], recipe_path) for name, run in runs.items()}
+    return report
 
 
 def best_action_sequence(
@@ -220,8 +252,9 @@ def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--episodes", type=int, default=64)
     parser.add_argument("--updates", type=int, default=50)
-    parser.add_argument("--train", default=None, help="Also train this recipe and report wall time and peak RSS.")
-    parser.add_argument("--out", default=None, help="Run folder for --train.")
+    parser.add_argument("--train", default=None, help="Also train this recipe: wall and CPU time, load, peak RSS.")
+    parser.add_argument("--out", default="runs/bench-training", help="Run folder for --train (replaced).")
+    parser.add_argument("--against", default=None, help="With --train: also train with this checkout (old code).")
     parser.add_argument("--meander", default=None, help="Evaluate this run folder on the meander instead.")
     parser.add_argument("--recipe", default="recipes/paper-ur5.yaml", help="Recipe of the meander (with --meander).")
     args = parser.parse_args()
@@ -231,8 +264,7 @@ def main() -> None:
     else:
         report["throughput"] = throughput(args.episodes, args.updates)
         if args.train:
-            report["training"] = full_training(args.train, args.out)
-            report["meander"] = meander(report["training"]["summary"]["run_dir"], args.train)
+            report["training"] = compare_training(args.train, args.out, args.against)
     print(json.dumps(report, indent=2))
 
 

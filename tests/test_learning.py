@@ -329,6 +329,30 @@ def test_the_actor_network_steps_as_the_q_network_runs_the_whole_sequence(blocks
     np.testing.assert_allclose(np.array(values), reference, rtol=1e-5, atol=1e-6)
 
 
+def test_the_action_head_equals_one_layer_on_the_concatenated_inputs_of_each_action() -> None:
+    """The head's first layer takes the shared part once per step: the reference concatenates
+    [shared, the action's own preview values, its scale] for every action and applies the layers."""
+    torch.manual_seed(0)
+    network = QNetwork(10, 8, PAPER_ACTIONS, action_blocks=1)
+    obs = torch.randn(3, 4, 10)
+    q, _ = network(obs)
+    x = (obs - network.obs_mean) / network.obs_std
+    encoded = network.encoder(x)
+    shared = torch.cat([network.lstm(encoded)[0], encoded], dim=-1)
+    n = len(PAPER_ACTIONS)
+    reference = torch.stack(
+        [
+            network.head(
+                torch.cat([shared, x[..., 10 - n + a : 10 - n + a + 1], network.scales[a].expand(3, 4, 1)], -1)
+            )
+            for a in range(n)
+        ],
+        dim=-1,
+    ).squeeze(-2)
+    assert q.shape == (3, 4, n)
+    torch.testing.assert_close(q, reference, rtol=1e-6, atol=1e-6)
+
+
 def test_replay_state_round_trips_exactly() -> None:
     replay = EpisodeReplay(2)
     for length in (3, 4, 5):  # the third overwrites the first

@@ -61,15 +61,13 @@ class QNetwork(nn.Module):
         own = (
             x[..., x.shape[-1] - self.action_blocks * n :].reshape(batch, steps, self.action_blocks, n).transpose(2, 3)
         )
-        per_action = torch.cat(
-            [
-                shared.unsqueeze(2).expand(batch, steps, n, shared.shape[-1]),
-                own,
-                self.scales.view(1, 1, n, 1).expand(batch, steps, n, 1),
-            ],
-            dim=-1,
+        per_action = torch.cat([own, self.scales.view(1, 1, n, 1).expand(batch, steps, n, 1)], dim=-1)
+        # The head's first layer on [shared, a's own values, a's scale]: the shared part once per step, not per action.
+        first, width = self.head[0], shared.shape[-1]
+        hidden = F.linear(shared, first.weight[:, :width], first.bias).unsqueeze(2) + F.linear(
+            per_action, first.weight[:, width:]
         )
-        return self.head(per_action).squeeze(-1), state
+        return self.head[2](torch.relu(hidden)).squeeze(-1), state
 
     def set_normalizer(self, observations: np.ndarray) -> None:
         """Fix the normaliser from (N, n_features) observations (:func:`normalizer_stats`)."""

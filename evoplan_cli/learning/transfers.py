@@ -28,6 +28,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from weakref import WeakKeyDictionary
 
 import numpy as np
 import pyarrow as pa
@@ -39,6 +40,7 @@ from evoplan_cli.errors import InputError
 from evoplan_cli.planning.pool import TransferPlanner, waypoint_hash, write_plans
 from evoplan_cli.plant import Payload, Plant
 from evoplan_cli.recipe import Recipe
+from evoplan_cli.simulation.path_wrench import kinematics_fingerprint
 from evoplan_cli.timing.parameterize import PathGrid
 from evoplan_cli.timing.path import JointPath
 from evoplan_cli.timing.shear import ShearConstraint
@@ -58,9 +60,18 @@ def pool_recipe(recipe: Recipe, train_seed: int, index: int) -> Recipe:
     return recipe if index == 0 else recipe.model_copy(update={"seed": pool_seed(train_seed, index)})
 
 
+_SHEAR: WeakKeyDictionary = WeakKeyDictionary()  # path -> {(kinematics, strut body, grid): ShearConstraint}
+
+
 def shear_per_kg(kinematics: Plant, grid: PathGrid) -> ShearConstraint:
-    """The shear constraint on ``grid`` per kg of payload (of :data:`PER_KG`), N/kg."""
-    return ShearConstraint.on_grid(kinematics, grid, kinematics.payload_body(PER_KG))
+    """The shear constraint on ``grid`` per kg of payload (of :data:`PER_KG`), N/kg; computed once per
+    path, grid, arm and strut in a process (the velocity scalings of one RRT path share it)."""
+    body = kinematics.payload_body(PER_KG)
+    key = (kinematics_fingerprint(kinematics), body.toDynamicParameters().tobytes(), grid.s.tobytes())
+    cached = _SHEAR.setdefault(grid.path, {})
+    if key not in cached:
+        cached[key] = ShearConstraint.on_grid(kinematics, grid, body)
+    return cached[key]
 
 
 def shear_profile(kinematics: Plant, transfer: Transfer, scale: float) -> np.ndarray:

@@ -121,7 +121,7 @@ def _fit(plant: Plant, path: SplinePath, k: int) -> np.ndarray:
 _SHARED: WeakKeyDictionary = WeakKeyDictionary()  # path -> {kinematics fingerprint: {segment: series}}
 
 
-def _fingerprint(plant: Plant) -> bytes:
+def kinematics_fingerprint(plant: Plant) -> bytes:
     """What the sensor frame's motion depends on: joint types, joint placements, the sensor frame."""
     model = plant.model
     placements = [m.homogeneous.ravel() for m in model.jointPlacements]
@@ -132,7 +132,7 @@ def _fingerprint(plant: Plant) -> bytes:
 
 def fitted_series(plant: Plant, path: SplinePath) -> dict[int, np.ndarray]:
     """The series of ``path`` per spline segment (filled lazily), shared by every plant with the same kinematics."""
-    return _SHARED.setdefault(path, {}).setdefault(_fingerprint(plant), {})
+    return _SHARED.setdefault(path, {}).setdefault(kinematics_fingerprint(plant), {})
 
 
 def _basis(x: np.ndarray, degree: int) -> np.ndarray:

@@ -140,6 +140,7 @@ class Retimer(SegmentRetimer):
         self._delta = self.grid.delta
         self._limits: dict[float, ScaledLimits] = {}
         self._row_arrays: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        self._last_segment: tuple[tuple[int, float, float], Segment] | None = None  # (k, x, scale), segment
         self._full = self.limits(1.0)
         self._full_x_acceleration = (self._base_scale * self.constraints.x_acceleration).tolist()
         self.original = trajectory_from_rest(self._full, self.grid)
@@ -243,3 +244,13 @@ class Retimer(SegmentRetimer):
                 np.array(constraints.g_rows[start:stop]),
             )
         return rows
+
+    def segment(self, k: int, sdot_k: float, scale: float) -> Segment:
+        """Re-time segment k -> k+1 from path velocity ``sdot_k`` (rad/s) at knot k with acceleration ``scale``.
+
+        The last segment is kept: the plan preview follows the path velocity with the same call that the
+        executor then makes (one re-timing per decision, not two)."""
+        key = (int(k), float(sdot_k) ** 2, float(scale))
+        if self._last_segment is None or self._last_segment[0] != key:
+            self._last_segment = (key, self._segment(*key))
+        return self._last_segment[1]
