@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 from evoplan_cli.cell import Cell
-from evoplan_cli.learning.preview import G, PlanPreview
+from evoplan_cli.learning.preview import G, PlanPreview, prefetch
 from evoplan_cli.recipe import load_recipe
 from evoplan_cli.timing.actions import PAPER_ACTIONS
-from evoplan_cli.timing.retime import Retimer
+from evoplan_cli.timing.retime import Retimer, batched_profiles
 
 
 @pytest.fixture(scope="module")
@@ -74,3 +74,41 @@ def test_preview_equals_the_segment_by_segment_definition_along_random_episodes(
                         preview.features(k, sdot, rest), _reference_features(preview, retimer, k, sdot, rest)
                     )
                 sdot = preview.advance(k, sdot, float(rng.choice(PAPER_ACTIONS.scales)))
+
+
+def test_profiles_of_several_retimers_at_once_equal_each_one_segment_by_segment(cell: Cell) -> None:
+    """batched_profiles stacks requests on different paths' timings (the lock-step environments'); each row
+    must still be its own retimer's segment, bit for bit, braking rows included."""
+    retimers = [cell.rrt_transfer(f"v{c}", cell.meander.path, 0.0, c).retimer() for c in (1.0, 0.7, 0.35)]
+    rng = np.random.default_rng(2)
+    scales = np.array(PAPER_ACTIONS.scales, dtype=float)
+    requests = []
+    for retimer in retimers * 3:
+        k = int(rng.integers(0, retimer.n_segments))
+        x_top = float(retimer.controllable(1.0)[retimer.grid.knot_index[k]])
+        x = np.append(rng.uniform(0.0, x_top, 5), x_top)
+        requests.append((retimer, k, x, rng.choice(scales, len(x))))
+    braking = 0
+    for (retimer, k, x, chosen), profiles in zip(requests, batched_profiles(requests), strict=True):
+        for row, x0, c in zip(profiles, x, chosen, strict=True):
+            segment = retimer._segment(k, x0, c)
+            braking += segment.fallback
+            assert np.array_equal(row, segment.x_grid)
+    assert braking > 5
+
+
+def test_prefetched_plans_of_several_previews_equal_the_definition(cell: Cell) -> None:
+    """What lock-step environments do (prefetch, then observe) against the one-segment-at-a-time preview."""
+    retimers = [cell.rrt_transfer(f"v{c}", cell.meander.path, 0.0, c).retimer() for c in (1.0, 0.5)]
+    previews = [PlanPreview(cell.plant, r, 15.0, PAPER_ACTIONS) for r in retimers]
+    rng = np.random.default_rng(3)
+    rest = np.array([0.1, 0.2, 9.81 * 3.0])
+    states = [0.0] * len(previews)
+    for k in range(retimers[0].n_segments):
+        prefetch([(p, k, sdot) for p, sdot in zip(previews, states)])
+        for i, (preview, retimer) in enumerate(zip(previews, retimers)):
+            assert (k, states[i]) in preview._plans
+            assert np.array_equal(
+                preview.features(k, states[i], rest), _reference_features(preview, retimer, k, states[i], rest)
+            )
+            states[i] = preview.advance(k, states[i], float(rng.choice(PAPER_ACTIONS.scales)))

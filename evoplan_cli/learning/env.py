@@ -43,7 +43,7 @@ from evoplan_cli.errors import RunFailure
 from evoplan_cli.fmu.plant import FmuStrutPlant
 from evoplan_cli.learning.actor import ActorNetwork
 from evoplan_cli.learning.budget import Shaping, ShearBudgetPlan
-from evoplan_cli.learning.preview import PlanPreview
+from evoplan_cli.learning.preview import PlanPreview, prefetch
 from evoplan_cli.learning.transfers import TransferPool
 from evoplan_cli.plant import Payload, Plant
 from evoplan_cli.processes import die_with_parent, sigint_ignored_by_children
@@ -251,13 +251,32 @@ class TransferEnv:
     def step(self, action: int) -> tuple[np.ndarray, EpisodeResult | None]:
         """Apply ``action`` at the current waypoint; the next observation, and the result when done
         (the segment's reward is ``rewards[-1]``)."""
+        start_s = self.run_segment(action)
+        return self.conclude(start_s)
+
+    def run_segment(self, action: int) -> float:
+        """The first half of :meth:`step`: run the segment of ``action``; the time it started at, s."""
         assert self.run is not None and self.observer is not None
         scale = self.actions.scale(action)
         start_s = self.run.time_s
         self.observer.advance(self.run.k, scale)
-        violated = self.run.step(scale)
+        self.violated.append(self.run.step(scale))
         self.actions_taken.append(int(action))
-        self.violated.append(violated)
+        return start_s
+
+    def upcoming_plan(self) -> tuple[PlanPreview, int, float] | None:
+        """Between the halves of :meth:`step`: the (preview, waypoint, path velocity) the next observation
+        plans (None without a plan preview or at the end), for :func:`~evoplan_cli.learning.preview.prefetch`."""
+        assert self.run is not None and self.observer is not None
+        preview = self.observer.preview
+        if self.run.done or not isinstance(preview, PlanPreview):
+            return None
+        return preview, self.run.k, self.observer.sdot
+
+    def conclude(self, start_s: float) -> tuple[np.ndarray, EpisodeResult | None]:
+        """The second half of :meth:`step` (the segment started at ``start_s``, s): reward, next observation."""
+        assert self.run is not None
+        violated = self.violated[-1]
         if not self.run.done:
             self.rewards.append(self.reward(violated, self.run.time_s - start_s, None))
             self.observations.append(self.observe())
@@ -321,7 +340,11 @@ class EnvGroup:
         return {slot: self.envs[slot].reset(spec) for slot, spec in specs.items()}
 
     def step(self, actions: dict[int, int]) -> dict[int, tuple[np.ndarray, EpisodeResult | None]]:
-        return {slot: self.envs[slot].step(action) for slot, action in actions.items()}
+        """:meth:`TransferEnv.step` in every slot of ``actions``, the plan previews of the next observations
+        computed together (:func:`~evoplan_cli.learning.preview.prefetch`)."""
+        started = {slot: self.envs[slot].run_segment(action) for slot, action in actions.items()}
+        prefetch([plan for slot in started if (plan := self.envs[slot].upcoming_plan()) is not None])
+        return {slot: self.envs[slot].conclude(start_s) for slot, start_s in started.items()}
 
     def run_episodes(self, job: ActingRound) -> dict[int, EpisodeResult]:
         """The round's episodes, stepped together, each slot epsilon-greedy on the round's network with

@@ -33,7 +33,7 @@ import numpy as np
 from evoplan_cli.learning.transfers import shear_per_kg
 from evoplan_cli.plant import FEATURE_NAMES, GRAVITY, Plant
 from evoplan_cli.timing.actions import ActionSpace
-from evoplan_cli.timing.retime import Retimer
+from evoplan_cli.timing.retime import Retimer, batched_profiles
 
 G = float(np.linalg.norm(GRAVITY))  # m/s^2
 MAX_CACHED_PLANS = 1024  # per transfer: (waypoint, path velocity) pairs whose preview is kept
@@ -76,27 +76,24 @@ class PlanPreview:
         n = len(self.scales)
         plan = self._plans.get((k, sdot))
         if plan is None:
-            plan = self._plan(k, sdot)
-            if len(self._plans) < MAX_CACHED_PLANS:
-                self._plans[(k, sdot)] = plan
+            plan = self._keep(k, sdot, plans([(self, k, sdot)])[0])
         load_kg = float(np.linalg.norm(rest_force)) / G
         shear_now, shear_after = load_kg * plan[:n], load_kg * plan[n : 2 * n]
         excess = np.maximum(0.0, np.concatenate([shear_now, shear_after]) - self.limit_n)
         return np.concatenate([shear_now, shear_after, plan[2 * n :], excess])
 
-    def _plan(self, k: int, sdot: float) -> np.ndarray:
-        """(3 x actions,) the payload-independent part at waypoint k: segment k's peak shear per kg under each
-        action, the least of segment k+1's after it, and the time cost; every action's segments re-timed at
-        once (:meth:`~evoplan_cli.timing.retime.Retimer.profiles`, exactly as ``Retimer.segment``)."""
-        retimer, scales = self.retimer, np.array(self.scales)
-        n = len(scales)
-        now = retimer.profiles(k, np.full(n, float(sdot) ** 2), scales)
-        if k + 1 < retimer.n_segments:
-            sdot_end = np.sqrt(np.maximum(now[:, -1], 0.0))
-            after = retimer.profiles(k + 1, np.repeat(sdot_end, n) ** 2, np.tile(scales, n))
-            least_after = self._peaks(k + 1, after).reshape(n, n).min(axis=1)
-        else:
-            least_after = np.zeros(n)
+    def _keep(self, k: int, sdot: float, plan: np.ndarray) -> np.ndarray:
+        if len(self._plans) < MAX_CACHED_PLANS:
+            self._plans[(k, sdot)] = plan
+        return plan
+
+    def _plan(self, k: int, now: np.ndarray, after: np.ndarray | None) -> np.ndarray:
+        """(3 x actions,) the payload-independent part at waypoint k from the re-timed profiles of segment k
+        under each action ``now`` (actions, n+1) and of segment k+1 after each of them ``after`` (actions^2,
+        n'+1; None at the last segment): segment k's peak shear per kg under each action, the least of
+        segment k+1's after it, and the time cost."""
+        retimer, n = self.retimer, len(self.scales)
+        least_after = self._peaks(k + 1, after).reshape(n, n).min(axis=1) if after is not None else np.zeros(n)
         start, stop = retimer.grid.knot_index[k], retimer.grid.knot_index[k + 1]
         sdot_grid = np.sqrt(np.maximum(now, 0.0))
         interval_time = 2.0 * np.diff(retimer.grid.s[start : stop + 1]) / (sdot_grid[:, :-1] + sdot_grid[:, 1:])
@@ -113,3 +110,32 @@ class PlanPreview:
     def advance(self, k: int, sdot: float, scale: float) -> float:
         """The path velocity at waypoint k+1 after segment k at ``scale`` (what the executor will run)."""
         return self.retimer.segment(k, sdot, scale).sdot_end
+
+
+def plans(requests: list[tuple[PlanPreview, int, float]]) -> list[np.ndarray]:
+    """The payload-independent plans of several (preview, waypoint k, path velocity sdot) at once: every
+    action's segment k and every pair's segment k+1 re-timed in two batched passes
+    (:func:`~evoplan_cli.timing.retime.batched_profiles`, exactly as ``Retimer.segment`` one by one)."""
+    now = batched_profiles(
+        [(p.retimer, k, np.full(len(p.scales), float(sdot) ** 2), np.array(p.scales)) for p, k, sdot in requests]
+    )
+    going_on = [i for i, (p, k, _) in enumerate(requests) if k + 1 < p.retimer.n_segments]
+    after_requests = []
+    for i in going_on:
+        preview, k, _ = requests[i]
+        n = len(preview.scales)
+        sdot_end = np.sqrt(np.maximum(now[i][:, -1], 0.0))
+        after_requests.append((preview.retimer, k + 1, np.repeat(sdot_end, n) ** 2, np.tile(preview.scales, n)))
+    after: list[np.ndarray | None] = [None] * len(requests)
+    for i, profile in zip(going_on, batched_profiles(after_requests)):
+        after[i] = profile
+    return [preview._plan(k, now[i], after[i]) for i, (preview, k, _) in enumerate(requests)]
+
+
+def prefetch(requests: list[tuple[PlanPreview, int, float]]) -> None:
+    """Plan the uncached of these (preview, waypoint k, path velocity sdot) together (:func:`plans`), so that
+    each preview's :meth:`~PlanPreview.features` there finds its plan: what lock-step environments call
+    before they observe."""
+    missing = {(id(p), k, sdot): (p, k, sdot) for p, k, sdot in requests if (k, sdot) not in p._plans}
+    for (preview, k, sdot), plan in zip(missing.values(), plans(list(missing.values()))):
+        preview._keep(k, sdot, plan)

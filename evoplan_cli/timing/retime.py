@@ -194,6 +194,10 @@ class Retimer(SegmentRetimer):
     def profiles(self, k: int, x_start: np.ndarray, scales: np.ndarray) -> np.ndarray:
         """(m, n+1) x = sdot^2 of segment k (n grid intervals) for m (start x, scale) pairs at once: row j is
         exactly ``segment(k, sqrt(x_start[j]), scales[j]).x_grid``, the same operations elementwise."""
+        return batched_profiles([(self, k, x_start, scales)])[0]
+
+    def _profile_rows(self, k: int, x_start: np.ndarray, scales: np.ndarray) -> dict[str, np.ndarray]:
+        """The per-row inputs of :func:`batched_profiles` for m (start x, scale) pairs of segment k (checked)."""
         if not 0 <= k < self.n_segments:
             raise ValueError(f"segment {k}: the path has segments 0..{self.n_segments - 1}")
         scales = np.asarray(scales, dtype=float)
@@ -205,31 +209,19 @@ class Retimer(SegmentRetimer):
         if np.any(x > x_max * (1.0 + STATE_TOLERANCE) + STATE_TOLERANCE):
             sdot, sdot_max = math.sqrt(float(x.max())), math.sqrt(x_max)
             raise ValueError(f"sdot {sdot:.6g} rad/s at knot {k} is above the controllable {sdot_max:.6g}")
-        x = np.minimum(x, x_max)
-        reduced = np.array([self._x_max_row(float(c), start, stop) for c in scales])  # (m, n+1) X^c
-        base = self._base_scale[start:stop]
-        scaled = scales[:, None] * base  # (m, n) the c of each interval, as ScaledLimits holds it
+        m, base = len(x), self._base_scale[start:stop]
         p_rows, g_rows = self._rows(start, stop)  # (n, M)
-        full_next = np.array(self._full.x_max[start + 1 : stop + 1])
-        x_acceleration = np.array(self._full_x_acceleration[start:stop])
-        profile = np.empty((len(x), stop - start + 1))
-        profile[:, 0] = x
-        for j in range(stop - start):
-            p, g = p_rows[j], g_rows[j]
-            c = scaled[:, j]
-            lowest = (p + g * (x / c)[:, None]).min(axis=1)
-            greedy = np.maximum(0.0, np.minimum(reduced[:, j + 1], c * lowest))
-            braking = x > reduced[:, j]
-            if braking.any():
-                gx = g * x[:, None]
-                needed = ((gx - full_next[j]) / p).max(axis=1) / base[j]
-                sigma = np.minimum(1.0, np.maximum(np.maximum(scales, x / x_acceleration[j]), needed))
-                c_brake = (sigma * base[j])[:, None]
-                low = (gx - c_brake * p).max(axis=1)
-                high = np.minimum(full_next[j], (gx + c_brake * p).min(axis=1))
-                greedy = np.where(braking, np.minimum(np.maximum(low, reduced[:, j + 1]), high), greedy)
-            x = profile[:, j + 1] = greedy
-        return profile
+        return {
+            "x": np.minimum(x, x_max),
+            "scales": scales,
+            "reduced": np.array([self._x_max_row(float(c), start, stop) for c in scales]),  # (m, n+1) X^c
+            "scaled": scales[:, None] * base,  # (m, n) the c of each interval, as ScaledLimits holds it
+            "base": np.broadcast_to(base, (m, len(base))),
+            "p": np.broadcast_to(p_rows, (m, *p_rows.shape)),
+            "g": np.broadcast_to(g_rows, (m, *g_rows.shape)),
+            "full_next": np.broadcast_to(self._full.x_max[start + 1 : stop + 1], (m, stop - start)),
+            "x_acceleration": np.broadcast_to(self._full_x_acceleration[start:stop], (m, stop - start)),
+        }
 
     def _x_max_row(self, scale: float, start: int, stop: int) -> np.ndarray:
         return np.array(self.limits(scale).x_max[start : stop + 1])
@@ -254,3 +246,56 @@ class Retimer(SegmentRetimer):
         if self._last_segment is None or self._last_segment[0] != key:
             self._last_segment = (key, self._segment(*key))
         return self._last_segment[1]
+
+
+def batched_profiles(requests: list[tuple[Retimer, int, np.ndarray, np.ndarray]]) -> list[np.ndarray]:
+    """:meth:`Retimer.profiles` of several (retimer, segment k, start x, scales) at once, e.g. one per
+    lock-step environment: the requests whose segments have as many grid intervals and constraint rows
+    are stacked and stepped together, each row with its own retimer's arrays, so every row gets exactly
+    the operations (hence the values) of its own ``profiles`` call."""
+    inputs = [retimer._profile_rows(k, x, scales) for retimer, k, x, scales in requests]
+    groups: dict[tuple[int, ...], list[int]] = {}
+    for i, part in enumerate(inputs):
+        groups.setdefault(part["p"].shape[1:], []).append(i)
+    out: list[np.ndarray] = [np.empty(0)] * len(requests)
+    for members in groups.values():
+        stacked = {key: np.concatenate([inputs[i][key] for i in members]) for key in inputs[members[0]]}
+        profile = _step_profiles(**stacked)
+        bounds = np.cumsum([0] + [len(inputs[i]["x"]) for i in members])
+        for i, a, b in zip(members, bounds[:-1], bounds[1:]):
+            out[i] = profile[a:b]
+    return out
+
+
+def _step_profiles(
+    x: np.ndarray,
+    scales: np.ndarray,
+    reduced: np.ndarray,
+    scaled: np.ndarray,
+    base: np.ndarray,
+    p: np.ndarray,
+    g: np.ndarray,
+    full_next: np.ndarray,
+    x_acceleration: np.ndarray,
+) -> np.ndarray:
+    """(m, n+1) the greedy profiles (module docstring) of m rows over n intervals: x (m,) start states,
+    scales (m,), reduced (m, n+1) X^c, scaled and base (m, n), rows p, g (m, n, M), full_next (m, n) X^1
+    at each interval's end, x_acceleration (m, n)."""
+    profile = np.empty((len(x), reduced.shape[1]))
+    profile[:, 0] = x
+    for j in range(reduced.shape[1] - 1):
+        p_j, g_j = p[:, j], g[:, j]
+        c = scaled[:, j]
+        lowest = (p_j + g_j * (x / c)[:, None]).min(axis=1)
+        greedy = np.maximum(0.0, np.minimum(reduced[:, j + 1], c * lowest))
+        braking = x > reduced[:, j]
+        if braking.any():
+            gx = g_j * x[:, None]
+            needed = ((gx - full_next[:, j, None]) / p_j).max(axis=1) / base[:, j]
+            sigma = np.minimum(1.0, np.maximum(np.maximum(scales, x / x_acceleration[:, j]), needed))
+            c_brake = (sigma * base[:, j])[:, None]
+            low = (gx - c_brake * p_j).max(axis=1)
+            high = np.minimum(full_next[:, j], (gx + c_brake * p_j).min(axis=1))
+            greedy = np.where(braking, np.minimum(np.maximum(low, reduced[:, j + 1]), high), greedy)
+        x = profile[:, j + 1] = greedy
+    return profile
