@@ -516,7 +516,8 @@ def train(
     recipe, cfg, actions = cell.recipe, cell.recipe.train, cell.actions
     run_dir, started = Path(run_dir), time.perf_counter()
 
-    # 1. seeds and determinism
+    # 1. seeds and determinism; the environment workers start first (they build their plants meanwhile)
+    envs = VecEnv(cfg.n_envs, cell, cfg.workers)
     seed = training_seed(recipe)
     torch.manual_seed(seed)
     torch.use_deterministic_algorithms(True)
@@ -532,7 +533,6 @@ def train(
 
     # 3. the transfer pool and the environments; a fresh run fixes the observation normaliser
     pool = load_pool(run_dir, cell, seed, state.pool_index)
-    envs = VecEnv(cfg.n_envs, cell, cfg.workers)
     envs.load(pool)
     if resumed_from is not None:
         log = TrainingLog.resumed(run_dir, state.episodes)

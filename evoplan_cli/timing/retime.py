@@ -40,6 +40,9 @@ from evoplan_cli.timing.parameterize import (
 )
 from evoplan_cli.timing.path import JointPath
 
+MAX_CACHED_SCALE_ROWS = (
+    64  # per retimer: (segment, scales) whose profile rows are kept (the preview asks two per segment)
+)
 STATE_TOLERANCE = 1e-9  # relative: a knot state this far above the controllable curve is rounding
 
 
@@ -140,6 +143,7 @@ class Retimer(SegmentRetimer):
         self._delta = self.grid.delta
         self._limits: dict[float, ScaledLimits] = {}
         self._row_arrays: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        self._scale_rows: dict[tuple[int, bytes], dict[str, np.ndarray]] = {}  # (k, scales) -> their rows
         self._last_segment: tuple[tuple[int, float, float], Segment] | None = None  # (k, x, scale), segment
         self._full = self.limits(1.0)
         self._full_x_acceleration = (self._base_scale * self.constraints.x_acceleration).tolist()
@@ -201,18 +205,28 @@ class Retimer(SegmentRetimer):
         if not 0 <= k < self.n_segments:
             raise ValueError(f"segment {k}: the path has segments 0..{self.n_segments - 1}")
         scales = np.asarray(scales, dtype=float)
-        if np.any((scales <= 0.0) | (scales > 1.0)):
-            raise ValueError(f"scales {scales}: need values in (0, 1]")
-        start, stop = self._knot_index[k], self._knot_index[k + 1]
+        start = self._knot_index[k]
         x = np.asarray(x_start, dtype=float)
         x_max = self._full.x_max[start]
         if np.any(x > x_max * (1.0 + STATE_TOLERANCE) + STATE_TOLERANCE):
             sdot, sdot_max = math.sqrt(float(x.max())), math.sqrt(x_max)
             raise ValueError(f"sdot {sdot:.6g} rad/s at knot {k} is above the controllable {sdot_max:.6g}")
-        m, base = len(x), self._base_scale[start:stop]
+        key = (k, scales.tobytes())
+        rows = self._scale_rows.get(key)
+        if rows is None:
+            rows = self._rows_at_scales(k, scales)
+            if len(self._scale_rows) < MAX_CACHED_SCALE_ROWS:
+                self._scale_rows[key] = rows
+        return {"x": np.minimum(x, x_max), **rows}
+
+    def _rows_at_scales(self, k: int, scales: np.ndarray) -> dict[str, np.ndarray]:
+        """What :meth:`_profile_rows` gives besides the start states: per row, the arrays of its scale."""
+        if np.any((scales <= 0.0) | (scales > 1.0)):
+            raise ValueError(f"scales {scales}: need values in (0, 1]")
+        start, stop = self._knot_index[k], self._knot_index[k + 1]
+        m, base = len(scales), self._base_scale[start:stop]
         p_rows, g_rows = self._rows(start, stop)  # (n, M)
         return {
-            "x": np.minimum(x, x_max),
             "scales": scales,
             "reduced": np.array([self._x_max_row(float(c), start, stop) for c in scales]),  # (m, n+1) X^c
             "scaled": scales[:, None] * base,  # (m, n) the c of each interval, as ScaledLimits holds it
