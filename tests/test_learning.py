@@ -521,13 +521,20 @@ def test_a_resumed_run_with_actors_ends_with_the_weights_of_an_uninterrupted_one
     )
 
 
-def test_replanning_switches_to_a_new_cached_pool(tmp_path: Path) -> None:
-    recipe = load_recipe(_recipe_file(tmp_path, episodes=32, replan_every_episodes=16, checkpoint_every=32))
+@pytest.mark.parametrize("actors", [False, True])
+def test_replanning_switches_to_a_new_cached_pool(tmp_path: Path, actors: bool) -> None:
+    """With actors no round is started ahead across the switch: each draws from its own pool."""
+    recipe = load_recipe(
+        _recipe_file(tmp_path, episodes=32, replan_every_episodes=16, checkpoint_every=32, actors=actors, workers=1)
+    )
     train(Cell.from_recipe(recipe), tmp_path / "run", progress=False)
     log = pd.read_parquet(tmp_path / "run" / "train_log.parquet")
     assert list(log.pool) == [0] * 16 + [1] * 16
     first, second = (pd.read_parquet(tmp_path / "run" / "pools" / f"{i:03d}" / "plans.parquet") for i in (0, 1))
     assert not np.allclose(first.obstacle_height_m, second.obstacle_height_m)  # drawn with another seed
+    for index, plans in enumerate((first, second)):  # each episode ran on a transfer of its own pool
+        rows = log[log.pool == index]
+        assert set(rows.obstacle_height_m) <= set(plans.obstacle_height_m)
 
 
 def test_datasets_load_in_pandas_and_agree_with_each_other(tiny: Recipe, reference_run: Path) -> None:

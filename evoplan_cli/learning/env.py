@@ -34,6 +34,7 @@ import multiprocessing
 import os
 import pickle
 import weakref
+from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -418,7 +419,7 @@ class VecEnv:
     def __init__(self, n_envs: int, cell: Cell, workers: int = 0) -> None:
         self.n_envs = n_envs
         self.workers = min(workers, n_envs)
-        self._job: ActingRound | None = None  # in-process: the round start_episodes was given
+        self._jobs: deque[ActingRound] = deque()  # in-process: the rounds started and not yet finished
         if self.workers == 0:
             self.local = EnvGroup(list(range(n_envs)), cell)
             return
@@ -488,19 +489,17 @@ class VecEnv:
         return self._call("step", actions)
 
     def start_episodes(self, job: ActingRound) -> None:
-        """Start the round's episodes in the workers (:meth:`EnvGroup.run_episodes`) and return at once;
-        in-process they run in :meth:`finish_episodes`."""
+        """Start the round's episodes in the workers (:meth:`EnvGroup.run_episodes`) and return at once; a
+        worker still busy with an earlier round runs it next. In-process they run in :meth:`finish_episodes`."""
         if self.workers == 0:
-            self._job = job
+            self._jobs.append(job)
             return
         self._send([("run_episodes", job.part(w, self.workers)) for w in range(self.workers)])
 
     def finish_episodes(self) -> dict[int, EpisodeResult]:
-        """The episodes of the round :meth:`start_episodes` started, by slot."""
+        """The episodes of the earliest round started and not yet finished, by slot."""
         if self.workers == 0:
-            job, self._job = self._job, None
-            assert job is not None
-            return self.local.run_episodes(job)
+            return self.local.run_episodes(self._jobs.popleft())
         merged: dict = {}
         for part in self._gather():
             merged |= part

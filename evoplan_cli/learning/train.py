@@ -16,9 +16,10 @@
    go to the :class:`TrainingLog` (log and steps datasets); :func:`checkpoint` (datasets and state,
    into ``checkpoints/``) once ``checkpoint_every`` more episodes are done. With ``train.actors`` the
    environments run the round's whole episodes on a numpy copy of the network (:func:`acting_round`)
-   while this process takes the previous round's gradient steps, so the policy acts with weights one
-   round old; before a checkpoint the round's own steps are taken at once, so a checkpoint holds no
-   step still due (a resumed run continues exactly).
+   while this process takes the previous round's gradient steps, then starts the next round at once
+   (:func:`may_start_ahead`), so the actors do not wait for this process and act with weights one round
+   old; before a checkpoint the round's own steps are taken at once and no round is started ahead, so a
+   checkpoint holds no step still due (a resumed run continues exactly).
 5. Outputs in the run folder, published together at the end (:func:`~evoplan_cli.data.publish`, with
    ``meta/manifest.json``; until then the previous run's stay as they were): ``model.pt`` (weights with
    the normaliser, feature names and mask, recipe, code version), ``train_log.parquet`` (one row per
@@ -489,6 +490,14 @@ def log_round(writer, episodes: int, rows: list[dict]) -> None:
 # --- the training run ----------------------------------------------------------------------------
 
 
+def may_start_ahead(after: int, cfg: TrainSection, next_checkpoint: int, pool_index: int) -> bool:
+    """Whether the actors may start the round after the one under way, which ends with ``after`` episodes,
+    before its results are in: not past the end, a checkpoint or a re-planning of the pool (the checkpoint
+    then holds every round it started, and each round draws from its own pool)."""
+    same_pool = not cfg.replan_every_episodes or after // cfg.replan_every_episodes == pool_index
+    return after < min(cfg.episodes, next_checkpoint) and same_pool
+
+
 def out_of_time(wall_time_s: float, cfg: TrainSection) -> bool:
     """Whether the run has spent its ``train.time_budget_s`` (s of training wall time; none: never)."""
     return cfg.time_budget_s is not None and wall_time_s >= cfg.time_budget_s
@@ -547,6 +556,7 @@ def train(
     board = tensorboard_writer(run_dir, state.episodes) if cfg.tensorboard else None
     next_checkpoint = (state.episodes // cfg.checkpoint_every + 1) * cfg.checkpoint_every
     pending: list[EpisodeResult] = []  # actors: the last round's episodes, not yet learned from
+    ahead = False  # actors: this round was started during the last one
     while state.episodes < cfg.episodes and not out_of_time(state.wall_time_s, cfg):
         if cfg.replan_every_episodes and state.episodes // cfg.replan_every_episodes != state.pool_index:
             state.pool_index = state.episodes // cfg.replan_every_episodes
@@ -554,10 +564,16 @@ def train(
             envs.load(pool)
         n, epsilon = min(cfg.n_envs, cfg.episodes - state.episodes), epsilon_at(state.episodes, cfg)
         if cfg.actors:  # the last round's gradient steps while the actors run this one
-            envs.start_episodes(acting_round(state, pool, n, epsilon))
+            if not ahead:
+                envs.start_episodes(acting_round(state, pool, n, epsilon))
             losses = update(state, pending, cfg, state.episodes)
-            pending = [r for _, r in sorted(envs.finish_episodes().items())]
-            results = pending
+            after = state.episodes + n
+            ahead = may_start_ahead(after, cfg, next_checkpoint, state.pool_index)
+            if ahead:  # the actors go on to the next round without waiting for this process
+                envs.start_episodes(
+                    acting_round(state, pool, min(cfg.n_envs, cfg.episodes - after), epsilon_at(after, cfg))
+                )
+            pending = results = [r for _, r in sorted(envs.finish_episodes().items())]
         else:
             results = collect(envs, state.online, state.sampler, pool, n, epsilon, state.rng, actions)
             losses = update(state, results, cfg, state.episodes + n)
@@ -567,6 +583,8 @@ def train(
         if pending and checkpointing:  # a checkpoint holds no step still due
             losses += update(state, pending, cfg, state.episodes + n)
             pending = []
+        if ahead and last:  # out of time: the round started ahead is not part of the run
+            envs.finish_episodes()
         loss = float(np.mean(losses)) if losses else float("nan")  # of the steps taken this round
         log.record(state, results, pool, epsilon, loss)
         state.episodes += n
