@@ -22,11 +22,12 @@ from evoplan_cli.data import write_manifest
 from evoplan_cli.errors import InputError
 from evoplan_cli.learning.actor import ActorNetwork
 from evoplan_cli.learning.agent import EpisodeReplay, QNetwork, td_loss
-from evoplan_cli.learning.env import EpisodeSampler, EpisodeSpec, PoolRuntime, TransferEnv
+from evoplan_cli.learning.env import EpisodeSampler, EpisodeSpec, PoolRuntime, TransferEnv, VecEnv
 from evoplan_cli.learning.policy import LearnedPolicy
 from evoplan_cli.learning.preview import PlanPreview, feature_names, preview_names
 from evoplan_cli.learning.train import actor_weights, train
 from evoplan_cli.learning.transfers import TransferPool, load_pool, shear_profile
+from evoplan_cli.planning.pool import TransferPlanner, trajectories_table
 from evoplan_cli.plant import FEATURE_GROUPS, FEATURE_NAMES, Payload, Plant, load_plant
 from evoplan_cli.recipe import Recipe, load_recipe
 from evoplan_cli.simulation.executor import Execution, RetimedTiming, execute
@@ -519,6 +520,21 @@ def test_a_resumed_run_with_actors_ends_with_the_weights_of_an_uninterrupted_one
         pd.read_parquet(actors_run / "train_log.parquet").drop(columns="wall_time_s"),
         pd.read_parquet(tmp_path / "train_log.parquet").drop(columns="wall_time_s"),
     )
+
+
+def test_the_environment_workers_plan_the_pool_as_this_process_does(tiny: Recipe, cell: Cell) -> None:
+    """The queries spread over two workers: the same rows (bar the solve time) and the same trajectories."""
+    envs = VecEnv(4, cell, workers=2)
+    try:
+        spread = envs.plan_pool(tiny)
+    finally:
+        envs.close()
+    here = TransferPlanner(tiny, cell.plant).pool()
+    assert [tr.plan_id for tr in spread] == list(range(tiny.planning.queries))
+    drop = ["solve_time_s"]
+    rows = [pd.DataFrame([tr.row() for tr in planned]).drop(columns=drop) for planned in (spread, here)]
+    pd.testing.assert_frame_equal(*rows)
+    assert trajectories_table(spread).equals(trajectories_table(here))
 
 
 @pytest.mark.parametrize("actors", [False, True])

@@ -46,8 +46,10 @@ from evoplan_cli.learning.actor import ActorNetwork
 from evoplan_cli.learning.budget import Shaping, ShearBudgetPlan
 from evoplan_cli.learning.preview import PlanPreview, prefetch
 from evoplan_cli.learning.transfers import TransferPool
+from evoplan_cli.planning.pool import PlannedTransfer, TransferPlanner
 from evoplan_cli.plant import Payload, Plant
 from evoplan_cli.processes import die_with_parent, sigint_ignored_by_children
+from evoplan_cli.progress import Progress
 from evoplan_cli.recipe import PlantRandomization, PlantSection, Recipe, TrainSection
 from evoplan_cli.simulation.executor import Episode, Execution, RetimedTiming, TimingSource
 from evoplan_cli.simulation.observation import ObservationBuilder
@@ -347,6 +349,11 @@ class EnvGroup:
         prefetch([plan for slot in started if (plan := self.envs[slot].upcoming_plan()) is not None])
         return {slot: self.envs[slot].conclude(start_s) for slot, start_s in started.items()}
 
+    def plan(self, job: tuple[Recipe, list[int]]) -> list[PlannedTransfer]:
+        """The pool queries ``job[1]`` of the planning recipe ``job[0]`` (:meth:`VecEnv.plan_pool`)."""
+        recipe, plan_ids = job
+        return TransferPlanner(recipe, self.cell.plant).queries(plan_ids)
+
     def run_episodes(self, job: ActingRound) -> dict[int, EpisodeResult]:
         """The round's episodes, stepped together, each slot epsilon-greedy on the round's network with
         its own generator (two draws per decision: whether to explore, and the random action)."""
@@ -473,6 +480,19 @@ class VecEnv:
         for part in self._gather():
             merged |= part
         return merged
+
+    def plan_pool(self, recipe: Recipe) -> list[PlannedTransfer]:
+        """Every query of the planning recipe, in plan_id order, spread over the workers (query i in
+        worker i mod ``workers``; in-process one after the other): the same plans either way."""
+        if self.workers == 0:
+            return TransferPlanner(recipe, self.local.cell.plant).pool()
+        bar = Progress("plan", recipe.planning.queries, "queries")
+        ids = list(range(recipe.planning.queries))
+        self._send([("plan", (recipe, ids[w :: self.workers])) for w in range(self.workers)])
+        planned = sorted((tr for part in self._gather() for tr in part), key=lambda tr: tr.plan_id)
+        bar.update(len(planned))
+        bar.close()
+        return planned
 
     def load(self, pool: TransferPool) -> None:
         """Use this pool from now on (every episode's ``spec.transfer`` indexes it)."""

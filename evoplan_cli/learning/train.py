@@ -541,7 +541,7 @@ def train(
     wall_before = state.wall_time_s
 
     # 3. the transfer pool and the environments; a fresh run fixes the observation normaliser
-    pool = load_pool(run_dir, cell, seed, state.pool_index)
+    pool = load_pool(run_dir, cell, seed, state.pool_index, envs.plan_pool)
     envs.load(pool)
     if resumed_from is not None:
         log = TrainingLog.resumed(run_dir, state.episodes)
@@ -560,7 +560,7 @@ def train(
     while state.episodes < cfg.episodes and not out_of_time(state.wall_time_s, cfg):
         if cfg.replan_every_episodes and state.episodes // cfg.replan_every_episodes != state.pool_index:
             state.pool_index = state.episodes // cfg.replan_every_episodes
-            pool = load_pool(run_dir, cell, seed, state.pool_index)
+            pool = load_pool(run_dir, cell, seed, state.pool_index, envs.plan_pool)
             envs.load(pool)
         n, epsilon = min(cfg.n_envs, cfg.episodes - state.episodes), epsilon_at(state.episodes, cfg)
         if cfg.actors:  # the last round's gradient steps while the actors run this one

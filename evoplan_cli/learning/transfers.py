@@ -37,7 +37,7 @@ import pyarrow.parquet as pq
 from evoplan_cli.cell import Cell, HeldOut, Query, heldout_seed
 from evoplan_cli.data import has_result, publish, read_meta, verify_manifest, write_meta, write_table
 from evoplan_cli.errors import InputError
-from evoplan_cli.planning.pool import TransferPlanner, waypoint_hash, write_plans
+from evoplan_cli.planning.pool import PlannedTransfer, TransferPlanner, waypoint_hash, write_plans
 from evoplan_cli.plant import Payload, Plant
 from evoplan_cli.recipe import Recipe
 from evoplan_cli.simulation.path_wrench import kinematics_fingerprint
@@ -201,12 +201,19 @@ def keep_heldout_queries(run_dir: Path, cell: Cell, queries: dict[int, Query]) -
         write_meta(staging, _heldout_recipe(cell), tables=[QUERIES_FILE])
 
 
-def load_pool(run_dir: Path, cell: Cell, train_seed: int, index: int) -> TransferPool:
-    """Pool ``index`` of the run: read from ``run_dir/pools`` if planned before, else planned and cached."""
+PoolPlanner = Callable[[Recipe], list[PlannedTransfer]]  # every query of a planning recipe, in plan_id order
+
+
+def load_pool(
+    run_dir: Path, cell: Cell, train_seed: int, index: int, planner: PoolPlanner | None = None
+) -> TransferPool:
+    """Pool ``index`` of the run: read from ``run_dir/pools`` if planned before, else planned (by ``planner``,
+    e.g. in the environment workers; default here, one query after the other) and cached."""
     planning = pool_recipe(cell.recipe, train_seed, index)
     folder = Path(run_dir) / "pools" / f"{index:03d}"
     if not _cached(folder, planning):
-        write_plans(folder, planning, TransferPlanner(planning, cell.plant).pool())
+        planned = planner(planning) if planner is not None else TransferPlanner(planning, cell.plant).pool()
+        write_plans(folder, planning, planned)
     try:
         transfers = _transfers_from_folder(folder, cell)
     except (OSError, ValueError, KeyError) as e:

@@ -214,6 +214,11 @@ class TransferPlanner:
         heights = obstacle_heights(self.recipe)
         return [self.plan(i, float(h)) for i, h in tracked(enumerate(heights), "plan", len(heights), "queries")]
 
+    def queries(self, plan_ids: list[int]) -> list[PlannedTransfer]:
+        """These queries of the pool (each planned exactly as :meth:`pool` plans it), in the order given."""
+        heights = obstacle_heights(self.recipe)
+        return [self.plan(i, float(heights[i])) for i in plan_ids]
+
 
 def trajectories_table(transfers: list[PlannedTransfer]) -> pa.Table:
     """``trajectories.parquet``: the original waypoints (t, q, qd, qdd) of every successful transfer."""
