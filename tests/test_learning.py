@@ -22,7 +22,7 @@ from evoplan_cli.data import write_manifest
 from evoplan_cli.errors import InputError
 from evoplan_cli.learning.actor import ActorNetwork
 from evoplan_cli.learning.agent import EpisodeReplay, QNetwork, td_loss
-from evoplan_cli.learning.env import EpisodeSampler, EpisodeSpec, PoolRuntime, TransferEnv, VecEnv
+from evoplan_cli.learning.env import ActingRound, EpisodeSampler, EpisodeSpec, PoolRuntime, TransferEnv, VecEnv
 from evoplan_cli.learning.policy import LearnedPolicy
 from evoplan_cli.learning.preview import PlanPreview, feature_names, preview_names
 from evoplan_cli.learning.train import actor_weights, train
@@ -520,6 +520,15 @@ def test_a_resumed_run_with_actors_ends_with_the_weights_of_an_uninterrupted_one
         pd.read_parquet(actors_run / "train_log.parquet").drop(columns="wall_time_s"),
         pd.read_parquet(tmp_path / "train_log.parquet").drop(columns="wall_time_s"),
     )
+
+
+def test_a_round_goes_to_the_process_of_each_transfer_while_it_has_room() -> None:
+    transfers = [0, 2, 4, 6, 8, 1, 3]  # five of process 0, room for four there
+    specs = {slot: EpisodeSpec(t, Payload(1.0), slot) for slot, t in enumerate(transfers)}
+    job = ActingRound(specs, {slot: 10 + slot for slot in specs}, 0.5, {}, 0)
+    parts = job.split([4, 4])
+    assert [list(p.specs) for p in parts] == [[0, 1, 2, 3], [5, 6, 4]]
+    assert all(p.seeds == {s: 10 + s for s in p.specs} and p.epsilon == 0.5 for p in parts)
 
 
 def test_the_environment_workers_plan_the_pool_as_this_process_does(tiny: Recipe, cell: Cell) -> None:

@@ -35,7 +35,9 @@ import os
 import pickle
 import weakref
 from collections import deque
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import TypeVar
 
 import numpy as np
 
@@ -55,6 +57,9 @@ from evoplan_cli.simulation.executor import Episode, Execution, RetimedTiming, T
 from evoplan_cli.simulation.observation import ObservationBuilder
 from evoplan_cli.simulation.plant_interface import StrutPlant
 from evoplan_cli.timing.actions import ActionSpace
+from evoplan_cli.timing.retime import Retimer
+
+T = TypeVar("T")
 
 #: FMU parameters (fmus/suction_gripper) each drawn factor multiplies
 STIFFNESSES = ("stiffness_lateral", "stiffness_axial", "stiffness_tilt")
@@ -179,23 +184,63 @@ class ActingRound:
     weights: dict[str, np.ndarray]
     action_blocks: int
 
-    def part(self, worker: int, workers: int) -> "ActingRound":
-        """The slots of ``worker`` (slot i runs in worker i mod ``workers``)."""
-        mine = [slot for slot in self.specs if slot % workers == worker]
-        specs, seeds = {s: self.specs[s] for s in mine}, {s: self.seeds[s] for s in mine}
-        return ActingRound(specs, seeds, self.epsilon, self.weights, self.action_blocks)
+    def split(self, capacities: list[int]) -> list["ActingRound"]:
+        """The round over processes of these numbers of environments: an episode goes to the process of
+        its transfer (transfer i: process i mod their number) while it has room, else to the first with
+        room, so that each process warms up its share of the transfers' retimers and previews; where an
+        episode runs does not change it."""
+        parts: list[list[int]] = [[] for _ in capacities]
+        overflow = []
+        for slot, spec in self.specs.items():
+            home = spec.transfer % len(parts)
+            (parts[home] if len(parts[home]) < capacities[home] else overflow).append(slot)
+        for slot in overflow:
+            next(part for part, room in zip(parts, capacities) if len(part) < room).append(slot)
+        return [
+            ActingRound(
+                {s: self.specs[s] for s in part},
+                {s: self.seeds[s] for s in part},
+                self.epsilon,
+                self.weights,
+                self.action_blocks,
+            )
+            for part in parts
+        ]
+
+
+class _Lazy(Sequence[T]):
+    """``make(i)`` for i in range(n), each made on first use and kept."""
+
+    def __init__(self, n: int, make: Callable[[int], T]) -> None:
+        self._items: list[T | None] = [None] * n
+        self._make = make
+
+    def __len__(self) -> int:
+        return len(self._items)
+
+    def __getitem__(self, i):  # type: ignore[no-untyped-def, override]
+        item = self._items[i]
+        if item is None:
+            item = self._items[i] = self._make(i)
+        return item
 
 
 class PoolRuntime:
     """What every environment of one process shares about the pool: retimers, planned segment
-    durations and, with the preview, one :class:`PlanPreview` per transfer."""
+    durations and, with the preview, one :class:`PlanPreview` per transfer; each made when an episode
+    first needs it."""
 
     def __init__(self, pool: TransferPool, kinematics: Plant | None, limit_n: float, actions: ActionSpace) -> None:
         self.transfers = pool.transfers
-        self.retimers = [tr.retimer() for tr in pool.transfers]
-        self.planned_segment_times = [np.diff(r.original.t_grid[r.original.knot_index]) for r in self.retimers]
-        self.previews = (
-            [PlanPreview(kinematics, r, limit_n, actions) for r in self.retimers] if kinematics is not None else None
+        n = len(pool.transfers)
+        self.retimers: Sequence[Retimer] = _Lazy(n, lambda i: self.transfers[i].retimer())
+        self.planned_segment_times: Sequence[np.ndarray] = _Lazy(
+            n, lambda i: np.diff(self.retimers[i].original.t_grid[self.retimers[i].original.knot_index])
+        )
+        self.previews: Sequence[PlanPreview] | None = (
+            _Lazy(n, lambda i: PlanPreview(kinematics, self.retimers[i], limit_n, actions))
+            if kinematics is not None
+            else None
         )
 
 
@@ -244,7 +289,7 @@ class TransferEnv:
             timing = RetimedTiming(self.runtime.retimers[spec.transfer])
             previews = self.runtime.previews
             self.observer = ObservationBuilder(
-                self.settings.feature_mask, previews[spec.transfer] if previews else None
+                self.settings.feature_mask, previews[spec.transfer] if previews is not None else None
             )
         plant = self._plant(spec.plant)
         self.run = Execution(timing, plant, spec.payload, transfer.q_start, self.settings, spec.seed)
@@ -343,11 +388,7 @@ class EnvGroup:
         return {slot: self.envs[slot].reset(spec) for slot, spec in specs.items()}
 
     def step(self, actions: dict[int, int]) -> dict[int, tuple[np.ndarray, EpisodeResult | None]]:
-        """:meth:`TransferEnv.step` in every slot of ``actions``, the plan previews of the next observations
-        computed together (:func:`~evoplan_cli.learning.preview.prefetch`)."""
-        started = {slot: self.envs[slot].run_segment(action) for slot, action in actions.items()}
-        prefetch([plan for slot in started if (plan := self.envs[slot].upcoming_plan()) is not None])
-        return {slot: self.envs[slot].conclude(start_s) for slot, start_s in started.items()}
+        return _step_together(self.envs, actions)
 
     def plan(self, job: tuple[Recipe, list[int]]) -> list[PlannedTransfer]:
         """The pool queries ``job[1]`` of the planning recipe ``job[0]`` (:meth:`VecEnv.plan_pool`)."""
@@ -360,7 +401,8 @@ class EnvGroup:
         n_actions = len(self.cell.actions)
         network = ActorNetwork(job.weights, n_actions, job.action_blocks)
         rngs = {slot: np.random.default_rng(seed) for slot, seed in job.seeds.items()}
-        observations = self.reset(job.specs)
+        envs = dict(zip(job.specs, self.envs.values()))  # any environment of this process runs any slot
+        observations = {slot: envs[slot].reset(spec) for slot, spec in job.specs.items()}
         states = {slot: network.initial_state() for slot in job.specs}
         results: dict[int, EpisodeResult] = {}
         while len(results) < len(job.specs):
@@ -371,11 +413,21 @@ class EnvGroup:
                 q, states[slot] = network.step(observations[slot], states[slot])
                 explore, random_action = rngs[slot].random() < job.epsilon, int(rngs[slot].integers(n_actions))
                 chosen[slot] = random_action if explore else int(np.argmax(q))
-            for slot, (observation, result) in self.step(chosen).items():
+            for slot, (observation, result) in _step_together(envs, chosen).items():
                 observations[slot] = observation
                 if result is not None:
                     results[slot] = result
         return results
+
+
+def _step_together(
+    envs: dict[int, TransferEnv], actions: dict[int, int]
+) -> dict[int, tuple[np.ndarray, EpisodeResult | None]]:
+    """:meth:`TransferEnv.step` in the environment of every slot of ``actions``, the plan previews of the
+    next observations computed together (:func:`~evoplan_cli.learning.preview.prefetch`)."""
+    started = {slot: envs[slot].run_segment(action) for slot, action in actions.items()}
+    prefetch([plan for slot in started if (plan := envs[slot].upcoming_plan()) is not None])
+    return {slot: envs[slot].conclude(start_s) for slot, start_s in started.items()}
 
 
 def _worker(connection, slots: list[int], cell: Cell, parent_pid: int) -> None:
@@ -514,7 +566,8 @@ class VecEnv:
         if self.workers == 0:
             self._jobs.append(job)
             return
-        self._send([("run_episodes", job.part(w, self.workers)) for w in range(self.workers)])
+        capacities = [len(range(w, self.n_envs, self.workers)) for w in range(self.workers)]
+        self._send([("run_episodes", part) for part in job.split(capacities)])
 
     def finish_episodes(self) -> dict[int, EpisodeResult]:
         """The episodes of the earliest round started and not yet finished, by slot."""
