@@ -127,11 +127,18 @@ def throughput(episodes: int, updates: int) -> dict:
 
 def full_training(recipe_path: str, out: str, code: Path) -> dict:
     """``evoplan train RECIPE`` from scratch (pool planning included) with the checkout ``code`` (its
-    ``evoplan_cli`` on PYTHONPATH) in a child process: wall time, CPU time (user + system, the child and
+    ``evoplan_cli`` on PYTHONPATH, the recipe of that checkout where it has one) in a child process: wall time, CPU time (user + system, the child and
     its workers), the 1-minute load average before and after (the machine is shared), peak RSS of the
     largest process, and the run's rates."""
     shutil.rmtree(out, ignore_errors=True)
-    command = [sys.executable, "-m", "evoplan_cli.cli", "train", str(Path(recipe_path).resolve())]
+    own = code / recipe_path  # the checkout's own recipe where it has one (an older one may lack newer keys)
+    command = [
+        sys.executable,
+        "-m",
+        "evoplan_cli.cli",
+        "train",
+        str((own if own.exists() else Path(recipe_path)).resolve()),
+    ]
     environment = os.environ | {"PYTHONPATH": str(code.resolve())}
     before, load_before = resource.getrusage(resource.RUSAGE_CHILDREN), os.getloadavg()[0]
     start = time.perf_counter()

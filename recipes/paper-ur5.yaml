@@ -66,6 +66,8 @@ train:
   episodes: 6000
   n_envs: 16
   workers: 2
+  actors: true              # the workers run whole episodes on a copy of the network one round old while
+                            # the learner takes its gradient steps (both cores busy); see train.actors
   velocity_scalings: [1.0, 0.7, 0.5, 0.35]
   plan_preview: true
   time_reward: per_waypoint
