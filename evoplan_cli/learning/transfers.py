@@ -27,6 +27,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 from weakref import WeakKeyDictionary
 
@@ -94,9 +95,9 @@ class TransferPool:
         slowest = cell.actions.scale(len(cell.actions) - 1)
         return cls(transfers, [shear_profile(cell.plant, tr, slowest) for tr in transfers])
 
-    @property
+    @cached_property
     def slowest_peak(self) -> np.ndarray:
-        """(n,) N/kg: the least peak shear per kg each transfer allows."""
+        """(n,) N/kg: the least peak shear per kg each transfer allows (computed once: the sampler asks per episode)."""
         return np.array([profile.max() for profile in self.slowest_shear])
 
     @property
