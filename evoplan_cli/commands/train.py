@@ -6,7 +6,7 @@ from pathlib import Path
 
 from evoplan_cli.cell import Cell
 from evoplan_cli.commands.preflight import claim_output, preflight
-from evoplan_cli.learning.train import summary_text, train
+from evoplan_cli.learning.env import VecEnv
 from evoplan_cli.progress import set_quiet
 from evoplan_cli.recipe import Recipe, load_recipe
 
@@ -24,5 +24,10 @@ def run(recipe_path: str, overrides: list[str], out: Path | None, resume: bool, 
     with claim_output(run_dir):
         cell = Cell.from_recipe(recipe)
         preflight(cell, out=run_dir)
-        summary = train(cell, run_dir, resume=resume, progress=False if quiet else None)
+        cfg = cell.recipe.train
+        # the environment workers start before this process imports torch (seconds): they start meanwhile
+        envs = VecEnv(cfg.n_envs, cell, cfg.workers) if cfg.algorithm == "lstm-dqn" else None
+        from evoplan_cli.learning.train import summary_text, train
+
+        summary = train(cell, run_dir, resume=resume, progress=False if quiet else None, envs=envs)
     return summary, summary_text(summary)

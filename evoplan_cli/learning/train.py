@@ -509,12 +509,16 @@ def train(
     resume: bool = False,
     progress: bool | None = None,
     on_round: RoundCallback | None = None,
+    envs: VecEnv | None = None,
 ) -> dict:
     """Train the cell's policy into ``run_dir``; returns the summary.
 
     ``progress``: False for none at all, else :class:`~evoplan_cli.progress.Progress` (a bar on a terminal,
     a summary line otherwise); ``on_round(episodes_done)`` is called after every round (after its
-    checkpoint, if any). Scalars go to ``<run>/tensorboard`` with ``train.tensorboard``.
+    checkpoint, if any). Scalars go to ``<run>/tensorboard`` with ``train.tensorboard``. ``envs``: the
+    ``lstm-dqn`` environments (``train.n_envs`` of them, in ``train.workers`` processes), started by the
+    caller before it imported torch so that the workers start meanwhile (default: started here); closed
+    at the end.
     """
     if cell.recipe.train.algorithm != "lstm-dqn":  # a Stable-Baselines3 peer on the same environment
         try:
@@ -526,7 +530,7 @@ def train(
     run_dir, started = Path(run_dir), time.perf_counter()
 
     # 1. seeds and determinism; the environment workers start first (they build their plants meanwhile)
-    envs = VecEnv(cfg.n_envs, cell, cfg.workers)
+    envs = envs if envs is not None else VecEnv(cfg.n_envs, cell, cfg.workers)
     seed = training_seed(recipe)
     torch.manual_seed(seed)
     torch.use_deterministic_algorithms(True)
