@@ -479,6 +479,7 @@ class VecEnv:
         self.n_envs = n_envs
         self.workers = min(workers, n_envs)
         self._jobs: deque[ActingRound] = deque()  # in-process: the rounds started and not yet finished
+        self._planning: tuple[Recipe, Progress] | None = None  # the pool the workers are planning
         if self.workers == 0:
             self.local = EnvGroup(list(range(n_envs)), cell)
             return
@@ -533,14 +534,25 @@ class VecEnv:
             merged |= part
         return merged
 
-    def plan_pool(self, recipe: Recipe) -> list[PlannedTransfer]:
-        """Every query of the planning recipe, in plan_id order, spread over the workers (query i in
-        worker i mod ``workers``; in-process one after the other): the same plans either way."""
+    def start_planning(self, recipe: Recipe) -> None:
+        """Start planning the pool of the planning recipe in the workers (query i in worker i mod
+        ``workers``) and return at once, e.g. to import torch meanwhile; :meth:`plan_pool` gathers it.
+        In-process nothing starts."""
         if self.workers == 0:
-            return TransferPlanner(recipe, self.local.cell.plant).pool()
-        bar = Progress("plan", recipe.planning.queries, "queries")
+            return
         ids = list(range(recipe.planning.queries))
         self._send([("plan", (recipe, ids[w :: self.workers])) for w in range(self.workers)])
+        self._planning = (recipe, Progress("plan", recipe.planning.queries, "queries"))
+
+    def plan_pool(self, recipe: Recipe) -> list[PlannedTransfer]:
+        """Every query of the planning recipe, in plan_id order, planned in the workers (started by
+        :meth:`start_planning` or now; in-process one after the other): the same plans either way."""
+        if self.workers == 0:
+            return TransferPlanner(recipe, self.local.cell.plant).pool()
+        if self._planning is None or self._planning[0] != recipe:
+            self.start_planning(recipe)
+        assert self._planning is not None
+        bar, self._planning = self._planning[1], None
         planned = sorted((tr for part in self._gather() for tr in part), key=lambda tr: tr.plan_id)
         bar.update(len(planned))
         bar.close()

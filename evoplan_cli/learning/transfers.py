@@ -205,13 +205,23 @@ def keep_heldout_queries(run_dir: Path, cell: Cell, queries: dict[int, Query]) -
 PoolPlanner = Callable[[Recipe], list[PlannedTransfer]]  # every query of a planning recipe, in plan_id order
 
 
+def _pool_folder(run_dir: Path, index: int) -> Path:
+    return Path(run_dir) / "pools" / f"{index:03d}"
+
+
+def unplanned_pool(run_dir: Path, cell: Cell, train_seed: int, index: int) -> Recipe | None:
+    """The planning recipe of pool ``index`` of the run if ``run_dir/pools`` does not hold it yet, else None."""
+    planning = pool_recipe(cell.recipe, train_seed, index)
+    return None if _cached(_pool_folder(run_dir, index), planning) else planning
+
+
 def load_pool(
     run_dir: Path, cell: Cell, train_seed: int, index: int, planner: PoolPlanner | None = None
 ) -> TransferPool:
     """Pool ``index`` of the run: read from ``run_dir/pools`` if planned before, else planned (by ``planner``,
     e.g. in the environment workers; default here, one query after the other) and cached."""
     planning = pool_recipe(cell.recipe, train_seed, index)
-    folder = Path(run_dir) / "pools" / f"{index:03d}"
+    folder = _pool_folder(run_dir, index)
     if not _cached(folder, planning):
         planned = planner(planning) if planner is not None else TransferPlanner(planning, cell.plant).pool()
         write_plans(folder, planning, planned)
