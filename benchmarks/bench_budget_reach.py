@@ -70,7 +70,7 @@ def main() -> None:
                     shaping = Shaping(shaper, cup, (0.3, 3.0))
                     for f in args.fractions:
                         plan = ShearBudgetPlan(
-                            tr, cell.plant, st.violation_n, ActionSpace(np.array([f])), planned, shaping
+                            tr, cell.plant, st.violation_n, ActionSpace(np.array([f])), planned, shaping, dt=st.dt
                         )
                         ep = execute(plan, plant, payload, tr.q_start, st, controller=lambda k, obs, f=f: f, seed=1)
                         row[f"budget_{shaper}_{f:g}"] = result(ep)

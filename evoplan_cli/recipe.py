@@ -253,6 +253,10 @@ class TrainSection(Section):
     ``shaper_stiffness_range``, convolved)."""
     shaper_stiffness_range: Annotated[Interval, Ordered("1", strict=False, minimum=1e-3)] = (0.3, 3.0)
     """The cup stiffness factors (on the nominal) the ``range`` shaper covers."""
+    stiffness_test: bool = False
+    """``shear-budget`` with a ``shaper`` only: after the first segment, compare the F/T reading with the rigid
+    prediction for the identified load (:mod:`~evoplan_cli.learning.compliance`); where it shows a stiff strut
+    (from 2.5 kg), time the rest unshaped at the full budget whatever the action (the verdict is observed)."""
     episodes: Integer = Field(2000, ge=1)
     """Training episodes."""
     time_budget_s: Positive | None = None
@@ -333,6 +337,8 @@ class TrainSection(Section):
     def _shaper(self) -> "TrainSection":
         if self.shaper != "none" and self.method != "shear-budget":
             raise ValueError("train.shaper: only the shear-budget method shapes its motion")
+        if self.stiffness_test and self.shaper == "none":
+            raise ValueError("train.stiffness_test: drops the shaper on a stiff strut; needs a train.shaper")
         return self
 
     @field_validator("budget_fractions")

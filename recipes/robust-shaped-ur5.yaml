@@ -1,5 +1,5 @@
 # The robust learned method `shear-budget` with its motion input-shaped (train.shaper: range, tuned at the
-# nominal cup for the mass identified at rest), UR5, trained on the compliant FMU gripper with its
+# nominal cup for the mass identified at rest) unless the first segment shows a stiff strut (train.stiffness_test), UR5, trained on the compliant FMU gripper with its
 # parameters randomized per episode; a shorter training than robust-ur5.yaml (2 shared cores); evaluated on
 # the rigid strut (eval.plant) and on the nominal FMU (the training plant, eval.both_plants), each against
 # its own limit (oracle, oracle-compliant). The FMU alone: --set eval.plant.kind=fmu
@@ -52,6 +52,8 @@ plant:
 train:
   method: shear-budget       # per waypoint a shear budget, 0.9 ... 0.8 x 15 N, on the load identified at rest
   shaper: range              # ZV shapers at 0.3, 1 and 3 x the nominal cup stiffness, convolved
+  stiffness_test: true       # after segment 0: a reading that follows the rigid prediction (from 2.5 kg) is a
+                             # stiff strut; the rest is then timed unshaped at the full budget
   budget_fractions: [0.9, 0.875, 0.85, 0.825, 0.8]   # shaped and re-weighted against its rigid shear, constant 0.9 holds
                              # at 1.5-5 kg, 0.3-3 x stiffness (one run at 5 kg, nominal cup, half damping: 15.2 N);
                              # budgets up to 1.0 (faster on the rigid strut) let the policy violate on soft cups

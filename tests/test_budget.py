@@ -12,6 +12,7 @@ from evoplan_cli.cell import Cell
 from evoplan_cli.fmu import build_fmu
 from evoplan_cli.learning.agent import QNetwork
 from evoplan_cli.learning.budget import PLAN_BLOCKS, Shaping, ShearBudgetPlan, plan_names
+from evoplan_cli.learning.compliance import MAX_RESIDUAL_RATIO, is_stiff, residual_ratio
 from evoplan_cli.learning.env import EpisodeSampler, PlantDraw
 from evoplan_cli.learning.policy import GreedyController, QDecider
 from evoplan_cli.learning.train import draw_columns
@@ -20,6 +21,7 @@ from evoplan_cli.recipe import PlantSection, load_recipe
 from evoplan_cli.simulation.executor import Execution, execute
 from evoplan_cli.simulation.observation import ObservationBuilder
 from evoplan_cli.simulation.plant_interface import PinocchioStrutPlant
+from evoplan_cli.simulation.sensors import LowPass
 from evoplan_cli.timing.actions import ActionSpace
 from evoplan_cli.timing.budget import BudgetRetimer, ShapedBudget
 from evoplan_cli.timing.parameterize import path_grid
@@ -87,29 +89,30 @@ def test_mixed_budgets_hold_on_a_1khz_recheck_and_stop_at_the_end(cell: Cell) ->
     assert sum(bool(retimer.segment(k, 0.0, f).fallback) for k, f in enumerate(fractions)) == 0  # from rest: none
 
 
-def _network(actions) -> QNetwork:
+def _network(actions, stiffness_test: bool = False) -> QNetwork:
     torch.manual_seed(0)
-    return QNetwork(len(plan_names(actions)), 16, actions, PLAN_BLOCKS).eval()
+    return QNetwork(len(plan_names(actions, stiffness_test)), 16, actions, PLAN_BLOCKS).eval()
 
 
-@pytest.mark.parametrize("shaper", ["none", "range"])
+@pytest.mark.parametrize(("shaper", "stiffness_test"), [("none", False), ("range", False), ("range", True)])
 def test_the_controller_reads_observations_only_never_the_true_payload(
-    cell: Cell, fmu_section: PlantSection, shaper: str
+    cell: Cell, fmu_section: PlantSection, shaper: str, stiffness_test: bool
 ) -> None:
     """An episode's readings replayed into fresh plans and controllers give the episode's actions, whatever
-    payload the arm model carries meanwhile (shaped or not: the shaper reads the nominal cup only)."""
-    shaping = Shaping(shaper, cell.cup_model(fmu_section))
+    payload the arm model carries meanwhile (shaped or not: the shaper reads the nominal cup only; the
+    stiffness test, which finds this rigid strut stiff, the readings and the commanded motion only)."""
+    shaping = Shaping(shaper, cell.cup_model(fmu_section), stiffness_test=stiffness_test)
     tr, settings, actions = cell.meander, cell.settings, cell.actions
     planned = np.diff(tr.original().t_grid[tr.original().knot_index])
-    network = _network(actions)
+    network = _network(actions, stiffness_test)
 
     class RecordingPlan(ShearBudgetPlan):
-        def sense(self, readings) -> None:
-            self.readings = [*getattr(self, "readings", []), readings]
-            super().sense(readings)
+        def sense(self, readings, *path) -> None:
+            self.readings = [*getattr(self, "readings", []), (readings, *path)]
+            super().sense(readings, *path)
 
     def fresh() -> tuple[RecordingPlan, GreedyController]:
-        plan = RecordingPlan(tr, cell.plant, settings.violation_n, actions, planned, shaping)
+        plan = RecordingPlan(tr, cell.plant, settings.violation_n, actions, planned, shaping, dt=settings.dt)
         return plan, GreedyController(QDecider(network), actions, ObservationBuilder(settings.feature_mask, plan))
 
     recorded, controller = fresh()
@@ -124,14 +127,15 @@ def test_the_controller_reads_observations_only_never_the_true_payload(
         cell.plant.set_payload(carried.mass_kg, carried.com_offset_m)
         try:
             plan, replay = fresh()
-            plan.sense(recorded.readings[0])
+            plan.sense(*recorded.readings[0])
             for k, (observation, segment) in enumerate(zip(observations, recorded.readings[1:])):
                 sdot = replay.observer.sdot
                 plan.segment(k, sdot, replay(k, observation))
-                plan.sense(segment)
+                plan.sense(*segment)
         finally:
             cell.plant.set_payload(0.0)
         replayed.append(replay.actions)
+        assert plan.stiff == recorded.stiff == stiffness_test
     assert replayed[0] == replayed[1] == controller.actions
     assert plan.identified is not None and plan.identified.mass_kg == pytest.approx(3.3, abs=0.05)
 
@@ -162,6 +166,7 @@ def test_randomization_draws_are_seeded_within_their_ranges_and_logged() -> None
         ("plant.kind=pinocchio", "train.randomize"),
         ("train.shaper=zvv", "train.shaper"),
         ("train.shaper_stiffness_range=[3.0, 0.3]", "train.shaper_stiffness_range"),
+        ("train.stiffness_test=true", "train.stiffness_test"),  # robust-quick.yaml has no shaper
     ],
 )
 def test_bad_randomization_exits_2_naming_the_key(override: str, key: str) -> None:
@@ -292,9 +297,72 @@ def test_shaping_keeps_the_object_on_the_nominal_fmu_where_the_same_budget_unsha
     cup = cell.cup_model(fmu_section)
     episodes = {}
     for kind in ("none", "zv"):
-        plan = ShearBudgetPlan(tr, cell.plant, LIMIT, ActionSpace(np.array([0.9])), planned, Shaping(kind, cup))
+        plan = ShearBudgetPlan(
+            tr, cell.plant, LIMIT, ActionSpace(np.array([0.9])), planned, Shaping(kind, cup), dt=settings.dt
+        )
         fmu = cell.strut_plant(fmu_section)
         episodes[kind] = execute(plan, fmu, Payload(mass), tr.q_start, settings, controller=lambda k, o: 0.9, seed=1)
     assert episodes["none"].dropped
     assert not episodes["zv"].dropped and episodes["zv"].violations == 0
     assert episodes["zv"].executed_time_s < 1.05 * 3.457  # oracle-compliant's 3.457 s (benchmarks/results)
+
+
+# --- the stiffness test (train.stiffness_test) --------------------------------------------------------------
+
+
+def _through_mode(force: np.ndarray, omega: float, zeta: float, dt: float) -> np.ndarray:
+    """The force a single cup mode transmits, y'' + 2 zeta omega y' + omega^2 y = omega^2 F per axis, from
+    rest at F[0]: each tick's F held and the mode advanced exactly (its matrix exponential, by eigenvalues)."""
+    a = np.array([[0.0, 1.0], [-(omega**2), -2.0 * zeta * omega]])
+    values, vectors = np.linalg.eig(a)
+    step = (vectors @ np.diag(np.exp(values * dt)) @ np.linalg.inv(vectors)).real
+    drive = np.linalg.solve(a, (step - np.eye(2)) @ np.array([0.0, omega**2]))  # response to a held unit F
+    out, state = np.empty_like(force), np.stack([force[0], np.zeros(force.shape[1])])
+    for i, f in enumerate(force):
+        state = step @ state + np.outer(drive, f)
+        out[i] = state[0]
+    return out
+
+
+def test_the_stiffness_test_tells_a_low_passed_reading_from_a_ringing_cup() -> None:
+    """Analytic cases: a force profile of steps and ramps (0.3 s at 1 kHz) read through a 50-200 Hz
+    first-order sensor with 0.2 N white noise gives a ratio near 1 (whatever the cutoff: the test scans
+    them); the same profile through a 10-35 Hz single mode (the cup's lateral one, damping 0.1-0.4) is a
+    ringing cup; noise alone at rest sets the scale, and the mass gate holds a light load shaped."""
+    dt, rng = 1e-3, np.random.default_rng(3)
+    t = np.arange(300) * dt
+    profile = np.stack([np.where(t < 0.1, 60 * t, np.where(t < 0.2, 6.0, -8.0)), 4.0 * np.sin(8 * t)], axis=1) + 2.0
+    rest = 2.0 + 0.2 * rng.standard_normal((100, 2))
+    for cutoff in (50.0, 120.0, 200.0):
+        sensor = LowPass(cutoff, dt, channels=2)
+        sensor.reset(profile[0])
+        rigid = sensor(profile) + 0.2 * rng.standard_normal(profile.shape)
+        assert residual_ratio(rigid, profile, rest, dt) < 1.15
+    for hz, zeta in ((10.0, 0.1), (20.0, 0.2), (35.0, 0.4)):
+        cup = _through_mode(profile, 2 * np.pi * hz, zeta, dt) + 0.2 * rng.standard_normal(profile.shape)
+        assert residual_ratio(cup, profile, rest, dt) > 2 * MAX_RESIDUAL_RATIO, (hz, zeta)
+    assert is_stiff(1.0, 3.0) and not is_stiff(1.0, 2.0) and not is_stiff(2 * MAX_RESIDUAL_RATIO, 4.0)
+
+
+def test_the_stiffness_test_drops_the_shaper_on_the_rigid_strut_and_keeps_it_on_the_fmu(
+    cell: Cell, fmu_section: PlantSection
+) -> None:
+    """4.89 kg on the meander at the budget 0.9 throughout: on the rigid strut the first segment's readings
+    follow the rigid prediction, the rest is timed unshaped at the full budget: within 2.5 % of the IPOPT
+    oracle, and the executor's 1 kHz Pinocchio wrench stays under the limit; on the nominal FMU cup the
+    reading rings, the motion stays shaped and keeps the object."""
+    tr, settings, mass = cell.meander, cell.settings, 4.89
+    planned = np.diff(tr.original().t_grid[tr.original().knot_index])
+    shaping = Shaping("range", cell.cup_model(fmu_section), stiffness_test=True)
+    oracle, _ = oracle_trajectory(cell.plant, tr, cell.plant.payload_body(Payload(mass)), LIMIT)
+    rigid = PinocchioStrutPlant(Cell.from_recipe(cell.recipe).plant, exact=True)
+    for plant, stiff in ((rigid, True), (cell.strut_plant(fmu_section), False)):
+        plan = ShearBudgetPlan(tr, cell.plant, LIMIT, cell.actions, planned, shaping, dt=settings.dt)
+        episode = execute(plan, plant, Payload(mass), tr.q_start, settings, controller=lambda k, o: 0.9, seed=1)
+        assert plan.stiff == stiff and plan.stiff_ratio is not None
+        assert episode.violations == 0 and not episode.dropped
+        if stiff:
+            assert plan.stiff_ratio < MAX_RESIDUAL_RATIO and max(episode.peak_shear) <= LIMIT
+            assert episode.executed_time_s <= 1.025 * oracle.duration
+        else:
+            assert plan.stiff_ratio > 2 * MAX_RESIDUAL_RATIO

@@ -135,7 +135,7 @@ class ShiftRunner:
             return timing, method, None
         if pick.registered:
             return FixedTiming(tr.scaled(pick.override)), "hand-tuned", None
-        timing, controller = self.policy.episode(tr, self.cell.plant)
+        timing, controller = self.policy.episode(tr, self.cell.plant, self.cell.settings.dt)
         return timing, self.policy.method, controller
 
     def run(self, strategy: str, pick: Pick) -> tuple[dict, Episode]:

@@ -55,6 +55,7 @@ from evoplan_cli.cell import Cell, HeldOut, heldout_seed
 from evoplan_cli.data import atomic_write, write_meta, write_table
 from evoplan_cli.errors import InputError, RunFailure
 from evoplan_cli.evaluation.summary import HELDOUT, MEANDER, SUMMARY_FILE, evaluation_plants, plant_name, summarize
+from evoplan_cli.learning.budget import ShearBudgetPlan
 from evoplan_cli.learning.policy import LearnedPolicy
 from evoplan_cli.learning.transfers import run_heldout
 from evoplan_cli.plant import FEATURE_NAMES, Payload
@@ -82,7 +83,8 @@ EVAL_EPISODES_SCHEMA = pa.schema(
         ("peak_ay_mps2", pa.float64()),  # peak |A_x|, |A_y| of the accelerometer
         ("actions", pa.list_(pa.int64())),  # the policy's action at each waypoint (proposed; empty for fixed timings)
         ("override", pa.float64()),  # speed-adjust acceleration override (NaN for other methods)
-        ("identified_mass_kg", pa.float64()),  # identify-oracle's mass estimate (NaN for other methods)
+        ("identified_mass_kg", pa.float64()),  # identify-oracle's or shear-budget's mass estimate (else NaN)
+        ("stiff_strut", pa.bool_()),  # shear-budget's stiffness test verdict (null where the test did not run)
         ("path_set", pa.string()),  # "meander" or "heldout" (the held-out RRT transfers)
         ("plant", pa.string()),  # "rigid" or "fmu": the plant the episode ran on (summary.evaluation_plants)
         ("override_needed", pa.float64()),  # known-mass uniform override meeting the limit (NaN: none; module doc)
@@ -219,7 +221,7 @@ class EpisodeRunner:
         if policy is not None and policy.method == "proposed":  # the windowed retimer, cached per path
             return RetimedTiming(path.retimer), policy.controller(path.transfer, self.cell.plant), {}
         if policy is not None:
-            return *policy.episode(path.transfer, self.cell.plant), {}
+            return *policy.episode(path.transfer, self.cell.plant, self.cell.settings.dt), {}
         if method in LEARNED_METHODS:
             raise InputError(f"--model: method '{method}' needs a model trained with train.method: {method}")
         if method in ONCE_PER_PATH:  # timed once per path (for the heaviest object), used for every trial
@@ -271,6 +273,8 @@ class EpisodeRunner:
         episode = execute(
             timing, self.strut_plant, payload, path.transfer.q_start, self.cell.settings, controller, trial.seed
         )
+        if isinstance(timing, ShearBudgetPlan):
+            found = found | timing.findings()
         row = self.row(method, run, path, episode_index, episode, found)
         if adjusted is not None:
             needed, strongest = override_needed(adjusted), self.strongest(method)
@@ -306,6 +310,7 @@ class EpisodeRunner:
             "actions": self.policies[method].actions.index(episode.scales).tolist() if method in self.policies else [],
             "override": found.get("override", float("nan")),
             "identified_mass_kg": found.get("identified_mass_kg", float("nan")),
+            "stiff_strut": found.get("stiff_strut"),
             "path_set": run.path_set,
             "plant": self.plant_name,
             "override_needed": float("nan"),

@@ -213,7 +213,13 @@ class TransferEnv:
         if self.train.method == "shear-budget":
             planned = self.runtime.planned_segment_times[spec.transfer]
             timing = ShearBudgetPlan(
-                transfer, self.kinematics, self.settings.violation_n, self.actions, planned, self.shaping
+                transfer,
+                self.kinematics,
+                self.settings.violation_n,
+                self.actions,
+                planned,
+                self.shaping,
+                dt=self.settings.dt,
             )
             self.observer = ObservationBuilder(self.settings.feature_mask, timing)
         else:

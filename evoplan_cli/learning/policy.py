@@ -1,7 +1,7 @@
 """The trained policy, as the evaluation uses it (the method ``proposed``, or ``shear-budget``).
 
     policy = LearnedPolicy.load(run_dir)                  # InputError if model.pt is missing or unusable
-    timing, controller = policy.episode(transfer, kinematics)  # fresh for one episode
+    timing, controller = policy.episode(transfer, kinematics, dt)  # fresh for one episode
     execute(timing, plant, payload, q_start, settings, controller=controller)
 
 ``policy.method`` says which learned method the model is (``train.method``; ``proposed`` for a
@@ -161,7 +161,8 @@ class LearnedPolicy:
         method = str(contents.get("method", "proposed"))
         if method not in LEARNED_METHODS:
             raise InputError(f"{path}: method {shown(method)}: this code knows {', '.join(LEARNED_METHODS)}")
-        expected, blocks = observation_layout(method, bool(contents["plan_preview"]), actions)
+        tested = bool((contents.get("shaping") or {}).get("stiffness_test", False))
+        expected, blocks = observation_layout(method, bool(contents["plan_preview"]), actions, tested)
         names = tuple(contents["feature_names"])
         if names != expected:
             raise InputError(
@@ -202,13 +203,13 @@ class LearnedPolicy:
         preview = self._preview[1]
         return GreedyController(self.deciders(), self.actions, ObservationBuilder(self.feature_mask, preview))
 
-    def episode(self, transfer: Transfer, kinematics: Plant) -> tuple[TimingSource, GreedyController]:
+    def episode(self, transfer: Transfer, kinematics: Plant, dt: float) -> tuple[TimingSource, GreedyController]:
         """The timing source and a fresh controller of one episode on ``transfer`` for this model's method:
         ``proposed`` runs the windowed retimer, ``shear-budget`` a :class:`ShearBudgetPlan` (which the
-        controller's observation previews)."""
+        controller's observation previews); ``dt`` the control tick, s."""
         if self.method == "proposed":
             return RetimedTiming(transfer.retimer()), self.controller(transfer, kinematics)
         original = transfer.original()
         planned = np.diff(original.t_grid[original.knot_index])
-        plan = ShearBudgetPlan(transfer, kinematics, self.violation_n, self.actions, planned, self.shaping)
+        plan = ShearBudgetPlan(transfer, kinematics, self.violation_n, self.actions, planned, self.shaping, dt=dt)
         return plan, GreedyController(self.deciders(), self.actions, ObservationBuilder(self.feature_mask, plan))

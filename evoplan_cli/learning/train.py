@@ -112,7 +112,7 @@ class TrainingState:
 
     def __init__(self, cell: Cell, names: tuple[str, ...], seed: int) -> None:
         cfg = cell.recipe.train
-        blocks = observation_layout(cfg.method, cfg.plan_preview, cell.actions)[1]
+        blocks = observation_layout(cfg.method, cfg.plan_preview, cell.actions, cfg.stiffness_test)[1]
         self.online, self.target = (QNetwork(len(names), cfg.hidden_size, cell.actions, blocks) for _ in range(2))
         self.optimizer = torch.optim.Adam(self.online.parameters(), lr=cfg.lr)
         self.replay = EpisodeReplay(cfg.replay_episodes)
@@ -500,7 +500,7 @@ def train(
     torch.set_num_threads(cfg.threads)
 
     # 2. the training state: fresh, or restored from the last checkpoint
-    names = observation_layout(cfg.method, cfg.plan_preview, actions)[0]
+    names = observation_layout(cfg.method, cfg.plan_preview, actions, cfg.stiffness_test)[0]
     state = TrainingState(cell, names, seed)
     resumed_from = latest_checkpoint(run_dir) if resume else None
     if resumed_from is not None:

@@ -71,13 +71,14 @@ class TimingSource(Protocol):
 class SensingTiming(Protocol):
     """A timing source that also reads the sensors (e.g. the shear-budget plan identifies the load at
     rest): ``sense`` is called with the rest readings before the first segment, then with each
-    executed segment's readings."""
+    executed segment's readings, each with the commanded path state of its ticks (s rad, sdot rad/s,
+    sddot rad/s^2; at rest s = 0 and both rates 0)."""
 
     n_segments: int
 
     def segment(self, k: int, sdot_k: float, scale: float) -> Trajectory: ...
 
-    def sense(self, readings: TickReadings) -> None: ...
+    def sense(self, readings: TickReadings, s: np.ndarray, sdot: np.ndarray, sddot: np.ndarray) -> None: ...
 
 
 class FixedTiming:
@@ -192,7 +193,8 @@ class Execution:
         self.observation = sensor_features(self.rest, self.rest_q, np.zeros_like(self.rest_q))
         self._sensing = timing if isinstance(timing, SensingTiming) else None
         if self._sensing is not None:
-            self._sensing.sense(self.rest)
+            rest = np.zeros(len(self.rest.force))
+            self._sensing.sense(self.rest, rest, rest, rest)
 
     @property
     def done(self) -> bool:
@@ -232,7 +234,9 @@ class Execution:
             self.dropped = True
         self._parts.append(readings)
         if self._sensing is not None:
-            self._sensing.sense(readings)
+            n, pad = len(readings.force), max(0, len(readings.force) - len(s))  # pad: the servo's settling ticks
+            at_end = (np.pad(x, (0, pad), mode="edge" if x is s else "constant")[:n] for x in (s, sdot, sddot))
+            self._sensing.sense(readings, *at_end)
         self._states.append((t, q, qd, qdd))
         if len(t):
             self.observation = sensor_features(readings, q, qd)
