@@ -191,11 +191,11 @@ def best_action_sequence(
     beams = [(0.0, 0.0, "")]  # (elapsed s, path velocity at the knot rad/s, actions so far)
     for k in range(retimer.n_segments):
         children = []
-        for elapsed, sdot, actions in beams:
+        for elapsed, sdot, chosen in beams:
             for a, scale in enumerate(actions.scales):
                 segment = retimer.segment(k, sdot, float(scale))
                 if load_kg * shear.segment_peak(segment) <= limit_n:
-                    children.append((elapsed + segment.duration, segment.sdot_end, actions + str(a)))
+                    children.append((elapsed + segment.duration, segment.sdot_end, chosen + str(a)))
         if not children:
             return float("nan"), ""
         top = max(c[1] for c in children) + 1e-9
@@ -205,8 +205,8 @@ def best_action_sequence(
             if len(band) < width:
                 band.append(child)
         beams = [child for band in bands.values() for child in band]
-    elapsed, _, actions = min(beams)
-    return elapsed, actions
+    elapsed, _, best = min(beams)
+    return elapsed, best
 
 
 def meander(run_dir: str, recipe_path: str) -> dict:
