@@ -130,6 +130,7 @@ def full_training(recipe_path: str, out: str, code: Path) -> dict:
     ``evoplan_cli`` on PYTHONPATH, the recipe of that checkout where it has one) in a child process: wall time, CPU time (user + system, the child and
     its workers), the 1-minute load average before and after (the machine is shared), peak RSS of the
     largest process, and the run's rates."""
+    out = str(Path(out).resolve())
     shutil.rmtree(out, ignore_errors=True)
     own = code / recipe_path  # the checkout's own recipe where it has one (an older one may lack newer keys)
     command = [
@@ -142,7 +143,9 @@ def full_training(recipe_path: str, out: str, code: Path) -> dict:
     environment = os.environ | {"PYTHONPATH": str(code.resolve())}
     before, load_before = resource.getrusage(resource.RUSAGE_CHILDREN), os.getloadavg()[0]
     start = time.perf_counter()
-    done = subprocess.run([*command, "--out", out, "--quiet", "--json"], env=environment, capture_output=True)
+    done = subprocess.run(  # in the checkout: ``python -m`` puts the working directory first on sys.path
+        [*command, "--out", out, "--quiet", "--json"], env=environment, capture_output=True, cwd=code.resolve()
+    )
     wall = time.perf_counter() - start
     after, load_after = resource.getrusage(resource.RUSAGE_CHILDREN), os.getloadavg()[0]
     if done.returncode:
