@@ -127,9 +127,9 @@ def throughput(episodes: int, updates: int) -> dict:
 
 def full_training(recipe_path: str, out: str, code: Path) -> dict:
     """``evoplan train RECIPE`` from scratch (pool planning included) with the checkout ``code`` (its
-    ``evoplan_cli`` on PYTHONPATH, the recipe of that checkout where it has one) in a child process: wall time, CPU time (user + system, the child and
-    its workers), the 1-minute load average before and after (the machine is shared), peak RSS of the
-    largest process, and the run's rates."""
+    ``evoplan_cli`` on PYTHONPATH, the recipe of that checkout where it has one) in a child process: wall
+    time, CPU time (user + system, the child and its workers), the 1-minute load average before and after
+    (the machine is shared), peak RSS of the largest process, and the run's rates."""
     out = str(Path(out).resolve())
     shutil.rmtree(out, ignore_errors=True)
     own = code / recipe_path  # the checkout's own recipe where it has one (an older one may lack newer keys)
