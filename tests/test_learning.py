@@ -6,6 +6,7 @@ hundred episodes at most.
 
 from __future__ import annotations
 
+import os
 import shutil
 from dataclasses import replace
 from pathlib import Path
@@ -22,7 +23,15 @@ from evoplan_cli.data import write_manifest
 from evoplan_cli.errors import InputError
 from evoplan_cli.learning.actor import ActorNetwork
 from evoplan_cli.learning.agent import EpisodeReplay, QNetwork, td_loss
-from evoplan_cli.learning.env import ActingRound, EpisodeSampler, EpisodeSpec, PoolRuntime, TransferEnv, VecEnv
+from evoplan_cli.learning.env import (
+    WORKER_NICENESS,
+    ActingRound,
+    EpisodeSampler,
+    EpisodeSpec,
+    PoolRuntime,
+    TransferEnv,
+    VecEnv,
+)
 from evoplan_cli.learning.policy import LearnedPolicy
 from evoplan_cli.learning.preview import PlanPreview, feature_names, preview_names
 from evoplan_cli.learning.train import actor_weights, train
@@ -520,6 +529,16 @@ def test_a_resumed_run_with_actors_ends_with_the_weights_of_an_uninterrupted_one
         pd.read_parquet(actors_run / "train_log.parquet").drop(columns="wall_time_s"),
         pd.read_parquet(tmp_path / "train_log.parquet").drop(columns="wall_time_s"),
     )
+
+
+def test_the_environment_workers_yield_to_the_learner(cell: Cell) -> None:
+    envs = VecEnv(2, cell, workers=1)
+    try:
+        envs.load(TransferPool([], []))  # a round trip: the worker has started and set its niceness
+        worker = envs.processes[0].pid
+        assert os.getpriority(os.PRIO_PROCESS, worker) == min(19, os.getpriority(os.PRIO_PROCESS, 0) + WORKER_NICENESS)
+    finally:
+        envs.close()
 
 
 def test_a_round_goes_to_the_process_of_each_transfer_while_it_has_room() -> None:

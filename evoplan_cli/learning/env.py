@@ -60,6 +60,9 @@ from evoplan_cli.timing.actions import ActionSpace
 from evoplan_cli.timing.retime import Retimer
 
 T = TypeVar("T")
+#: added to a worker's niceness: where the learner and the workers want more cores than there are, the
+#: learner's gradient steps, the serial part of a ``train.actors`` round, go first
+WORKER_NICENESS = 5
 
 #: FMU parameters (fmus/suction_gripper) each drawn factor multiplies
 STIFFNESSES = ("stiffness_lateral", "stiffness_axial", "stiffness_tilt")
@@ -441,6 +444,7 @@ def _worker(connection, slots: list[int], cell: Cell, parent_pid: int) -> None:
     arrives as its recipe and is rebuilt here). Replies ``("ok", value)``, or ``("error", exception)``
     once and ends: the parent raises it (an exception that does not pickle as a :class:`RunFailure`)."""
     die_with_parent(parent_pid)
+    os.nice(WORKER_NICENESS)
     try:
         group = EnvGroup(slots, cell)
         while True:
