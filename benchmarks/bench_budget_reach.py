@@ -2,10 +2,12 @@
 (rigid: oracle; FMU: oracle-compliant) and speed-adjust.
 
 usage: python benchmarks/bench_budget_reach.py --masses 2.5,4.89 --fractions 1,0.9,0.8 --plants rigid,fmu
-           [--shapers none,zv,range] [--stiffness 0.3,1,3] [--recipe recipes/robust-ur5.yaml]
-(needs fmus/suction_gripper.fmu: evoplan fmu build fmus/suction_gripper). ``--stiffness`` scales the FMU's
-cup stiffnesses (the shapers stay tuned at the nominal cup: the controller is not told); the limit is
-measured at the nominal FMU only. Prints one JSON object: per (plant, stiffness, mass) per method
+           [--shapers none,zv,range] [--stiffness 0.3,1,3] [--damping 0.5,2] [--then 0.8]
+           [--recipe recipes/robust-ur5.yaml]
+(needs fmus/suction_gripper.fmu: evoplan fmu build fmus/suction_gripper). ``--stiffness`` / ``--damping``
+scale the FMU's cup stiffnesses / dampings (the shapers stay tuned at the nominal cup: the controller is not
+told); the limit is measured at the nominal FMU only. ``--then F``: each fraction on the first segment only,
+F on every later one (what the first segment alone does; e.g. the stiffness test's probe). Prints one JSON object: per (plant, stiffness, mass) per method
 [executed time s, peak shear N, violating waypoints, dropped], and the time over the limit.
 """
 
@@ -19,12 +21,11 @@ import numpy as np
 from evoplan_cli.baselines.methods import baseline_timing
 from evoplan_cli.cell import Cell
 from evoplan_cli.learning.budget import Shaping, ShearBudgetPlan
+from evoplan_cli.learning.env import DAMPINGS, STIFFNESSES
 from evoplan_cli.plant import Payload
 from evoplan_cli.recipe import PlantSection, load_recipe
 from evoplan_cli.simulation.executor import Episode, execute
 from evoplan_cli.timing.actions import ActionSpace
-
-STIFFNESSES = ("stiffness_lateral", "stiffness_axial", "stiffness_tilt")
 
 
 def numbers(text: str) -> list[float]:
@@ -43,6 +44,8 @@ def main() -> None:
     parser.add_argument("--plants", default="rigid,fmu")
     parser.add_argument("--shapers", default="none,zv,range")
     parser.add_argument("--stiffness", type=numbers, default=[1.0])
+    parser.add_argument("--damping", type=numbers, default=[1.0])
+    parser.add_argument("--then", type=float, default=None)
     args = parser.parse_args()
     cell = Cell.from_recipe(load_recipe(args.recipe))
     tr, st = cell.meander, cell.settings
@@ -52,15 +55,17 @@ def main() -> None:
     rows = []
     for name in args.plants.split(","):
         section = PlantSection() if name == "rigid" else cell.recipe.plant
-        for factor in args.stiffness if name == "fmu" else [1.0]:
+        cups = [(k, d) for k in args.stiffness for d in args.damping] if name == "fmu" else [(1.0, 1.0)]
+        for factor, damping in cups:
             plant = cell.strut_plant(section)
             if name == "fmu":
-                plant.set_episode_parameters({n: factor * plant.nominal(n) for n in STIFFNESSES})
+                values = {n: factor * plant.nominal(n) for n in STIFFNESSES}
+                plant.set_episode_parameters(values | {n: damping * plant.nominal(n) for n in DAMPINGS})
             for mass in args.masses:
                 payload = Payload(mass)
-                row: dict = {"plant": name, "stiffness_factor": factor, "mass_kg": mass}
+                row: dict = {"plant": name, "stiffness_factor": factor, "damping_factor": damping, "mass_kg": mass}
                 limit = "oracle" if name == "rigid" else "oracle-compliant"
-                methods = ["speed-adjust", *([limit] if factor == 1.0 else [])]
+                methods = ["speed-adjust", *([limit] if (factor, damping) == (1.0, 1.0) else [])]
                 for method in methods:
                     timing, _ = baseline_timing(
                         method, tr, cell.plant, plant, payload, st, cell.worst_case, 1, cup if name == "fmu" else None
@@ -72,7 +77,10 @@ def main() -> None:
                         plan = ShearBudgetPlan(
                             tr, cell.plant, st.violation_n, ActionSpace(np.array([f])), planned, shaping, dt=st.dt
                         )
-                        ep = execute(plan, plant, payload, tr.q_start, st, controller=lambda k, obs, f=f: f, seed=1)
+                        then = f if args.then is None else args.then
+                        ep = execute(
+                            plan, plant, payload, tr.q_start, st, lambda k, o, f=f, g=then: g if k else f, seed=1
+                        )
                         row[f"budget_{shaper}_{f:g}"] = result(ep)
                 if limit in row:
                     row["over_limit"] = {

@@ -37,6 +37,10 @@ MAX_HIDDEN_SIZE = 4096
 #: The learned methods: the paper's (``proposed``) and the shear budget (``train.method``).
 LearnedMethod = Literal["proposed", "shear-budget"]
 LEARNED_METHODS: tuple[str, ...] = get_args(LearnedMethod)
+#: ``proposed``'s model behind the viability shield (:mod:`~evoplan_cli.learning.shield`), an evaluation method.
+SHIELDED = "proposed-shielded"
+#: The evaluation methods that run a trained model.
+MODEL_METHODS: tuple[str, ...] = (*LEARNED_METHODS, SHIELDED)
 
 
 class Section(InputModel):
@@ -440,6 +444,7 @@ class PlantSection(Section):
 EvalMethod = Literal[
     "original",
     "proposed",
+    "proposed-shielded",
     "shear-budget",
     "speed-adjust",
     "speed-adjust-worst-case",

@@ -39,6 +39,7 @@ from evoplan_cli.timing.actions import PAPER_ACTIONS
 
 #: the methods an evaluation of a `proposed` model runs (the other learned method needs its own model)
 EVALUATED = tuple(m for m in METHODS if m != "shear-budget")
+LEARNED = ("proposed", "proposed-shielded")  # the methods of the tiny run's model (it has the plan preview)
 
 MEANDER = """
 evaluation_path:
@@ -61,6 +62,7 @@ planning:
 train:
   episodes: 24
   n_envs: 4
+  plan_preview: true  # so that proposed-shielded runs too
   learning_starts: 8
   normalizer_episodes: 4
   batch_size: 4
@@ -427,9 +429,9 @@ def test_episodes_and_ticks_agree(run: tuple[Path, Path]) -> None:
         assert np.abs(force[:, 1]).max() == pytest.approx(row.peak_fy_n)
         assert row.dropped == (np.abs(force[:, :2]).max() > 25.0)
         assert mine.timestamp.iloc[-1] == pytest.approx(row.executed_time_s)
-        if row.method == "proposed" and not row.dropped:
+        if row.method in LEARNED and not row.dropped:
             assert len(row.actions) == 9  # one decision per segment of the 10-point meander
-    assert episodes[episodes.method != "proposed"].actions.map(len).eq(0).all()
+    assert episodes[~episodes.method.isin(LEARNED)].actions.map(len).eq(0).all()
 
 
 @pytest.mark.slow

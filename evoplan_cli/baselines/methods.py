@@ -27,7 +27,7 @@ from evoplan_cli.baselines.oracle import oracle_trajectory
 from evoplan_cli.baselines.speed_adjust import SpeedAdjustment, speed_adjust
 from evoplan_cli.errors import InputError
 from evoplan_cli.plant import Payload, Plant
-from evoplan_cli.recipe import LEARNED_METHODS, EvalMethod
+from evoplan_cli.recipe import MODEL_METHODS, EvalMethod
 from evoplan_cli.simulation.executor import (
     Episode,
     ExecutionSettings,
@@ -40,7 +40,7 @@ from evoplan_cli.simulation.plant_interface import StrutPlant
 from evoplan_cli.timing.transfer import Transfer
 
 #: every evaluation method but the learned ones (which the learning stage adds), in table order
-BASELINES: tuple[str, ...] = tuple(m for m in get_args(EvalMethod) if m not in LEARNED_METHODS)
+BASELINES: tuple[str, ...] = tuple(m for m in get_args(EvalMethod) if m not in MODEL_METHODS)
 
 
 def baseline_timing(

@@ -22,6 +22,7 @@ from evoplan_cli.evaluation.summary import bin_index
 STYLE = {  # colour and marker per method, the same in every figure
     "original": ("tab:red", "o"),
     "proposed": ("tab:blue", "s"),
+    "proposed-shielded": ("tab:brown", "p"),
     "speed-adjust": ("tab:green", "^"),
     "speed-adjust-worst-case": ("tab:olive", "v"),
     "oracle": ("black", "D"),

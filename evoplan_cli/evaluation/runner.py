@@ -61,7 +61,7 @@ from evoplan_cli.learning.transfers import run_heldout
 from evoplan_cli.plant import FEATURE_NAMES, Payload
 from evoplan_cli.processes import WorkerPool, cores
 from evoplan_cli.progress import tracked
-from evoplan_cli.recipe import LEARNED_METHODS, EvalMethod, PlantSection, Recipe
+from evoplan_cli.recipe import LEARNED_METHODS, MODEL_METHODS, SHIELDED, EvalMethod, PlantSection, Recipe
 from evoplan_cli.simulation.dataset import EPISODES_SCHEMA, EpisodeInfo, episode_row, ticks_table
 from evoplan_cli.simulation.executor import Controller, Episode, RetimedTiming, TimingSource, execute, full_speed
 from evoplan_cli.timing.actions import ActionSpace
@@ -71,8 +71,10 @@ from evoplan_cli.timing.shear import ShearConstraint
 from evoplan_cli.timing.transfer import Transfer
 
 #: The methods of the evaluation, in table order: the paper's three, the worst-case override, the two oracles;
-#: of the two learned methods (``proposed``, ``shear-budget``) the one the model is runs.
+#: of the two learned methods (``proposed``, ``shear-budget``) the one the model is runs, and
+#: ``proposed-shielded`` where the model is a ``proposed`` one with the plan preview.
 METHODS: tuple[str, ...] = get_args(EvalMethod)
+
 
 EVAL_EPISODES_SCHEMA = pa.schema(
     [
@@ -199,6 +201,8 @@ class EpisodeRunner:
         if model_dir is not None:  # the model of ``proposed`` or ``shear-budget``, as it was trained
             main = load_policy(model_dir)
             self.policies[main.method] = main
+            if can_shield(main):
+                self.policies[SHIELDED] = main
         self._paths: dict[str, PathTimings] = {}
 
     def path(self, transfer: Transfer | None) -> PathTimings:
@@ -219,11 +223,13 @@ class EpisodeRunner:
         """The timing source, controller and findings of ``method`` for ``payload`` on ``path``."""
         policy = self.policies.get(method)
         if policy is not None and policy.method == "proposed":  # the windowed retimer, cached per path
-            return RetimedTiming(path.retimer), policy.controller(path.transfer, self.cell.plant), {}
+            controller = policy.controller(path.transfer, self.cell.plant, shielded=method == SHIELDED)
+            return RetimedTiming(path.retimer), controller, {}
         if policy is not None:
             return *policy.episode(path.transfer, self.cell.plant, self.cell.settings.dt), {}
-        if method in LEARNED_METHODS:
-            raise InputError(f"--model: method '{method}' needs a model trained with train.method: {method}")
+        if method in MODEL_METHODS:
+            learned = "proposed" if method == SHIELDED else method
+            raise InputError(f"--model: method '{method}' needs a model trained with train.method: {learned}")
         if method in ONCE_PER_PATH:  # timed once per path (for the heaviest object), used for every trial
             if method not in path.once:
                 path.once[method] = self._baseline(method, path.transfer, self.cell.worst_case, seed)
@@ -373,6 +379,11 @@ def shifted(rows: list[dict], ticks: pa.Table, offset: int, **columns: object) -
     return [row | {"episode_index": row["episode_index"] + offset} | columns for row in rows], ticks
 
 
+def can_shield(policy: LearnedPolicy) -> bool:
+    """Whether ``proposed-shielded`` can run this model: a ``proposed`` one with the plan preview."""
+    return policy.method == "proposed" and policy.plan_preview
+
+
 def check_model(recipe: Recipe, model_dir: Path) -> LearnedPolicy:
     """The model must exist and observe what the recipe's executor gives it (same feature mask)."""
     policy = load_policy(model_dir)
@@ -434,10 +445,12 @@ def run_eval(
     if clashing:
         raise InputError(f"--model {clashing[0]}=...: the name of a built-in method; name the model otherwise")
     learned = "proposed"
-    if any(m in LEARNED_METHODS for m in methods):  # the learned method the model is, in place of the other
-        learned = check_model(recipe, model_dir).method
+    if any(m in MODEL_METHODS for m in methods):  # the learned method the model is, not the other
+        policy = check_model(recipe, model_dir)
+        learned = policy.method
         methods = tuple(m for m in methods if m not in LEARNED_METHODS or m == learned)
-    uses_model = learned in methods
+        methods = tuple(m for m in methods if m != SHIELDED or can_shield(policy))
+    uses_model = learned in methods or SHIELDED in methods
     for folder_of_model in models.values():
         check_model(recipe, folder_of_model)
     trials, heldout = eval_trials(recipe), heldout_set(cell, model_dir)

@@ -33,6 +33,7 @@ from evoplan_cli.errors import InputError, shown
 from evoplan_cli.learning.agent import QNetwork
 from evoplan_cli.learning.budget import NO_SHAPING, Shaping, ShearBudgetPlan, observation_layout
 from evoplan_cli.learning.preview import PlanPreview
+from evoplan_cli.learning.shield import ViabilityShield
 from evoplan_cli.plant import Plant
 from evoplan_cli.recipe import LEARNED_METHODS, MAX_HIDDEN_SIZE
 from evoplan_cli.simulation.executor import RetimedTiming, TimingSource
@@ -86,14 +87,25 @@ class QDecider:
 
 
 class GreedyController:
-    """A trained model's greedy actions for one episode; ``actions`` records the choices (0..5)."""
+    """A trained model's greedy actions for one episode; ``actions`` records the actions sent (0..5), after
+    the ``shield`` (:class:`~evoplan_cli.learning.shield.ViabilityShield`) where one is given."""
 
-    def __init__(self, decide: Decide, action_space: ActionSpace, observer: ObservationBuilder) -> None:
-        self.decide, self.action_space, self.observer = decide, action_space, observer
+    def __init__(
+        self,
+        decide: Decide,
+        action_space: ActionSpace,
+        observer: ObservationBuilder,
+        shield: ViabilityShield | None = None,
+    ) -> None:
+        self.decide, self.action_space, self.observer, self.shield = decide, action_space, observer, shield
         self.actions: list[int] = []
 
     def __call__(self, k: int, sensor_features: np.ndarray) -> float:
-        self.actions.append(self.decide(self.observer.observe(k, sensor_features)))
+        action = self.decide(self.observer.observe(k, sensor_features))
+        if self.shield is not None:
+            assert self.observer.rest_force is not None
+            action = self.shield(k, self.observer.sdot, self.observer.rest_force, action)
+        self.actions.append(action)
         scale = self.action_space.scale(self.actions[-1])
         self.observer.advance(k, scale)
         return scale
@@ -186,10 +198,14 @@ class LearnedPolicy:
             raise InputError(f"{path}: weights do not fit the network ({str(e).splitlines()[0]})") from None
         return cls(network, contents, path, lambda: QDecider(network))
 
-    def controller(self, transfer: Transfer | None = None, kinematics: Plant | None = None) -> GreedyController:
+    def controller(
+        self, transfer: Transfer | None = None, kinematics: Plant | None = None, shielded: bool = False
+    ) -> GreedyController:
         """A fresh greedy controller for one episode on ``transfer`` (needed only with the plan
         preview, with the arm's ``kinematics``; the execution must then run ``transfer`` through its
-        windowed retimer)."""
+        windowed retimer); ``shielded``: behind the viability shield (``proposed-shielded``, needs the preview)."""
+        if shielded and not self.plan_preview:
+            raise InputError(f"{self.path}: proposed-shielded needs a model trained with train.plan_preview: true")
         if not self.plan_preview:
             return GreedyController(self.deciders(), self.actions, ObservationBuilder(self.feature_mask))
         if transfer is None or kinematics is None:
@@ -201,7 +217,8 @@ class LearnedPolicy:
             preview = PlanPreview(kinematics, transfer.retimer(), self.violation_n, self.actions)
             self._preview = (transfer, preview)
         preview = self._preview[1]
-        return GreedyController(self.deciders(), self.actions, ObservationBuilder(self.feature_mask, preview))
+        shield = ViabilityShield(preview) if shielded else None
+        return GreedyController(self.deciders(), self.actions, ObservationBuilder(self.feature_mask, preview), shield)
 
     def episode(self, transfer: Transfer, kinematics: Plant, dt: float) -> tuple[TimingSource, GreedyController]:
         """The timing source and a fresh controller of one episode on ``transfer`` for this model's method:

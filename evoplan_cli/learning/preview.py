@@ -69,6 +69,7 @@ class PlanPreview:
         knot_times = original.t_grid[original.knot_index]
         self.planned_segment_times, self.planned_time = np.diff(knot_times), float(knot_times[-1])
         self._plans: dict[tuple[int, float], np.ndarray] = {}  # (k, sdot) -> the preview without the load
+        self._viability: dict[tuple[int, float], np.ndarray] = {}  # (k, sdot) -> :meth:`viability`
 
     def features(self, k: int, sdot: float, rest_force: np.ndarray) -> np.ndarray:
         """(5 x actions,) the preview at waypoint k with path velocity ``sdot`` (rad/s), the shears in newtons
@@ -103,6 +104,24 @@ class PlanPreview:
         duration = np.cumsum(interval_time, axis=1)[:, -1]
         cost = (duration - self.planned_segment_times[k]) / self.planned_time
         return np.concatenate([self._peaks(k, now), least_after, cost])
+
+    def viability(self, k: int, sdot: float) -> np.ndarray:
+        """(actions,) the worst peak shear per kg (N/kg) over the rest of the path if segment k runs under each
+        action from path velocity ``sdot`` (rad/s) and every later segment under the strongest action (the
+        smallest scale): what the viability shield (:mod:`~evoplan_cli.learning.shield`) checks."""
+        worst = self._viability.get((k, sdot))
+        if worst is not None:
+            return worst
+        retimer, scales = self.retimer, np.array(self.scales)
+        x = np.full(len(scales), float(sdot) ** 2)
+        worst = np.zeros(len(scales))
+        for j in range(k, retimer.n_segments):
+            profiles = retimer.profiles(j, x, scales if j == k else np.full(len(scales), scales.min()))
+            worst = np.maximum(worst, self._peaks(j, profiles))
+            x = np.maximum(profiles[:, -1], 0.0)
+        if len(self._viability) < MAX_CACHED_PLANS:
+            self._viability[(k, sdot)] = worst
+        return worst
 
     def _peaks(self, k: int, x_grid: np.ndarray) -> np.ndarray:
         """(m,) peak shear per kg of m profiles (m, n+1) of segment k, as ``ShearConstraint.segment_peak``."""
