@@ -515,7 +515,8 @@ class EvalSection(Section):
     """Also run the meander trials (and the case) on the training plant ``plant``, of the other kind than
     ``eval.plant`` (rigid and FMU): summary.json ``plants`` has both, each against its own limit."""
     methods: list[EvalMethod] | None = None
-    """The methods of the trials, each once (null: every method; a learned method runs with its model)."""
+    """The methods of the trials, each once (null: every method but ``proposed-shielded``, which is asked for by
+    name; a learned method runs with its model)."""
     weights: WeightsSection | None = None
     """The weights study (paper V-A) instead of the random trials."""
 

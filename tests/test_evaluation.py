@@ -38,7 +38,7 @@ from evoplan_cli.recipe import load_recipe
 from evoplan_cli.timing.actions import PAPER_ACTIONS
 
 #: the methods an evaluation of a `proposed` model runs (the other learned method needs its own model)
-EVALUATED = tuple(m for m in METHODS if m != "shear-budget")
+EVALUATED = tuple(m for m in METHODS if m != "shear-budget")  # the tiny run's eval.methods
 LEARNED = ("proposed", "proposed-shielded")  # the methods of the tiny run's model (it has the plan preview)
 
 MEANDER = """
@@ -71,6 +71,7 @@ eval:
   trials: 3
   transfers: 2
   workers: 2
+  methods: [{", ".join(m for m in METHODS if m != "shear-budget")}]  # every method a preview model runs
 """
 # DESIGN.md dataset columns ("at least")
 EPISODE_COLUMNS = [

@@ -74,6 +74,9 @@ from evoplan_cli.timing.transfer import Transfer
 #: of the two learned methods (``proposed``, ``shear-budget``) the one the model is runs, and
 #: ``proposed-shielded`` where the model is a ``proposed`` one with the plan preview.
 METHODS: tuple[str, ...] = get_args(EvalMethod)
+#: Without ``eval.methods``: every method but ``proposed-shielded``, which is asked for by name (its meander
+#: ticks would take the paper-ur5 run's peak memory from 1.93 to 2.14 GiB).
+DEFAULT_METHODS: tuple[str, ...] = tuple(m for m in METHODS if m != SHIELDED)
 
 
 EVAL_EPISODES_SCHEMA = pa.schema(
@@ -432,7 +435,7 @@ def run_eval(
     :mod:`evoplan_cli.evaluation.summary`) with ``out``. ``models``: further trained models (name -> run
     folder), each evaluated as a method of that name after ``methods``."""
     recipe = cell.recipe
-    methods = tuple(recipe.eval.methods or METHODS) if methods is None else methods
+    methods = tuple(recipe.eval.methods or DEFAULT_METHODS) if methods is None else methods
     unknown = [m for m in methods if m not in METHODS]
     if not methods:
         raise InputError(f"--method: no method given (known: {', '.join(METHODS)})")

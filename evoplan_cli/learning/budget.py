@@ -36,7 +36,7 @@ limit and the measured readings do.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass, fields
 
 import numpy as np
 
@@ -131,8 +131,8 @@ class Shaping:
         train = cell.recipe.train
         if train.shaper == "none":
             return NO_SHAPING
-        shaping = cls(train.shaper, cell.cup_model(cell.recipe.plant), tuple(train.shaper_stiffness_range))
-        return replace(shaping, stiffness_test=train.stiffness_test)
+        cup, stiffness_range = cell.cup_model(cell.recipe.plant), tuple(train.shaper_stiffness_range)
+        return cls(train.shaper, cup, stiffness_range, train.stiffness_test)
 
 
 NO_SHAPING = Shaping("none", None)
