@@ -50,10 +50,11 @@ def noise_floor(rest_force: np.ndarray) -> float:
 def residual_ratio(measured: np.ndarray, predicted: np.ndarray, rest_force: np.ndarray, dt: float) -> float:
     """The test statistic (module docstring) of one segment: ``measured`` and ``predicted`` (n, 2) lateral
     forces at its ticks (N, sensor frame; the sensor settled on ``predicted[0]`` at the segment's start),
-    ``rest_force`` (m, 2) the readings at rest, ``dt`` the tick (s). inf where it cannot be evaluated."""
+    ``rest_force`` (m, 2) the readings at rest, ``dt`` the tick (s). inf where it cannot be evaluated (fewer
+    ticks than :data:`SMOOTHING_TICKS`, no noise at rest)."""
     measured, predicted = np.asarray(measured, dtype=float), np.asarray(predicted, dtype=float)
     floor = noise_floor(rest_force)
-    if len(measured) < SMOOTHING_TICKS or floor <= 0.0:
+    if floor <= 0.0:
         return float("inf")
     candidates = [predicted]
     for cutoff in SENSOR_CUTOFFS_HZ:

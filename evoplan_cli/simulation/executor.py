@@ -234,9 +234,14 @@ class Execution:
             self.dropped = True
         self._parts.append(readings)
         if self._sensing is not None:
-            n, pad = len(readings.force), max(0, len(readings.force) - len(s))  # pad: the servo's settling ticks
-            at_end = (np.pad(x, (0, pad), mode="edge" if x is s else "constant")[:n] for x in (s, sdot, sddot))
-            self._sensing.sense(readings, *at_end)
+            n = len(readings.force)
+            pad = max(0, n - len(s))  # the servo's settling ticks after the last segment: at rest at its end
+            s_n, sdot_n, sddot_n = (
+                np.pad(s, (0, pad), mode="edge")[:n],
+                np.pad(sdot, (0, pad))[:n],
+                np.pad(sddot, (0, pad))[:n],
+            )
+            self._sensing.sense(readings, s_n, sdot_n, sddot_n)
         self._states.append((t, q, qd, qdd))
         if len(t):
             self.observation = sensor_features(readings, q, qd)
