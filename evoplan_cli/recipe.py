@@ -37,6 +37,10 @@ MAX_HIDDEN_SIZE = 4096
 #: The learned methods: the paper's (``proposed``) and the shear budget (``train.method``).
 LearnedMethod = Literal["proposed", "shear-budget"]
 LEARNED_METHODS: tuple[str, ...] = get_args(LearnedMethod)
+#: ``proposed``'s model behind the viability shield (:mod:`~evoplan_cli.learning.shield`), an evaluation method.
+SHIELDED = "proposed-shielded"
+#: The evaluation methods that run a trained model.
+MODEL_METHODS: tuple[str, ...] = (*LEARNED_METHODS, SHIELDED)
 
 
 class Section(InputModel):
@@ -451,6 +455,7 @@ class PlantSection(Section):
 EvalMethod = Literal[
     "original",
     "proposed",
+    "proposed-shielded",
     "shear-budget",
     "speed-adjust",
     "speed-adjust-worst-case",
@@ -521,7 +526,8 @@ class EvalSection(Section):
     """Also run the meander trials (and the case) on the training plant ``plant``, of the other kind than
     ``eval.plant`` (rigid and FMU): summary.json ``plants`` has both, each against its own limit."""
     methods: list[EvalMethod] | None = None
-    """The methods of the trials, each once (null: every method; a learned method runs with its model)."""
+    """The methods of the trials, each once (null: every method but ``proposed-shielded``, which is asked for by
+    name; a learned method runs with its model)."""
     weights: WeightsSection | None = None
     """The weights study (paper V-A) instead of the random trials."""
 
