@@ -9,7 +9,7 @@ from evoplan_cli.baselines.methods import run_baseline
 from evoplan_cli.cell import Cell
 from evoplan_cli.plant import Payload, Plant, mount_motion, wrench_from_motion
 from evoplan_cli.recipe import ExecutionSection, ServoSection, load_recipe
-from evoplan_cli.simulation.executor import Episode, ExecutionSettings, RetimedTiming, execute
+from evoplan_cli.simulation.executor import Episode, Execution, ExecutionSettings, RetimedTiming, execute
 from evoplan_cli.simulation.path_wrench import PathWrench
 from evoplan_cli.simulation.plant_interface import PinocchioStrutPlant
 from evoplan_cli.timing.path import JointPath
@@ -65,6 +65,43 @@ def test_retimed_execution_with_changing_scales_and_an_offset_centre_equals_the_
             for strut in (fast, exact)
         )
         _agree(fast_episode, exact_episode)
+
+
+@pytest.mark.parametrize("payload", [Payload(0.5), Payload(3.0, (0.02, -0.01, 0.03)), Payload(4.89)])
+def test_a_run_that_keeps_no_ticks_observes_what_the_exact_plant_does(cell: Cell, payload: Payload) -> None:
+    """``keep_ticks=False`` (the learning environment's runs) reads only each segment's last tick from the
+    series, its sensors advanced in one product: the same observations, violations, peaks, drop and times as
+    the exact per-tick plant, which keeps every tick. At 4.89 kg the full-speed segments drop the object."""
+    timing = RetimedTiming(cell.meander.retimer())
+    scales = (1.0, 0.5, 0.7, 1.0, 0.35, 1.0, 0.6, 1.0, 0.8)
+    fast, read_last = cell.strut_plant(), []
+    last_on_path = fast.last_on_path
+    fast.last_on_path = lambda *args: read_last.append(last_on_path(*args)) or read_last[-1]
+    lean, exact = (
+        Execution(timing, strut, payload, cell.meander.q_start, SETTINGS, seed=4, keep_ticks=keep)
+        for strut, keep in ((fast, False), (PinocchioStrutPlant(cell.plant, cell.settings.dt, exact=True), True))
+    )
+    observations = [(lean.observation, exact.observation)]  # at rest: the last settling tick only
+    assert len(lean.rest.force) == 1 < len(exact.rest.force)
+    while not exact.done:
+        assert not lean.done
+        scale = scales[exact.k]
+        assert lean.step(scale) == exact.step(scale)
+        observations.append((lean.observation, exact.observation))
+    assert lean.done
+    episode, outcome = exact.episode(), lean.outcome()
+    assert outcome.dropped == episode.dropped == (payload.mass_kg > 4.0)
+    assert np.array_equal(outcome.segment_violated, episode.segment_violated)
+    assert np.array_equal(outcome.waypoint_times, episode.waypoint_times)
+    assert outcome.executed_time_s == episode.executed_time_s
+    assert np.abs(outcome.peak_shear - episode.peak_shear).max() < FORCE_TOLERANCE_N
+    for fast, reference in observations:
+        assert np.abs(fast[:12] - reference[:12]).max() < FORCE_TOLERANCE_N  # F, T, V, A
+        assert np.abs(fast[12:] - reference[12:]).max() < 1e-10  # q, qd
+    last_only = sum(r is not None for r in read_last)
+    assert last_only == len(read_last) - outcome.dropped > 0  # every segment but the one that drops: last tick only
+    with pytest.raises(ValueError, match="keeps no ticks"):
+        lean.episode()
 
 
 def test_series_match_pinocchio_off_the_fit_nodes_on_random_paths(cell: Cell) -> None:

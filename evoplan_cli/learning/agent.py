@@ -49,25 +49,35 @@ class QNetwork(nn.Module):
         inputs, outputs = (2 * hidden_size + action_blocks + 1, 1) if action_blocks else (2 * hidden_size, n_actions)
         self.head = nn.Sequential(nn.Linear(inputs, hidden_size), nn.ReLU(), nn.Linear(hidden_size, outputs))
 
-    def forward(self, obs: torch.Tensor, state: tuple[torch.Tensor, torch.Tensor] | None = None):
-        """obs (B, T, n_features) raw features -> action values (B, T, n_actions) and the LSTM state."""
+    def forward(
+        self,
+        obs: torch.Tensor,
+        state: tuple[torch.Tensor, torch.Tensor] | None = None,
+        actions: torch.Tensor | None = None,
+    ):
+        """obs (B, T, n_features) raw features -> action values (B, T, n_actions) and the LSTM state; with
+        ``actions`` (B, T) indices, the values of those actions only (B, T)."""
         x = (obs - self.obs_mean) / self.obs_std
         encoded = self.encoder(x)
         memory, state = self.lstm(encoded, state)
         shared = torch.cat([memory, encoded], dim=-1)
         if not self.action_blocks:
-            return self.head(shared), state
+            values = self.head(shared)
+            return (values if actions is None else values.gather(2, actions.unsqueeze(2)).squeeze(2)), state
         batch, steps, n = shared.shape[0], shared.shape[1], self.n_actions
         own = (
             x[..., x.shape[-1] - self.action_blocks * n :].reshape(batch, steps, self.action_blocks, n).transpose(2, 3)
         )
         per_action = torch.cat([own, self.scales.view(1, 1, n, 1).expand(batch, steps, n, 1)], dim=-1)
+        if actions is not None:  # the head on those actions' own values only
+            per_action = per_action.gather(2, actions[:, :, None, None].expand(batch, steps, 1, per_action.shape[-1]))
         # The head's first layer on [shared, a's own values, a's scale]: the shared part once per step, not per action.
         first, width = self.head[0], shared.shape[-1]
         hidden = F.linear(shared, first.weight[:, :width], first.bias).unsqueeze(2) + F.linear(
             per_action, first.weight[:, width:]
         )
-        return self.head[2](torch.relu(hidden)).squeeze(-1), state
+        values = self.head[2](torch.relu(hidden)).squeeze(-1)
+        return (values if actions is None else values.squeeze(-1)), state
 
     def set_normalizer(self, observations: np.ndarray) -> None:
         """Fix the normaliser from (N, n_features) observations (:func:`normalizer_stats`)."""
@@ -89,12 +99,19 @@ def normalizer_stats(observations: np.ndarray, action_blocks: int, n_actions: in
 
 
 class EpisodeReplay:
-    """The last ``capacity`` episodes (observations, actions, rewards), sampled whole and zero-padded."""
+    """The last ``capacity`` episodes (observations, actions, rewards), sampled whole and zero-padded.
+
+    Each slot is also kept zero-padded in one array per field (grown to the longest episode so far), so a
+    sample is one fancy index into them rather than a padding loop."""
 
     def __init__(self, capacity: int) -> None:
         self.capacity = capacity
         self.episodes: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
         self.next = 0  # the slot the next episode overwrites once full
+        self._lengths = np.zeros(0, dtype=np.int64)
+        self._padded: tuple[np.ndarray, np.ndarray, np.ndarray] | None = (
+            None  # (slots, horizon, F), (slots, horizon) x 2
+        )
 
     def __len__(self) -> int:
         return len(self.episodes)
@@ -102,21 +119,45 @@ class EpisodeReplay:
     def add(self, observations: np.ndarray, actions: np.ndarray, rewards: np.ndarray) -> None:
         item = (observations, actions, rewards)
         if len(self.episodes) < self.capacity:
+            slot = len(self.episodes)
             self.episodes.append(item)
         else:
-            self.episodes[self.next] = item
+            slot = self.next
+            self.episodes[slot] = item
             self.next = (self.next + 1) % self.capacity
+        self._store(slot, item)
+
+    def _store(self, slot: int, item: tuple[np.ndarray, np.ndarray, np.ndarray]) -> None:
+        """Copy an episode into the padded arrays, growing them to hold the slot and its length."""
+        observations, actions, rewards = item
+        n = len(actions)
+        if self._padded is None or slot >= len(self._lengths) or n > self._padded[1].shape[1]:
+            slots = max(slot + 1, min(self.capacity, 2 * len(self._lengths)), 64)
+            horizon = max(n, self._padded[1].shape[1] if self._padded is not None else 0)
+            grown = (
+                np.zeros((slots, horizon, observations.shape[1]), dtype=np.float32),
+                np.zeros((slots, horizon), dtype=np.int64),
+                np.zeros((slots, horizon), dtype=np.float32),
+            )
+            lengths = np.zeros(slots, dtype=np.int64)
+            if self._padded is not None:
+                old, width = len(self._lengths), self._padded[1].shape[1]
+                for new, kept in zip(grown, self._padded):
+                    new[:old, :width] = kept
+                lengths[:old] = self._lengths
+            self._padded, self._lengths = grown, lengths
+        for array, values in zip(self._padded, item):
+            array[slot] = 0
+            array[slot, :n] = values
+        self._lengths[slot] = n
 
     def sample(self, rng: np.random.Generator, batch_size: int) -> dict[str, torch.Tensor]:
         """``batch_size`` episodes (with replacement): obs (B, T, F), actions and rewards (B, T), lengths (B,)."""
-        chosen = [self.episodes[i] for i in rng.integers(len(self.episodes), size=batch_size)]
-        lengths = np.array([len(a) for _, a, _ in chosen])
-        horizon, n_features = int(lengths.max()), chosen[0][0].shape[1]
-        obs = np.zeros((batch_size, horizon, n_features), dtype=np.float32)
-        actions = np.zeros((batch_size, horizon), dtype=np.int64)
-        rewards = np.zeros((batch_size, horizon), dtype=np.float32)
-        for b, (o, a, r) in enumerate(chosen):
-            obs[b, : len(a)], actions[b, : len(a)], rewards[b, : len(a)] = o, a, r
+        assert self._padded is not None, "sample from a non-empty replay"
+        chosen = rng.integers(len(self.episodes), size=batch_size)
+        lengths = self._lengths[chosen]
+        horizon = int(lengths.max())
+        obs, actions, rewards = (array[chosen, :horizon] for array in self._padded)
         return {
             "obs": torch.from_numpy(obs),
             "actions": torch.from_numpy(actions),
@@ -141,6 +182,9 @@ class EpisodeReplay:
         obs, actions, rewards = (state[k].numpy() for k in ("obs", "actions", "rewards"))
         self.episodes = [(obs[a:b], actions[a:b], rewards[a:b]) for a, b in zip(bounds[:-1], bounds[1:])]
         self.next = int(state["next"])
+        self._lengths, self._padded = np.zeros(0, dtype=np.int64), None
+        for slot, item in enumerate(self.episodes):
+            self._store(slot, item)
 
 
 def td_loss(
@@ -151,16 +195,15 @@ def td_loss(
     taken = q.gather(2, batch["actions"].unsqueeze(2)).squeeze(2)
     horizon = taken.shape[1]
     steps = torch.arange(horizon)
-    valid = steps[None, :] < batch["lengths"][:, None]
+    valid = (steps[None, :] < batch["lengths"][:, None]).float()
     with torch.no_grad():
-        best = q.argmax(dim=2, keepdim=True)
-        value = target(batch["obs"])[0].gather(2, best).squeeze(2)
+        value = target(batch["obs"], actions=q.argmax(dim=2))[0]  # Q_target at the online network's best action
         rewards = F.pad(batch["rewards"], (0, n_step))
         returns = sum(gamma**i * rewards[:, i : i + horizon] for i in range(n_step))
         bootstrap = F.pad(value, (0, n_step))[:, n_step : n_step + horizon]
         inside = (steps[None, :] + n_step) < batch["lengths"][:, None]
         y = returns + gamma**n_step * bootstrap * inside
-    return F.smooth_l1_loss(taken[valid], y[valid])
+    return (F.smooth_l1_loss(taken, y, reduction="none") * valid).sum() / valid.sum()  # the mean over valid steps
 
 
 def epsilon_at(episode: int, train: TrainSection) -> float:

@@ -53,7 +53,7 @@ from evoplan_cli.plant import Payload, Plant
 from evoplan_cli.processes import die_with_parent, sigint_ignored_by_children
 from evoplan_cli.progress import Progress
 from evoplan_cli.recipe import PlantRandomization, PlantSection, Recipe, TrainSection
-from evoplan_cli.simulation.executor import Episode, Execution, RetimedTiming, TimingSource
+from evoplan_cli.simulation.executor import Execution, Outcome, RetimedTiming, TimingSource
 from evoplan_cli.simulation.observation import ObservationBuilder
 from evoplan_cli.simulation.plant_interface import StrutPlant
 from evoplan_cli.timing.actions import ActionSpace
@@ -301,7 +301,7 @@ class TransferEnv:
                 self.settings.feature_mask, previews[spec.transfer] if previews is not None else None
             )
         plant = self._plant(spec.plant)
-        self.run = Execution(timing, plant, spec.payload, transfer.q_start, self.settings, spec.seed)
+        self.run = Execution(timing, plant, spec.payload, transfer.q_start, self.settings, spec.seed, keep_ticks=False)
         self.observations = [self.observe()]
         return self.observations[-1]
 
@@ -338,11 +338,11 @@ class TransferEnv:
             self.rewards.append(self.reward(violated, self.run.time_s - start_s, None))
             self.observations.append(self.observe())
             return self.observations[-1], None
-        episode = self.run.episode()
-        self.rewards.append(self.reward(violated, episode.executed_time_s - start_s, episode))
-        return self.observations[-1], self.result(episode)
+        outcome = self.run.outcome()
+        self.rewards.append(self.reward(violated, outcome.executed_time_s - start_s, outcome))
+        return self.observations[-1], self.result(outcome)
 
-    def reward(self, violated: bool, segment_s: float, end: Episode | None) -> float:
+    def reward(self, violated: bool, segment_s: float, end: Outcome | None) -> float:
         """r_k of the segment just run (module docstring): ``segment_s`` its duration (s), ``end`` the
         episode if it ended there."""
         assert self.spec is not None
@@ -357,7 +357,7 @@ class TransferEnv:
             reward += planned_s / end.executed_time_s - 1.0
         return reward
 
-    def result(self, episode: Episode) -> EpisodeResult:
+    def result(self, outcome: Outcome) -> EpisodeResult:
         assert self.spec is not None
         planned = self.runtime.planned_segment_times[self.spec.transfer]
         return EpisodeResult(
@@ -365,12 +365,12 @@ class TransferEnv:
             observations=np.array(self.observations, dtype=np.float32),
             actions=np.array(self.actions_taken, dtype=np.int64),
             rewards=np.array(self.rewards, dtype=np.float32),
-            violated=episode.segment_violated.copy(),
-            waypoint_times=episode.waypoint_times.copy(),
-            dropped=episode.dropped,
-            executed_time_s=episode.executed_time_s,
+            violated=outcome.segment_violated.copy(),
+            waypoint_times=outcome.waypoint_times.copy(),
+            dropped=outcome.dropped,
+            executed_time_s=outcome.executed_time_s,
             planned_time_s=float(planned.sum()),
-            peak_shear_n=episode.peak_shear,
+            peak_shear_n=outcome.peak_shear,
         )
 
 

@@ -119,7 +119,7 @@ class TrainingState:
         cfg = cell.recipe.train
         blocks = observation_layout(cfg.method, cfg.plan_preview, cell.actions, cfg.stiffness_test)[1]
         self.online, self.target = (QNetwork(len(names), cfg.hidden_size, cell.actions, blocks) for _ in range(2))
-        self.optimizer = torch.optim.Adam(self.online.parameters(), lr=cfg.lr, foreach=True)  # = the loop, bit for bit
+        self.optimizer = torch.optim.Adam(self.online.parameters(), lr=cfg.lr, fused=True)  # one kernel per step
         self.replay = EpisodeReplay(cfg.replay_episodes)
         self.sampler = EpisodeSampler(cfg, cell.settings.violation_n, seed)
         self.rng = np.random.default_rng([seed, 1])  # epsilon-greedy and replay sampling

@@ -144,6 +144,19 @@ class Episode:
         return int(self.segment_violated.sum())
 
 
+@dataclass(frozen=True)
+class Outcome:
+    """What a run comes to without its ticks (:meth:`Execution.outcome`): per decision whether the segment
+    violated and when it was taken (s), whether the object dropped, the executed time (s, the last tick's)
+    and the peak |F_x|, |F_y| (2,) N over the run."""
+
+    segment_violated: np.ndarray
+    waypoint_times: np.ndarray
+    dropped: bool
+    executed_time_s: float
+    peak_shear: np.ndarray
+
+
 def _concat(parts: list[TickReadings]) -> TickReadings:
     return TickReadings(*(np.concatenate([getattr(p, f) for p in parts]) for f in TickReadings.__dataclass_fields__))
 
@@ -153,11 +166,20 @@ def _slice(readings: TickReadings, stop: int) -> TickReadings:
 
 
 def rest_readings(
-    plant: StrutPlant, payload: Payload, q_start: np.ndarray, settings: ExecutionSettings, seed: int
+    plant: StrutPlant,
+    payload: Payload,
+    q_start: np.ndarray,
+    settings: ExecutionSettings,
+    seed: int,
+    last_only: bool = False,
 ) -> TickReadings:
-    """Reset the plant and read it while the arm rests ``settings.settle_s`` at ``q_start``."""
+    """Reset the plant and read it while the arm rests ``settings.settle_s`` at ``q_start``; ``last_only``:
+    only the last of those ticks where the plant offers ``rest_last`` (its sensors advanced as over all)."""
     plant.reset(payload, q_start, seed)
     n_rest = max(1, int(round(settings.settle_s / settings.dt)))
+    rest_last = getattr(plant, "rest_last", None) if last_only else None
+    if rest_last is not None:
+        return rest_last(np.asarray(q_start, dtype=float), n_rest)
     rest_q = np.repeat(np.asarray(q_start, dtype=float)[None], n_rest, axis=0)
     zero = np.zeros_like(rest_q)
     return plant.step(rest_q, zero, zero)
@@ -170,6 +192,10 @@ class Execution:
     (:func:`~evoplan_cli.simulation.observation.sensor_features`) at the current waypoint ``k``.
     ``step(scale)`` runs segment k -> k+1 at that acceleration scale and returns whether it violated
     the force limit; ``done`` is set at the last waypoint or on a drop.
+
+    ``keep_ticks=False`` (a learning environment): no ticks are kept, so there is :meth:`outcome` but no
+    :meth:`episode`, and a plant with ``last_on_path`` reads only each segment's last tick (the violation
+    and drop checks still see every tick's force); the observations are the same.
     """
 
     def __init__(
@@ -180,18 +206,21 @@ class Execution:
         q_start: np.ndarray,
         settings: ExecutionSettings,
         seed: int = 0,
+        keep_ticks: bool = True,
     ) -> None:
-        self.timing, self.plant, self.settings = timing, plant, settings
-        self.rest = rest_readings(plant, payload, q_start, settings, seed)
+        self.timing, self.plant, self.settings, self.keep_ticks = timing, plant, settings, keep_ticks
+        self._sensing = timing if isinstance(timing, SensingTiming) else None
+        last_only = not keep_ticks and self._sensing is None
+        self.rest = rest_readings(plant, payload, q_start, settings, seed, last_only)
         self.rest_q = np.repeat(np.asarray(q_start, dtype=float)[None], len(self.rest.force), axis=0)
         self.servo = ServoState(settings.servo, q_start, settings.dt) if settings.servo is not None else None
         self.k, self.dropped = 0, False
         self._tick, self._t_knot, self._sdot = 0, 0.0, 0.0
+        self._peak, self._t_last = np.zeros(2), 0.0  # peak |F_x|, |F_y| (N) and the last tick's time (s) so far
         self._parts: list[TickReadings] = []
         self._states: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []  # t, q, qd, qdd
         self._decisions: list[tuple[np.ndarray, float, bool, float]] = []  # observation, scale, violated, time
         self.observation = sensor_features(self.rest, self.rest_q, np.zeros_like(self.rest_q))
-        self._sensing = timing if isinstance(timing, SensingTiming) else None
         if self._sensing is not None:
             rest = np.zeros(len(self.rest.force))
             self._sensing.sense(self.rest, rest, rest, rest)
@@ -215,24 +244,37 @@ class Execution:
         t = np.arange(self._tick, max(n_end, self._tick)) * dt
         s, sdot, sddot = piece.path_state(t - self._t_knot)
         on_path = getattr(self.plant, "step_on_path", None) if self.servo is None else None
-        if on_path is not None and len(t):
-            readings, q, qd, qdd = on_path(piece.path, s, sdot, sddot)
+        last_only = getattr(self.plant, "last_on_path", None) if not self.keep_ticks and self._sensing is None else None
+        lean = last_only(piece.path, s, sdot, sddot, settings.drop_n) if last_only and on_path and len(t) else None
+        if lean is not None:  # no tick beyond the drop limit: the last tick's readings only
+            lateral, (readings, q, qd, qdd) = lean
+            shear, attached = np.abs(lateral).max(axis=1), np.ones(len(t), dtype=bool)
         else:
-            q, qd, qdd = piece.joint_state(s, sdot, sddot)
-            if self.servo is not None:
-                q, qd, qdd = self.servo.track(q, qd, qdd)
-                if last:
-                    q, qd, qdd, t = self._settle(q, qd, qdd, t)
-            readings = self.plant.step(q, qd, qdd) if len(t) else _slice(self.rest, 0)
-        shear = np.abs(readings.force[:, :2]).max(axis=1)
+            if on_path is not None and len(t):
+                readings, q, qd, qdd = on_path(piece.path, s, sdot, sddot)
+            else:
+                q, qd, qdd = piece.joint_state(s, sdot, sddot)
+                if self.servo is not None:
+                    q, qd, qdd = self.servo.track(q, qd, qdd)
+                    if last:
+                        q, qd, qdd, t = self._settle(q, qd, qdd, t)
+                readings = self.plant.step(q, qd, qdd) if len(t) else _slice(self.rest, 0)
+            lateral = readings.force[:, :2]
+            shear, attached = np.abs(lateral).max(axis=1), readings.attached
         violated = bool(np.any(shear > settings.violation_n))
-        fallen = (shear > settings.drop_n) | ~readings.attached
+        fallen = (shear > settings.drop_n) | ~attached
         self._decisions.append((self.observation, float(scale), violated, self._t_knot))
         if np.any(fallen):
             stop = int(np.argmax(fallen)) + 1
             readings, t, q, qd, qdd = _slice(readings, stop), t[:stop], q[:stop], qd[:stop], qdd[:stop]
+            lateral = lateral[:stop]
             self.dropped = True
-        self._parts.append(readings)
+        if len(t):
+            self._peak = np.maximum(self._peak, np.abs(lateral).max(axis=0))
+            self._t_last = float(t[-1])
+        if self.keep_ticks:
+            self._parts.append(readings)
+            self._states.append((t, q, qd, qdd))
         if self._sensing is not None:
             n = len(readings.force)
             pad = max(0, n - len(s))  # the servo's settling ticks after the last segment: at rest at its end
@@ -242,7 +284,6 @@ class Execution:
                 np.pad(sddot, (0, pad))[:n],
             )
             self._sensing.sense(readings, s_n, sdot_n, sddot_n)
-        self._states.append((t, q, qd, qdd))
         if len(t):
             self.observation = sensor_features(readings, q, qd)
         self.k += 1
@@ -255,7 +296,21 @@ class Execution:
         t2 = t[-1] + self.settings.dt * np.arange(1, len(q2) + 1) if len(t) else np.zeros(0)
         return np.vstack([q, q2]), np.vstack([qd, qd2]), np.vstack([qdd, qdd2]), np.concatenate([t, t2])
 
+    def outcome(self) -> Outcome:
+        """The run so far without its ticks."""
+        violated = [decision[2] for decision in self._decisions]
+        return Outcome(
+            segment_violated=np.array(violated, dtype=bool),
+            waypoint_times=np.array([decision[3] for decision in self._decisions], dtype=float),
+            dropped=self.dropped,
+            executed_time_s=self._t_last,
+            peak_shear=self._peak.copy(),
+        )
+
     def episode(self) -> Episode:
+        """The run so far with its ticks (``keep_ticks`` runs only)."""
+        if not self.keep_ticks:
+            raise ValueError("this run keeps no ticks: use outcome()")
         t, q, qd, qdd = (np.concatenate(parts) for parts in zip(*self._states))
         obs, scales, violated, times = zip(*self._decisions)
         return Episode(

@@ -176,29 +176,61 @@ class PathWrench:
         and velocity of the mount, sensor frame, then the joint states q, qd, qdd, at path states s (rad),
         sdot (rad/s), sddot (rad/s^2), each (n,), for strut + payload ``body`` (about the sensor origin,
         sensor frame)."""
+        multipliers = self._multipliers(body, sdot, sddot)
+        values = np.empty((len(multipliers), TERMS * OUTPUTS))
+        for k, rows, basis in self._bases(s):
+            values[rows] = basis @ self._segment_series(k)
+        return np.einsum("nt,nto->no", multipliers, values.reshape(-1, TERMS, OUTPUTS))
+
+    def last_ticks(
+        self, body: pin.Inertia, s: np.ndarray, sdot: np.ndarray, sddot: np.ndarray, weights: np.ndarray, last: int
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """What a run needs of n ticks without keeping them: (n, 2) the lateral force F_x, F_y (N, sensor
+        frame) at every tick, (OUTPUTS,) the sum over the ticks of :meth:`evaluate`'s rows weighted by
+        ``weights`` (n,) (e.g. a low-pass filter's impulse response), and (last, OUTPUTS) :meth:`evaluate`'s
+        last ``last`` rows. Same arguments as :meth:`evaluate`; the products contract the basis first, so a
+        segment costs O(n degree) rather than O(n degree OUTPUTS)."""
+        multipliers = self._multipliers(body, sdot, sddot)
+        n = len(multipliers)
+        lateral, total, tail = np.empty((n, 2)), np.zeros(OUTPUTS), np.empty((last, TERMS * OUTPUTS))
+        index = np.arange(n)
+        for k, rows, basis in self._bases(s):
+            series = self._segment_series(k)
+            terms = series.reshape(-1, TERMS, OUTPUTS)
+            on_rows = multipliers[rows]
+            force = (basis @ terms[:, :3, :2].reshape(len(series), -1)).reshape(-1, 3, 2)
+            lateral[rows] = np.einsum("nt,nto->no", on_rows[:, :3], force)
+            total += np.einsum("td,dto->o", (weights[rows, None] * on_rows).T @ basis, terms)
+            ticks = index[rows]
+            in_tail = ticks >= n - last
+            tail[ticks[in_tail] - (n - last)] = basis[in_tail] @ series
+        return lateral, total, np.einsum("nt,nto->no", multipliers[n - last :], tail.reshape(-1, TERMS, OUTPUTS))
+
+    def _multipliers(self, body: pin.Inertia, sdot: np.ndarray, sddot: np.ndarray) -> np.ndarray:
+        """(n, TERMS) the multipliers 1, sddot, sdot^2, sdot of the ticks; contracts the series with ``body``'s
+        inertial parameters when they changed."""
         parameters = body.toDynamicParameters()
         if not np.array_equal(parameters, self._parameters):
             self._parameters, self._contracted = parameters, {}
-        knots, top = self.path.knots, len(self.path.knots) - 2
-        s = np.asarray(s, dtype=float)
-        multipliers = np.empty((len(s), TERMS))
+        multipliers = np.empty((len(sdot), TERMS))
         multipliers[:, 0], multipliers[:, 1], multipliers[:, 3] = 1.0, sddot, sdot
         np.multiply(sdot, sdot, out=multipliers[:, 2])
+        return multipliers
+
+    def _bases(self, s: np.ndarray) -> list[tuple[int, slice | np.ndarray, np.ndarray]]:
+        """Per spline segment k that path states ``s`` (n,) visit: (k, the rows of s on it, their (rows,
+        degree+1) Chebyshev basis)."""
+        knots, top = self.path.knots, len(self.path.knots) - 2
+        s = np.asarray(s, dtype=float)
         low = min(max(int(np.searchsorted(knots, s.min(), side="right")) - 1, 0), top)
         high = min(max(int(np.searchsorted(knots, s.max(), side="left")) - 1, 0), top)
-        if high <= low:  # every tick on spline segment ``low`` (its end knots included): one product
-            values = self._segment_values(low, s)
-        else:
-            segment = np.clip(np.searchsorted(knots, s, side="right") - 1, 0, top)
-            values = np.empty((len(s), TERMS * OUTPUTS))
-            for k in np.unique(segment).tolist():
-                rows = segment == k
-                values[rows] = self._segment_values(k, s[rows])
-        return np.einsum("nt,nto->no", multipliers, values.reshape(-1, TERMS, OUTPUTS))
+        if high <= low:  # every tick on spline segment ``low`` (its end knots included)
+            return [(low, slice(None), self._basis(low, s))]
+        segment = np.clip(np.searchsorted(knots, s, side="right") - 1, 0, top)
+        return [(k, segment == k, self._basis(k, s[segment == k])) for k in np.unique(segment).tolist()]
 
-    def _segment_values(self, k: int, s: np.ndarray) -> np.ndarray:
-        """(n, TERMS OUTPUTS) the contracted series of spline segment k at ``s`` (n,) inside it."""
-        series = self._segment_series(k)
+    def _basis(self, k: int, s: np.ndarray) -> np.ndarray:
+        """(n, degree+1) the Chebyshev basis of spline segment k's series at ``s`` (n,) inside it."""
         a, b = self.path.knots[k], self.path.knots[k + 1]
         x = np.clip((2.0 * s - (a + b)) / (b - a), -1.0, 1.0)
-        return _basis(x, len(series) - 1) @ series
+        return _basis(x, len(self._segment_series(k)) - 1)

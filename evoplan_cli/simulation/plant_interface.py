@@ -101,11 +101,63 @@ class PinocchioStrutPlant:
             q, dq_ds, d2q_ds2 = path.evaluate(s)
             qd, qdd = dq_ds * sdot[:, None], dq_ds * sddot[:, None] + d2q_ds2 * (sdot**2)[:, None]
             return self.step(q, qd, qdd), q, qd, qdd
+        out = self._fitted(path).evaluate(self.plant.payload_spatial_inertia(), s, sdot, sddot)
+        return self._read(out[:, :6], out[:, 6:9], out[:, 9:12]), out[:, 12:18], out[:, 18:24], out[:, 24:30]
+
+    def rest_last(self, q: np.ndarray, n: int) -> TickReadings:
+        """:meth:`step`'s last row for n ticks at rest at ``q`` (nq,) rad, the sensors advanced as over all n."""
+        zero = np.zeros((1, len(q)))
+        motion = mount_motion(self.plant, q[None], zero, zero)
+        wrench = wrench_from_motion(self.plant.payload_spatial_inertia(), motion)
+        true = np.hstack([wrench.force, wrench.torque])
+        tail = np.repeat(motion.accel, min(n, self.sensors.accel_delay.ticks + 1), axis=0)
+        measured, measured_accel = self.sensors.read_last(
+            true[0] * self.sensors.ft_filter.end_weights(n).sum(), tail, n
+        )
+        return TickReadings(
+            force=true[:, :3],
+            torque=true[:, 3:],
+            measured_force=measured[None, :3],
+            measured_torque=measured[None, 3:],
+            measured_accel=measured_accel[None],
+            velocity=motion.velocity,
+            attached=np.ones(1, dtype=bool),
+        )
+
+    def last_on_path(
+        self, path: SplinePath, s: np.ndarray, sdot: np.ndarray, sddot: np.ndarray, unless_above_n: float
+    ) -> tuple[np.ndarray, PathTicks] | None:
+        """:meth:`step_on_path` for a run that keeps no ticks: the (n, 2) physical F_x, F_y of every tick
+        (N) and the readings and joint states of the last tick only, the sensors advanced exactly as over
+        every tick. None, with nothing advanced, where |F_x| or |F_y| exceeds ``unless_above_n`` at some tick
+        (the run then needs :meth:`step_on_path`'s ticks) or for the ``exact`` plant."""
+        if self.exact:
+            return None
+        n, tail = len(s), min(len(s), self.sensors.accel_delay.ticks + 1)
+        weights = self.sensors.ft_filter.end_weights(n)
+        lateral, weighted, out = self._fitted(path).last_ticks(
+            self.plant.payload_spatial_inertia(), s, sdot, sddot, weights, tail
+        )
+        if np.abs(lateral).max() > unless_above_n:
+            return None
+        measured, measured_accel = self.sensors.read_last(weighted[:6], out[:, 6:9], n)
+        last = out[-1:]
+        readings = TickReadings(
+            force=last[:, :3],
+            torque=last[:, 3:6],
+            measured_force=measured[None, :3],
+            measured_torque=measured[None, 3:],
+            measured_accel=measured_accel[None],
+            velocity=last[:, 9:12],
+            attached=np.ones(1, dtype=bool),
+        )
+        return lateral, (readings, last[:, 12:18], last[:, 18:24], last[:, 24:30])
+
+    def _fitted(self, path: SplinePath) -> PathWrench:
         fitted = self._path_wrench.get(path)
         if fitted is None:
             fitted = self._path_wrench[path] = PathWrench(self.plant, path)
-        out = fitted.evaluate(self.plant.payload_spatial_inertia(), s, sdot, sddot)
-        return self._read(out[:, :6], out[:, 6:9], out[:, 9:12]), out[:, 12:18], out[:, 18:24], out[:, 24:30]
+        return fitted
 
     def _read(self, wrench: np.ndarray, accel: np.ndarray, velocity: np.ndarray) -> TickReadings:
         """Readings from the true (n, 6) wrench, (n, 3) classical acceleration and (n, 3) velocity."""

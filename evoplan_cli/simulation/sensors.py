@@ -33,6 +33,17 @@ class LowPass:
     def reset(self, initial: np.ndarray) -> None:
         self.state = np.asarray(initial, dtype=float).copy()
 
+    def end_weights(self, n: int) -> np.ndarray:
+        """(n,) w such that n samples x take the output from y to (1 - alpha)^n y + w @ x (:meth:`advance`)."""
+        return self.alpha * (1.0 - self.alpha) ** np.arange(n - 1, -1, -1.0)
+
+    def advance(self, weighted: np.ndarray, n: int) -> np.ndarray:
+        """The last output after n samples whose :meth:`end_weights` sum is ``weighted`` (channels,), continuing
+        from the last call (after :meth:`reset`): :meth:`__call__`'s last row without the others."""
+        assert self.state is not None, "reset the filter first"
+        self.state = (1.0 - self.alpha) ** n * self.state + weighted
+        return self.state.copy()
+
     def __call__(self, x: np.ndarray) -> np.ndarray:
         """Filter (n, channels) samples, continuing from the last call."""
         if self.state is None:
@@ -72,6 +83,16 @@ class Delay:
         self._history = joined[-self.ticks :]
         return joined[: len(x)]
 
+    def last(self, tail: np.ndarray) -> np.ndarray:
+        """The last output after samples whose last min(n, ticks + 1) rows are ``tail``, continuing from the
+        last call (after :meth:`reset`): :meth:`__call__`'s last row, the history advanced alike."""
+        if self.ticks == 0:
+            return tail[-1]
+        assert self._history is not None, "reset the delay first"
+        joined = np.vstack([self._history, tail])
+        self._history = joined[-self.ticks :]
+        return joined[-self.ticks - 1]
+
 
 class SensorChain:
     """F/T sensor (low-pass + white noise) and accelerometer (delay + white noise), seeded."""
@@ -95,3 +116,13 @@ class SensorChain:
         measured_wrench = self.ft_filter(wrench) + self.rng.standard_normal((n, 6)) * self._noise_std
         measured_accel = self.accel_delay(accel) + self.rng.standard_normal((n, 3)) * self.model.accel_noise_std_mps2
         return measured_wrench, measured_accel
+
+    def read_last(self, weighted_wrench: np.ndarray, accel_tail: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`read`'s last row, (6,) wrench and (3,) acceleration, for n ticks given by the
+        :meth:`LowPass.end_weights` sum of their true wrench (6,) and their last ``accel_delay.ticks + 1``
+        true accelerations (or all n, if fewer); the filter, delay and noise stream advance as in :meth:`read`."""
+        measured_wrench = (
+            self.ft_filter.advance(weighted_wrench, n) + self.rng.standard_normal((n, 6))[-1] * self._noise_std
+        )
+        noise = self.rng.standard_normal((n, 3))[-1] * self.model.accel_noise_std_mps2
+        return measured_wrench, self.accel_delay.last(accel_tail) + noise
