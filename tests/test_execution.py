@@ -290,6 +290,23 @@ def test_low_pass_blocks_equal_the_sample_by_sample_recurrence() -> None:
     np.testing.assert_allclose(response, 1 - (1 - step.alpha) ** np.arange(1, 11))
 
 
+def test_the_filters_last_output_alone_equals_their_whole_output() -> None:
+    """``LowPass.advance`` (one weighted sum) and ``Delay.last`` (the last ticks only), streamed over pieces
+    of 1 to 200 ticks, against the full filters' last rows, and their states after each piece."""
+    rng = np.random.default_rng(1)
+    full, last = LowPass(80.0, 1e-3, channels=3), LowPass(80.0, 1e-3, channels=3)
+    full_delay, last_delay = Delay(2), Delay(2)
+    for f in (full, last):
+        f.reset(np.ones(3))
+    for d in (full_delay, last_delay):
+        d.reset(np.zeros(3))
+    for n in (1, 2, 3, 200, 57):
+        x = rng.normal(size=(n, 3))
+        np.testing.assert_allclose(last.advance(last.end_weights(n) @ x, n), full(x)[-1], atol=1e-12)
+        np.testing.assert_array_equal(last_delay.last(x[-3:]), full_delay(x)[-1])
+        np.testing.assert_allclose(last.state, full.state, atol=1e-12)
+
+
 def test_delay_shifts_by_whole_ticks_across_calls() -> None:
     delay = Delay(3)
     x = np.arange(10, dtype=float)[:, None]

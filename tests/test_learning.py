@@ -291,14 +291,17 @@ def test_sampler_draws_only_transfers_on_which_the_payload_can_avoid_violations(
 # --- agent ---------------------------------------------------------------------------------------
 
 
-def test_td_targets_match_a_loop_over_the_double_dqn_n_step_definition() -> None:
+@pytest.mark.parametrize("blocks", [0, 2])
+def test_td_targets_match_a_loop_over_the_double_dqn_n_step_definition(blocks: int) -> None:
+    """With and without the per-action head (whose target values are taken at the best action only)."""
     torch.manual_seed(0)
-    online, target = QNetwork(3, 8, PAPER_ACTIONS), QNetwork(3, 8, PAPER_ACTIONS)
+    features = 3 + blocks * len(PAPER_ACTIONS)
+    online, target = (QNetwork(features, 8, PAPER_ACTIONS, action_blocks=blocks) for _ in range(2))
     replay = EpisodeReplay(10)
     rng = np.random.default_rng(0)
     for length in (5, 2, 7):
         replay.add(
-            rng.normal(size=(length, 3)).astype(np.float32),
+            rng.normal(size=(length, features)).astype(np.float32),
             rng.integers(6, size=length),
             rng.normal(size=length).astype(np.float32),
         )
@@ -361,6 +364,28 @@ def test_the_action_head_equals_one_layer_on_the_concatenated_inputs_of_each_act
     ).squeeze(-2)
     assert q.shape == (3, 4, n)
     torch.testing.assert_close(q, reference, rtol=1e-6, atol=1e-6)
+
+
+def test_replay_samples_the_chosen_episodes_zero_padded_to_the_longest() -> None:
+    """The padded arrays against padding the drawn episodes one by one, after the buffer has grown in
+    slots and in length and overwritten its oldest episodes."""
+    replay, rng = EpisodeReplay(70), np.random.default_rng(4)
+    for length in [3] * 40 + [9] + [5] * 40:
+        replay.add(
+            rng.normal(size=(length, 2)).astype(np.float32),
+            rng.integers(6, size=length),
+            rng.normal(size=length).astype(np.float32),
+        )
+    batch = replay.sample(np.random.default_rng(5), 16)
+    chosen = np.random.default_rng(5).integers(len(replay), size=16)
+    horizon = max(len(replay.episodes[i][1]) for i in chosen)
+    for b, i in enumerate(chosen):
+        obs, actions, rewards = replay.episodes[i]
+        assert int(batch["lengths"][b]) == len(actions)
+        for key, values in (("obs", obs), ("actions", actions), ("rewards", rewards)):
+            expected = np.zeros((horizon, *values.shape[1:]), dtype=values.dtype)
+            expected[: len(values)] = values
+            np.testing.assert_array_equal(batch[key][b].numpy(), expected)
 
 
 def test_replay_state_round_trips_exactly() -> None:
