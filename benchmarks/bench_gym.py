@@ -82,7 +82,7 @@ def trainer_rate(cell: Cell, pool, episodes: int) -> tuple[float, int]:
     """Decisions/s of the trainer's collect() on one in-process environment (network included)."""
     cfg = cell.recipe.train
     envs = VecEnv(1, cell)
-    envs.load(pool)
+    envs.load(pool.transfers)
     network = QNetwork(len(feature_names(cfg.plan_preview, cell.actions)), cfg.hidden_size, cell.actions)
     sampler, rng, steps = EpisodeSampler(cfg, cell.settings.violation_n, 0), np.random.default_rng(0), 0
     start = clock()

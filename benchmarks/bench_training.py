@@ -78,7 +78,7 @@ def throughput(episodes: int, updates: int) -> dict:
     rows, replay = [], EpisodeReplay(10_000)
     for n_envs in (1, 8, 32):
         envs = VecEnv(n_envs, cell)
-        envs.load(pool)
+        envs.load(pool.transfers)
         network = TimedNetwork(len(names), cfg.hidden_size, cell.actions)
         sampler, rng = EpisodeSampler(cfg, recipe.limits.violation_n, 0), np.random.default_rng(0)
         TimedNetwork.seconds, steps, done = 0.0, 0, 0

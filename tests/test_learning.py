@@ -123,7 +123,7 @@ def _assert_same_weights(a: Path, b: Path) -> None:
 
 
 def _env(cell: Cell, pool: TransferPool) -> TransferEnv:
-    runtime = PoolRuntime(pool, None, cell.settings.violation_n, cell.actions)
+    runtime = PoolRuntime(pool.transfers, None, cell.settings.violation_n, cell.actions)
     return TransferEnv(cell, runtime, PinocchioStrutPlant(load_plant("ur5")))
 
 
@@ -195,7 +195,7 @@ def test_shear_profile_matches_the_executed_strut_force_per_segment(
         controller=lambda k, o: scale,
     )
     executed = _executed_segment_peaks(episode, mass, ur5.payload_config.strut.mass_kg)
-    assert shear_profile(load_plant("ur5"), transfer, scale) == pytest.approx(executed, rel=0.02, abs=0.02)
+    assert shear_profile(load_plant("ur5"), transfer.retimer(), scale) == pytest.approx(executed, rel=0.02, abs=0.02)
 
 
 def test_plan_preview_predicts_the_segments_the_executor_then_runs(cell: Cell, pool: TransferPool) -> None:
@@ -260,7 +260,7 @@ def test_a_masked_force_hides_the_sensor_but_the_preview_still_reads_the_rest_lo
     observations = {}
     for mask in ((), ("force",)):
         settings = replace(cell.settings, feature_mask=mask)
-        runtime = PoolRuntime(pool, load_plant("ur5"), settings.violation_n, cell.actions)
+        runtime = PoolRuntime(pool.transfers, load_plant("ur5"), settings.violation_n, cell.actions)
         env = TransferEnv(cell, runtime, PinocchioStrutPlant(load_plant("ur5")))
         env.settings = settings
         result = _play(env, EpisodeSpec(1, Payload(3.0), seed=2), lambda k, o: 2)
@@ -445,7 +445,7 @@ def test_training_lowers_the_td_loss_and_beats_a_random_policy(tmp_path: Path, p
 
     env = TransferEnv(
         cell,
-        PoolRuntime(pool, load_plant("ur5"), recipe.limits.violation_n, cell.actions),
+        PoolRuntime(pool.transfers, load_plant("ur5"), recipe.limits.violation_n, cell.actions),
         PinocchioStrutPlant(load_plant("ur5")),
     )
     sampler = EpisodeSampler(recipe.train, recipe.limits.violation_n, seed=99)
@@ -556,10 +556,26 @@ def test_a_resumed_run_with_actors_ends_with_the_weights_of_an_uninterrupted_one
     )
 
 
+@pytest.mark.parametrize("workers", [0, 2])
+def test_the_environments_compute_the_pools_shear_profiles_as_the_learner_would(
+    cell: Cell, pool: TransferPool, workers: int
+) -> None:
+    """``VecEnv.load`` returns the pool with the profiles its processes computed (transfer i in worker i mod
+    workers): the same numbers as ``TransferPool.of`` here."""
+    envs = VecEnv(2, cell, workers=workers)
+    try:
+        loaded = envs.load(pool.transfers)
+    finally:
+        envs.close()
+    assert loaded.transfers == pool.transfers and len(loaded.slowest_shear) == len(pool.slowest_shear) > 2
+    for mine, reference in zip(loaded.slowest_shear, pool.slowest_shear):
+        np.testing.assert_array_equal(mine, reference)
+
+
 def test_the_environment_workers_yield_to_the_learner(cell: Cell) -> None:
     envs = VecEnv(2, cell, workers=1)
     try:
-        envs.load(TransferPool([], []))  # a round trip: the worker has started and set its niceness
+        envs.load([])  # a round trip: the worker has started and set its niceness
         worker = envs.processes[0].pid
         assert os.getpriority(os.PRIO_PROCESS, worker) == min(19, os.getpriority(os.PRIO_PROCESS, 0) + WORKER_NICENESS)
     finally:

@@ -47,7 +47,7 @@ from evoplan_cli.fmu.plant import FmuStrutPlant
 from evoplan_cli.learning.actor import ActorNetwork
 from evoplan_cli.learning.budget import Shaping, ShearBudgetPlan
 from evoplan_cli.learning.preview import PlanPreview, prefetch
-from evoplan_cli.learning.transfers import TransferPool
+from evoplan_cli.learning.transfers import TransferPool, shear_profile
 from evoplan_cli.planning.pool import PlannedTransfer, TransferPlanner
 from evoplan_cli.plant import Payload, Plant
 from evoplan_cli.processes import die_with_parent, sigint_ignored_by_children
@@ -58,6 +58,7 @@ from evoplan_cli.simulation.observation import ObservationBuilder
 from evoplan_cli.simulation.plant_interface import StrutPlant
 from evoplan_cli.timing.actions import ActionSpace
 from evoplan_cli.timing.retime import Retimer
+from evoplan_cli.timing.transfer import Transfer
 
 T = TypeVar("T")
 #: added to a worker's niceness: where the learner and the workers want more cores than there are, the
@@ -233,9 +234,11 @@ class PoolRuntime:
     durations and, with the preview, one :class:`PlanPreview` per transfer; each made when an episode
     first needs it."""
 
-    def __init__(self, pool: TransferPool, kinematics: Plant | None, limit_n: float, actions: ActionSpace) -> None:
-        self.transfers = pool.transfers
-        n = len(pool.transfers)
+    def __init__(
+        self, transfers: list[Transfer], kinematics: Plant | None, limit_n: float, actions: ActionSpace
+    ) -> None:
+        self.transfers = transfers
+        n = len(transfers)
         self.retimers: Sequence[Retimer] = _Lazy(n, lambda i: self.transfers[i].retimer())
         self.planned_segment_times: Sequence[np.ndarray] = _Lazy(
             n, lambda i: np.diff(self.retimers[i].original.t_grid[self.retimers[i].original.knot_index])
@@ -387,11 +390,16 @@ class EnvGroup:
         self.rigid = {slot: cell.strut_plant(PlantSection()) if rigid else None for slot in slots}
         self.envs: dict[int, TransferEnv] = {}
 
-    def load(self, pool: TransferPool) -> None:
-        runtime = PoolRuntime(pool, self.kinematics, self.cell.settings.violation_n, self.cell.actions)
+    def load(self, job: tuple[list[Transfer], list[int]]) -> dict[int, np.ndarray]:
+        """Use the transfers ``job[0]`` from now on; the shear profiles at the largest reduction of those
+        numbered ``job[1]`` (:class:`~evoplan_cli.learning.transfers.TransferPool`), from this process's retimers."""
+        transfers, profiled = job
+        runtime = PoolRuntime(transfers, self.kinematics, self.cell.settings.violation_n, self.cell.actions)
         self.envs = {
             slot: TransferEnv(self.cell, runtime, plant, self.rigid[slot]) for slot, plant in self.plants.items()
         }
+        slowest = self.cell.actions.scale(len(self.cell.actions) - 1)
+        return {i: shear_profile(self.cell.plant, runtime.retimers[i], slowest) for i in profiled}
 
     def reset(self, specs: dict[int, EpisodeSpec]) -> dict[int, np.ndarray]:
         return {slot: self.envs[slot].reset(spec) for slot, spec in specs.items()}
@@ -568,13 +576,16 @@ class VecEnv:
         bar.close()
         return planned
 
-    def load(self, pool: TransferPool) -> None:
-        """Use this pool from now on (every episode's ``spec.transfer`` indexes it)."""
+    def load(self, transfers: list[Transfer]) -> TransferPool:
+        """Use these transfers from now on (every episode's ``spec.transfer`` indexes them); their pool, whose
+        shear profiles the workers compute (transfer i in worker i mod ``workers``, the one its episodes run in)."""
+        numbers = list(range(len(transfers)))
         if self.workers == 0:
-            self.local.load(pool)
-            return
-        self._send([("load", pool)] * self.workers)
-        self._gather()
+            profiles = self.local.load((transfers, numbers))
+        else:
+            self._send([("load", (transfers, numbers[w :: self.workers])) for w in range(self.workers)])
+            profiles = {i: profile for part in self._gather() for i, profile in part.items()}
+        return TransferPool(transfers, [profiles[i] for i in numbers])
 
     def reset(self, specs: dict[int, EpisodeSpec]) -> dict[int, np.ndarray]:
         return self._call("reset", specs)

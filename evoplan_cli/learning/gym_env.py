@@ -57,7 +57,7 @@ def default_pool_dir(recipe: Recipe) -> Path:
 def shared_runtime(cell: Cell, pool: TransferPool) -> PoolRuntime:
     """The retimers and previews of ``pool`` that environments of one process can share."""
     kinematics = cell.plant if cell.recipe.train.plan_preview else None
-    return PoolRuntime(pool, kinematics, cell.settings.violation_n, cell.actions)
+    return PoolRuntime(pool.transfers, kinematics, cell.settings.violation_n, cell.actions)
 
 
 class StrutTransferEnv(gymnasium.Env[np.ndarray, np.int64]):

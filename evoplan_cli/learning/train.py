@@ -49,7 +49,7 @@ from evoplan_cli.learning.agent import EpisodeReplay, QNetwork, epsilon_at, td_l
 from evoplan_cli.learning.budget import Shaping, observation_layout
 from evoplan_cli.learning.env import ActingRound, EpisodeResult, EpisodeSampler, PlantDraw, VecEnv, training_seed
 from evoplan_cli.learning.policy import MODEL_FILE, MODEL_FORMAT, model_metadata, rl_missing
-from evoplan_cli.learning.transfers import TransferPool, load_pool
+from evoplan_cli.learning.transfers import TransferPool, pool_transfers
 from evoplan_cli.progress import Progress
 from evoplan_cli.recipe import Recipe, TrainSection
 from evoplan_cli.timing.actions import ActionSpace
@@ -545,8 +545,7 @@ def train(
     wall_before = state.wall_time_s
 
     # 3. the transfer pool and the environments; a fresh run fixes the observation normaliser
-    pool = load_pool(run_dir, cell, seed, state.pool_index, envs.plan_pool)
-    envs.load(pool)
+    pool = envs.load(pool_transfers(run_dir, cell, seed, state.pool_index, envs.plan_pool))
     if resumed_from is not None:
         log = TrainingLog.resumed(run_dir, state.episodes)
     else:
@@ -564,8 +563,7 @@ def train(
     while state.episodes < cfg.episodes and not out_of_time(state.wall_time_s, cfg):
         if cfg.replan_every_episodes and state.episodes // cfg.replan_every_episodes != state.pool_index:
             state.pool_index = state.episodes // cfg.replan_every_episodes
-            pool = load_pool(run_dir, cell, seed, state.pool_index, envs.plan_pool)
-            envs.load(pool)
+            pool = envs.load(pool_transfers(run_dir, cell, seed, state.pool_index, envs.plan_pool))
         n, epsilon = min(cfg.n_envs, cfg.episodes - state.episodes), epsilon_at(state.episodes, cfg)
         if cfg.actors:  # the last round's gradient steps while the actors run this one
             if not ahead:

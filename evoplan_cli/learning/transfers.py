@@ -44,6 +44,7 @@ from evoplan_cli.recipe import Recipe
 from evoplan_cli.simulation.path_wrench import kinematics_fingerprint
 from evoplan_cli.timing.parameterize import PathGrid
 from evoplan_cli.timing.path import JointPath
+from evoplan_cli.timing.retime import Retimer
 from evoplan_cli.timing.shear import ShearConstraint
 from evoplan_cli.timing.transfer import Transfer
 
@@ -75,10 +76,9 @@ def shear_per_kg(kinematics: Plant, grid: PathGrid) -> ShearConstraint:
     return cached[key]
 
 
-def shear_profile(kinematics: Plant, transfer: Transfer, scale: float) -> np.ndarray:
-    """(K-1,) peak shear per kg of payload (N/kg) in each segment of ``transfer`` run at the constant
-    acceleration ``scale`` (``kinematics``: the arm model, forward kinematics only)."""
-    retimer = transfer.retimer()
+def shear_profile(kinematics: Plant, retimer: Retimer, scale: float) -> np.ndarray:
+    """(K-1,) peak shear per kg of payload (N/kg) in each segment of a transfer (its ``retimer``) run at the
+    constant acceleration ``scale`` (``kinematics``: the arm model, forward kinematics only)."""
     return shear_per_kg(kinematics, retimer.grid).profile(retimer.run(np.full(retimer.n_segments, scale)))
 
 
@@ -93,7 +93,7 @@ class TransferPool:
     def of(cls, cell: Cell, transfers: list[Transfer]) -> "TransferPool":
         """The pool of ``transfers``, their shear profiles at the cell's largest reduction."""
         slowest = cell.actions.scale(len(cell.actions) - 1)
-        return cls(transfers, [shear_profile(cell.plant, tr, slowest) for tr in transfers])
+        return cls(transfers, [shear_profile(cell.plant, tr.retimer(), slowest) for tr in transfers])
 
     @cached_property
     def slowest_peak(self) -> np.ndarray:
@@ -218,8 +218,15 @@ def unplanned_pool(run_dir: Path, cell: Cell, train_seed: int, index: int) -> Re
 def load_pool(
     run_dir: Path, cell: Cell, train_seed: int, index: int, planner: PoolPlanner | None = None
 ) -> TransferPool:
-    """Pool ``index`` of the run: read from ``run_dir/pools`` if planned before, else planned (by ``planner``,
-    e.g. in the environment workers; default here, one query after the other) and cached."""
+    """Pool ``index`` of the run (:func:`pool_transfers`) with its shear profiles, computed here."""
+    return TransferPool.of(cell, pool_transfers(run_dir, cell, train_seed, index, planner))
+
+
+def pool_transfers(
+    run_dir: Path, cell: Cell, train_seed: int, index: int, planner: PoolPlanner | None = None
+) -> list[Transfer]:
+    """The transfers of pool ``index`` of the run: read from ``run_dir/pools`` if planned before, else planned
+    (by ``planner``, e.g. in the environment workers; default here, one query after the other) and cached."""
     planning = pool_recipe(cell.recipe, train_seed, index)
     folder = _pool_folder(run_dir, index)
     if not _cached(folder, planning):
@@ -231,7 +238,7 @@ def load_pool(
         raise InputError(f"{folder}: unreadable transfer pool ({e}); delete the folder to re-plan") from None
     if not transfers:
         raise InputError(f"{cell.recipe.source}: planning.queries: no transfer of pool {index} could be planned")
-    return TransferPool.of(cell, transfers)
+    return transfers
 
 
 def run_heldout(
