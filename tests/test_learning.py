@@ -475,18 +475,24 @@ def test_training_lowers_the_td_loss_and_beats_a_random_policy(tmp_path: Path, p
         policy.controller()
 
 
-def test_a_resumed_run_ends_with_the_weights_of_an_uninterrupted_one(
-    tiny: Recipe, cell: Cell, reference_run: Path, tmp_path: Path
-) -> None:
+def _train_killed_after(cell: Cell, folder: Path, episodes: int) -> None:
+    """Train into ``folder`` and stop it (an exception from the round callback) once ``episodes`` are done."""
+
     class Killed(Exception):
         pass
 
-    def kill_after_72(episodes: int) -> None:  # between the checkpoints at 64 and 96
-        if episodes >= 72:
+    def kill(done: int) -> None:
+        if done >= episodes:
             raise Killed
 
     with pytest.raises(Killed):
-        train(cell, tmp_path, progress=False, on_round=kill_after_72)
+        train(cell, folder, progress=False, on_round=kill)
+
+
+def test_a_resumed_run_ends_with_the_weights_of_an_uninterrupted_one(
+    tiny: Recipe, cell: Cell, reference_run: Path, tmp_path: Path
+) -> None:
+    _train_killed_after(cell, tmp_path, 72)  # between the checkpoints at 64 and 96
     assert not (tmp_path / "model.pt").exists()
     summary = train(cell, tmp_path, resume=True, progress=False)
     assert summary["resumed"] and summary["episodes"] == tiny.train.episodes
@@ -538,16 +544,7 @@ def test_a_resumed_run_with_actors_ends_with_the_weights_of_an_uninterrupted_one
 ) -> None:
     """The kill comes between checkpoints, while a round's gradient steps are still due."""
     cell = Cell.from_recipe(_with_train(tiny, actors=True, workers=2))
-
-    class Killed(Exception):
-        pass
-
-    def kill_after_80(episodes: int) -> None:  # between the checkpoints at 64 and 96
-        if episodes >= 80:
-            raise Killed
-
-    with pytest.raises(Killed):
-        train(cell, tmp_path, progress=False, on_round=kill_after_80)
+    _train_killed_after(cell, tmp_path, 80)  # between the checkpoints at 64 and 96
     train(cell, tmp_path, resume=True, progress=False)
     _assert_same_weights(actors_run, tmp_path)
     pd.testing.assert_frame_equal(
