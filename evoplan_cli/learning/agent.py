@@ -57,13 +57,22 @@ class QNetwork(nn.Module):
     ):
         """obs (B, T, n_features) raw features -> action values (B, T, n_actions) and the LSTM state; with
         ``actions`` (B, T) indices, the values of those actions only (B, T)."""
+        x, shared, state = self.features(obs, state)
+        return self.values(x, shared, actions), state
+
+    def features(self, obs: torch.Tensor, state: tuple[torch.Tensor, torch.Tensor] | None = None):
+        """obs (B, T, n_features) raw features -> the normalised observation (B, T, n_features), what the head
+        reads, [LSTM output, encoding] (B, T, 2 hidden_size), and the LSTM state."""
         x = (obs - self.obs_mean) / self.obs_std
         encoded = self.encoder(x)
         memory, state = self.lstm(encoded, state)
-        shared = torch.cat([memory, encoded], dim=-1)
+        return x, torch.cat([memory, encoded], dim=-1), state
+
+    def values(self, x: torch.Tensor, shared: torch.Tensor, actions: torch.Tensor | None = None) -> torch.Tensor:
+        """The head on :meth:`features`: action values (B, T, n_actions); with ``actions`` (B, T), those only (B, T)."""
         if not self.action_blocks:
             values = self.head(shared)
-            return (values if actions is None else values.gather(2, actions.unsqueeze(2)).squeeze(2)), state
+            return values if actions is None else values.gather(2, actions.unsqueeze(2)).squeeze(2)
         batch, steps, n = shared.shape[0], shared.shape[1], self.n_actions
         own = (
             x[..., x.shape[-1] - self.action_blocks * n :].reshape(batch, steps, self.action_blocks, n).transpose(2, 3)
@@ -77,7 +86,7 @@ class QNetwork(nn.Module):
             per_action, first.weight[:, width:]
         )
         values = self.head[2](torch.relu(hidden)).squeeze(-1)
-        return (values if actions is None else values.squeeze(-1)), state
+        return values if actions is None else values.squeeze(-1)
 
     def set_normalizer(self, observations: np.ndarray) -> None:
         """Fix the normaliser from (N, n_features) observations (:func:`normalizer_stats`)."""
@@ -191,13 +200,14 @@ def td_loss(
     online: QNetwork, target: QNetwork, batch: dict[str, torch.Tensor], gamma: float, n_step: int
 ) -> torch.Tensor:
     """Huber loss of Q_online(o_t, a_t) against the double-DQN n-step targets (module docstring)."""
-    q, _ = online(batch["obs"])
-    taken = q.gather(2, batch["actions"].unsqueeze(2)).squeeze(2)
+    x, shared, _ = online.features(batch["obs"])
+    taken = online.values(x, shared, batch["actions"])  # the head on the taken actions: all the gradient sees
     horizon = taken.shape[1]
     steps = torch.arange(horizon)
     valid = (steps[None, :] < batch["lengths"][:, None]).float()
     with torch.no_grad():
-        value = target(batch["obs"], actions=q.argmax(dim=2))[0]  # Q_target at the online network's best action
+        best = online.values(x, shared).argmax(dim=2)
+        value = target(batch["obs"], actions=best)[0]  # Q_target at the online network's best action
         rewards = F.pad(batch["rewards"], (0, n_step))
         returns = sum(gamma**i * rewards[:, i : i + horizon] for i in range(n_step))
         bootstrap = F.pad(value, (0, n_step))[:, n_step : n_step + horizon]

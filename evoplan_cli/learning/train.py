@@ -236,7 +236,7 @@ def update(state: TrainingState, results: list[EpisodeResult], cfg: TrainSection
         )
         state.optimizer.zero_grad()
         loss.backward()
-        torch.nn.utils.clip_grad_norm_(state.online.parameters(), cfg.grad_clip)
+        torch.nn.utils.clip_grad_norm_(state.online.parameters(), cfg.grad_clip, foreach=True)
         state.optimizer.step()
         state.updates += 1
         if state.updates % cfg.target_update_every == 0:
