@@ -236,14 +236,15 @@ def test_on_the_fmu_the_limit_is_the_compliant_oracle(tmp_path: Path) -> None:
 
 def test_the_published_suite_matches_its_manifest_and_its_recipe() -> None:
     """The shipped 1000 x 10 paper-ur5 suite: every file as its manifest lists it, every transfer's
-    waypoints as hashed at build, its recipe the shipped paper-ur5 recipe, 10 masses per transfer."""
+    waypoints as hashed at build, its recipe the shipped paper-ur5 recipe (but for ``train``: how a model is
+    trained is not part of a suite), 10 masses per transfer."""
     suite = read_suite(Path("benchmarks/suites/ur5-1000x10"))
     assert (suite.info.transfers, suite.info.masses, suite.info.cases) == (1000, 10, 10_000)
     assert len(suite.transfers) == 1000 and len(suite.cases) == 10_000
     assert suite.cases.groupby("transfer").size().eq(10).all()
-    shipped = load_recipe("recipes/paper-ur5.yaml").model_dump(mode="json", exclude={"source"})
+    shipped = load_recipe("recipes/paper-ur5.yaml").model_dump(mode="json", exclude={"source", "train"})
     # the frozen recipe read by today's schema (keys added since the build take their defaults)
-    assert suite.cell.recipe.model_dump(mode="json", exclude={"source"}) == shipped
+    assert suite.cell.recipe.model_dump(mode="json", exclude={"source", "train"}) == shipped
 
 
 def test_the_leaderboard_scores_are_of_the_published_suite_and_agree_with_their_bins() -> None:
