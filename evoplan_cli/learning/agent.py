@@ -117,7 +117,7 @@ class EpisodeReplay:
         self.capacity = capacity
         self.episodes: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
         self.next = 0  # the slot the next episode overwrites once full
-        self._lengths = np.zeros(0, dtype=np.int64)
+        self._lengths = np.zeros(0, dtype=np.int64)  # per slot
         self._padded: tuple[np.ndarray, np.ndarray, np.ndarray] | None = (
             None  # (slots, horizon, F), (slots, horizon) x 2
         )
@@ -141,7 +141,7 @@ class EpisodeReplay:
         observations, actions, rewards = item
         n = len(actions)
         if self._padded is None or slot >= len(self._lengths) or n > self._padded[1].shape[1]:
-            slots = max(slot + 1, min(self.capacity, 2 * len(self._lengths)), 64)
+            slots = max(slot + 1, min(self.capacity, max(64, 2 * len(self._lengths))))
             horizon = max(n, self._padded[1].shape[1] if self._padded is not None else 0)
             grown = (
                 np.zeros((slots, horizon, observations.shape[1]), dtype=np.float32),

@@ -47,7 +47,7 @@ from evoplan_cli.fmu.plant import FmuStrutPlant
 from evoplan_cli.learning.actor import ActorNetwork
 from evoplan_cli.learning.budget import Shaping, ShearBudgetPlan
 from evoplan_cli.learning.preview import PlanPreview, prefetch
-from evoplan_cli.learning.transfers import TransferPool, shear_profile
+from evoplan_cli.learning.transfers import TransferPool, slowest_shear_profile
 from evoplan_cli.planning.pool import PlannedTransfer, TransferPlanner
 from evoplan_cli.plant import Payload, Plant
 from evoplan_cli.processes import die_with_parent, sigint_ignored_by_children
@@ -398,8 +398,7 @@ class EnvGroup:
         self.envs = {
             slot: TransferEnv(self.cell, runtime, plant, self.rigid[slot]) for slot, plant in self.plants.items()
         }
-        slowest = self.cell.actions.scale(len(self.cell.actions) - 1)
-        return {i: shear_profile(self.cell.plant, runtime.retimers[i], slowest) for i in profiled}
+        return {i: slowest_shear_profile(self.cell, runtime.retimers[i]) for i in profiled}
 
     def reset(self, specs: dict[int, EpisodeSpec]) -> dict[int, np.ndarray]:
         return {slot: self.envs[slot].reset(spec) for slot, spec in specs.items()}

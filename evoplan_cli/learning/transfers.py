@@ -82,6 +82,11 @@ def shear_profile(kinematics: Plant, retimer: Retimer, scale: float) -> np.ndarr
     return shear_per_kg(kinematics, retimer.grid).profile(retimer.run(np.full(retimer.n_segments, scale)))
 
 
+def slowest_shear_profile(cell: Cell, retimer: Retimer) -> np.ndarray:
+    """:func:`shear_profile` of a transfer (its ``retimer``) at the cell's largest reduction (N/kg per segment)."""
+    return shear_profile(cell.plant, retimer, cell.actions.scale(len(cell.actions) - 1))
+
+
 @dataclass(frozen=True)
 class TransferPool:
     """The transfers of one pool and their shear profiles at the largest reduction (N/kg per segment)."""
@@ -92,8 +97,7 @@ class TransferPool:
     @classmethod
     def of(cls, cell: Cell, transfers: list[Transfer]) -> "TransferPool":
         """The pool of ``transfers``, their shear profiles at the cell's largest reduction."""
-        slowest = cell.actions.scale(len(cell.actions) - 1)
-        return cls(transfers, [shear_profile(cell.plant, tr.retimer(), slowest) for tr in transfers])
+        return cls(transfers, [slowest_shear_profile(cell, tr.retimer()) for tr in transfers])
 
     @cached_property
     def slowest_peak(self) -> np.ndarray:

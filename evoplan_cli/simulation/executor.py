@@ -210,8 +210,8 @@ class Execution:
     ) -> None:
         self.timing, self.plant, self.settings, self.keep_ticks = timing, plant, settings, keep_ticks
         self._sensing = timing if isinstance(timing, SensingTiming) else None
-        last_only = not keep_ticks and self._sensing is None
-        self.rest = rest_readings(plant, payload, q_start, settings, seed, last_only)
+        self._last_only = not keep_ticks and self._sensing is None  # a sensing timing reads every tick
+        self.rest = rest_readings(plant, payload, q_start, settings, seed, self._last_only)
         self.rest_q = np.repeat(np.asarray(q_start, dtype=float)[None], len(self.rest.force), axis=0)
         self.servo = ServoState(settings.servo, q_start, settings.dt) if settings.servo is not None else None
         self.k, self.dropped = 0, False
@@ -244,11 +244,11 @@ class Execution:
         t = np.arange(self._tick, max(n_end, self._tick)) * dt
         s, sdot, sddot = piece.path_state(t - self._t_knot)
         on_path = getattr(self.plant, "step_on_path", None) if self.servo is None else None
-        last_only = getattr(self.plant, "last_on_path", None) if not self.keep_ticks and self._sensing is None else None
-        lean = last_only(piece.path, s, sdot, sddot, settings.drop_n) if last_only and on_path and len(t) else None
+        last_on_path = getattr(self.plant, "last_on_path", None) if self._last_only and on_path is not None else None
+        lean = last_on_path(piece.path, s, sdot, sddot, settings.drop_n) if last_on_path and len(t) else None
         if lean is not None:  # no tick beyond the drop limit: the last tick's readings only
             lateral, (readings, q, qd, qdd) = lean
-            shear, attached = np.abs(lateral).max(axis=1), np.ones(len(t), dtype=bool)
+            shear, fallen = np.abs(lateral).max(axis=1), np.zeros(len(t), dtype=bool)
         else:
             if on_path is not None and len(t):
                 readings, q, qd, qdd = on_path(piece.path, s, sdot, sddot)
@@ -260,9 +260,9 @@ class Execution:
                         q, qd, qdd, t = self._settle(q, qd, qdd, t)
                 readings = self.plant.step(q, qd, qdd) if len(t) else _slice(self.rest, 0)
             lateral = readings.force[:, :2]
-            shear, attached = np.abs(lateral).max(axis=1), readings.attached
+            shear = np.abs(lateral).max(axis=1)
+            fallen = (shear > settings.drop_n) | ~readings.attached
         violated = bool(np.any(shear > settings.violation_n))
-        fallen = (shear > settings.drop_n) | ~attached
         self._decisions.append((self.observation, float(scale), violated, self._t_knot))
         if np.any(fallen):
             stop = int(np.argmax(fallen)) + 1

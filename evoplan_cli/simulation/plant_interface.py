@@ -62,6 +62,22 @@ class PathStrutPlant(StrutPlant, Protocol):
         rad, rad/s, rad/s^2): the readings of :meth:`step` on those joint states, and the joint states."""
 
 
+def _one_tick(
+    wrench: np.ndarray, measured: np.ndarray, measured_accel: np.ndarray, velocity: np.ndarray
+) -> TickReadings:
+    """The readings of one tick (attached) from its true (1, 6) wrench, the measured (6,) wrench and (3,)
+    acceleration, and the (1, 3) mount velocity."""
+    return TickReadings(
+        force=wrench[:, :3],
+        torque=wrench[:, 3:],
+        measured_force=measured[None, :3],
+        measured_torque=measured[None, 3:],
+        measured_accel=measured_accel[None],
+        velocity=velocity,
+        attached=np.ones(1, dtype=bool),
+    )
+
+
 class PinocchioStrutPlant:
     """Rigid strut on the Pinocchio arm, with the plant YAML's sensor model.
 
@@ -111,18 +127,8 @@ class PinocchioStrutPlant:
         wrench = wrench_from_motion(self.plant.payload_spatial_inertia(), motion)
         true = np.hstack([wrench.force, wrench.torque])
         tail = np.repeat(motion.accel, min(n, self.sensors.accel_delay.ticks + 1), axis=0)
-        measured, measured_accel = self.sensors.read_last(
-            true[0] * self.sensors.ft_filter.end_weights(n).sum(), tail, n
-        )
-        return TickReadings(
-            force=true[:, :3],
-            torque=true[:, 3:],
-            measured_force=measured[None, :3],
-            measured_torque=measured[None, 3:],
-            measured_accel=measured_accel[None],
-            velocity=motion.velocity,
-            attached=np.ones(1, dtype=bool),
-        )
+        measured = self.sensors.read_last(true[0] * self.sensors.ft_filter.end_weights(n).sum(), tail, n)
+        return _one_tick(true, *measured, motion.velocity)
 
     def last_on_path(
         self, path: SplinePath, s: np.ndarray, sdot: np.ndarray, sddot: np.ndarray, unless_above_n: float
@@ -140,17 +146,8 @@ class PinocchioStrutPlant:
         )
         if np.abs(lateral).max() > unless_above_n:
             return None
-        measured, measured_accel = self.sensors.read_last(weighted[:6], out[:, 6:9], n)
         last = out[-1:]
-        readings = TickReadings(
-            force=last[:, :3],
-            torque=last[:, 3:6],
-            measured_force=measured[None, :3],
-            measured_torque=measured[None, 3:],
-            measured_accel=measured_accel[None],
-            velocity=last[:, 9:12],
-            attached=np.ones(1, dtype=bool),
-        )
+        readings = _one_tick(last[:, :6], *self.sensors.read_last(weighted[:6], out[:, 6:9], n), last[:, 9:12])
         return lateral, (readings, last[:, 12:18], last[:, 18:24], last[:, 24:30])
 
     def _fitted(self, path: SplinePath) -> PathWrench:
